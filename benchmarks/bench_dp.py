@@ -28,6 +28,14 @@ the kernels or loads them from numba's on-disk cache; it is not counted in the r
 in this process is printed, and for the full cycle also the compile time from an empty cache
 (a subprocess).
 
+The same figures are then measured on the real problem that ``ems run bevx udds --strategy dp``
+solves: the BEVx energy problem built from the compiled driveline and the vehicle's components
+(:class:`ems.problem.EnergyProblem`, :func:`ems.dp_strategy.build_dp`), timed as the solve
+(model construction + backward + forward pass) and as the whole run with the replay of the
+plan through the simulation loop; its plain per-step numpy DP (written here, from the vehicle's
+own numpy energy model ``EnergyProblem.advance``) runs in the same process for the ratio. The
+goal verdict is printed for both problems.
+
 Run: ``python benchmarks/bench_dp.py [--cycle-steps N] [--backend auto|numba|numpy]
 [--repeat R] [--[no-]cold-jit] [--json]``.
 """
@@ -191,6 +199,88 @@ def plain_numpy_dp(cycle_steps: int | None = None, x0=X0) -> dict:
     return {"fuel_g": fuel, "final_soc": soc, "final_speed_rpm": SPEEDS[iw]}
 
 
+def bevx_problem():
+    """The BEVx charge-sustaining problem on the UDDS, as ``ems run bevx udds`` builds it."""
+    from drivelines.vehicle import get_vehicle
+    from ems.problem import EnergyProblem
+
+    return EnergyProblem(get_vehicle("bevx"), "udds")
+
+
+def plain_numpy_bevx_dp(problem, soc_points: int = 2600, final_tol: float = 1e-4) -> dict:
+    """The baseline on the real problem: a straightforward per-step numpy DP.
+
+    Same grids, controls, start/stop rules and energy model as :func:`ems.dp_strategy.build_dp`
+    (``ApuTable.next_index``/``stage``, ``EnergyProblem.advance``); per step, the battery for
+    every SOC node and APU power, then for every control and engine node ``np.interp`` of the
+    next cost-to-go column (infinite where infeasible); ``np.min`` over controls. Forward pass:
+    re-optimise at the exact state with ``EnergyProblem.step`` and the stored cost-to-go.
+    """
+    apu = problem.apu
+    n_speed = problem.speed_grid_rpm.size
+    soc_grid = np.linspace(problem.soc_min, problem.soc_max, soc_points)
+    shifts = np.array([-1, 0, 1])
+    nxt = apu.next_index(np.arange(n_speed)[None, :], shifts[:, None])        # (shift, node)
+    fuel_rate, power, _ = apu.stage(np.arange(n_speed)[None, :], nxt)
+    lo, hi = problem.soc_target - final_tol, problem.soc_target + final_tol
+    J = np.full((soc_points, n_speed), np.inf)
+    J[(soc_grid >= lo - 1e-12) & (soc_grid <= hi + 1e-12), 0] = 0.0
+    n = problem.n_steps
+    tables = np.empty((n + 1, soc_points, n_speed), np.float32)
+    tables[n] = J
+    candidates = np.empty((shifts.size, soc_points, n_speed))
+    for k in range(n - 1, -1, -1):
+        dt = float(problem.dt_s[k])
+        soc_next, _, ok, _ = problem.advance(k, soc_grid[:, None], power.reshape(1, -1))
+        soc_next = soc_next.reshape(soc_points, shifts.size, n_speed)
+        ok = ok.reshape(soc_points, shifts.size, n_speed)
+        for j in range(shifts.size):
+            for e in range(n_speed):
+                j_next = np.interp(soc_next[:, j, e], soc_grid, J[:, nxt[j, e]],
+                                   left=np.inf, right=np.inf)
+                candidates[j, :, e] = np.where(ok[:, j, e], fuel_rate[j, e] * dt + j_next,
+                                               np.inf)
+        J = np.min(candidates, axis=0)
+        tables[k] = J
+    soc, e = float(problem.soc_initial), 0
+    fuel = 0.0
+    for k in range(n):
+        out = problem.step(k, np.full(shifts.size, soc), np.full(shifts.size, e), nxt[:, e])
+        total = np.where(out.feasible, out.fuel_g, np.inf) + np.array([
+            np.interp(out.soc_next[j], soc_grid, tables[k + 1][:, nxt[j, e]].astype(float),
+                      left=np.inf, right=np.inf) for j in range(shifts.size)])
+        j = int(np.argmin(total))
+        if not np.isfinite(total[j]):
+            raise RuntimeError(f"plain numpy BEVx DP: infeasible at step {k}")
+        fuel += float(out.fuel_g[j])
+        soc, e = float(out.soc_next[j]), int(nxt[j, e])
+    return {"fuel_g": fuel, "final_soc": soc, "final_speed_rpm": float(problem.speed_grid_rpm[e])}
+
+
+def real_problem(repeat: int) -> dict:
+    """Timings of the real BEVx DP on the UDDS (see the module docstring)."""
+    from ems.dp_strategy import build_dp, run_dp
+
+    problem = bevx_problem()
+    x0 = [problem.soc_initial, 0.0]
+
+    def solve_real():
+        return dp.solve(build_dp(problem), x0)
+
+    solve_real()                                                  # warm-up
+    sol, t_solve = timed(solve_real, repeat)
+    run, t_run = timed(lambda: run_dp(problem), repeat)
+    plain_numpy_bevx_dp(problem)                                  # warm-up
+    ref, t_plain = timed(lambda: plain_numpy_bevx_dp(problem), repeat)
+    return {"steps": problem.n_steps, "evaluations": sol.evaluations,
+            "solve_median_s": t_solve, "run_median_s": t_run,
+            "evaluations_per_s": sol.evaluations / t_solve,
+            "fuel_g": run.summary["fuel_g"], "soc_final": run.summary["soc_final"],
+            "plain_numpy_median_s": t_plain, "plain_numpy_fuel_g": ref["fuel_g"],
+            "ratio_plain_over_ours": t_plain / t_solve,
+            "fuel_agrees_0.5pct": bool(run.summary["fuel_g"] <= ref["fuel_g"] * 1.005)}
+
+
 def timed(fn, repeat: int = 3):
     """(result of the last call, median time over ``repeat`` calls after the warm-up call)."""
     samples, out = [], None
@@ -238,6 +328,9 @@ def main(argv=None) -> int:
     ap.add_argument("--cold-jit", action=argparse.BooleanOptionalAction, default=None,
                     help="measure the numba compile time with an empty cache, in a subprocess "
                          "(default: on for the full cycle, off for --cycle-steps)")
+    ap.add_argument("--real", action=argparse.BooleanOptionalAction, default=None,
+                    help="also time the real BEVx problem of 'ems run bevx udds --strategy dp' "
+                         "(default: on for the full cycle)")
     ap.add_argument("--json", action="store_true")
     args = ap.parse_args(argv)
     if args.cycle_steps is not None and args.cycle_steps < 1:
@@ -289,6 +382,9 @@ def main(argv=None) -> int:
         "jit": jit,
         "goal_s": GOAL_S,
     }
+    real = args.real if args.real is not None else cycle_steps is None
+    if real:
+        result["bevx"] = real_problem(args.repeat)
     if args.json:
         print(json.dumps(result, indent=2))
     else:
@@ -316,7 +412,22 @@ def main(argv=None) -> int:
             if "cold_compile_s" in jit:
                 line += f"; compile from an empty cache: {jit['cold_compile_s']:.2f} s"
             print(line)
-    return 0 if result["fuel_agrees_0.5pct"] else 1
+        if real:
+            b = result["bevx"]
+            print(f"DP on the real BEVx problem (ems run bevx udds --strategy dp): {b['steps']} "
+                  f"steps, {b['evaluations']:,} evaluations")
+            print(f"  build_dp + ems.dp.solve: {b['solve_median_s']:.3f} s median of "
+                  f"{args.repeat} ({b['evaluations_per_s'] / 1e6:.0f} M evaluations/s)   "
+                  f"goal < {GOAL_S:.0f} s: {'ok' if b['solve_median_s'] < GOAL_S else 'MISSED'}")
+            print(f"  whole run_dp (solve + replay through the simulation loop): "
+                  f"{b['run_median_s']:.3f} s; fuel {b['fuel_g']:.3f} g, final SOC "
+                  f"{b['soc_final']:.5f}")
+            print(f"  plain per-step numpy DP of the same problem: "
+                  f"{b['plain_numpy_median_s']:.3f} s   ratio "
+                  f"{b['ratio_plain_over_ours']:.1f}x; fuel {b['plain_numpy_fuel_g']:.3f} g "
+                  f"({'ok' if b['fuel_agrees_0.5pct'] else 'OVER'} 0.5 %)")
+    ok = result["fuel_agrees_0.5pct"] and (not real or result["bevx"]["fuel_agrees_0.5pct"])
+    return 0 if ok else 1
 
 
 def model_only(problem: dp.DPProblem) -> None:

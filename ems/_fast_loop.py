@@ -18,7 +18,7 @@ try:
 except ImportError:  # pragma: no cover - exercised when numba is absent
     AVAILABLE = False
 
-ECMS_KIND, RECMS_KIND, RULE_KIND = 0, 1, 2
+ECMS_KIND, RECMS_KIND, RULE_KIND, PLAN_KIND = 0, 1, 2, 3
 
 if AVAILABLE:
     @njit(cache=True, inline="always")
@@ -178,6 +178,8 @@ if AVAILABLE:
                         p_res = (soc_target - final) * e_per_soc / dt[k]
                         r = params[b, 1] if p_res > 0 else params[b, 0]
                         cost = c_fuel[j] / dt[k] + r / q_lhv * p_res
+                    elif kind == 3:     # a plan: regen[k, b] holds the planned index
+                        cost = float(abs(cand[j] - int(regen[k, b])))
                     else:
                         target = 0
                         if on:
@@ -267,27 +269,57 @@ if AVAILABLE:
 
 
 if AVAILABLE:
-    @njit(cache=True)
+    @njit(cache=True, nogil=True)
     def advance_transitions(soc, ocv, r_dis, r_chg, powers, which, demand, dt, lim, eta_c,
                             cap_ah, soc_min, soc_max):
-        """The DP stage on the grid: SOC node x transition, written in the DP's layout.
+        """The DP stage on the grid: next SOC of every control x engine node x SOC node.
 
-        ``which[s, e]`` is the index in ``powers`` of the APU power of control ``s`` from
-        engine node ``e``; returns ``soc_next`` and ``ok`` shaped (controls, SOC nodes, speeds).
+        ``which[c, e]`` is the index in ``powers`` of the APU power of control ``c`` from
+        engine node ``e``. Returns ``soc_next`` shaped (controls, engine nodes, SOC nodes), SOC
+        contiguous, NaN where the step is infeasible (the DP treats NaN as outside the grid),
+        so that the DP kernel sees a feasibility that is constant along its SOC lines.
+
+        Same arithmetic as :func:`advance_grid` for the feasible steps; the battery power is
+        constant along a SOC line, so its branches (resistance table, power limits) are taken
+        once per line and the loop over the SOC nodes runs without data-dependent branches.
         """
-        sn_u, ok_u = advance_grid(soc, ocv, r_dis, r_chg, powers, demand, dt, lim, eta_c,
-                                  cap_ah, soc_min, soc_max)
-        nc, ne = which.shape
+        nu = powers.size
         ns = soc.size
-        soc_next = np.empty((nc, ns, ne))
-        ok = np.empty((nc, ns, ne), dtype=np.bool_)
-        for c in range(nc):
+        tol = lim[6]
+        lines = np.empty((nu, ns))
+        for u in range(nu):
+            p = demand - powers[u]
+            r_tab = r_dis if p >= 0 else r_chg
+            p_ok = (np.isfinite(p) and p <= lim[2] * (1 + tol) and -p <= lim[3] * (1 + tol))
+            charging_apu = powers[u] > 0
+            i_dis, i_chg = lim[0] * (1 + tol), lim[1] * (1 + tol)
+            v_lo, v_hi = lim[4] * (1 - tol), lim[5] * (1 + tol)
+            floor = soc_min - 1e-12
+            row = lines[u]
+            if not p_ok:
+                row[:] = np.nan
+                continue
             for i in range(ns):
-                for e in range(ne):
-                    u = which[c, e]
-                    soc_next[c, i, e] = sn_u[i, u]
-                    ok[c, i, e] = ok_u[i, u]
-        return soc_next, ok
+                s = soc[i]
+                o = ocv[i]
+                r = r_tab[i]
+                disc = o * o - 4.0 * r * p
+                cur = 2.0 * p / (o + np.sqrt(max(disc, 0.0)))
+                v = o - r * cur
+                fe = ((disc >= 0) & (cur <= i_dis) & (-cur <= i_chg) & (v >= v_lo)
+                      & (v <= v_hi))
+                eta = eta_c if cur < 0 else 1.0
+                raw = s + (-eta * cur / (3600.0 * cap_ah)) * dt
+                over = raw > soc_max
+                sn = max(soc_max, s) if over else raw
+                ok = fe & ~(over & charging_apu) & (sn >= floor)
+                row[i] = sn if ok else np.nan
+        nc, ne = which.shape
+        soc_next = np.empty((nc, ne, ns))
+        for c in range(nc):
+            for e in range(ne):
+                soc_next[c, e, :] = lines[which[c, e]]
+        return soc_next
 
 
 def battery_arrays(bat):

@@ -36,13 +36,17 @@ extended cost-to-go and the minimum over controls, then extend the new cost-to-g
 line; model outputs are read in place, broadcast or not. The kernels are compiled on first use
 and cached on disk (numba ``cache=True``). ``solve(..., backend="auto")`` takes numba when it
 is importable. Stages of at least :data:`PARALLEL_MIN_EVALUATIONS` state-control evaluations
-run their kernel on the threads numba is set to, smaller ones on one thread.
+run their kernel on the threads numba is set to, smaller ones on one thread; then, with a
+second CPU, the model of the next stage is evaluated on a worker thread while the kernel runs
+(``overlap``). Model outputs that vary along the swept axis with a stride are copied to a
+layout contiguous along it first (on the model's thread).
 """
 
 from __future__ import annotations
 
 import functools
 import itertools
+import os
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 
@@ -277,7 +281,7 @@ def _resolve_backend(backend: str) -> str:
 
 
 def solve(problem: DPProblem, x0: Sequence[float], *, progress: bool = False,
-          backend: str = "auto") -> DPSolution:
+          backend: str = "auto", overlap: bool | None = None) -> DPSolution:
     """Solve a DP problem from the initial state ``x0``.
 
     Parameters
@@ -291,6 +295,12 @@ def solve(problem: DPProblem, x0: Sequence[float], *, progress: bool = False,
         ``"numba"``: compiled kernels (the first call in a fresh environment compiles them,
         about 8 s, then they load from numba's disk cache in about 0.5 s); ``"numpy"``: the
         vectorised reference; ``"auto"``: numba when importable. Both give the same solution.
+    overlap : bool or None
+        numba backend: evaluate the model of stage ``k - 1`` on a second thread while the
+        kernel of stage ``k`` runs (the model must then not reuse its output arrays from one
+        call to the next; returning fresh arrays, as numpy code does, is enough). ``None``
+        (default): overlap when the kernels run on one thread and the process may use at
+        least two CPUs. The solution is the same either way.
 
     Returns
     -------
@@ -349,7 +359,7 @@ def solve(problem: DPProblem, x0: Sequence[float], *, progress: bool = False,
         tables = np.empty((2, problem.n_steps + 1) + grid.layout_shape, dtype=np.float32)
         cost_to_go, levels = (np.moveaxis(t, -1, grid.sweep + 1) for t in tables)
         cost_to_go[problem.n_steps], levels[problem.n_steps] = 0.0, L
-        _backward_numba(problem, L, steps, tables, grid, kernels)
+        _backward_numba(problem, L, steps, tables, grid, kernels, overlap)
         pick = _numba_picker(grid, kernels, tables)
     else:
         cost_to_go = np.empty((problem.n_steps + 1,) + shape, dtype=np.float32)
@@ -507,27 +517,57 @@ def _layout(a, full_shape, what):
 PARALLEL_MIN_EVALUATIONS = 1 << 20
 
 
-def _backward_numba(problem, L, steps, tables, grid, kernels) -> None:
+def _backward_numba(problem, L, steps, tables, grid, kernels, overlap=None) -> None:
     """The compiled backward pass: same stages as :func:`_backward_numpy`.
 
     ``tables``: cost-to-go and level set of every stage, float32, in the kernel layout.
     Every grid point is computed alike whatever the thread count (identical results).
+    ``overlap``: see :func:`solve`.
     """
     import numba
 
     stages = _KernelStages(problem, L, tables, grid, kernels)
     threads = numba.get_num_threads()
-    if grid.size * problem.n_controls < PARALLEL_MIN_EVALUATIONS:
+    single = grid.size * problem.n_controls < PARALLEL_MIN_EVALUATIONS
+    if overlap is None:
+        overlap = single and _usable_cpus() >= 2
+    if single:
         numba.set_num_threads(1)
     # work items are handed out dynamically, one at a time: a thread slowed down by other
     # load on the machine takes fewer of them
     previous_chunksize = numba.set_parallel_chunksize(1)
     try:
-        for k in steps:
-            stages.run(k, stages.prepare(k))
+        if overlap:
+            _overlapped(stages, steps)
+        else:
+            for k in steps:
+                stages.run(k, stages.prepare(k))
     finally:
         numba.set_num_threads(threads)
         numba.set_parallel_chunksize(previous_chunksize)
+
+
+def _overlapped(stages: "_KernelStages", steps) -> None:
+    """Run the stages in order, preparing (model call) each one on a worker thread while the
+    kernel of the previous one runs here (both release the GIL in their compiled parts)."""
+    from concurrent.futures import ThreadPoolExecutor
+
+    with ThreadPoolExecutor(max_workers=1, thread_name_prefix="dp-model") as pool:
+        pending, current = None, None
+        for k in steps:
+            submitted = pool.submit(stages.prepare, k)
+            if pending is not None:
+                stages.run(current, pending.result())
+            pending, current = submitted, k
+        if pending is not None:
+            stages.run(current, pending.result())
+
+
+def _usable_cpus() -> int:
+    try:
+        return len(os.sched_getaffinity(0))
+    except AttributeError:           # not on Linux
+        return os.cpu_count() or 1
 
 
 @dataclass
@@ -586,8 +626,9 @@ class _KernelStages:
         if len(x_next) != n:
             raise ParameterError(f"DP model: returned {len(x_next)} next states, "
                                  f"expected {n}")
-        outputs = [np.asarray(v, float) for v in x_next]
-        outputs += [np.asarray(cost, float), np.asarray(infeasible, bool)]
+        outputs = [self._sweep_contiguous(np.asarray(v, float)) for v in x_next]
+        outputs += [self._sweep_contiguous(np.asarray(cost, float)),
+                    self._sweep_contiguous(np.asarray(infeasible, bool))]
         ptrs = np.empty(n + 2, np.int64)
         spans = np.empty(n + 2, np.int64)
         strides = np.empty((n + 2, n + 1), np.int64)
@@ -596,6 +637,15 @@ class _KernelStages:
             arr, ptrs[q], spans[q], strides[q] = _strided(v, self.full_shape, self.names[q])
             arrays.append(arr)
         return _StageInput(ptrs, spans, strides, arrays)
+
+    def _sweep_contiguous(self, a: np.ndarray) -> np.ndarray:
+        """``a``, or a copy of it whose sweep axis is contiguous when it varies along that axis
+        with a larger stride: the kernels read along the sweep, and a strided read there costs
+        more than the copy (which, with ``overlap``, runs on the model's thread)."""
+        axis = self.sweep + 1 - (len(self.full_shape) - a.ndim)
+        if axis < 0 or a.shape[axis] == 1 or a.strides[axis] in (0, a.itemsize):
+            return a
+        return np.moveaxis(np.ascontiguousarray(np.moveaxis(a, axis, -1)), -1, axis)
 
     def run(self, k: int, item: _StageInput) -> None:
         self.kernels.backward_step(item.ptrs, item.spans, item.strides, self.problem.n_controls,

@@ -20,12 +20,21 @@ from ems.simulate import EmsResult, PlannedStrategy, simulate
 
 #: Thesis Table 5.5 SOC grid size.
 THESIS_SOC_POINTS = 2600
+_FEASIBLE_EVERYWHERE = np.zeros((1, 1, 1), bool)
 
 
 def _fast_kernels():
     from ems import _fast_loop
 
     return _fast_loop if _fast_loop.AVAILABLE else None
+
+
+def _one_state(soc, spd, shift, shifts) -> bool:
+    """Whether the model is asked for every control from one state (the DP forward pass)."""
+    shape = (shifts.size, 1, 1)
+    return (soc.shape == shape and spd.shape == shape and shift.shape == shape
+            and np.all(soc == soc.flat[0]) and np.all(spd == spd.flat[0])
+            and np.array_equal(shift.reshape(-1), shifts))
 
 
 def build_dp(problem: EnergyProblem, soc_points: int = THESIS_SOC_POINTS,
@@ -64,21 +73,35 @@ def build_dp(problem: EnergyProblem, soc_points: int = THESIS_SOC_POINTS,
         (shift,) = u                     # (n_shift, 1, 1)
         on_grid = (soc.shape == (1, soc_grid.size, 1) and spd.shape == (1, 1, speed.size)
                    and shift.shape == (shifts.size, 1, 1))
-        if not on_grid:                  # the forward pass: any other shapes
+        if not on_grid and fast is not None and _one_state(soc, spd, shift, shifts):
+            # the forward pass: every control from one state, through the compiled battery
+            e = int(np.rint(spd.flat[0] / step))
+            s = np.array([float(soc.flat[0])])
+            soc_next, ok = fast.advance_grid(
+                s, battery.ocv(s), battery.r_discharge(s), battery.r_charge(s),
+                grid_power[:, 0, e], float(problem.demand_w[k]), float(problem.dt_s[k]),
+                *limits, soc_lo, soc_hi)
+            shape = soc.shape
+            return ((soc_next.reshape(shape), grid_speed_next[:, 0, e].reshape(shape)),
+                    grid_fuel[:, 0, e].reshape(shape) * float(problem.dt_s[k]),
+                    ~ok.reshape(shape))
+        if not on_grid:                  # any other shapes: the numpy energy model
             index = np.rint(spd / step).astype(np.intp)
             nxt = apu.next_index(index, shift.astype(np.intp))
             out = problem.step(k, soc, index, nxt)
             return (out.soc_next, speed[nxt]), out.fuel_g, ~out.feasible
         dt = float(problem.dt_s[k])
         if fast is not None:
-            soc_next, ok = fast.advance_transitions(
+            soc_next = fast.advance_transitions(
                 soc_grid, *tables, powers, which, float(problem.demand_w[k]), dt, *limits,
-                soc_lo, soc_hi)
+                soc_lo, soc_hi).transpose(0, 2, 1)             # (n_shift, n_soc, n_speed)
         else:
             soc_u, _, ok_u, _ = problem.advance(k, soc.reshape(-1, 1), powers[None, :])
+            soc_u = np.where(ok_u, soc_u, np.nan)
             soc_next = np.moveaxis(soc_u[:, which], 0, 1)      # (n_shift, n_soc, n_speed)
-            ok = np.moveaxis(ok_u[:, which], 0, 1)
-        return (soc_next, grid_speed_next), grid_fuel * dt, ~ok
+        # infeasible steps are NaN next states: the feasibility flags stay one broadcast
+        # value, which keeps the DP kernel on its fused line loop
+        return (soc_next, grid_speed_next), grid_fuel * dt, _FEASIBLE_EVERYWHERE
 
     lo = max(problem.soc_target - final_tol, problem.soc_min)
     hi = min(problem.soc_target + final_tol, problem.soc_max)

@@ -270,7 +270,11 @@ def summarize(problem: EnergyProblem, res: EmsResult, starts: int, violations: i
 
 
 class PlannedStrategy:
-    """Replays a precomputed sequence of engine-speed grid indices (a DP plan)."""
+    """Replays a precomputed sequence of engine-speed grid indices (a DP plan).
+
+    At each step the candidate equal to the planned index is taken, or, if it is not
+    feasible, the nearest feasible candidate (the loop's fallback applies when none is).
+    """
 
     def __init__(self, name: str, plan_index: np.ndarray):
         self.name = name
@@ -282,8 +286,13 @@ class PlannedStrategy:
             raise ParameterError(f"plan has {self.plan.size} samples, the problem needs "
                                  f"{problem.n_steps + 1}")
 
+    def fast_spec(self, batch: int):
+        """Kernel kind and inputs for :mod:`ems._fast_loop` (the plan rides in ``regen``)."""
+        from ems._fast_loop import PLAN_KIND
+
+        planned = np.repeat(self.plan[1:, None].astype(float), batch, axis=1)
+        return PLAN_KIND, np.zeros((batch, 1)), planned, 0
+
     def choose(self, k, soc, index, candidates, predicted, ok, starting):
-        target = self.plan[k + 1]
-        hit = candidates == target
-        return np.where(hit.any(axis=1), np.argmax(hit, axis=1),
-                        np.argmin(np.abs(candidates - target), axis=1))
+        distance = np.abs(candidates - self.plan[k + 1]).astype(float)
+        return np.argmin(np.where(ok, distance, np.inf), axis=1)

@@ -389,3 +389,42 @@ def test_benchmark_script_runs_on_a_short_cycle():
     result = json.loads(out.stdout)
     assert result["fuel_agrees_0.5pct"]
     assert result["problem"]["steps"] > 50 and result["ours"]["evaluations_per_s"] > 0
+
+
+@pytest.mark.parametrize("name", ["random+discrete", "affine-3"])
+def test_overlapped_model_calls_give_the_same_solution(name):
+    """numba backend: the model of stage k-1 evaluated on a worker thread while the kernel of
+    stage k runs gives the very same solution; the model still sees every stage once."""
+    pytest.importorskip("numba")
+    prob, x0 = _backend_problems()[name]()
+    seen = []
+    inner = prob.model
+
+    def counting(x, u, k):
+        if np.shape(x[0])[1:] == prob.grid_shape[:1] + (1,) * (len(prob.grid_shape) - 1):
+            seen.append(k)            # a backward-pass call (on the grid)
+        return inner(x, u, k)
+
+    prob.model = counting
+    plain = solve(prob, x0, backend="numba", overlap=False)
+    seen.clear()
+    overlapped = solve(prob, x0, backend="numba", overlap=True)
+    assert sorted(seen) == list(range(prob.n_steps))
+    assert overlapped.total_cost == plain.total_cost
+    np.testing.assert_array_equal(overlapped.controls, plain.controls)
+    np.testing.assert_array_equal(overlapped.states, plain.states)
+
+
+def test_an_error_in_an_overlapped_model_call_reaches_the_caller():
+    pytest.importorskip("numba")
+    prob, x0 = _random_problem(1)
+    inner = prob.model
+
+    def failing(x, u, k):
+        if k == 1 and np.size(x[0]) > 1:
+            raise ParameterError("model failed at stage 1")
+        return inner(x, u, k)
+
+    prob.model = failing
+    with pytest.raises(ParameterError, match="model failed at stage 1"):
+        solve(prob, x0, backend="numba", overlap=True)

@@ -164,6 +164,27 @@ def test_dp_solves_the_same_problem_with_a_finer_grid(bevx):
     assert abs(s["soc_deviation_pct"]) <= CS_TOL_PCT and s["engine_starts"] >= 1
 
 
+def test_dp_stage_model_compiled_and_numpy_agree(bevx):
+    """The BEVx DP stage model: the compiled battery pass (grid and forward pass, infeasible
+    steps as NaN next states) and the numpy energy model give the same DP solution."""
+    pytest.importorskip("numba")
+    from ems.dp import solve
+    from ems.dp_strategy import build_dp
+
+    problem = problem_for(bevx, "hwfet")
+    sols = {b: solve(build_dp(problem, DP_POINTS, backend=b), [problem.soc_initial, 0.0],
+                     backend=b) for b in ("numpy", "auto")}
+    assert sols["auto"].total_cost == pytest.approx(sols["numpy"].total_cost, rel=1e-12)
+    np.testing.assert_array_equal(sols["auto"].controls, sols["numpy"].controls)
+    np.testing.assert_allclose(sols["auto"].states, sols["numpy"].states, rtol=0, atol=1e-12)
+    # the grid stage of the compiled model marks infeasible steps (here: charging at the
+    # ceiling) as NaN, and only those
+    dp = build_dp(problem, DP_POINTS)
+    mesh = (dp.state_grids[0].reshape(1, -1, 1), dp.state_grids[1].reshape(1, 1, -1))
+    (soc_next, _), _, bad = dp.model(mesh, (np.array([-1.0, 0.0, 1.0]).reshape(3, 1, 1),), 0)
+    assert not bad.any() and np.isnan(soc_next).any() and np.isfinite(soc_next).any()
+
+
 # ---- infeasible problems --------------------------------------------------------------------
 def _short_udds(seconds: int = 60) -> Cycle:
     c = load_cycle("udds")

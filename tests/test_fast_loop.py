@@ -58,3 +58,22 @@ def test_unknown_backend(problems):
 
     with pytest.raises(ParameterError, match="backend must be auto, numpy or numba"):
         simulate(problems["udds"], ECMS(), backend="gpu")
+
+
+@pytest.mark.parametrize("cycle", ["udds", "us06"])
+def test_plan_replays_agree(problems, cycle):
+    """A replayed plan (the DP path): compiled and numpy loops take the same commands, also
+    where the plan asks for something infeasible or unreachable (random plans do)."""
+    from ems.simulate import PlannedStrategy
+
+    pr = problems[cycle]
+    rng = np.random.default_rng(3)
+    plan = rng.integers(0, pr.speed_grid_rpm.size, pr.n_steps + 1)
+    plan[:200] = 0
+    ref = simulate(pr, PlannedStrategy("plan", plan), backend="numpy")
+    fast = simulate(pr, PlannedStrategy("plan", plan), backend="numba")
+    np.testing.assert_allclose(fast.soc, ref.soc, rtol=0, atol=1e-12)
+    np.testing.assert_array_equal(fast.speed_rpm, ref.speed_rpm)
+    np.testing.assert_allclose(fast.fuel_g, ref.fuel_g, rtol=1e-12, atol=1e-12)
+    assert fast.summary["engine_starts"] == ref.summary["engine_starts"] > 0
+    assert fast.summary["window_violations"] == ref.summary["window_violations"]
