@@ -327,7 +327,7 @@ def _line_generic(ptrs, spans, roff, strides, j, ax, T, cost, bad, gsize, unifor
 def backward_step(ptrs, spans, strides, n_controls, gsize, uniform, discrete, g0, inv_h, gpts,
                   goff, tstride, L_next, J_next, L_out, J_out, J_ext, L_store, J_store, ax,
                   extend, n_chunks):
-    """One backward DP stage, fused over controls (``ems.dp._backward_numpy``, one stage).
+    """One backward DP stage, fused over controls (``ems.dp._NumpyStages.run``).
 
     For every grid point: locate each control's next state, reject out-of-grid and infeasible
     controls, interpolate the level set ``L_next`` and the (extended) cost-to-go ``J_next``,

@@ -151,6 +151,9 @@ class DPSolution:
         ``J_0`` interpolated at the initial state (equals total_cost up to interpolation).
     evaluations : int
         Number of state-control model evaluations in the backward pass.
+    segments : int
+        1 when every stage's tables were kept in memory; otherwise the number of segments
+        they were recomputed in (``max_table_bytes`` of :func:`solve`; twice the work).
     """
 
     states: np.ndarray
@@ -161,6 +164,7 @@ class DPSolution:
     evaluations: int
     state_names: list[str] = field(default_factory=list)
     control_names: list[str] = field(default_factory=list)
+    segments: int = 1
 
 
 @dataclass
@@ -281,7 +285,8 @@ def _resolve_backend(backend: str) -> str:
 
 
 def solve(problem: DPProblem, x0: Sequence[float], *, progress: bool = False,
-          backend: str = "auto", overlap: bool | None = None) -> DPSolution:
+          backend: str = "auto", overlap: bool | None = None,
+          max_table_bytes: int | None = None) -> DPSolution:
     """Solve a DP problem from the initial state ``x0``.
 
     Parameters
@@ -301,6 +306,12 @@ def solve(problem: DPProblem, x0: Sequence[float], *, progress: bool = False,
         call to the next; returning fresh arrays, as numpy code does, is enough). ``None``
         (default): overlap when the kernels run on one thread and the process may use at
         least two CPUs. The solution is the same either way.
+    max_table_bytes : int or None
+        Memory for the cost-to-go and level-set tables of all stages (float32, two per grid
+        node and stage) that the forward pass reads; ``None``:
+        :data:`DEFAULT_TABLE_BUDGET_BYTES`. When they need more, only checkpoints are kept
+        and the tables are recomputed segment by segment during the forward pass: the same
+        solution with about twice the work (``DPSolution.segments`` > 1).
 
     Returns
     -------
@@ -345,30 +356,206 @@ def solve(problem: DPProblem, x0: Sequence[float], *, progress: bool = False,
     L = np.where(np.isfinite(L), L, -1.0)
     L = np.where(outside > 0, np.maximum(L, outside), L)
     del full
-    steps = range(problem.n_steps - 1, -1, -1)
+    N = problem.n_steps
+    steps = range(N - 1, -1, -1)
     if progress:
         from tqdm import tqdm
-        steps = tqdm(steps, total=problem.n_steps, desc="DP backward", unit="step")
-    # cost-to-go and level set of every stage (float32) for the forward pass, which
-    # re-optimises at the exact state with the same interpolation
+        steps = tqdm(steps, total=N, desc="DP backward", unit="step")
     if backend == "numba":
         from ems import _dp_kernels as kernels
         grid = _KernelGrid(interp, _sweep_axis(problem))
-        # the tables are stored in the kernel layout (sweep axis last); the views in grid
-        # order serve the shared forward-pass code
-        tables = np.empty((2, problem.n_steps + 1) + grid.layout_shape, dtype=np.float32)
-        cost_to_go, levels = (np.moveaxis(t, -1, grid.sweep + 1) for t in tables)
-        cost_to_go[problem.n_steps], levels[problem.n_steps] = 0.0, L
-        _backward_numba(problem, L, steps, tables, grid, kernels, overlap)
-        pick = _numba_picker(grid, kernels, tables)
+        stages = _KernelStages(problem, L, grid, kernels)
+        layout = _TableLayout(grid.layout_shape, grid.sweep)
+        final_L = grid.to_layout(L)
     else:
-        cost_to_go = np.empty((problem.n_steps + 1,) + shape, dtype=np.float32)
-        levels = np.empty((problem.n_steps + 1,) + shape, dtype=np.float32)
-        cost_to_go[problem.n_steps], levels[problem.n_steps] = 0.0, L
-        _backward_numpy(problem, L, steps, cost_to_go, levels, interp)
-        pick = _numpy_picker(interp, levels, cost_to_go)
-    evaluations = int(np.prod(shape)) * problem.n_controls * problem.n_steps
-    return _forward(problem, x0, cost_to_go, levels, interp, evaluations, pick)
+        kernels = None
+        stages = _NumpyStages(problem, L, interp)
+        layout = _TableLayout(shape, None)
+        final_L = L.reshape(-1)
+    # cost-to-go and level set of every stage (float32) for the forward pass, which
+    # re-optimises at the exact state with the same interpolation: all in memory when they fit
+    # in the budget, else recomputed segment by segment from checkpoints
+    budget = DEFAULT_TABLE_BUDGET_BYTES if max_table_bytes is None else int(max_table_bytes)
+    per_stage = 2 * layout.size * np.dtype(np.float32).itemsize
+    with _kernel_threads(stages, backend) as single:
+        use_overlap = backend == "numba" and (
+            overlap if overlap is not None else single and _usable_cpus() >= 2)
+        if (N + 1) * per_stage <= budget:
+            tables = _StoredTables(layout, N, final_L)
+            _run_stages(stages, steps, tables.rows, use_overlap)
+        else:
+            segment = max(1, budget // per_stage - 1)
+            tables = _SegmentedTables(layout, N, final_L, segment, stages, use_overlap)
+            tables.first_pass(steps)
+        pick = (_numba_picker(grid, kernels, tables) if backend == "numba"
+                else _numpy_picker(interp, tables))
+        evaluations = int(np.prod(shape)) * problem.n_controls * N
+        return _forward(problem, x0, tables, interp, evaluations, pick)
+
+
+#: Memory the stored cost-to-go and level-set tables may take before :func:`solve` switches to
+#: recomputing them segment by segment (bytes). The thesis configuration on the UDDS needs
+#: 285 MB; the 5-cycle sequence (4703 steps) would need 978 MB.
+DEFAULT_TABLE_BUDGET_BYTES = 512 * 2**20
+
+
+class _TableLayout:
+    """Shape of one stage's table as stored (the kernel layout for numba, else grid order)
+    and how to view it in grid order."""
+
+    def __init__(self, shape: tuple[int, ...], sweep: int | None):
+        self.shape = tuple(shape)
+        self.sweep = sweep
+        self.size = int(np.prod(shape))
+
+    def grid_view(self, table: np.ndarray) -> np.ndarray:
+        return table if self.sweep is None else np.moveaxis(table, -1, self.sweep)
+
+
+class _StoredTables:
+    """Every stage's tables in memory: ``flat(k)`` (stored layout) and ``grid(k)`` (grid
+    order) give ``(J_k, L_k)`` as float32."""
+
+    segments = 1
+
+    def __init__(self, layout: _TableLayout, n_steps: int, final_L: np.ndarray):
+        self.layout = layout
+        self.data = np.empty((2, n_steps + 1, layout.size), dtype=np.float32)
+        self.data[0, n_steps] = 0.0
+        self.data[1, n_steps] = final_L
+
+    def rows(self, k: int) -> tuple[np.ndarray, np.ndarray]:
+        """Where stage ``k`` writes its tables."""
+        return self.data[0, k], self.data[1, k]
+
+    def flat(self, k: int) -> tuple[np.ndarray, np.ndarray]:
+        return self.data[0, k], self.data[1, k]
+
+    def grid(self, k: int) -> tuple[np.ndarray, np.ndarray]:
+        J, L = self.flat(k)
+        return (self.layout.grid_view(J.reshape(self.layout.shape)),
+                self.layout.grid_view(L.reshape(self.layout.shape)))
+
+
+class _SegmentedTables(_StoredTables):
+    """The tables of ``segment + 1`` stages at a time, for problems whose tables exceed the
+    budget.
+
+    The first backward pass keeps only checkpoints: the stage state (float64 level set and
+    extended cost-to-go) and tables every ``segment`` stages. A segment's tables are then
+    recomputed from the checkpoint at its end when the forward pass (which runs forward, so
+    each segment once) asks for them. The recomputed stages are the same computation from the
+    same state, so the solution is identical to the all-in-memory one, at twice the model
+    and kernel work.
+    """
+
+    def __init__(self, layout, n_steps, final_L, segment, stages, overlap):
+        self.layout = layout
+        self.n_steps = n_steps
+        self.segment = int(segment)
+        self.stages = stages
+        self.overlap = overlap
+        self.data = np.empty((2, self.segment + 1, layout.size), dtype=np.float32)
+        self.scratch = np.empty((2, layout.size), dtype=np.float32)
+        final = (np.zeros(layout.size, np.float32), np.asarray(final_L, np.float32))
+        self.checkpoints = {n_steps: (stages.state(), final)}
+        self.segments = -(-n_steps // self.segment)
+        self.lo = self.hi = None
+
+    def first_pass(self, steps) -> None:
+        def rows(k):
+            return self.scratch[0], self.scratch[1]
+
+        def after(k):
+            if k % self.segment == 0:
+                self.checkpoints[k] = (self.stages.state(),
+                                       (self.scratch[0].copy(), self.scratch[1].copy()))
+        _run_stages(self.stages, steps, rows, self.overlap, after)
+
+    def _load(self, k: int) -> None:
+        m = min(k // self.segment, self.segments - 1)
+        lo, hi = m * self.segment, min((m + 1) * self.segment, self.n_steps)
+        state, (J_hi, L_hi) = self.checkpoints[hi]
+        self.stages.restore(state)
+        self.data[0, hi - lo], self.data[1, hi - lo] = J_hi, L_hi
+
+        def rows(j):
+            return self.data[0, j - lo], self.data[1, j - lo]
+        _run_stages(self.stages, range(hi - 1, lo - 1, -1), rows, self.overlap)
+        self.lo, self.hi = lo, hi
+
+    def flat(self, k: int) -> tuple[np.ndarray, np.ndarray]:
+        if self.lo is None or not self.lo <= k <= self.hi:
+            self._load(k)
+        return self.data[0, k - self.lo], self.data[1, k - self.lo]
+
+    def rows(self, k: int):   # pragma: no cover - the segmented tables are written by _load
+        raise NotImplementedError
+
+
+class _kernel_threads:
+    """numba settings for the backward passes: stages below ``PARALLEL_MIN_EVALUATIONS`` run
+    their kernel on one thread; work items are handed out one at a time (a thread slowed down
+    by other load on the machine takes fewer of them). Yields whether the kernels run on one
+    thread."""
+
+    def __init__(self, stages, backend: str):
+        self.numba = backend == "numba"
+        self.single = (stages.size * stages.problem.n_controls < PARALLEL_MIN_EVALUATIONS
+                       if self.numba else True)
+
+    def __enter__(self) -> bool:
+        if self.numba:
+            import numba
+
+            self.threads = numba.get_num_threads()
+            if self.single:
+                numba.set_num_threads(1)
+            self.chunksize = numba.set_parallel_chunksize(1)
+        return self.single
+
+    def __exit__(self, *exc) -> None:
+        if self.numba:
+            import numba
+
+            numba.set_num_threads(self.threads)
+            numba.set_parallel_chunksize(self.chunksize)
+
+
+def _run_stages(stages, steps, rows, overlap: bool, after=None) -> None:
+    """Run the backward stages ``steps`` (in that order), stage ``k`` writing its float32
+    tables into ``rows(k)``; ``after(k)`` is called once stage ``k`` is done.
+
+    With ``overlap`` the model of each stage is evaluated on a worker thread while the kernel
+    of the previous one runs here (both release the GIL in their compiled parts)."""
+    if not overlap:
+        for k in steps:
+            stages.run(k, stages.prepare(k), *rows(k))
+            if after is not None:
+                after(k)
+        return
+    from concurrent.futures import ThreadPoolExecutor
+
+    with ThreadPoolExecutor(max_workers=1, thread_name_prefix="dp-model") as pool:
+        pending, current = None, None
+        for k in steps:
+            submitted = pool.submit(stages.prepare, k)
+            if pending is not None:
+                stages.run(current, pending.result(), *rows(current))
+                if after is not None:
+                    after(current)
+            pending, current = submitted, k
+        if pending is not None:
+            stages.run(current, pending.result(), *rows(current))
+            if after is not None:
+                after(current)
+
+
+def _usable_cpus() -> int:
+    try:
+        return len(os.sched_getaffinity(0))
+    except AttributeError:           # not on Linux
+        return os.cpu_count() or 1
 
 
 def _mesh(problem: DPProblem) -> tuple[np.ndarray, ...]:
@@ -378,28 +565,50 @@ def _mesh(problem: DPProblem) -> tuple[np.ndarray, ...]:
                  for k, g in enumerate(problem.state_grids))
 
 
-def _backward_numpy(problem, L, steps, cost_to_go, levels, interp) -> None:
-    """The vectorised reference backward pass (fills ``cost_to_go[:N]`` and ``levels[:N]``)."""
-    shape = problem.grid_shape
-    n = len(shape)
-    mesh = _mesh(problem)
-    ctrl = _control_arrays(problem, n)
-    full_shape = (problem.n_controls,) + shape
-    continuous_axes = [k for k in range(n) if not problem.discrete[k]]
-    J = np.zeros(shape)
-    feasible = np.empty(shape, bool)
-    previous, src = None, None      # the extension map, reused while the feasible set stays
-    for k in steps:
-        x_next, cost, infeasible = _evaluate(problem, mesh, ctrl, k)
+class _NumpyStages:
+    """The vectorised reference backward pass, stage by stage (the interface of
+    :class:`_KernelStages`): :meth:`prepare` evaluates the model, :meth:`run` computes the
+    stage from the next stage's level set ``L`` and cost-to-go ``J`` (float64, grid order)."""
+
+    def __init__(self, problem, L, interp):
+        shape = problem.grid_shape
+        n = len(shape)
+        self.problem = problem
+        self.interp = interp
+        self.size = int(np.prod(shape))
+        self.shape = shape
+        self.mesh = _mesh(problem)
+        self.ctrl = _control_arrays(problem, n)
+        self.full_shape = (problem.n_controls,) + shape
+        self.continuous_axes = [k for k in range(n) if not problem.discrete[k]]
+        self.L = np.asarray(L, float)
+        self.J = np.zeros(shape)
+        self.feasible = np.empty(shape, bool)
+        self.previous, self.src = None, None   # extension map, reused while feasibility stays
+
+    def state(self):
+        return self.L.copy(), self.J.copy()
+
+    def restore(self, state) -> None:
+        self.L, self.J = state[0].copy(), state[1].copy()
+        self.previous, self.src = None, None
+
+    def prepare(self, k: int):
+        return _evaluate(self.problem, self.mesh, self.ctrl, k)
+
+    def run(self, k: int, item, J_row: np.ndarray, L_row: np.ndarray) -> None:
+        x_next, cost, infeasible = item
+        interp, shape, full_shape = self.interp, self.shape, self.full_shape
+        L, J = self.L, self.J
         loc = interp.locate(x_next, full_shape)
         bad = np.broadcast_to(infeasible | loc.outside, full_shape)
         L_next = interp.interpolate(L, loc)
         L_next[bad] = np.inf
-        np.less_equal(L, _FEASIBLE, out=feasible)
-        if previous is None or not np.array_equal(feasible, previous):
-            src = _extension_map(feasible, continuous_axes)
-            previous = feasible.copy()
-        J_ext = J if src is None else J.reshape(-1).take(src).reshape(shape)
+        np.less_equal(L, _FEASIBLE, out=self.feasible)
+        if self.previous is None or not np.array_equal(self.feasible, self.previous):
+            self.src = _extension_map(self.feasible, self.continuous_axes)
+            self.previous = self.feasible.copy()
+        J_ext = J if self.src is None else J.reshape(-1).take(self.src).reshape(shape)
         total = interp.interpolate(J_ext, loc)
         total += cost
         np.copyto(total, np.inf, where=L_next > _FEASIBLE)
@@ -410,7 +619,9 @@ def _backward_numpy(problem, L, steps, cost_to_go, levels, interp) -> None:
         unreachable = ~np.isfinite(J)
         np.minimum(L, 0.0, out=L, where=~unreachable)
         J[unreachable] = 0.0
-        cost_to_go[k], levels[k] = J, L
+        self.L, self.J = L, J
+        J_row[:] = J.reshape(-1)
+        L_row[:] = L.reshape(-1)
 
 
 def _sweep_axis(problem: DPProblem) -> int:
@@ -517,59 +728,6 @@ def _layout(a, full_shape, what):
 PARALLEL_MIN_EVALUATIONS = 1 << 20
 
 
-def _backward_numba(problem, L, steps, tables, grid, kernels, overlap=None) -> None:
-    """The compiled backward pass: same stages as :func:`_backward_numpy`.
-
-    ``tables``: cost-to-go and level set of every stage, float32, in the kernel layout.
-    Every grid point is computed alike whatever the thread count (identical results).
-    ``overlap``: see :func:`solve`.
-    """
-    import numba
-
-    stages = _KernelStages(problem, L, tables, grid, kernels)
-    threads = numba.get_num_threads()
-    single = grid.size * problem.n_controls < PARALLEL_MIN_EVALUATIONS
-    if overlap is None:
-        overlap = single and _usable_cpus() >= 2
-    if single:
-        numba.set_num_threads(1)
-    # work items are handed out dynamically, one at a time: a thread slowed down by other
-    # load on the machine takes fewer of them
-    previous_chunksize = numba.set_parallel_chunksize(1)
-    try:
-        if overlap:
-            _overlapped(stages, steps)
-        else:
-            for k in steps:
-                stages.run(k, stages.prepare(k))
-    finally:
-        numba.set_num_threads(threads)
-        numba.set_parallel_chunksize(previous_chunksize)
-
-
-def _overlapped(stages: "_KernelStages", steps) -> None:
-    """Run the stages in order, preparing (model call) each one on a worker thread while the
-    kernel of the previous one runs here (both release the GIL in their compiled parts)."""
-    from concurrent.futures import ThreadPoolExecutor
-
-    with ThreadPoolExecutor(max_workers=1, thread_name_prefix="dp-model") as pool:
-        pending, current = None, None
-        for k in steps:
-            submitted = pool.submit(stages.prepare, k)
-            if pending is not None:
-                stages.run(current, pending.result())
-            pending, current = submitted, k
-        if pending is not None:
-            stages.run(current, pending.result())
-
-
-def _usable_cpus() -> int:
-    try:
-        return len(os.sched_getaffinity(0))
-    except AttributeError:           # not on Linux
-        return os.cpu_count() or 1
-
-
 @dataclass
 class _StageInput:
     """One stage's model outputs as the kernels read them (the arrays stay referenced)."""
@@ -584,7 +742,7 @@ class _KernelStages:
     """The numba backward pass, stage by stage: :meth:`prepare` evaluates the model and
     describes its outputs, :meth:`run` runs the kernels of the stage (in stage order)."""
 
-    def __init__(self, problem, L, tables, grid, kernels):
+    def __init__(self, problem, L, grid, kernels):
         import numba
 
         self.problem = problem
@@ -608,8 +766,7 @@ class _KernelStages:
         # separate extension along each continuous axis, in grid order
         self.lines = ([grid.line_split(a) for a in self.continuous]
                       if len(self.continuous) > 1 else [])
-        self.J_store = tables[0].reshape(tables.shape[1], -1)
-        self.L_store = tables[1].reshape(tables.shape[1], -1)
+        self.size = P
         self.L = grid.to_layout(L)
         self.L_new = np.empty(P)
         self.J_new = np.empty(P)
@@ -647,10 +804,18 @@ class _KernelStages:
             return a
         return np.moveaxis(np.ascontiguousarray(np.moveaxis(a, axis, -1)), -1, axis)
 
-    def run(self, k: int, item: _StageInput) -> None:
+    def state(self):
+        """The stage state the next (earlier) stage starts from: level set and extended
+        cost-to-go, float64, kernel layout (copies)."""
+        return self.L.copy(), self.J_ext.copy()
+
+    def restore(self, state) -> None:
+        self.L[:], self.J_ext[:] = state
+
+    def run(self, k: int, item: _StageInput, J_row: np.ndarray, L_row: np.ndarray) -> None:
         self.kernels.backward_step(item.ptrs, item.spans, item.strides, self.problem.n_controls,
                                    *self.gargs, self.L, self.J_ext, self.L_new, self.J_new,
-                                   self.J_ext_new, self.L_store[k], self.J_store[k], self.sweep,
+                                   self.J_ext_new, L_row, J_row, self.sweep,
                                    self.fused_extension, self.chunks)
         self.L, self.L_new = self.L_new, self.L
         if self.fused_extension:
@@ -690,12 +855,13 @@ def _evaluate(problem, mesh, ctrl, k):
     return tuple(np.asarray(v, float) for v in x_next), cost, infeasible
 
 
-def _numpy_picker(interp, levels, cost_to_go):
+def _numpy_picker(interp, tables):
     def pick(k, x_next, cost, bad):
+        J_next, L_next_table = tables.grid(k + 1)
         loc = interp.locate(x_next)
         bad = bad | loc.outside
-        L_next = np.where(bad, np.inf, interp.interpolate(levels[k + 1], loc))
-        total = np.where(bad, np.inf, cost) + interp.interpolate(cost_to_go[k + 1], loc)
+        L_next = np.where(bad, np.inf, interp.interpolate(L_next_table, loc))
+        total = np.where(bad, np.inf, cost) + interp.interpolate(J_next, loc)
         ok = L_next <= _FEASIBLE
         return int(np.argmin(np.where(ok, total, np.inf))), bool(ok.any())
     return pick
@@ -703,25 +869,24 @@ def _numpy_picker(interp, levels, cost_to_go):
 
 def _numba_picker(grid, kernels, tables):
     gargs = grid.args()
-    J_flat = tables[0].reshape(tables.shape[1], -1)
-    L_flat = tables[1].reshape(tables.shape[1], -1)
 
     def pick(k, x_next, cost, bad):
-        j, ok = kernels.forward_candidates(x_next, cost, bad, *gargs, L_flat[k + 1],
-                                           J_flat[k + 1])
+        J_next, L_next = tables.flat(k + 1)
+        j, ok = kernels.forward_candidates(x_next, cost, bad, *gargs, L_next, J_next)
         return int(j), bool(ok)
     return pick
 
 
-def _forward(problem, x0, cost_to_go, levels, interp, evaluations, pick) -> DPSolution:
+def _forward(problem, x0, tables, interp, evaluations, pick) -> DPSolution:
     n = len(problem.state_grids)
     N = problem.n_steps
     combos = np.array(list(itertools.product(*problem.control_grids)), float)
     nu = combos.shape[0]
     located0 = interp.locate([np.array([v]) for v in x0])
-    if interp.interpolate(levels[0].astype(float), located0)[0] > _FEASIBLE:
-        raise InfeasibleError(_infeasible_message(problem, x0, levels, interp))
-    cost_to_go0 = float(interp.interpolate(cost_to_go[0].astype(float), located0)[0])
+    J0, L0 = tables.grid(0)
+    if interp.interpolate(L0.astype(float), located0)[0] > _FEASIBLE:
+        raise InfeasibleError(_infeasible_message(problem, x0, tables, interp))
+    cost_to_go0 = float(interp.interpolate(J0.astype(float), located0)[0])
     states = np.empty((N + 1, n))
     controls = np.empty((N, combos.shape[1]))
     stage = np.empty(N)
@@ -746,21 +911,23 @@ def _forward(problem, x0, cost_to_go, levels, interp, evaluations, pick) -> DPSo
         bad |= ~np.isfinite(cost)
         j, ok = pick(k, x_next, cost, bad)
         if not ok:
-            raise InfeasibleError(_infeasible_message(problem, x0, levels, interp, step=k))
+            raise InfeasibleError(_infeasible_message(problem, x0, tables, interp, step=k))
         controls[k] = combos[j]
         stage[k] = cost[j]
         x = x_next[:, j].copy()
         states[k + 1] = x
     return DPSolution(states, controls, stage, float(stage.sum()), cost_to_go0, evaluations,
-                      list(problem.state_names), list(problem.control_names))
+                      list(problem.state_names), list(problem.control_names),
+                      tables.segments)
 
 
-def _infeasible_message(problem, x0, levels, interp, step=None) -> str:
+def _infeasible_message(problem, x0, tables, interp, step=None) -> str:
     bounds = ", ".join(f"{nm} in [{b[0]:g}, {b[1]:g}]" for nm, b in
                        zip(problem.state_names, problem.final_bounds) if b is not None)
     located = interp.locate([np.array([v]) for v in x0])
     reachable = [k for k in range(problem.n_steps + 1)
-                 if interp.interpolate(levels[k].astype(float), located)[0] <= _FEASIBLE]
+                 if interp.interpolate(tables.grid(k)[1].astype(float), located)[0]
+                 <= _FEASIBLE]
     if step is not None:
         where = f"the trajectory leaves the feasible set at step {step}"
     elif reachable:

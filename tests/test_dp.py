@@ -428,3 +428,40 @@ def test_an_error_in_an_overlapped_model_call_reaches_the_caller():
     prob.model = failing
     with pytest.raises(ParameterError, match="model failed at stage 1"):
         solve(prob, x0, backend="numba", overlap=True)
+
+
+@pytest.mark.parametrize("backend", ["numpy", "numba"])
+@pytest.mark.parametrize("name", ["random+discrete", "affine-3"])
+def test_tables_recomputed_in_segments_give_the_same_solution(backend, name):
+    """A table budget below the problem's tables: checkpoints + recomputed segments give the
+    very same solution as keeping every stage (segment lengths 1, 2 and 3 stages)."""
+    if backend == "numba":
+        pytest.importorskip("numba")
+    prob, x0 = _backend_problems()[name]()
+    ref = solve(prob, x0, backend=backend)
+    assert ref.segments == 1
+    per_stage = 2 * int(np.prod(prob.grid_shape)) * 4
+    for seg in (1, 2, 3):
+        sol = solve(prob, x0, backend=backend, max_table_bytes=(seg + 1) * per_stage)
+        assert sol.segments == -(-prob.n_steps // seg) > 1
+        assert sol.total_cost == ref.total_cost and sol.cost_to_go0 == ref.cost_to_go0
+        np.testing.assert_array_equal(sol.controls, ref.controls)
+        np.testing.assert_array_equal(sol.states, ref.states)
+
+
+def test_segmented_tables_report_an_unreachable_window_alike():
+    """The infeasibility message reads every stage's level set: segmented tables give the
+    same one."""
+    prob = DPProblem([np.linspace(0.0, 10.0, 101)], [np.array([-0.5, 0.0, 0.5])], 6,
+                     lambda x, u, k: ((x[0] + u[0],), u[0] ** 2 + 0 * x[0], np.zeros((), bool)),
+                     [(8.0, 9.0)])
+    messages = []
+    for budget in (None, 3 * 2 * 101 * 4):
+        with pytest.raises(InfeasibleError, match="unreachable") as err:
+            solve(prob, [1.0], max_table_bytes=budget)
+        messages.append(str(err.value))
+    assert messages[0] == messages[1]
+    # and reachable from a later start: the same solution either way
+    sols = [solve(prob, [6.0], max_table_bytes=b) for b in (None, 3 * 2 * 101 * 4)]
+    assert sols[1].segments == 3
+    np.testing.assert_array_equal(sols[0].controls, sols[1].controls)
