@@ -7,8 +7,11 @@
   baseline / library says what the library's loop costs or saves against the obvious code. The
   two must give the same fuel (checked).
 * **DP** in the thesis configuration (Table 5.5: 2600 SOC points x 10 engine speeds x 3
-  shifts) on UDDS: wall time, state-control evaluations per second, peak memory (tracemalloc
-  peak of a second run, and the process's maximum RSS); goal < 1 s and < 1 GB.
+  shifts) on UDDS through :func:`ems.strategies.run_strategy` (solve + replay): the first run
+  in the process (it loads the numba kernels from their disk cache), then the median wall time
+  of 3 more, state-control evaluations per second, peak memory (tracemalloc peak of a further
+  run, and the process's maximum RSS); goal < 1 s and < 1 GB. ``benchmarks/bench_dp.py`` has
+  the DP's own breakdown and its plain-numpy baseline.
 
 Parameters are the thesis values (Tables 5.1 and 5.3), so the timings do not depend on a tuning
 file. Run: ``python benchmarks/bench_ems.py [--repeat 5] [--soc-points 2600] [--json]
@@ -115,10 +118,16 @@ def main(argv=None) -> int:
     rows["recms"]["baseline_ratio"] = base_ms / rows["recms"]["median_ms"]
     rows["recms"]["baseline_agrees"] = bool(abs(base_fuel - rows["recms"]["fuel_g"]) < 1e-6)
 
-    # DP: the timed run, then the memory run
+    # DP: the first run (numba cache load), the timed runs, then the memory run
     t0 = time.perf_counter()
-    dp = run_strategy(problem, "dp", soc_points=args.soc_points)
-    wall = time.perf_counter() - t0
+    run_strategy(problem, "dp", soc_points=args.soc_points)
+    first = time.perf_counter() - t0
+    walls = []
+    for _ in range(3):
+        t0 = time.perf_counter()
+        dp = run_strategy(problem, "dp", soc_points=args.soc_points)
+        walls.append(time.perf_counter() - t0)
+    wall = statistics.median(walls)
     s = dp.summary
     peak_mb = None
     if not args.no_tracemalloc:
@@ -129,7 +138,8 @@ def main(argv=None) -> int:
     rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
     rss_mb = rss / 2**20 if sys.platform == "darwin" else rss / 1024.0
     rows["dp"] = {
-        "soc_points": args.soc_points, "wall_s": wall, "solve_s": s["dp_solve_s"],
+        "soc_points": args.soc_points, "wall_s": wall, "first_run_s": first,
+        "solve_s": s["dp_solve_s"],
         "evaluations": s["dp_evaluations"],
         "evaluations_per_s": s["dp_evaluations"] / s["dp_solve_s"],
         "fuel_g": s["fuel_g"], "tracemalloc_peak_mb": peak_mb, "max_rss_mb": rss_mb,
@@ -154,7 +164,8 @@ def main(argv=None) -> int:
     mem = (f"tracemalloc peak {d['tracemalloc_peak_mb']:.0f} MB, " if d["tracemalloc_peak_mb"]
            is not None else "")
     print(f"  {'DP ' + str(d['soc_points']) + ' SOC x 10 speeds x 3':34s} {d['wall_s']:10.2f} s "
-          f"{'< 1 s':>10s}  {d['fuel_g']:.2f}  {'met' if d['goal_met'] else 'NOT met'}")
+          f"{'< 1 s':>10s}  {d['fuel_g']:.2f}  {'met' if d['goal_met'] else 'NOT met'}"
+          f"  (median of 3; first run in the process {d['first_run_s']:.2f} s)")
     print(f"      {d['evaluations']:.3g} state-control evaluations, "
           f"{d['evaluations_per_s']:.3g} /s; {mem}max RSS {d['max_rss_mb']:.0f} MB (< 1 GB)")
     return 0
