@@ -4,9 +4,7 @@ from __future__ import annotations
 
 import json
 import math
-import os
 import re
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -18,10 +16,9 @@ from ems import cli
 from ems import cs_procedures as csp
 from ems.problem import LITRES_PER_GALLON
 from ems.procedures import ADJUSTMENT_FACTOR
+from _shared import SHARED_CYCLES
 
-ROOT = Path(__file__).resolve().parents[1]
-SHARED = Path(os.environ.get("DRIVELINES_SHARED_CYCLES",
-                             ROOT.parent / "shared" / "data" / "cycles"))
+SHARED = SHARED_CYCLES
 
 pytestmark = pytest.mark.skipif(not (SHARED / "sc03.csv").is_file(),
                                 reason=f"SC03 (not bundled) is not in {SHARED}; the 5-cycle "

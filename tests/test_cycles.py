@@ -12,6 +12,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from _shared import SHARED_CYCLES
 
 from drivelines import cycles as cy
 from drivelines.cycles import (
@@ -35,8 +36,7 @@ MILE = 1609.344
 
 
 def _shared_cycles_dir() -> Path:
-    env = os.environ.get("DRIVELINES_SHARED_CYCLES")
-    return Path(env) if env else REPO.parent / "shared" / "data" / "cycles"
+    return SHARED_CYCLES
 
 
 @pytest.fixture

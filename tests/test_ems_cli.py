@@ -14,9 +14,9 @@ import pytest
 
 from drivelines import cli as drivelines_cli
 from ems import cli
+from _shared import SHARED_CYCLES
 
 ROOT = Path(__file__).resolve().parents[1]
-SHARED_CYCLES = ROOT.parent / "shared" / "data" / "cycles"
 
 
 def run(capsys, *argv, main=cli.main):

@@ -8,8 +8,6 @@ HWFET because of the level-set defect described in ``test_dp_level_set_keeps_int
 from __future__ import annotations
 
 import math
-import os
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -22,10 +20,9 @@ from ems.cs_procedures import (CYCLE_AUX_W, apu_best_efficiency, corrected_fuel_
 from ems.problem import EnergyProblem
 from ems.simulate import candidate_shifts
 from ems.strategies import THESIS_PARAMETERS, run_strategy
+from _shared import SHARED_CYCLES
 
-ROOT = Path(__file__).resolve().parents[1]
-SHARED = Path(os.environ.get("DRIVELINES_SHARED_CYCLES",
-                             ROOT.parent / "shared" / "data" / "cycles"))
+SHARED = SHARED_CYCLES
 CAUSAL = ("ecms", "recms", "rule")
 DP_POINTS = 800
 CS_TOL_PCT = 0.01          # |final SOC deviation| of a charge-sustaining run, SOC points

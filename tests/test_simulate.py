@@ -27,8 +27,8 @@ from drivelines.simulate import (
     write_atomic,
 )
 from drivelines.vehicle import get_vehicle
+from _shared import SHARED_CYCLES
 
-SHARED_CYCLES = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "cycles"
 
 
 @pytest.fixture(scope="module")
