@@ -246,6 +246,7 @@ def summarize(problem: EnergyProblem, res: EmsResult, starts: int, violations: i
     e_soc = problem.battery_energy_per_soc_j
     fuel_energy = fuel * problem.q_lhv_j_per_g
     nec = (soc1 - soc0) * e_soc
+    cranking_j = float(-np.sum(np.minimum(res.apu_power_w, 0.0) * problem.dt_s))
     return {
         "strategy": res.strategy,
         "cycle": res.cycle,
@@ -264,9 +265,26 @@ def summarize(problem: EnergyProblem, res: EmsResult, starts: int, violations: i
         "net_energy_change_wh": nec / 3600.0,
         "nec_fraction_of_fuel_energy": (abs(nec) / fuel_energy) if fuel_energy > 0 else None,
         "j1711_ok": bool(fuel_energy > 0 and abs(nec) / fuel_energy <= 0.01),
+        "cranking_energy_wh": cranking_j / 3600.0,
+        "spilled_regen_wh": spilled_regen_j(problem, res) / 3600.0,
         "mdt_s": mdt_s,
         "runtime_s": runtime,
     }
+
+
+def spilled_regen_j(problem: EnergyProblem, res: EmsResult) -> float:
+    """Regeneration sent to the friction brakes because the SOC was at its ceiling [J].
+
+    The battery step of :meth:`EnergyProblem.advance` replayed along the run (all steps at
+    once): the charge that would have taken the SOC above ``soc_max``.
+    """
+    soc = res.soc[:-1]
+    bat = problem.vehicle.battery
+    current, _ = bat.current(soc, problem.demand_w - res.apu_power_w)
+    soc_raw = soc + bat.soc_derivative(current) * problem.dt_s
+    over = soc_raw > problem.soc_max
+    soc_next = np.where(over, np.maximum(problem.soc_max, soc), soc_raw)
+    return float(np.sum((soc_raw - soc_next) * problem.battery_energy_per_soc_j))
 
 
 class PlannedStrategy:

@@ -297,3 +297,20 @@ def test_mdt_engine_states_last_at_least_the_dwell_time(bevx, cycle, most):
     assert res.summary["engine_starts"] < free.summary["engine_starts"] / 2
     assert res.summary["window_violations"] == 0
     assert abs(res.summary["soc_deviation_pct"]) <= CS_TOL_PCT
+
+
+def test_summary_counts_spilled_regeneration_and_cranking(bevx):
+    """``spilled_regen_wh`` equals the step model's spill summed along the run, and
+    ``cranking_energy_wh`` is one crank per start (1-s steps)."""
+    problem = problem_for(bevx, "udds")
+    res = run_cached(bevx, "udds", "recms")
+    step = float(np.min(np.diff(problem.speed_grid_rpm)))
+    idx = np.rint(res.speed_rpm / step).astype(np.intp)
+    spilled = sum(float(np.ravel(problem.step(k, np.array([res.soc[k]]), idx[k:k + 1],
+                                              idx[k + 1:k + 2]).spilled_j)[0])
+                  for k in range(problem.n_steps))
+    s = res.summary
+    assert spilled > 0
+    assert s["spilled_regen_wh"] == pytest.approx(spilled / 3600.0, rel=1e-9)
+    assert s["cranking_energy_wh"] == pytest.approx(
+        s["engine_starts"] * problem.apu.crank_power_w / 3600.0, rel=1e-9)
