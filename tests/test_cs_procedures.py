@@ -179,7 +179,7 @@ def test_bevx_label_fields_and_tank_rule(bevx, five):
 
 
 def test_bevx_label_runs_the_final_configuration(bevx):
-    lab = csp.bevx_label(bevx)
+    lab = csp.bevx_label(bevx, cycle_dir=SHARED)
     assert lab["strategy"] == "recms" and lab["mdt_s"] == 10.0
     assert "MDT 10 s" in lab["mpg_basis"] and lab["mpg_j1711_ok"]
 
@@ -231,7 +231,7 @@ def test_cli_cs_mdt_text_and_plot(capsys, tmp_path):
 
 def test_cli_cs_five_cycle_without_dp(capsys):
     code, out, err = _run(capsys, "cs", "bevx", "--procedure", "five-cycle", "--no-dp",
-                          "--json")
+                          "--json", "--cycle-dir", str(SHARED))
     assert code == 0, err
     d = json.loads(out)
     assert "dp" not in d and len(d["segments"]) == 5 and d["total"]["j1711_ok"] is True
@@ -264,3 +264,11 @@ def test_five_cycle_dp_reference(bevx):
     assert dp["mpg_ratio"] == pytest.approx(rep["total"]["mpg"] / dp["total"]["mpg"])
     assert 0.8 < dp["mpg_ratio"] < 1.0
     assert sum(s["fuel_g"] for s in dp["segments"]) == pytest.approx(dp["total"]["fuel_g"])
+
+
+def test_sc03_is_found_in_the_default_shared_folder():
+    """Without a cycle folder the procedures look in <repo>/../shared/data/cycles."""
+    folder = csp.default_cycle_dir()
+    if folder is None:
+        pytest.skip("this checkout has no ../shared/data/cycles next to it")
+    assert csp.load_cs_cycle("sc03").name == "sc03"
