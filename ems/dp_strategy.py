@@ -14,6 +14,7 @@ import time
 
 import numpy as np
 
+from drivelines.errors import InfeasibleError
 from ems.dp import DPProblem, solve
 from ems.problem import EnergyProblem
 from ems.simulate import EmsResult, PlannedStrategy, simulate
@@ -115,7 +116,19 @@ def run_dp(problem: EnergyProblem, soc_points: int = THESIS_SOC_POINTS,
     """Solve the DP and replay its plan; the summary adds the DP's own figures."""
     t0 = time.perf_counter()
     dp = build_dp(problem, soc_points, final_tol)
-    sol = solve(dp, [problem.soc_initial, 0.0], progress=progress)
+    try:
+        sol = solve(dp, [problem.soc_initial, 0.0], progress=progress)
+    except InfeasibleError as exc:
+        step = (problem.soc_max - problem.soc_min) / (soc_points - 1)
+        # the SOC change of a typical step on the battery alone
+        typical = float(np.median(np.abs(problem.demand_w) * problem.dt_s)
+                        / problem.battery_energy_per_soc_j)
+        if soc_points >= THESIS_SOC_POINTS or step <= typical:
+            raise
+        raise InfeasibleError(
+            f"{exc} (with {soc_points} SOC points the grid step, {step * 100:.3g} % SOC, is "
+            f"larger than the median one-step SOC change on the battery, {typical * 100:.3g} %; "
+            f"a finer SOC grid, e.g. {THESIS_SOC_POINTS}, may solve it)") from None
     t_solve = time.perf_counter() - t0
     plan = np.rint(sol.states[:, 1] / float(np.min(np.diff(problem.speed_grid_rpm))))
     res = simulate(problem, PlannedStrategy("dp", plan.astype(np.intp)))

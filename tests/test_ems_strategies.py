@@ -314,3 +314,8 @@ def test_summary_counts_spilled_regeneration_and_cranking(bevx):
     assert s["spilled_regen_wh"] == pytest.approx(spilled / 3600.0, rel=1e-9)
     assert s["cranking_energy_wh"] == pytest.approx(
         s["engine_starts"] * problem.apu.crank_power_w / 3600.0, rel=1e-9)
+
+
+def test_dp_on_a_too_coarse_soc_grid_says_to_refine_it(bevx):
+    with pytest.raises(InfeasibleError, match=r"10 SOC points the grid step.*finer SOC grid"):
+        run_strategy(problem_for(bevx, "hwfet"), "dp", soc_points=10)
