@@ -307,6 +307,8 @@ def _cmd_cs(args) -> int:
         raise ParameterError(f"ems cs needs a vehicle with an APU (bevx); '{vehicle.name}' "
                              f"has none")
     params = parse_pairs(args.set, "--set")
+    if args.procedure != "mdt" and (args.workers or args.dask or args.scheduler):
+        raise ParameterError("--workers, --dask and --scheduler apply to --procedure mdt only")
     keep = args.plot is not None
     common = {"params": params, "cycle_dir": args.cycle_dir, "progress": args.progress}
     if args.procedure == "cycles":
@@ -318,7 +320,10 @@ def _cmd_cs(args) -> int:
                              keep_results=keep, **common)
     elif args.procedure == "mdt":
         mdts = csp.THESIS_MDTS_S if args.mdt is None else (args.mdt,)
-        out = csp.mdt_sweep(vehicle, args.strategy, mdts=mdts, **common)
+        from ems import tuning
+
+        with tuning.make_executor(args.workers, args.dask, args.scheduler) as executor:
+            out = csp.mdt_sweep(vehicle, args.strategy, mdts=mdts, executor=executor, **common)
     else:
         out = csp.bevx_label(vehicle, args.strategy,
                              mdt_s=10.0 if args.mdt is None else args.mdt,
@@ -437,6 +442,12 @@ def build_parser() -> argparse.ArgumentParser:
                     help="DP SOC grid points (default 2600)")
     cs.add_argument("--no-dp", action="store_true",
                     help="five-cycle: skip the DP reference")
+    cs.add_argument("--workers", type=int, default=None, metavar="N",
+                    help="mdt: run the sweep's cases on N worker processes (default: here)")
+    cs.add_argument("--dask", action="store_true",
+                    help="with --workers: a dask LocalCluster instead of a process pool")
+    cs.add_argument("--scheduler", default=None, metavar="ADDRESS",
+                    help="mdt: run the sweep on an existing dask cluster (tcp://host:8786)")
     cs.add_argument("--plot", default=None, metavar="PATH", help="save a PNG")
     cs.add_argument("--progress", action="store_const", const=True, default=None,
                     help="show progress bars (default: on a terminal)")

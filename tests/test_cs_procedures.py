@@ -272,3 +272,32 @@ def test_sc03_is_found_in_the_default_shared_folder():
     if folder is None:
         pytest.skip("this checkout has no ../shared/data/cycles next to it")
     assert csp.load_cs_cycle("sc03").name == "sc03"
+
+
+def test_mdt_sweep_on_executors_matches_in_process(bevx):
+    """The sweep's cases on a thread pool and on a dask LocalCluster (loopback) give the
+    in-process rows exactly."""
+    from concurrent.futures import ThreadPoolExecutor
+
+    kw = dict(cycles=("udds", "hwfet"), mdts=(0.0, 10.0), cycle_dir=SHARED)
+    local = csp.mdt_sweep(bevx, "recms", **kw)
+    with ThreadPoolExecutor(2) as pool:
+        assert csp.mdt_sweep(bevx, "recms", executor=pool, **kw)["rows"] == local["rows"]
+    distributed = pytest.importorskip("dask.distributed")
+    try:
+        cluster = distributed.LocalCluster(n_workers=1, threads_per_worker=2, processes=False,
+                                           protocol="tcp", host="127.0.0.1",
+                                           dashboard_address=None)
+    except Exception as exc:   # noqa: BLE001 - no sockets in this sandbox, etc.
+        pytest.skip(f"dask LocalCluster cannot start on loopback: {exc}")
+    try:
+        with distributed.Client(cluster) as client:
+            remote = csp.mdt_sweep(bevx, "recms", executor=client, **kw)
+    finally:
+        cluster.close()
+    assert remote["rows"] == local["rows"]
+
+
+def test_cli_workers_only_for_the_mdt_sweep(capsys):
+    code, out, err = _run(capsys, "cs", "bevx", "--procedure", "cycles", "--workers", "2")
+    assert code == 2 and "apply to --procedure mdt only" in err and out == ""
