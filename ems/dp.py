@@ -377,7 +377,7 @@ def solve(problem: DPProblem, x0: Sequence[float], *, progress: bool = False,
     # in the budget, else recomputed segment by segment from checkpoints
     budget = DEFAULT_TABLE_BUDGET_BYTES if max_table_bytes is None else int(max_table_bytes)
     per_stage = 2 * layout.size * np.dtype(np.float32).itemsize
-    with _kernel_threads(stages, backend) as single:
+    with _KernelThreads(stages, backend) as single:
         use_overlap = backend == "numba" and (
             overlap if overlap is not None else single and _usable_cpus() >= 2)
         if (N + 1) * per_stage <= budget:
@@ -390,7 +390,7 @@ def solve(problem: DPProblem, x0: Sequence[float], *, progress: bool = False,
         pick = (_numba_picker(grid, kernels, tables) if backend == "numba"
                 else _numpy_picker(interp, tables))
         evaluations = int(np.prod(shape)) * problem.n_controls * N
-        return _forward(problem, x0, tables, interp, evaluations, pick)
+        return _forward(problem, x0, tables, interp, evaluations, pick, progress)
 
 
 #: Memory the stored cost-to-go and level-set tables may take before :func:`solve` switches to
@@ -493,7 +493,7 @@ class _SegmentedTables(_StoredTables):
         raise NotImplementedError
 
 
-class _kernel_threads:
+class _KernelThreads:
     """numba settings for the backward passes: stages below ``PARALLEL_MIN_EVALUATIONS`` run
     their kernel on one thread; work items are handed out one at a time (a thread slowed down
     by other load on the machine takes fewer of them). Yields whether the kernels run on one
@@ -877,7 +877,7 @@ def _numba_picker(grid, kernels, tables):
     return pick
 
 
-def _forward(problem, x0, tables, interp, evaluations, pick) -> DPSolution:
+def _forward(problem, x0, tables, interp, evaluations, pick, progress=False) -> DPSolution:
     n = len(problem.state_grids)
     N = problem.n_steps
     combos = np.array(list(itertools.product(*problem.control_grids)), float)
@@ -899,7 +899,11 @@ def _forward(problem, x0, tables, interp, evaluations, pick) -> DPSolution:
     cost = np.empty(nu)
     bad = np.empty(nu, bool)
     x_view, cost_view, bad_view = (a.reshape(a.shape[:-1] + shape) for a in (x_next, cost, bad))
-    for k in range(N):
+    steps = range(N)
+    if progress and tables.segments > 1:      # the forward pass recomputes the segments
+        from tqdm import tqdm
+        steps = tqdm(steps, desc=f"DP forward ({tables.segments} segments)", unit="step")
+    for k in steps:
         cand_x = tuple(np.full(shape, v) for v in x)
         out_x, out_cost, out_bad = problem.model(cand_x, cand_u, k)
         if len(out_x) != n:
