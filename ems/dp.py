@@ -375,7 +375,10 @@ def solve(problem: DPProblem, x0: Sequence[float], *, progress: bool = False,
     # cost-to-go and level set of every stage (float32) for the forward pass, which
     # re-optimises at the exact state with the same interpolation: all in memory when they fit
     # in the budget, else recomputed segment by segment from checkpoints
-    budget = DEFAULT_TABLE_BUDGET_BYTES if max_table_bytes is None else int(max_table_bytes)
+    budget = DEFAULT_TABLE_BUDGET_BYTES if max_table_bytes is None else max_table_bytes
+    if not isinstance(budget, (int, np.integer)) or budget < 1:
+        raise ParameterError(f"DP: max_table_bytes must be a positive integer, got "
+                             f"{max_table_bytes!r}")
     per_stage = 2 * layout.size * np.dtype(np.float32).itemsize
     with _KernelThreads(stages, backend) as single:
         use_overlap = backend == "numba" and (

@@ -465,3 +465,10 @@ def test_segmented_tables_report_an_unreachable_window_alike():
     sols = [solve(prob, [6.0], max_table_bytes=b) for b in (None, 3 * 2 * 101 * 4)]
     assert sols[1].segments == 3
     np.testing.assert_array_equal(sols[0].controls, sols[1].controls)
+
+
+@pytest.mark.parametrize("budget", [0, -5, 1.5, "1GB"])
+def test_a_bad_table_budget_is_rejected(budget):
+    prob, x0 = _random_problem(1, n_steps=3)
+    with pytest.raises(ParameterError, match="max_table_bytes must be a positive integer"):
+        solve(prob, x0, max_table_bytes=budget)
