@@ -44,6 +44,7 @@ layout contiguous along it first (on the model's thread).
 
 from __future__ import annotations
 
+import abc
 import functools
 import itertools
 import os
@@ -415,11 +416,25 @@ class _TableLayout:
         return table if self.sweep is None else np.moveaxis(table, -1, self.sweep)
 
 
-class _StoredTables:
-    """Every stage's tables in memory: ``flat(k)`` (stored layout) and ``grid(k)`` (grid
-    order) give ``(J_k, L_k)`` as float32."""
+class _Tables(abc.ABC):
+    """Every stage's float32 cost-to-go and level set for the forward pass: ``flat(k)`` (in the
+    stored layout) and ``grid(k)`` (in grid order) give ``(J_k, L_k)``."""
 
+    layout: _TableLayout
     segments = 1
+
+    @abc.abstractmethod
+    def flat(self, k: int) -> tuple[np.ndarray, np.ndarray]:
+        """``(J_k, L_k)`` as flat float32 arrays in the stored layout."""
+
+    def grid(self, k: int) -> tuple[np.ndarray, np.ndarray]:
+        J, L = self.flat(k)
+        return (self.layout.grid_view(J.reshape(self.layout.shape)),
+                self.layout.grid_view(L.reshape(self.layout.shape)))
+
+
+class _StoredTables(_Tables):
+    """All stages in memory."""
 
     def __init__(self, layout: _TableLayout, n_steps: int, final_L: np.ndarray):
         self.layout = layout
@@ -434,13 +449,8 @@ class _StoredTables:
     def flat(self, k: int) -> tuple[np.ndarray, np.ndarray]:
         return self.data[0, k], self.data[1, k]
 
-    def grid(self, k: int) -> tuple[np.ndarray, np.ndarray]:
-        J, L = self.flat(k)
-        return (self.layout.grid_view(J.reshape(self.layout.shape)),
-                self.layout.grid_view(L.reshape(self.layout.shape)))
 
-
-class _SegmentedTables(_StoredTables):
+class _SegmentedTables(_Tables):
     """The tables of ``segment + 1`` stages at a time, for problems whose tables exceed the
     budget.
 
@@ -491,9 +501,6 @@ class _SegmentedTables(_StoredTables):
         if self.lo is None or not self.lo <= k <= self.hi:
             self._load(k)
         return self.data[0, k - self.lo], self.data[1, k - self.lo]
-
-    def rows(self, k: int):   # pragma: no cover - the segmented tables are written by _load
-        raise NotImplementedError
 
 
 class _KernelThreads:
