@@ -303,8 +303,9 @@ def solve(problem: DPProblem, x0: Sequence[float], *, progress: bool = False,
         vectorised reference; ``"auto"``: numba when importable. Both give the same solution.
     overlap : bool or None
         numba backend: evaluate the model of stage ``k - 1`` on a second thread while the
-        kernel of stage ``k`` runs (the model must then not reuse its output arrays from one
-        call to the next; returning fresh arrays, as numpy code does, is enough). ``None``
+        kernel of stage ``k`` runs (the model must then not overwrite, in one call, an array
+        it returned in an earlier one: new arrays, as numpy expressions give, or constant
+        arrays are fine; a reused scratch buffer is not). ``None``
         (default): overlap when the kernels run on one thread and the process may use at
         least two CPUs. The solution is the same either way.
     max_table_bytes : int or None
