@@ -16,7 +16,7 @@ from ems import cli
 from ems import cs_procedures as csp
 from ems.problem import LITRES_PER_GALLON
 from ems.procedures import ADJUSTMENT_FACTOR
-from _shared import SHARED_CYCLES
+from _shared import SHARED_CYCLES, loopback_dask_client
 
 SHARED = SHARED_CYCLES
 
@@ -283,18 +283,8 @@ def test_mdt_sweep_on_executors_matches_in_process(bevx):
     local = csp.mdt_sweep(bevx, "recms", **kw)
     with ThreadPoolExecutor(2) as pool:
         assert csp.mdt_sweep(bevx, "recms", executor=pool, **kw)["rows"] == local["rows"]
-    distributed = pytest.importorskip("dask.distributed")
-    try:
-        cluster = distributed.LocalCluster(n_workers=1, threads_per_worker=2, processes=False,
-                                           protocol="tcp", host="127.0.0.1",
-                                           dashboard_address=None)
-    except Exception as exc:   # noqa: BLE001 - no sockets in this sandbox, etc.
-        pytest.skip(f"dask LocalCluster cannot start on loopback: {exc}")
-    try:
-        with distributed.Client(cluster) as client:
-            remote = csp.mdt_sweep(bevx, "recms", executor=client, **kw)
-    finally:
-        cluster.close()
+    with loopback_dask_client() as client:
+        remote = csp.mdt_sweep(bevx, "recms", executor=client, **kw)
     assert remote["rows"] == local["rows"]
 
 

@@ -23,6 +23,7 @@ from ems.problem import EnergyProblem  # noqa: E402
 from ems.recms import RECMS  # noqa: E402
 from ems.simulate import simulate  # noqa: E402
 from ems.tuning import Archive, box_statistics, pareto_mask, select_parameters, tune  # noqa: E402
+from _shared import loopback_dask_client  # noqa: E402
 
 SMALL = dict(pop=8, progress=False, check_cycles=())
 # tiny populations on short cycles rarely sustain the charge with the median set
@@ -198,21 +199,11 @@ def test_thread_pool_gives_the_in_process_result(vehicle, short_cycles):
 
 
 def test_dask_client_gives_the_in_process_result(vehicle, short_cycles):
-    distributed = pytest.importorskip("dask.distributed")
     local = tune("ecms", vehicle, cycles=short_cycles, gens=2, **SMALL)
-    try:
-        cluster = distributed.LocalCluster(n_workers=1, threads_per_worker=2, processes=False,
-                                           protocol="tcp", host="127.0.0.1",
-                                           dashboard_address=None)
-    except Exception as exc:   # noqa: BLE001 - no sockets in this sandbox, etc.
-        pytest.skip(f"dask LocalCluster cannot start on loopback: {exc}")
-    try:
-        with distributed.Client(cluster) as client:
-            assert tuning.executor_slots(client) == 2
-            remote = tune("ecms", vehicle, cycles=short_cycles, gens=2, executor=client,
-                          chunks=2, **SMALL)
-    finally:
-        cluster.close()
+    with loopback_dask_client() as client:
+        assert tuning.executor_slots(client) == 2
+        remote = tune("ecms", vehicle, cycles=short_cycles, gens=2, executor=client,
+                      chunks=2, **SMALL)
     _same_archives(local, remote)
 
 
