@@ -339,6 +339,16 @@ def _cmd_cs(args) -> int:
     return 0
 
 
+
+def _add_executor_arguments(parser, what: str) -> None:
+    """``--workers``, ``--dask`` and ``--scheduler`` (:class:`ems.tuning.make_executor`)."""
+    parser.add_argument("--workers", type=int, default=None, metavar="N",
+                        help=f"{what} on N local worker processes (default: in-process)")
+    parser.add_argument("--dask", action="store_true",
+                        help="with --workers: a dask LocalCluster instead of a process pool")
+    parser.add_argument("--scheduler", default=None, metavar="ADDRESS",
+                        help=f"{what} on an existing dask cluster (tcp://host:8786)")
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of the ``ems`` command."""
     p = OneLineParser(prog="ems", description=__doc__.splitlines()[0])
@@ -405,12 +415,7 @@ def build_parser() -> argparse.ArgumentParser:
                     help="minimum engine dwell time during tuning, s (default 0)")
     tu.add_argument("--checkpoint", default=None, metavar="PATH",
                     help="checkpoint after every generation; resume from it when it exists")
-    tu.add_argument("--workers", type=int, default=None, metavar="N",
-                    help="evaluate on N local worker processes (default: in-process)")
-    tu.add_argument("--dask", action="store_true",
-                    help="with --workers: a dask LocalCluster instead of a process pool")
-    tu.add_argument("--scheduler", default=None, metavar="ADDRESS",
-                    help="evaluate on an existing dask cluster (tcp://host:8786)")
+    _add_executor_arguments(tu, "evaluate")
     tu.add_argument("--dp", action="store_true",
                     help="also solve the DP of each cycle and report fuel / DP fuel")
     tu.add_argument("--plot", default=None, metavar="PREFIX",
@@ -442,12 +447,7 @@ def build_parser() -> argparse.ArgumentParser:
                     help="DP SOC grid points (default 2600)")
     cs.add_argument("--no-dp", action="store_true",
                     help="five-cycle: skip the DP reference")
-    cs.add_argument("--workers", type=int, default=None, metavar="N",
-                    help="mdt: run the sweep's cases on N worker processes (default: here)")
-    cs.add_argument("--dask", action="store_true",
-                    help="with --workers: a dask LocalCluster instead of a process pool")
-    cs.add_argument("--scheduler", default=None, metavar="ADDRESS",
-                    help="mdt: run the sweep on an existing dask cluster (tcp://host:8786)")
+    _add_executor_arguments(cs, "mdt: run the sweep's cases")
     cs.add_argument("--plot", default=None, metavar="PATH", help="save a PNG")
     cs.add_argument("--progress", action="store_const", const=True, default=None,
                     help="show progress bars (default: on a terminal)")
