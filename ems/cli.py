@@ -339,7 +339,6 @@ def _cmd_cs(args) -> int:
     return 0
 
 
-
 def _add_executor_arguments(parser, what: str) -> None:
     """``--workers``, ``--dask`` and ``--scheduler`` (:class:`ems.tuning.make_executor`)."""
     parser.add_argument("--workers", type=int, default=None, metavar="N",
@@ -348,6 +347,7 @@ def _add_executor_arguments(parser, what: str) -> None:
                         help="with --workers: a dask LocalCluster instead of a process pool")
     parser.add_argument("--scheduler", default=None, metavar="ADDRESS",
                         help=f"{what} on an existing dask cluster (tcp://host:8786)")
+
 
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of the ``ems`` command."""
