@@ -3,6 +3,7 @@
 * Where the tests find the workspace's shared drive cycles (SC03 is not bundled):
   ``$DRIVELINES_SHARED_CYCLES`` when set (``.ci/run`` sets it), else
   ``<repo>/../shared/data/cycles``.
+* :func:`run_cli`: a command-line ``main`` run in-process, with its exit code and output.
 * :func:`loopback_dask_client`: a dask ``Client`` on an in-process ``LocalCluster`` over TCP on
   127.0.0.1 (two threads), or a skip where dask or sockets are unavailable.
 """
@@ -36,3 +37,14 @@ def loopback_dask_client():
             yield client
     finally:
         cluster.close()
+
+
+def run_cli(capsys, *argv, main):
+    """Run a CLI ``main(argv)`` in-process; argparse usage errors (SystemExit) count as an exit
+    code. Returns ``(code, stdout, stderr)``."""
+    try:
+        code = main(list(argv))
+    except SystemExit as exc:
+        code = exc.code
+    out, err = capsys.readouterr()
+    return code, out, err

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import functools
 import json
 import math
 import re
@@ -16,7 +17,7 @@ from ems import cli
 from ems import cs_procedures as csp
 from ems.problem import LITRES_PER_GALLON
 from ems.procedures import ADJUSTMENT_FACTOR
-from _shared import SHARED_CYCLES, loopback_dask_client
+from _shared import SHARED_CYCLES, loopback_dask_client, run_cli
 
 SHARED = SHARED_CYCLES
 
@@ -201,13 +202,7 @@ def test_bad_inputs(bevx, tmp_path):
 
 
 # ---- the command ---------------------------------------------------------------------------------
-def _run(capsys, *argv):
-    try:
-        code = cli.main(list(argv))
-    except SystemExit as exc:
-        code = exc.code
-    out, err = capsys.readouterr()
-    return code, out, err
+_run = functools.partial(run_cli, main=cli.main)
 
 
 def test_cli_cs_cycles_json(capsys):

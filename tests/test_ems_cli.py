@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import csv
+import functools
 import json
 import math
 import re
@@ -14,19 +15,12 @@ import pytest
 
 from drivelines import cli as drivelines_cli
 from ems import cli
-from _shared import SHARED_CYCLES
+from _shared import SHARED_CYCLES, run_cli
 
 ROOT = Path(__file__).resolve().parents[1]
 
 
-def run(capsys, *argv, main=cli.main):
-    """Run a CLI in-process; argparse usage errors (SystemExit) count as an exit code."""
-    try:
-        code = main(list(argv))
-    except SystemExit as exc:
-        code = exc.code
-    out, err = capsys.readouterr()
-    return code, out, err
+run = functools.partial(run_cli, main=cli.main)
 
 
 def one_error_line(err: str, prog: str = "ems") -> str:

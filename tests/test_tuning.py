@@ -3,6 +3,7 @@ executors and the ``ems tune`` command. Short cycle pieces and small populations
 
 from __future__ import annotations
 
+import functools
 import json
 import re
 import warnings
@@ -23,7 +24,7 @@ from ems.problem import EnergyProblem  # noqa: E402
 from ems.recms import RECMS  # noqa: E402
 from ems.simulate import simulate  # noqa: E402
 from ems.tuning import Archive, box_statistics, pareto_mask, select_parameters, tune  # noqa: E402
-from _shared import loopback_dask_client  # noqa: E402
+from _shared import loopback_dask_client, run_cli  # noqa: E402
 
 SMALL = dict(pop=8, progress=False, check_cycles=())
 # tiny populations on short cycles rarely sustain the charge with the median set
@@ -244,13 +245,7 @@ def test_bad_arguments(vehicle, kwargs, match):
 
 
 # ---- ems tune -------------------------------------------------------------------------------
-def _run(capsys, *argv):
-    try:
-        code = cli.main(list(argv))
-    except SystemExit as exc:
-        code = exc.code
-    out, err = capsys.readouterr()
-    return code, out, err
+_run = functools.partial(run_cli, main=cli.main)
 
 
 def test_cli_tune_json_plot_and_save(capsys, tmp_path, short_cycles):
