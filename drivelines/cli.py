@@ -75,10 +75,15 @@ def _cmd_show(args) -> int:
     params = parse_pairs(args.param, "--param")
     model = topo.compile(mode, outputs=args.output, reduction=args.reduce)
     report = _model_report(model, params, args.symbolic)
+    modal = model.modal(params) if args.modal else None
+    if modal is not None:
+        report.update(modal.to_dict())          # "modes" and "real_modes"
     if args.json:
         print(json.dumps(report, indent=2))
     else:
         _print_text(model, report)
+        if modal is not None:
+            print("\n".join(modal.table()))
     return 0
 
 
@@ -149,6 +154,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help="apply a named reduction (split: 'beta')")
     s.add_argument("--json", action="store_true", help="print one JSON object")
     s.add_argument("--symbolic", action="store_true", help="include symbolic A, B, H, C")
+    s.add_argument("--modal", action="store_true",
+                   help="also print natural frequencies, damping ratios and mode shapes")
     s.set_defaults(func=_cmd_show)
     t = sub.add_parser("templates", help="list the templates")
     t.add_argument("--json", action="store_true")

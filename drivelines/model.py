@@ -237,6 +237,28 @@ class DrivelineModel:
             raise ParameterError(f"discretize: dt_s must be > 0, got {dt_s!r}")
         return self.to_control(params).sample(float(dt_s), method="zoh")
 
+    # -- modes and time response -------------------------------------------------------------
+    def modal(self, params: Mapping[str, object] | None = None):
+        """Natural frequencies, damping ratios and mode shapes at a parameter set.
+
+        See :func:`drivelines.modal.modal_analysis`; iterating the result gives the oscillatory
+        modes (lowest first), ``.real_modes`` the rigid-body / overdamped / integrator modes.
+        """
+        from drivelines.modal import modal_analysis
+
+        return modal_analysis(self, params)
+
+    def simulate(self, t, u=None, l=None, x0=None, params: Mapping[str, object] | None = None,
+                 *, method: str = "zoh", rtol: float = 1e-10, atol: float = 1e-12):
+        """Time response to mover torques ``u`` [N·m] and road force ``l`` [N] over ``t`` [s].
+
+        See :func:`drivelines.response.simulate` (exact zero-order hold by default, or
+        ``method="ode"``); returns a :class:`drivelines.response.Response`.
+        """
+        from drivelines.response import simulate
+
+        return simulate(self, t, u, l, x0, params, method=method, rtol=rtol, atol=atol)
+
     # -- reports -----------------------------------------------------------------------------
     def symbolic_strings(self) -> dict[str, list[list[str]]]:
         """A, B, H, C as nested lists of SymPy-parsable strings in the parameter names."""
