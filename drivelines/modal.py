@@ -277,12 +277,13 @@ def modal_analysis(model: DrivelineModel,
         tau = math.inf if z.real == 0 else -1.0 / z.real
         same, other = _sides(v[:d], weights, speed_states)
         where = f" (shaft {order[0]})" if order else ""
-        if other:
+        together = ", ".join(same + other) + (" together" if len(same + other) > 1 else "")
+        if not order:          # nothing twists: a rigid-body motion (kinematic signs only)
+            relation = together
+        elif other:
             relation = f"{', '.join(same)} against {', '.join(other)}{where}"
-        elif order and not is_real:
-            relation = f"{', '.join(same)} against the ground{where}"
         else:
-            relation = f"{', '.join(same)} together"
+            relation = f"{', '.join(same)} against the ground{where}"
         record = dict(eigenvalue=z, omega_n_rad_s=omega_n, frequency_hz=omega_n / (2 * math.pi),
                       omega_d_rad_s=abs(z.imag), damping_ratio=zeta, time_constant_s=tau,
                       shape=shape, twist=twist, states=dict(zip(model.states, v)),
@@ -292,7 +293,7 @@ def modal_analysis(model: DrivelineModel,
         elif zero:
             real.append(Mode("integrator", "integrator",
                              f"integrator: {relation} (no friction to ground)", **record))
-        elif other:
+        elif order:
             real.append(Mode("real", "overdamped", f"overdamped: {relation}", **record))
         else:
             real.append(Mode("real", "rigid-body",
