@@ -6,7 +6,8 @@ Two methods:
   torques ``u[k]`` [N·m] and the road force ``l[k]`` [N] are held, and the step is the matrix
   exponential of the augmented matrix ``[[A, B, H], [0, 0, 0]] * dt``: exact for piecewise
   constant inputs, whatever the step or the stiffness. One exponential per distinct step.
-* ``"ode"``: :func:`scipy.integrate.solve_ivp` (Radau with the exact Jacobian ``A``). Array
+* ``"ode"``: :func:`scipy.integrate.solve_ivp` (LSODA, which switches to a stiff method when
+  needed, with the exact Jacobian ``A``). Array
   inputs are held between samples too, integrating piece by piece between the samples where
   an input changes; a callable input is evaluated continuously.
 
@@ -233,8 +234,8 @@ def _simulate_ode(A, BH, t, w, x0, w_of_t, rtol, atol) -> np.ndarray:
     x[0] = x0
 
     def run(t0, t1, t_eval, x_start, rhs):
-        sol = solve_ivp(rhs, (t0, t1), x_start, method="Radau", jac=A, t_eval=t_eval,
-                        rtol=rtol, atol=atol)
+        sol = solve_ivp(rhs, (t0, t1), x_start, method="LSODA", jac=lambda *_: A,
+                        t_eval=t_eval, rtol=rtol, atol=atol)
         if not sol.success:   # pragma: no cover - a linear system with a Jacobian converges
             raise ParameterError(f"simulate: the ODE solver failed: {sol.message}")
         return sol.y.T
