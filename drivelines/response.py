@@ -215,15 +215,24 @@ def _zoh_step(A: np.ndarray, BH: np.ndarray, dt: float) -> tuple[np.ndarray, np.
 
 
 def _simulate_zoh(A, BH, t, w, x0) -> np.ndarray:
+    dts = np.diff(t)
+    # one exponential per distinct step; linspace/arange steps differ in the last bits only
+    keys = np.array([float(f"{dt:.12g}") for dt in dts])
+    unique, which = np.unique(keys, return_inverse=True)
+    steps = [_zoh_step(A, BH, float(dt)) for dt in unique]
+    inc = np.empty((dts.size, x0.size))
+    for j, (_, Bd) in enumerate(steps):
+        mask = which == j
+        inc[mask] = w[:-1][mask] @ Bd.T
     x = np.empty((t.size, x0.size))
     x[0] = x0
-    cache: dict[float, tuple[np.ndarray, np.ndarray]] = {}
-    for k, dt in enumerate(np.diff(t)):
-        key = float(f"{dt:.12g}")          # linspace steps differ in the last bits only
-        if key not in cache:
-            cache[key] = _zoh_step(A, BH, key)
-        Ad, Bd = cache[key]
-        x[k + 1] = Ad @ x[k] + Bd @ w[k]
+    if unique.size == 1:
+        Ad = steps[0][0]
+        for k in range(dts.size):
+            x[k + 1] = Ad @ x[k] + inc[k]
+    else:
+        for k in range(dts.size):
+            x[k + 1] = steps[which[k]][0] @ x[k] + inc[k]
     return x
 
 
