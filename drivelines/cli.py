@@ -77,7 +77,7 @@ def _cmd_show(args) -> int:
     report = _model_report(model, params, args.symbolic)
     modal = model.modal(params) if args.modal else None
     if modal is not None:
-        report.update(modal.to_dict())          # "modes" and "real_modes"
+        report["modal"] = modal.to_dict()      # {"modes": [...], "real_modes": [...]}
     if args.json:
         print(json.dumps(report, indent=2))
     else:

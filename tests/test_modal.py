@@ -189,11 +189,11 @@ def test_cli_show_modal_text_and_json(capsys):
     assert code == 0, err
     report = json.loads(out)
     expected = templates.get("generic_flexible").compile().modal({"k_ds": 12000})
-    assert report["modes"][0]["frequency_hz"] == pytest.approx(expected[0].frequency_hz)
-    assert report["modes"][0]["shape"]["wh"] < 0 < report["modes"][0]["shape"]["tr"]
-    assert report["real_modes"][0]["label"] == "rigid-body"
+    assert report["modal"]["modes"][0]["frequency_hz"] == pytest.approx(expected[0].frequency_hz)
+    assert report["modal"]["modes"][0]["shape"]["wh"] < 0 < report["modal"]["modes"][0]["shape"]["tr"]
+    assert report["modal"]["real_modes"][0]["label"] == "rigid-body"
     code, out, _ = run_cli(capsys, "show", "generic_flexible", "--json", main=drivelines_main)
-    assert "modes" not in json.loads(out)                 # only on request
+    assert "modal" not in json.loads(out)                 # only on request
 
 
 def test_cli_show_modal_bad_parameter_is_one_line(capsys):
