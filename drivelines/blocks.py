@@ -13,7 +13,8 @@ on construction; :meth:`Block.problems` lists what is wrong so a topology can re
 at once.
 
 Parameter names follow ``<quantity>_<block>`` (``J_mot``, ``b_ice``, ``i_fd``, ``k_ds``,
-``gamma_pg``); the wheel's are ``J_wh``-style plus ``r_<wheel>`` and the vehicle mass ``m``.
+``gamma_pg``); the wheel's are ``J_wh``-style plus ``r_<wheel>`` and the vehicle mass ``m`` (``m_<wheel>``, each wheel's
+share, when a topology has several wheel blocks).
 Conventions (thesis Eq. 4.1-4.2): a ratio ``i`` divides speed going towards the wheel and
 multiplies torque; a gear's inertia and friction act on its output shaft.
 """
@@ -486,19 +487,25 @@ class Planetary(Block):
 
 @dataclass(frozen=True)
 class Wheel(Block):
-    """The wheels (lumped) and the vehicle: radius, wheel inertia, vehicle mass; road load here.
+    """Wheels and the vehicle body: radius, wheel inertia, (share of the) vehicle mass, road load.
 
     The vehicle's translational inertia appears as ``m * r**2`` on the wheel speed, the road load
     ``F_road`` as the torque ``F_road * r`` against it, and the vehicle speed is ``r * w_wheel``.
+
+    A topology may hold several wheel blocks (front and rear axle, each with its own driven
+    path). They roll without slip on one body, ``r_f * w_f = r_r * w_r = v``; each block's
+    ``mass`` is then its share of the vehicle mass (parameter ``m_<name>``, the vehicle mass is
+    their sum) and ``F_road`` acts once on the body (docs/axles.md).
 
     Parameters
     ----------
     radius : float
         Rolling radius [m], > 0 (parameter ``r_<name>``).
     mass : float
-        Vehicle mass [kg], > 0 (parameter ``m``).
+        Vehicle mass [kg], > 0 (parameter ``m``); with several wheel blocks the share of the
+        vehicle mass carried by this one (parameter ``m_<name>``).
     J : float, optional
-        Inertia of all wheels [kg·m²] (parameter ``J_<name>``).
+        Inertia of all wheels of this block [kg·m²] (parameter ``J_<name>``).
     b : float, optional
         Viscous friction at the wheels [N·m·s/rad].
     """
@@ -515,17 +522,31 @@ class Wheel(Block):
     def radius_param(self) -> str:
         return f"r_{self.name}"
 
-    def loads(self, mode=None):
-        return self._inertia_loads(self.name, self.J, self.b) + [
-            Load("mass", self.name, self.name, "m", self.radius_param),
-            Load("road", self.name, self.name, self.radius_param)]
+    def mass_param(self, several: bool = False) -> str:
+        """The mass parameter: ``m`` for the only wheel, ``m_<name>`` for one of several."""
+        return f"m_{self.name}" if several else "m"
 
-    def parameters(self, mode=None):
+    def loads(self, mode=None, *, several: bool = False, road: bool = True):
+        """Loads of the wheel; ``road=False`` for every wheel but the one carrying ``F_road``."""
+        out = self._inertia_loads(self.name, self.J, self.b) + [
+            Load("mass", self.name, self.name, self.mass_param(several), self.radius_param)]
+        if road:
+            out.append(Load("road", self.name, self.name, self.radius_param))
+        return out
+
+    def parameters(self, mode=None, *, several: bool = False):
         out = {self.radius_param: float(self.radius)
                if isinstance(self.radius, (int, float)) else 1.0,
-               "m": float(self.mass) if isinstance(self.mass, (int, float)) else 1.0}
+               self.mass_param(several): float(self.mass)
+               if isinstance(self.mass, (int, float)) else 1.0}
         out.update(self._inertia_params(self.J, self.b))
         return out
+
+    def rolling_relation(self, other: Wheel) -> Relation:
+        """Rolling without slip on one body: ``r_self * w_self - r_other * w_other = 0``."""
+        return Relation(f"{self.name}+{other.name}",
+                        ((self.name, 1.0, self.radius_param, 1),
+                         (other.name, -1.0, other.radius_param, 1)))
 
     def problems(self):
         return (self._check_number("radius", self.radius, positive=True, optional=False)

@@ -3,7 +3,8 @@
 The derivation is general (thesis §4.3.1 Steps 02-05, done by virtual work instead of by hand):
 
 1. **Kinematics.** Every block contributes speed variables and linear relations between them;
-   connections equate port speeds. Two-term relations (gears, rigid joints) are merged with a
+   connections equate port speeds; several wheel blocks roll on one body
+   (``r_1 w_1 = r_k w_k``). Two-term relations (gears, rigid joints) are merged with a
    weighted union-find, so each group of rigidly linked parts keeps one speed and each member a
    ratio to it; a loop whose ratios disagree is over-constrained. Relations with three or more
    groups (planetary sets) are row-reduced, keeping the preferred groups free. The free groups
@@ -11,9 +12,11 @@ The derivation is general (thesis §4.3.1 Steps 02-05, done by virtual work inst
 2. **States** (Step 03): one speed per rigid degree of freedom (the wheel first, then preferred
    blocks, then movers), and a twist angle per flexible shaft.
 3. **Dynamics** (Step 04): by virtual power, ``M q' = -(D + Dc) q - K theta + G U + h F_road``
-   with ``M = sum J N_v^T N_v`` (+ ``m r^2`` at the wheel), ``D = sum b N_v^T N_v``,
+   with ``M = sum J N_v^T N_v`` (+ ``m r^2`` at the wheel; ``sum m_i r_i^2 N_i^T N_i`` over
+   several wheel blocks, which rolling without slip ties by ``r_i N_i = r_1 N_1``), ``D = sum b N_v^T N_v``,
    spring columns ``k E^T`` and damping ``c E^T E`` for each flexible shaft (``E = N_in - N_out``,
-   ``theta' = E q``), ``G`` columns ``N_mover^T`` and ``h = -r N_wheel^T``.
+   ``theta' = E q``), ``G`` columns ``N_mover^T`` and ``h = -r N_wheel^T`` (the first wheel's; every wheel gives
+   the same ``h`` because ``r_i N_i`` is the vehicle speed row).
 4. **State space** (Step 05): ``A = [[-M^-1 D, -M^-1 K], [E, 0]]``, ``B = [M^-1 G; 0]``,
    ``H = [M^-1 h; 0]``, outputs from the kinematic map.
 """
@@ -148,6 +151,7 @@ def _kinematics(topo, mode, connections, symbols, values, preference) -> Kinemat
                     problems.append(_loop_message(f"{block.kind} '{name}'", va, vb, bad))
             else:
                 multi.append((name, coeffs))
+    problems += _rolling_constraints(topo, uf, symbols)
     if problems:
         raise TopologyError(problems)
 
@@ -247,6 +251,40 @@ def _kinematics(topo, mode, connections, symbols, values, preference) -> Kinemat
                       {reps[r]: group_blocks(r) for r in free}, uf.loops)
 
 
+def _rolling_constraints(topo, uf, symbols) -> list[str]:
+    """Tie every further wheel to the first: ``r_1 w_1 = r_k w_k = v`` (one body, no slip).
+
+    Each is the two-term relation of :meth:`Wheel.rolling_relation`, merged like a gear, so a
+    mechanical link between the axles (a transfer case) is checked as a kinematic loop and,
+    when it only agrees at the defaults, rechecked whenever ``r_*`` or ``i_*`` change.
+    """
+    problems = []
+    wheels = topo.wheels()
+    for other in wheels[1:]:
+        rel = wheels[0].rolling_relation(other)
+        (va, ca), (vb, cb) = ((t[0], _coefficient(t, symbols)) for t in rel.terms)
+        bad = uf.union(va, vb, -cb / ca)
+        if bad:
+            problems.append(_loop_message(
+                f"the rolling constraint of wheels '{va}' and '{vb}' (r_{va} w_{va} = "
+                f"r_{vb} w_{vb})", va, vb, bad))
+    return problems
+
+
+def _block_parameters(block, mode, several: bool) -> dict[str, float]:
+    """A block's parameters; a wheel among several names its mass share ``m_<wheel>``."""
+    if isinstance(block, Wheel):
+        return block.parameters(mode, several=several)
+    return block.parameters(mode)
+
+
+def _block_loads(block, mode, several: bool, road_wheel: str) -> list[Load]:
+    """A block's loads; ``F_road`` acts once on the body, through the first wheel."""
+    if isinstance(block, Wheel):
+        return block.loads(mode, several=several, road=block.name == road_wheel)
+    return block.loads(mode)
+
+
 def _loop_message(where, a, b, bad) -> str:
     lhs, rhs = bad
     return (f"over-constrained kinematics at {where}: two kinematic paths give the speed ratio "
@@ -271,8 +309,10 @@ def compile_topology(topo, mode, outputs, reduction, preference):
     values: dict[str, float] = {}
     owner: dict[str, str] = {}
     clashes = []
+    wheels = topo.wheels()
+    several = len(wheels) > 1
     for name, block in blocks.items():
-        for key, value in block.parameters(mode.get(name)).items():
+        for key, value in _block_parameters(block, mode.get(name), several).items():
             if key in owner and owner[key] != name:
                 clashes.append(f"parameter '{key}' would belong to both {blocks[owner[key]].kind} "
                                f"'{owner[key]}' and {block.kind} '{name}'; rename one of them")
@@ -290,7 +330,7 @@ def compile_topology(topo, mode, outputs, reduction, preference):
 
     loads: list[Load] = []
     for name, block in blocks.items():
-        loads += block.loads(mode.get(name))
+        loads += _block_loads(block, mode.get(name), several, wheels[0].name)
     springs = [ld for ld in loads if ld.kind == "spring"]
     nf = len(springs)
 
@@ -379,7 +419,7 @@ def compile_topology(topo, mode, outputs, reduction, preference):
         A=A, B=B, H=H, C=C, D=Dmat, mass_matrix=M, damping_matrix=Dm, input_matrix=G,
         road_vector=h, speed_rows=speed_map, port_rows=dict(row),
         groups={_state_name(v): tuple(g) for v, g in kin.groups.items()},
-        wheel=wheel.name, reduction=None if reduction is None else reduction.name,
+        wheel=wheel.name, wheels=tuple(w.name for w in wheels), reduction=None if reduction is None else reduction.name,
         loop_constraints=tuple(kin.loops or ()))
 
 

@@ -18,7 +18,7 @@ import sympy as sp
 from drivelines.errors import ParameterError, finite_number, suggest
 
 #: Parameters that must be strictly positive (by name prefix); all others must be >= 0.
-_POSITIVE_PREFIXES = ("i_", "r_", "gamma_", "k_", "beta")
+_POSITIVE_PREFIXES = ("i_", "r_", "gamma_", "k_", "beta", "m_")
 
 
 def _check_value(name: str, value: object) -> float:
@@ -102,9 +102,15 @@ class DrivelineModel:
     port_rows: dict[str, sp.Matrix] = field(repr=False)
     groups: dict[str, tuple[str, ...]]
     wheel: str
+    #: Every wheel block in declaration order (``wheel`` is the first); set by the compiler.
+    wheels: tuple[str, ...] = ()
     reduction: str | None = None
     #: Kinematic loops whose ratios agree at the defaults: (lhs, rhs, speed variable).
     loop_constraints: tuple = ()
+
+    def __post_init__(self):
+        if not self.wheels:   # built by hand with only ``wheel``: the one wheel
+            object.__setattr__(self, "wheels", (self.wheel,))
 
     # -- parameters --------------------------------------------------------------------------
     @cached_property

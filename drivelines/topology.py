@@ -134,9 +134,14 @@ class Topology:
     def movers(self) -> list[Mover]:
         return [b for b in self._blocks.values() if isinstance(b, Mover)]
 
+    def wheels(self) -> list[Wheel]:
+        """The wheel blocks in declaration order (front and rear axle, or the one lumped wheel)."""
+        return [b for b in self._blocks.values() if isinstance(b, Wheel)]
+
     def wheel(self) -> Wheel:
-        wheels = [b for b in self._blocks.values() if isinstance(b, Wheel)]
-        if len(wheels) != 1:
+        """The first declared wheel: its speed is the state and ``v_veh = r * w`` of it."""
+        wheels = self.wheels()
+        if not wheels:
             raise TopologyError(self._wheel_problems(wheels))
         return wheels[0]
 
@@ -146,12 +151,10 @@ class Topology:
 
     # -- validation --------------------------------------------------------------------------
     def _wheel_problems(self, wheels: list[Wheel]) -> list[str]:
+        # Several wheel blocks are fine (they roll on one body); each needs its own driven
+        # path, which _reachability_problems checks.
         if not wheels:
             return [f"topology '{self.name}' has no wheel: add a block of kind 'wheel'"]
-        if len(wheels) > 1:
-            names = ", ".join(w.name for w in wheels)
-            return [f"topology '{self.name}' has {len(wheels)} wheels ({names}): "
-                    "lump them into one wheel block"]
         return []
 
     def _resolve_endpoint(self, text: str, side: str, problems: list[str]) -> tuple[str, str] | None:
@@ -198,7 +201,7 @@ class Topology:
         problems = list(self._problems)
         for block in self._blocks.values():
             problems += block.problems()
-        wheels = [b for b in self._blocks.values() if isinstance(b, Wheel)]
+        wheels = self.wheels()
         problems += self._wheel_problems(wheels)
         connections = self.resolved_connections(problems)
 
@@ -220,8 +223,9 @@ class Topology:
                     got = ", ".join(members) if members else "none"
                     problems.append(f"planetary '{name}' needs at least two connected members "
                                     f"(sun, carrier, ring), got {got}")
-        if len(wheels) == 1:
-            problems += self._reachability_problems(wheels[0].name, neighbours, touched)
+        if wheels:
+            problems += self._reachability_problems([w.name for w in wheels], neighbours,
+                                                    touched)
         for red in self._reductions.values():
             for role, blk in (("fast", red.fast), ("slow", red.slow), ("reaction", red.reaction)):
                 if blk not in self._blocks:
@@ -232,10 +236,17 @@ class Topology:
                                 "must be a mover")
         return problems
 
-    def _reachability_problems(self, wheel: str, neighbours, touched) -> list[str]:
-        """Movers that cannot reach the wheel, unless their group is declared decoupled."""
+    def _reachability_problems(self, wheels: list[str], neighbours, touched) -> list[str]:
+        """Movers that reach no wheel, unless their group is declared decoupled; with several
+        wheel blocks also every wheel that no mover drives (each needs its own driven path).
+
+        The rolling constraint that ties the wheels is not an edge here: a mover must reach a
+        wheel through the driveline.
+        """
         problems = []
         seen: set[str] = set()
+        several = len(wheels) > 1
+        target = (f"a wheel ({', '.join(wheels)})" if several else f"the wheel '{wheels[0]}'")
         for start in self._blocks:
             if start in seen or isinstance(self._blocks[start], Ground):
                 continue
@@ -247,21 +258,29 @@ class Topology:
                 group.add(n)
                 stack.extend(neighbours[n] - group)
             seen |= group
-            if wheel in group or not any(touched[n] for n in group):
+            if not any(touched[n] for n in group):
                 continue
             movers = [n for n in group if isinstance(self._blocks[n], Mover)]
+            ordered = [n for n in self._blocks if n in group]
+            reached = [w for w in wheels if w in group]
+            if reached:
+                if several and not any(not self._blocks[n].decoupled for n in movers):
+                    problems.append(
+                        f"wheel '{reached[0]}' has no driven path: no mover reaches it (its "
+                        f"group: {', '.join(ordered)}); connect a mover to it, or put an "
+                        "undriven axle's inertia and mass share into a driven wheel block")
+                continue
             if any(self._blocks[n].decoupled for n in movers):
                 continue
-            ordered = [n for n in self._blocks if n in group]
             if movers:
                 for n in [m for m in ordered if m in movers]:
                     problems.append(
-                        f"mover '{n}' cannot reach the wheel '{wheel}' (its group: "
+                        f"mover '{n}' cannot reach {target} (its group: "
                         f"{', '.join(ordered)}); connect it, or set decoupled = true on a mover "
                         "of an auxiliary unit such as an APU")
             else:
-                problems.append(f"blocks {', '.join(ordered)} are not linked to the wheel "
-                                f"'{wheel}' nor to any mover")
+                problems.append(f"blocks {', '.join(ordered)} are not linked to {target} "
+                                "nor to any mover")
         return problems
 
     def validate(self) -> Topology:
