@@ -87,12 +87,16 @@ def test_no_wheel():
         chain(Mover("mot", J=0.2), Gear("fd", ratio=3.0, J=0.1)).compile()
 
 
-def test_two_wheels():
+def test_two_wheels_roll_on_one_body():
+    """Two wheel blocks are two axles (tests/test_axles.py); one mover driving both closes a
+    kinematic loop through the rolling constraint that a radius change alone breaks."""
     t = chain(Mover("mot", J=0.2), wheel())
     t.add(Wheel("wh2", radius=0.3, mass=1000))
     t.connect("mot", "wh2")
-    with pytest.raises(TopologyError, match=r"2 wheels \(wh, wh2\): lump them"):
-        t.compile()
+    model = t.compile()
+    assert model.wheels == ("wh", "wh2") and model.states == ("w_wh",)
+    with pytest.raises(ParameterError, match=r"parameters break a kinematic loop"):
+        model.numeric({"r_wh2": 0.31})
 
 
 def test_mover_that_cannot_reach_the_wheel():
