@@ -350,3 +350,17 @@ def test_wheel_share_must_be_positive():
         bad.connect(c.source, c.target)
     with pytest.raises(TopologyError, match=r"wheel 'whr': mass must be > 0, got 0"):
         bad.compile()
+
+
+def test_symmetric_awd_hides_the_antisymmetric_shuffle_from_the_vehicle_speed():
+    """Identical axles: the mode where the axles twist against each other leaves v unchanged,
+    so v_veh observes 3 of 5 directions (exact rank); the asymmetric example observes all 5."""
+    t = awd()
+    sym = Topology("awd_symmetric")
+    same = {"motr": {"J": 0.045}, "gr": {"ratio": 9.3}, "hsr": {"k": 15000.0, "c": 20.0},
+            "whr": {"mass": 1120}}
+    for name, blk in t.blocks.items():
+        sym.add(dataclasses.replace(blk, **same.get(name, {})))
+    for c in t.connections:
+        sym.connect(c.source, c.target)
+    assert exact_ranks(sym.compile()) == (5, 5, 3)
