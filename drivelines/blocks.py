@@ -13,8 +13,8 @@ on construction; :meth:`Block.problems` lists what is wrong so a topology can re
 at once.
 
 Parameter names follow ``<quantity>_<block>`` (``J_mot``, ``b_ice``, ``i_fd``, ``k_ds``,
-``gamma_pg``); the wheel's are ``J_wh``-style plus ``r_<wheel>`` and the vehicle mass ``m`` (``m_<wheel>``, each wheel's
-share, when a topology has several wheel blocks).
+``gamma_pg``); the wheel's are ``J_wh``-style plus ``r_<wheel>`` and the vehicle mass ``m``
+(``m_<wheel>``, each wheel's share, when a topology has several wheel blocks).
 Conventions (thesis Eq. 4.1-4.2): a ratio ``i`` divides speed going towards the wheel and
 multiplies torque; a gear's inertia and friction act on its output shaft.
 """

@@ -13,10 +13,11 @@ The derivation is general (thesis §4.3.1 Steps 02-05, done by virtual work inst
    blocks, then movers), and a twist angle per flexible shaft.
 3. **Dynamics** (Step 04): by virtual power, ``M q' = -(D + Dc) q - K theta + G U + h F_road``
    with ``M = sum J N_v^T N_v`` (+ ``m r^2`` at the wheel; ``sum m_i r_i^2 N_i^T N_i`` over
-   several wheel blocks, which rolling without slip ties by ``r_i N_i = r_1 N_1``), ``D = sum b N_v^T N_v``,
-   spring columns ``k E^T`` and damping ``c E^T E`` for each flexible shaft (``E = N_in - N_out``,
-   ``theta' = E q``), ``G`` columns ``N_mover^T`` and ``h = -r N_wheel^T`` (the first wheel's; every wheel gives
-   the same ``h`` because ``r_i N_i`` is the vehicle speed row).
+   several wheel blocks, which rolling without slip ties by ``r_i N_i = r_1 N_1``),
+   ``D = sum b N_v^T N_v``, spring columns ``k E^T`` and damping ``c E^T E`` for each flexible
+   shaft (``E = N_in - N_out``, ``theta' = E q``), ``G`` columns ``N_mover^T`` and
+   ``h = -r N_wheel^T`` (the first wheel's; every wheel gives the same ``h`` because ``r_i N_i``
+   is the vehicle speed row).
 4. **State space** (Step 05): ``A = [[-M^-1 D, -M^-1 K], [E, 0]]``, ``B = [M^-1 G; 0]``,
    ``H = [M^-1 h; 0]``, outputs from the kinematic map.
 """
@@ -419,7 +420,8 @@ def compile_topology(topo, mode, outputs, reduction, preference):
         A=A, B=B, H=H, C=C, D=Dmat, mass_matrix=M, damping_matrix=Dm, input_matrix=G,
         road_vector=h, speed_rows=speed_map, port_rows=dict(row),
         groups={_state_name(v): tuple(g) for v, g in kin.groups.items()},
-        wheel=wheel.name, wheels=tuple(w.name for w in wheels), reduction=None if reduction is None else reduction.name,
+        wheel=wheel.name, wheels=tuple(w.name for w in wheels),
+        reduction=None if reduction is None else reduction.name,
         loop_constraints=tuple(kin.loops or ()))
 
 

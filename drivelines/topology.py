@@ -135,7 +135,7 @@ class Topology:
         return [b for b in self._blocks.values() if isinstance(b, Mover)]
 
     def wheels(self) -> list[Wheel]:
-        """The wheel blocks in declaration order (front and rear axle, or the one lumped wheel)."""
+        """The wheel blocks in declaration order (front and rear axle, or one lumped wheel)."""
         return [b for b in self._blocks.values() if isinstance(b, Wheel)]
 
     def wheel(self) -> Wheel:

@@ -66,9 +66,11 @@ def newton_euler(p: dict[str, float]):
     Jw = p["J_whf"] + p["J_whr"] * rho ** 2 + (p["m_whf"] + p["m_whr"]) * p["r_whf"] ** 2
     bw = p["b_whf"] + p["b_whr"] * rho ** 2
     # th' rows over (w_motf, w_whf, w_motr)
-    dth = {"f": np.array([1 / q["f"]["i"], -1.0, 0.0]), "r": np.array([0.0, -rho, 1 / q["r"]["i"]])}
+    dth = {"f": np.array([1 / q["f"]["i"], -1.0, 0.0]),
+           "r": np.array([0.0, -rho, 1 / q["r"]["i"]])}
     A, B, H = np.zeros((5, 5)), np.zeros((5, 2)), np.zeros((5, 1))
-    # torque T = k th + c dth.(w) acting on the motor side as -T/i, on the wheel side as +T*(1 or rho)
+    # T = k th + c th' acts on the motor as -T/i and on the first wheel's speed as T (front) or
+    # rho T (rear, by virtual power: T w_r = rho T w_f)
     for ax, (row, col_th, inp) in {"f": (0, 3, 0), "r": (2, 4, 1)}.items():
         J, b, i, k, c = (q[ax][key] for key in "Jbikc")
         A[row, row] -= b / J
@@ -124,7 +126,8 @@ def test_parameters_states_and_wheels():
 
 def test_single_wheel_models_keep_their_parameters():
     t = Topology("one")
-    t.add(Mover("mot", J=0.2)); t.add(Gear("fd", ratio=3.87, J=0.2))
+    t.add(Mover("mot", J=0.2))
+    t.add(Gear("fd", ratio=3.87, J=0.2))
     t.add(Wheel("wh", radius=0.297, mass=1300, J=0.6))
     model = t.chain("mot", "fd", "wh").compile()
     assert model.wheels == ("wh",) and model.wheel == "wh"
@@ -305,7 +308,7 @@ def test_inconsistent_transfer_case_is_over_constrained():
 def test_wheel_connected_to_nothing_is_named():
     t = awd()
     t2 = Topology("awd_loose")
-    for name, blk in t.blocks.items():
+    for blk in t.blocks.values():
         t2.add(blk)
     t2.chain("motf", "gf", "hsf", "whf").chain("motr", "gr", "hsr")
     with pytest.raises(TopologyError, match=r"wheel 'whr' is not connected to anything"):
@@ -325,7 +328,8 @@ def test_wheel_without_a_driven_path_is_named():
 
 def test_mover_reaching_no_wheel_is_named():
     t = awd()
-    t.add(Mover("ice", J=0.1)); t.add(Mover("gen", J=0.1))
+    t.add(Mover("ice", J=0.1))
+    t.add(Mover("gen", J=0.1))
     t.connect("ice", "gen")
     with pytest.raises(TopologyError, match=r"mover 'ice' cannot reach a wheel \(whf, whr\)"):
         t.compile()
@@ -333,7 +337,8 @@ def test_mover_reaching_no_wheel_is_named():
 
 def test_zero_wheels_still_asks_for_a_wheel():
     t = Topology("none")
-    t.add(Mover("mot", J=0.2)); t.add(Gear("fd", ratio=3.0, J=0.1))
+    t.add(Mover("mot", J=0.2))
+    t.add(Gear("fd", ratio=3.0, J=0.1))
     t.chain("mot", "fd")
     with pytest.raises(TopologyError, match=r"has no wheel: add a block of kind 'wheel'"):
         t.compile()
