@@ -17,7 +17,7 @@ import pytest
 import sympy as sp
 
 from _shared import run_cli
-from drivelines.blocks import Gear, Mover, Shaft, Wheel
+from drivelines.blocks import Clutch, Gear, Mover, Shaft, Transmission, Wheel
 from drivelines.cli import main as drivelines_main
 from drivelines.errors import ParameterError, TopologyError
 from drivelines.toml_file import load_topology
@@ -369,3 +369,25 @@ def test_symmetric_awd_hides_the_antisymmetric_shuffle_from_the_vehicle_speed():
     for c in t.connections:
         sym.connect(c.source, c.target)
     assert exact_ranks(sym.compile()) == (5, 5, 3)
+
+
+def test_p4_hybrid_rear_motor_drives_the_body_through_the_rear_radius():
+    """Through-the-road (P4): engine on the front axle, a motor on the rear one."""
+    t = Topology("p4")
+    for blk in (Mover("ice", J=0.15, b=0.01, role="engine"), Clutch("cl"),
+                Transmission("tr", ratios=(3.5, 2.0, 1.3, 1.0), J=0.05),
+                Gear("fd", ratio=3.9, J=0.05), Shaft("ds", k=12000.0, c=15.0),
+                Wheel("whf", radius=0.31, mass=900, J=1.2),
+                Mover("p4", J=0.03, role="motor"), Gear("g4", ratio=10.0, J=0.01),
+                Wheel("whr", radius=0.32, mass=700, J=1.1)):
+        t.add(blk)
+    t.chain("ice", "cl", "tr", "fd", "ds", "whf").chain("p4", "g4", "whr")
+    assert t.compile().states == ("w_ice", "w_whf", "dtheta_ds")
+    model = t.compile({"cl": "open"})
+    assert model.states == ("w_ice", "w_cl", "w_whf", "dtheta_ds")
+    nm = model.numeric()
+    rho = 0.31 / 0.32                                  # w_whr = rho * w_whf
+    M = 1.2 + 1.1 * rho ** 2 + 1600 * 0.31 ** 2 + (0.03 * 10.0 ** 2 + 0.01) * rho ** 2
+    w, u = model.states.index("w_whf"), model.inputs.index("U_p4")
+    assert nm.B[w, u] == pytest.approx(10.0 * rho / M, rel=RTOL)
+    assert nm.H[w, 0] == pytest.approx(-0.31 / M, rel=RTOL)
