@@ -1,4 +1,4 @@
-"""Command line: ``drivelines show|templates|cycles|perf`` (also ``python -m drivelines``).
+"""Command line: ``drivelines show|templates|cycles|perf|export`` (also ``python -m drivelines``).
 
 Errors on bad input print one line on stderr and exit with code 2, never a traceback.
 """
@@ -133,6 +133,22 @@ def _cmd_perf(args) -> int:
     return 0
 
 
+def _cmd_export(args) -> int:
+    from drivelines.fmu import check_output_path
+
+    check_output_path(args.fmu)     # refuse a bad target before compiling anything
+    topo = _load_target(args.target)
+    model = topo.compile(parse_pairs(args.mode, "--mode"), outputs=args.output,
+                         reduction=args.reduce)
+    info = model.to_fmu(args.fmu, parse_pairs(args.param, "--param"))
+    v = info.variables
+    print(f"wrote {info.path} (FMI 3.0 model exchange, {info.platform}, "
+          f"{info.size_bytes / 1024:.1f} KiB, {info.seconds:.2f} s)")
+    for key in ("parameters", "inputs", "outputs", "states"):
+        print(f"  {key:10s} {', '.join(v[key])}")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of the ``drivelines`` command."""
     p = OneLineParser(prog="drivelines", description=__doc__.splitlines()[0])
@@ -167,6 +183,17 @@ def build_parser() -> argparse.ArgumentParser:
     pf.add_argument("--duration", type=float, default=120.0, help="run length, s")
     pf.add_argument("--json", action="store_true", help="print one JSON object")
     pf.set_defaults(func=_cmd_perf)
+    ex = sub.add_parser("export", help="export a compiled model as an FMI 3.0 FMU")
+    ex.add_argument("target", help="template name or a .toml file")
+    ex.add_argument("--fmu", required=True, metavar="OUT.fmu", help="FMU file to write")
+    ex.add_argument("--mode", action="append", default=[], metavar="BLOCK=STATE",
+                    help="block mode, e.g. tr=3 (repeatable)")
+    ex.add_argument("--param", action="append", default=[], metavar="NAME=VALUE",
+                    help="start value of an FMU parameter, SI units (repeatable)")
+    ex.add_argument("--output", action="append", default=[], metavar="BLOCK",
+                    help="extra output: a block speed, BLOCK.PORT or a state (repeatable)")
+    ex.add_argument("--reduce", default=None, metavar="NAME", help="apply a named reduction")
+    ex.set_defaults(func=_cmd_export)
     return p
 
 

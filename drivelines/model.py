@@ -215,6 +215,28 @@ class DrivelineModel:
                                     ["x", "u", "l", "p"], ["xdot", "y"]),
         }
 
+    def to_fmu(self, path, params: Mapping[str, object] | None = None, **options):
+        """Write the model as an FMI 3.0 Model Exchange FMU (see :mod:`drivelines.fmu`).
+
+        Parameters
+        ----------
+        path : str or path-like
+            Target ``*.fmu`` (written atomically).
+        params : mapping, optional
+            Start values of the tunable FMU parameters [SI]; defaults: :attr:`parameters`.
+        **options
+            ``compiler`` (C compiler, default ``$CC`` or ``cc``), ``fmi_include`` (directory
+            with ``fmi3Functions.h``, default FMPy's copy).
+
+        Returns
+        -------
+        drivelines.fmu.FmuExport
+            Path, size [B], export time [s] and the FMU's variable names.
+        """
+        from drivelines.fmu import export_fmu
+
+        return export_fmu(self, path, params, **options)
+
     # -- python-control ----------------------------------------------------------------------
     def to_control(self, params: Mapping[str, object] | None = None):
         """A ``control.StateSpace`` with inputs ``u`` then the road load ``F_road`` [N].
