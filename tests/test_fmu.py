@@ -1,0 +1,261 @@
+"""FMI 3.0 Model Exchange export (drivelines.fmu): FMPy simulates the FMU and must reproduce the
+model's exact step response (zero-order-hold discretisation of x' = A x + B u + H l)."""
+
+from __future__ import annotations
+
+import importlib.util
+import shutil
+import xml.etree.ElementTree as ET
+import zipfile
+
+import numpy as np
+import pytest
+
+from _shared import run_cli
+from drivelines import templates
+from drivelines.cli import main
+from drivelines.errors import InputFileError, ParameterError
+from drivelines.fmu import FmuBuildError, export_fmu, fmi_platform
+
+HAVE_CC = shutil.which("cc") is not None
+HAVE_FMPY = importlib.util.find_spec("fmpy") is not None
+needs_cc = pytest.mark.skipif(not HAVE_CC, reason="no C compiler 'cc' on PATH")
+needs_fmpy = pytest.mark.skipif(not HAVE_FMPY, reason="fmpy (simulator and FMI 3 headers) is "
+                                "not installed: pip install fmpy")
+
+DT, T_END = 0.01, 1.0
+TOL = 1e-6      # absolute, in the outputs' units; CVode at rtol 1e-12 gets ~1e-8
+
+
+def _reference(model, params, x0, steps, names):
+    """Exact response at t = k DT to piecewise-constant inputs that change on the DT grid.
+
+    ``steps``: list of ``(t_on, {input: value})``: the values hold from ``t_on``.
+    """
+    sysd = model.discretize(DT, params)
+    signals = list(model.inputs) + list(model.disturbances)
+    n = int(round(T_END / DT))
+    x = np.array(x0, float)
+    rows = []
+    for k in range(n + 1):
+        v = np.zeros(len(signals))
+        for t_on, values in steps:
+            if k * DT >= t_on - 1e-12:
+                for name, value in values.items():
+                    v[signals.index(name)] = value
+        y = sysd.C @ x + sysd.D @ v
+        rows.append(np.concatenate([y, x]))
+        x = sysd.A @ x + sysd.B @ v
+    return np.array(rows)
+
+
+def _simulate(path, outputs, start_values=None, input=None):
+    import fmpy
+
+    res = fmpy.simulate_fmu(str(path), fmi_type="ModelExchange", stop_time=T_END,
+                            output_interval=DT, relative_tolerance=1e-12,
+                            validate=False, record_events=False,
+                            start_values=start_values or {}, input=input, output=outputs)
+    assert np.allclose(res["time"], np.arange(len(res)) * DT)
+    return np.column_stack([res[n] for n in outputs])
+
+
+# -- FMUs, compiled once per module -------------------------------------------------------------
+@pytest.fixture(scope="module")
+def flexible(tmp_path_factory):
+    model = templates.get("generic_flexible").compile(outputs=["gm", "w_wh"])
+    info = export_fmu(model, tmp_path_factory.mktemp("fmu") / "flex.fmu")
+    return model, info
+
+
+@pytest.fixture(scope="module")
+def bev(tmp_path_factory):
+    model = templates.get("bev").compile()
+    info = model.to_fmu(tmp_path_factory.mktemp("fmu") / "bev.fmu", {"m": 1500.0})
+    return model, info
+
+
+@pytest.fixture(scope="module")
+def split2(tmp_path_factory):
+    model = templates.get("split").compile(reduction="beta")
+    assert model.inputs == ("U_ice", "U_mot")
+    info = model.to_fmu(tmp_path_factory.mktemp("fmu") / "split.fmu")
+    return model, info
+
+
+def _names(info):
+    return info.variables["outputs"] + info.variables["states"]
+
+
+# -- responses ---------------------------------------------------------------------------------
+@needs_cc
+@needs_fmpy
+def test_flexible_step_response_matches_model(flexible):
+    model, info = flexible
+    start = {"U_gm": 120.0, "F_road": 250.0, "dtheta_ds": 0.005, "w_tr": 2.0}
+    got = _simulate(info.path, _names(info), start)
+    want = _reference(model, None, [2.0, 0.0, 0.005],
+                      [(0.0, {"U_gm": 120.0, "F_road": 250.0})], _names(info))
+    assert np.abs(want[:, 0]).max() > 0.1          # the vehicle really moves
+    np.testing.assert_allclose(got, want, rtol=0, atol=TOL)
+
+
+@needs_cc
+@needs_fmpy
+def test_parameter_set_through_start_values_changes_response_like_model(flexible):
+    model, info = flexible
+    changed = {"k_ds": 1500.0, "m": 1800.0, "i_tr": 2.1}
+    start = {"U_gm": 120.0, "dtheta_ds": 0.005}
+    got = _simulate(info.path, _names(info), {**start, **changed})
+    want = _reference(model, changed, [0.0, 0.0, 0.005], [(0.0, {"U_gm": 120.0})], _names(info))
+    default = _reference(model, None, [0.0, 0.0, 0.005], [(0.0, {"U_gm": 120.0})], _names(info))
+    assert np.abs(want - default).max() > 1.0       # the change matters ...
+    np.testing.assert_allclose(got, want, rtol=0, atol=TOL)   # ... and the FMU follows it
+
+
+@needs_cc
+@needs_fmpy
+def test_bev_exported_with_params_uses_them_as_defaults(bev):
+    model, info = bev
+    got = _simulate(info.path, _names(info), {"U_mot": 200.0, "F_road": 150.0})
+    want = _reference(model, {"m": 1500.0}, [0.0], [(0.0, {"U_mot": 200.0, "F_road": 150.0})],
+                      _names(info))
+    other = _reference(model, None, [0.0], [(0.0, {"U_mot": 200.0, "F_road": 150.0})],
+                       _names(info))
+    assert np.abs(want - other).max() > 1e-2
+    np.testing.assert_allclose(got, want, rtol=0, atol=TOL)
+
+
+@needs_cc
+@needs_fmpy
+def test_two_inputs_with_steps_in_time(split2):
+    model, info = split2
+    signal = np.array([(0.0, 80.0, 0.0, 0.0), (0.3, 80.0, 0.0, 0.0), (0.3, 80.0, -150.0, 0.0),
+                       (T_END, 80.0, -150.0, 0.0)],
+                      dtype=[("time", float), ("U_ice", float), ("U_mot", float),
+                             ("F_road", float)])
+    got = _simulate(info.path, _names(info), input=signal)
+    want = _reference(model, None, [0.0], [(0.0, {"U_ice": 80.0}), (0.3, {"U_mot": -150.0})],
+                      _names(info))
+    k = int(round(0.3 / DT))
+    assert want[k + 10, 0] < want[k, 0]            # the motor step reverses the acceleration
+    np.testing.assert_allclose(got, want, rtol=0, atol=TOL)
+
+
+# -- what is inside ----------------------------------------------------------------------------
+@needs_cc
+@needs_fmpy
+def test_fmu_content_and_model_description(flexible):
+    from fmpy.validation import validate_fmu
+
+    model, info = flexible
+    assert validate_fmu(str(info.path)) == []
+    with zipfile.ZipFile(info.path) as zf:
+        names = set(zf.namelist())
+        root = ET.fromstring(zf.read("modelDescription.xml"))
+    assert f"binaries/{fmi_platform()}/generic_flexible.so" in names
+    assert {"sources/generic_flexible.c", "sources/generic_flexible_wrap.c",
+            "sources/buildDescription.xml"} <= names
+    assert root.get("fmiVersion") == "3.0"
+    assert root.find("ModelExchange").get("modelIdentifier") == "generic_flexible"
+    assert root.find("CoSimulation") is None
+    var = {v.get("name"): v for v in root.find("ModelVariables")}
+    for name, value in model.parameters.items():
+        assert var[name].get("causality") == "parameter"
+        assert var[name].get("variability") == "tunable"
+        assert float(var[name].get("start")) == value
+    assert var["J_gm"].get("unit") == "kg.m2" and var["k_ds"].get("unit") == "N.m/rad"
+    assert [v.get("name") for v in var.values() if v.get("causality") == "input"] == \
+        ["U_gm", "F_road"]
+    assert var["U_gm"].get("unit") == "N.m" and var["F_road"].get("unit") == "N"
+    outputs = [v.get("name") for v in var.values() if v.get("causality") == "output"]
+    assert outputs == ["v_veh", "w_gm", "w_wh_out"]      # an output named like a state: _out
+    assert var["v_veh"].get("unit") == "m/s" and var["w_gm"].get("unit") == "rad/s"
+    derivs = {v.get("derivative") for v in var.values() if v.get("derivative")}
+    states = [n for n, v in var.items() if v.get("valueReference") in derivs]
+    assert states == list(model.states) == ["w_tr", "w_wh", "dtheta_ds"]
+    assert var["dtheta_ds"].get("unit") == "rad" and var["w_tr"].get("initial") == "exact"
+    units = {u.get("name") for u in root.find("UnitDefinitions")}
+    assert {"kg.m2", "N.m", "N", "m/s", "rad/s", "rad"} <= units
+    assert info.size_bytes == info.path.stat().st_size > 0
+
+
+# -- errors ------------------------------------------------------------------------------------
+def test_bad_suffix_refused_before_any_work(tmp_path):
+    model = templates.get("bev").compile()
+    with pytest.raises(InputFileError, match=r"must end in \.fmu, got '\.zip'"):
+        export_fmu(model, tmp_path / "bev.zip", compiler="no-such-compiler-xyz")
+
+
+def test_missing_directory_refused(tmp_path):
+    model = templates.get("bev").compile()
+    with pytest.raises(InputFileError, match="directory .* does not exist"):
+        export_fmu(model, tmp_path / "nope" / "bev.fmu", compiler="no-such-compiler-xyz")
+
+
+def test_unwritable_directory_refused_before_compiling(tmp_path, monkeypatch):
+    import drivelines.fmu as fmu
+
+    # Root may write anywhere, so the permission answer is simulated.
+    monkeypatch.setattr(fmu.os, "access", lambda *a, **k: False)
+    with pytest.raises(InputFileError, match="not writable"):
+        export_fmu(templates.get("bev").compile(), tmp_path / "bev.fmu",
+                   compiler="no-such-compiler-xyz")
+
+
+def test_no_c_compiler_is_one_clear_error(tmp_path):
+    with pytest.raises(FmuBuildError, match="needs a C compiler: 'no-such-compiler-xyz' not "
+                                            "found on PATH"):
+        export_fmu(templates.get("bev").compile(), tmp_path / "bev.fmu",
+                   compiler="no-such-compiler-xyz")
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_missing_fmi_headers(tmp_path):
+    with pytest.raises(FmuBuildError, match="no fmi3Functions.h"):
+        export_fmu(templates.get("bev").compile(), tmp_path / "bev.fmu", compiler="sh",
+                   fmi_include=tmp_path)
+
+
+@needs_fmpy
+def test_unknown_parameter(tmp_path):
+    with pytest.raises(ParameterError, match="unknown parameter 'mm'.*did you mean 'm'"):
+        templates.get("bev").compile().to_fmu(tmp_path / "bev.fmu", {"mm": 1.0}, compiler="sh")
+    assert list(tmp_path.iterdir()) == []
+
+
+@needs_fmpy
+def test_failed_compile_leaves_old_file_untouched(tmp_path):
+    target = tmp_path / "bev.fmu"
+    target.write_bytes(b"old")
+    with pytest.raises(FmuBuildError, match="compiling the model with .*false.* failed"):
+        export_fmu(templates.get("bev").compile(), target, compiler="false")
+    assert target.read_bytes() == b"old"
+    assert [p.name for p in tmp_path.iterdir()] == ["bev.fmu"]
+
+
+# -- CLI ---------------------------------------------------------------------------------------
+@needs_cc
+@needs_fmpy
+def test_cli_export_writes_a_loadable_fmu(tmp_path, capsys):
+    import fmpy
+
+    out = tmp_path / "flex.fmu"
+    code, stdout, err = run_cli(capsys, "export", "generic_flexible", "--fmu", str(out),
+                                "--param", "k_ds=3000", "--output", "gm", "--mode", "tr=2",
+                                main=main)
+    assert (code, err) == (0, "")
+    assert "FMI 3.0 model exchange" in stdout and "w_gm" in stdout
+    md = fmpy.read_model_description(str(out))
+    start = {v.name: v.start for v in md.modelVariables}
+    assert float(start["k_ds"]) == 3000.0 and float(start["i_tr"]) == 2.1   # 2nd gear
+    assert "tr=2" in md.description
+
+
+def test_cli_export_errors_exit_2(tmp_path, capsys, monkeypatch):
+    code, _, err = run_cli(capsys, "export", "bev", "--fmu", str(tmp_path / "b.txt"), main=main)
+    assert code == 2 and err.count("\n") == 1 and "must end in .fmu" in err
+    monkeypatch.setenv("CC", "no-such-compiler-xyz")
+    code, _, err = run_cli(capsys, "export", "bev", "--fmu", str(tmp_path / "b.fmu"), main=main)
+    assert code == 2 and err.count("\n") == 1 and "needs a C compiler" in err
+    assert not (tmp_path / "b.fmu").exists()
