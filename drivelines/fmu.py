@@ -82,6 +82,9 @@ class FmuExport:
         FMI 3 platform tuple of the binary, e.g. ``x86_64-linux``.
     variables : dict
         ``{"parameters": [...], "inputs": [...], "outputs": [...], "states": [...]}``.
+    phases : dict
+        Wall time per phase [s]: ``codegen`` (DaeBuilder + CasADi C code), ``compile`` (C
+        compiler), ``pack`` (zip + atomic write).
     """
 
     path: Path
@@ -90,6 +93,7 @@ class FmuExport:
     model_identifier: str
     platform: str
     variables: dict
+    phases: dict
 
 
 def _parameter_meta(name: str) -> tuple[str | None, str]:
@@ -299,8 +303,12 @@ def _fix_description(xml_path: Path, model, names: dict) -> None:
 
 
 def _compile(cc: str, include: Path, workdir: Path, sources: list[str], library: Path) -> None:
-    cmd = [cc, "-shared", "-fPIC", "-O2", "-std=c99", f"-I{include}", f"-I{workdir}",
-           *sources, "-o", str(library), "-lm"]
+    # Only the fmi3* entry points are exported: CasADi's global helpers (evaluate, start ...)
+    # stay hidden, so two FMUs loaded into one process cannot interpose each other's symbols.
+    # -O1: the generated code is straight-line arithmetic; -O2 only doubles the compile time.
+    cmd = [cc, "-shared", "-fPIC", "-O1", "-std=c99", "-fvisibility=hidden",
+           "-DCASADI_SYMBOL_EXPORT=", f"-I{include}", f"-I{workdir}", *sources,
+           "-o", str(library), "-lm"]
     try:
         proc = subprocess.run(cmd, cwd=workdir, capture_output=True, text=True, timeout=600)
     except (OSError, subprocess.TimeoutExpired) as exc:
@@ -357,7 +365,9 @@ def export_fmu(model, path: str | os.PathLike, params: Mapping[str, object] | No
         _fix_description(work / "modelDescription.xml", model, names)
         sources = sorted(f for f in files if f.endswith(".c"))
         library = work / f"{ident}{_library_suffix()}"
+        t1 = time.perf_counter()
         _compile(cc, include, work, sources, library)
+        t2 = time.perf_counter()
         entries = dict(files)
         entries[library.name] = f"binaries/{plat}/{library.name}"
 
@@ -367,6 +377,7 @@ def export_fmu(model, path: str | os.PathLike, params: Mapping[str, object] | No
                     zf.write(work / local, archived.removeprefix("./"))
 
         write_atomic(target, write, binary=True)
-    return FmuExport(path=target, size_bytes=target.stat().st_size,
-                     seconds=time.perf_counter() - t0, model_identifier=ident, platform=plat,
-                     variables=names)
+    t3 = time.perf_counter()
+    return FmuExport(path=target, size_bytes=target.stat().st_size, seconds=t3 - t0,
+                     model_identifier=ident, platform=plat, variables=names,
+                     phases={"codegen": t1 - t0, "compile": t2 - t1, "pack": t3 - t2})

@@ -27,12 +27,21 @@ DT, T_END = 0.01, 1.0
 TOL = 1e-6      # absolute, in the outputs' units; CVode at rtol 1e-12 gets ~1e-8
 
 
-def _reference(model, params, x0, steps, names):
+def _reference(model, params, x0, steps):
     """Exact response at t = k DT to piecewise-constant inputs that change on the DT grid.
 
     ``steps``: list of ``(t_on, {input: value})``: the values hold from ``t_on``.
     """
-    sysd = model.discretize(DT, params)
+    from scipy.linalg import expm   # exact ZOH step; python-control's import alone takes seconds
+
+    nm = model.numeric(params)
+    B = np.hstack([nm.B, nm.H])
+    n_x, n_v = B.shape
+    block = np.zeros((n_x + n_v, n_x + n_v))
+    block[:n_x, :n_x], block[:n_x, n_x:] = nm.A, B
+    phi = expm(block * DT)
+    Ad, Bd = phi[:n_x, :n_x], phi[:n_x, n_x:]
+    C, D = nm.C, np.hstack([nm.D, np.zeros((nm.C.shape[0], 1))])
     signals = list(model.inputs) + list(model.disturbances)
     n = int(round(T_END / DT))
     x = np.array(x0, float)
@@ -43,9 +52,8 @@ def _reference(model, params, x0, steps, names):
             if k * DT >= t_on - 1e-12:
                 for name, value in values.items():
                     v[signals.index(name)] = value
-        y = sysd.C @ x + sysd.D @ v
-        rows.append(np.concatenate([y, x]))
-        x = sysd.A @ x + sysd.B @ v
+        rows.append(np.concatenate([C @ x + D @ v, x]))
+        x = Ad @ x + Bd @ v
     return np.array(rows)
 
 
@@ -95,7 +103,7 @@ def test_flexible_step_response_matches_model(flexible):
     start = {"U_gm": 120.0, "F_road": 250.0, "dtheta_ds": 0.005, "w_tr": 2.0}
     got = _simulate(info.path, _names(info), start)
     want = _reference(model, None, [2.0, 0.0, 0.005],
-                      [(0.0, {"U_gm": 120.0, "F_road": 250.0})], _names(info))
+                      [(0.0, {"U_gm": 120.0, "F_road": 250.0})])
     assert np.abs(want[:, 0]).max() > 0.1          # the vehicle really moves
     np.testing.assert_allclose(got, want, rtol=0, atol=TOL)
 
@@ -107,8 +115,8 @@ def test_parameter_set_through_start_values_changes_response_like_model(flexible
     changed = {"k_ds": 1500.0, "m": 1800.0, "i_tr": 2.1}
     start = {"U_gm": 120.0, "dtheta_ds": 0.005}
     got = _simulate(info.path, _names(info), {**start, **changed})
-    want = _reference(model, changed, [0.0, 0.0, 0.005], [(0.0, {"U_gm": 120.0})], _names(info))
-    default = _reference(model, None, [0.0, 0.0, 0.005], [(0.0, {"U_gm": 120.0})], _names(info))
+    want = _reference(model, changed, [0.0, 0.0, 0.005], [(0.0, {"U_gm": 120.0})])
+    default = _reference(model, None, [0.0, 0.0, 0.005], [(0.0, {"U_gm": 120.0})])
     assert np.abs(want - default).max() > 1.0       # the change matters ...
     np.testing.assert_allclose(got, want, rtol=0, atol=TOL)   # ... and the FMU follows it
 
@@ -118,10 +126,8 @@ def test_parameter_set_through_start_values_changes_response_like_model(flexible
 def test_bev_exported_with_params_uses_them_as_defaults(bev):
     model, info = bev
     got = _simulate(info.path, _names(info), {"U_mot": 200.0, "F_road": 150.0})
-    want = _reference(model, {"m": 1500.0}, [0.0], [(0.0, {"U_mot": 200.0, "F_road": 150.0})],
-                      _names(info))
-    other = _reference(model, None, [0.0], [(0.0, {"U_mot": 200.0, "F_road": 150.0})],
-                       _names(info))
+    want = _reference(model, {"m": 1500.0}, [0.0], [(0.0, {"U_mot": 200.0, "F_road": 150.0})])
+    other = _reference(model, None, [0.0], [(0.0, {"U_mot": 200.0, "F_road": 150.0})])
     assert np.abs(want - other).max() > 1e-2
     np.testing.assert_allclose(got, want, rtol=0, atol=TOL)
 
@@ -135,8 +141,7 @@ def test_two_inputs_with_steps_in_time(split2):
                       dtype=[("time", float), ("U_ice", float), ("U_mot", float),
                              ("F_road", float)])
     got = _simulate(info.path, _names(info), input=signal)
-    want = _reference(model, None, [0.0], [(0.0, {"U_ice": 80.0}), (0.3, {"U_mot": -150.0})],
-                      _names(info))
+    want = _reference(model, None, [0.0], [(0.0, {"U_ice": 80.0}), (0.3, {"U_mot": -150.0})])
     k = int(round(0.3 / DT))
     assert want[k + 10, 0] < want[k, 0]            # the motor step reverses the acceleration
     np.testing.assert_allclose(got, want, rtol=0, atol=TOL)
@@ -178,6 +183,22 @@ def test_fmu_content_and_model_description(flexible):
     units = {u.get("name") for u in root.find("UnitDefinitions")}
     assert {"kg.m2", "N.m", "N", "m/s", "rad/s", "rad"} <= units
     assert info.size_bytes == info.path.stat().st_size > 0
+
+
+@needs_cc
+@needs_fmpy
+def test_binary_exports_only_the_fmi3_functions(flexible, tmp_path):
+    import ctypes
+
+    _, info = flexible
+    with zipfile.ZipFile(info.path) as zf:
+        lib_path = zf.extract(f"binaries/{fmi_platform()}/generic_flexible.so", tmp_path)
+    lib = ctypes.CDLL(lib_path)
+    lib.fmi3GetVersion.restype = ctypes.c_char_p
+    assert lib.fmi3GetVersion() == b"3.0"
+    assert hasattr(lib, "fmi3InstantiateModelExchange")
+    for internal in ("evaluate", "start", "generic_flexible"):   # CasADi's globals stay hidden
+        assert not hasattr(lib, internal)
 
 
 # -- errors ------------------------------------------------------------------------------------
