@@ -302,6 +302,28 @@ def _fix_description(xml_path: Path, model, names: dict) -> None:
     tree.write(xml_path, encoding="UTF-8", xml_declaration=True)
 
 
+#: Repairs of CasADi 3.8's FMI 3 wrapper template, applied where the text is found (the tests
+#: catch a CasADi whose template changed): (what, old, new).
+_WRAPPER_PATCHES = (
+    # Without event indicators fmi3GetEventIndicators returned fmi3Fatal, but FMI 3 importers
+    # call it with nEventIndicators = 0 (FMPy's fixed-step Euler does).
+    ("event indicators", "  // No zero crossings\n  return fmi3Fatal;",
+     "  // No zero crossings: nothing to report\n  (void)instance;\n  (void)eventIndicators;\n"
+     "  return nEventIndicators == 0 ? fmi3OK : fmi3Error;"),
+    # fmi3Get/SetFloat64 indexed their tables with any value reference, e.g. the independent
+    # variable's 4294967295: refuse unknown ones instead of reading out of bounds.
+    ("value references", "    vr = valueReferences[i];\n",
+     "    vr = valueReferences[i];\n    if (vr >= N_VAR) return fmi3Error;\n"),
+)
+
+
+def _patch_wrapper(path: Path) -> None:
+    text = path.read_text(encoding="utf-8")
+    for _, old, new in _WRAPPER_PATCHES:
+        text = text.replace(old, new)
+    path.write_text(text, encoding="utf-8")
+
+
 def _compile(cc: str, include: Path, workdir: Path, sources: list[str], library: Path) -> None:
     # Only the fmi3* entry points are exported: CasADi's global helpers (evaluate, start ...)
     # stay hidden, so two FMUs loaded into one process cannot interpose each other's symbols.
@@ -363,6 +385,7 @@ def export_fmu(model, path: str | os.PathLike, params: Mapping[str, object] | No
         with _CHDIR_LOCK, contextlib.chdir(work):
             files = dae.export_fmu({"no_warning": True, "with_serialization": False})
         _fix_description(work / "modelDescription.xml", model, names)
+        _patch_wrapper(work / f"{ident}_wrap.c")
         sources = sorted(f for f in files if f.endswith(".c"))
         library = work / f"{ident}{_library_suffix()}"
         t1 = time.perf_counter()

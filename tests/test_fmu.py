@@ -280,3 +280,44 @@ def test_cli_export_errors_exit_2(tmp_path, capsys, monkeypatch):
     code, _, err = run_cli(capsys, "export", "bev", "--fmu", str(tmp_path / "b.fmu"), main=main)
     assert code == 2 and err.count("\n") == 1 and "needs a C compiler" in err
     assert not (tmp_path / "b.fmu").exists()
+
+
+@needs_cc
+@needs_fmpy
+def test_fixed_step_euler_runs_without_event_indicators(bev):
+    """FMPy's Euler asks for the (zero) event indicators; CasADi's wrapper answered fatal."""
+    import fmpy
+
+    model, info = bev
+    res = fmpy.simulate_fmu(str(info.path), fmi_type="ModelExchange", solver="Euler",
+                            step_size=1e-3, stop_time=T_END, output_interval=DT,
+                            validate=False, start_values={"U_mot": 200.0}, output=["v_veh"])
+    want = _reference(model, {"m": 1500.0}, [0.0], [(0.0, {"U_mot": 200.0})])[:, 0]
+    assert want[-1] > 0.5
+    np.testing.assert_allclose(res["v_veh"], want, rtol=1e-3, atol=1e-6)   # Euler's error
+
+
+@needs_cc
+@needs_fmpy
+def test_unknown_value_reference_is_an_error_not_a_crash(bev, tmp_path):
+    from fmpy import extract, read_model_description
+    from fmpy.fmi1 import FMICallException
+    from fmpy.fmi3 import FMU3Model
+
+    _, info = bev
+    md = read_model_description(str(info.path), validate=False)
+    vr = {v.name: v.valueReference for v in md.modelVariables}
+    fmu = FMU3Model(guid=md.guid, unzipDirectory=extract(str(info.path), str(tmp_path)),
+                    modelIdentifier=md.modelExchange.modelIdentifier, instanceName="probe")
+    fmu.instantiate()
+    try:
+        fmu.enterInitializationMode()
+        fmu.exitInitializationMode()
+        assert fmu.getFloat64([vr["m"]]) == [1500.0]
+        for bad in (vr["time"], 10**6):
+            with pytest.raises(FMICallException, match="status 3"):
+                fmu.getFloat64([bad])
+            with pytest.raises(FMICallException, match="status 3"):
+                fmu.setFloat64([bad], [1.0])
+    finally:
+        fmu.freeInstance()
