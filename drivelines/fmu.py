@@ -17,6 +17,7 @@ from __future__ import annotations
 import contextlib
 import os
 import platform
+import re
 import shutil
 import subprocess
 import sys
@@ -56,6 +57,9 @@ _PARAMETER_KINDS = (
     ("r_", "m", "wheel radius"),
     ("gamma_", None, "planetary ratio ring/sun teeth"),
 )
+
+#: Names legal under FMI's "structured" convention that this exporter produces.
+_STRUCTURED_NAME = re.compile(r"(der\()?[A-Za-z_][A-Za-z0-9_]*\)?")
 
 _CHDIR_LOCK = threading.Lock()   # export_fmu writes into the working directory
 
@@ -288,6 +292,9 @@ def _fix_description(xml_path: Path, model, names: dict) -> None:
         if name in states:
             var.set("initial", "exact")    # the importer sets the initial state (default 0)
             var.set("start", var.get("start", "0"))
+    if not all(_STRUCTURED_NAME.fullmatch(v.get("name", "")) for v in variables):
+        # Block names may hold any character ('e-mot'): keep the model's names, flat convention.
+        root.set("variableNamingConvention", "flat")
     units = ET.Element("UnitDefinitions")
     for unit in sorted(used):
         el = ET.SubElement(units, "Unit", {"name": unit})

@@ -256,21 +256,56 @@ def test_failed_compile_leaves_old_file_untouched(tmp_path):
 
 
 # -- CLI ---------------------------------------------------------------------------------------
+TWO_SPEED_TOML = """
+description = "two-speed EV with a hyphenated motor name"
+[blocks.e-mot]
+kind = "mover"
+J = 0.1
+[blocks.tr]
+kind = "transmission"
+ratios = [2.5, 1.2]
+gear = 1
+J = 0.02
+[blocks.wh]
+kind = "wheel"
+J = 0.8
+radius = 0.3
+mass = 1400
+[[connect]]
+from = "e-mot"
+to = "tr"
+[[connect]]
+from = "tr"
+to = "wh"
+"""
+
+
 @needs_cc
 @needs_fmpy
-def test_cli_export_writes_a_loadable_fmu(tmp_path, capsys):
+def test_cli_export_toml_with_mode_param_and_odd_names(tmp_path, capsys):
     import fmpy
+    from fmpy.validation import validate_fmu
 
-    out = tmp_path / "flex.fmu"
-    code, stdout, err = run_cli(capsys, "export", "generic_flexible", "--fmu", str(out),
-                                "--param", "k_ds=3000", "--output", "gm", "--mode", "tr=2",
+    toml = tmp_path / "ev2.toml"
+    toml.write_text(TWO_SPEED_TOML)
+    out = tmp_path / "ev2.fmu"
+    code, stdout, err = run_cli(capsys, "export", str(toml), "--fmu", str(out),
+                                "--mode", "tr=2", "--param", "m=1500", "--output", "e-mot",
                                 main=main)
     assert (code, err) == (0, "")
-    assert "FMI 3.0 model exchange" in stdout and "w_gm" in stdout
+    assert "FMI 3.0 model exchange" in stdout and "w_e-mot" in stdout
+    assert validate_fmu(str(out)) == []
     md = fmpy.read_model_description(str(out))
+    assert md.variableNamingConvention == "flat"      # 'U_e-mot' is no structured name
     start = {v.name: v.start for v in md.modelVariables}
-    assert float(start["k_ds"]) == 3000.0 and float(start["i_tr"]) == 2.1   # 2nd gear
+    assert float(start["m"]) == 1500.0 and float(start["i_tr"]) == 1.2   # 2nd gear
     assert "tr=2" in md.description
+    res = fmpy.simulate_fmu(str(out), fmi_type="ModelExchange", stop_time=0.5,
+                            validate=False, start_values={"U_e-mot": 50.0},
+                            output=["v_veh", "w_e-mot"])
+    # rigid chain: motor speed = i_tr * wheel speed = i_tr * v / r
+    np.testing.assert_allclose(res["w_e-mot"][-1], 1.2 * res["v_veh"][-1] / 0.3, rtol=1e-9)
+    assert res["v_veh"][-1] > 0
 
 
 def test_cli_export_errors_exit_2(tmp_path, capsys, monkeypatch):
