@@ -29,9 +29,13 @@ import zipfile
 from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from drivelines.errors import DrivelineError, InputFileError
 from drivelines.fileio import write_atomic
+
+if TYPE_CHECKING:
+    from drivelines.model import DrivelineModel
 
 #: FMI 3 unit name -> SI base-unit exponents (FMI ``BaseUnit`` attributes).
 _UNITS = {
@@ -61,7 +65,9 @@ _PARAMETER_KINDS = (
 #: Names legal under FMI's "structured" convention that this exporter produces.
 _STRUCTURED_NAME = re.compile(r"(der\()?[A-Za-z_][A-Za-z0-9_]*\)?")
 
-_CHDIR_LOCK = threading.Lock()   # export_fmu writes into the working directory
+# CasADi's export_fmu writes into the working directory (it has no option for another one):
+# exports chdir into a private temporary directory, one at a time.
+_CHDIR_LOCK = threading.Lock()
 
 
 class FmuBuildError(DrivelineError, RuntimeError):
@@ -212,7 +218,7 @@ def check_output_path(path: str | os.PathLike) -> Path:
     return target
 
 
-def _fmu_names(model) -> dict[str, list[str]]:
+def _fmu_names(model: DrivelineModel) -> dict[str, list[str]]:
     """FMU variable names; an output that repeats a state's name gets the suffix ``_out``."""
     outputs = []
     for o in model.outputs:
@@ -222,7 +228,8 @@ def _fmu_names(model) -> dict[str, list[str]]:
             + list(model.disturbances), "outputs": outputs, "states": list(model.states)}
 
 
-def build_dae(model, params: Mapping[str, object] | None = None, identifier: str | None = None):
+def build_dae(model: DrivelineModel, params: Mapping[str, object] | None = None,
+              identifier: str | None = None):
     """The model as a :class:`casadi.DaeBuilder` with symbolic, tunable parameters.
 
     Parameters
@@ -255,7 +262,8 @@ def build_dae(model, params: Mapping[str, object] | None = None, identifier: str
     l_ = [dae.add(n, "input", {"start": 0.0, "unit": "N",
                                "description": "road load on the vehicle (resisting > 0)"})
           for n in model.disturbances]
-    x = [dae.add(n, {"unit": _state_unit(n), "description": _state_text(n)}) for n in model.states]
+    x = [dae.add(n, {"unit": _state_unit(n), "description": _state_text(n)})
+         for n in model.states]
     y = [dae.add(n, "output", {"unit": _output_unit(n), "description": _output_text(n)})
          for n in names["outputs"]]
     dyn = model.casadi_functions()["dynamics"]
@@ -271,12 +279,12 @@ def _fix_description(xml_path: Path, model, names: dict) -> None:
     """Make CasADi's modelDescription.xml validate (FMPy) and carry the model's metadata."""
     tree = ET.parse(xml_path)
     root = tree.getroot()
+    import casadi
+
     mode = ", ".join(f"{k}={v}" for k, v in model.mode.items())
     root.set("description", f"drivelines model '{model.name}'" + (f" (mode {mode})" if mode
                                                                    else "")
              + (f", reduction {model.reduction}" if model.reduction else ""))
-    import casadi
-
     root.set("generationTool", f"drivelines with CasADi {casadi.__version__}")
     variables = root.find("ModelVariables")
     used = set()
@@ -346,10 +354,13 @@ def _compile(cc: str, include: Path, workdir: Path, sources: list[str], library:
         lines = [ln for ln in proc.stderr.splitlines() if "error" in ln] or \
             proc.stderr.splitlines() or [f"exit code {proc.returncode}"]
         raise FmuBuildError(f"FMU export: compiling the model with '{cc}' failed: {lines[0]}")
+    if not library.is_file():
+        raise FmuBuildError(f"FMU export: the C compiler '{cc}' exited without error but wrote "
+                            f"no {library.name}")
 
 
-def export_fmu(model, path: str | os.PathLike, params: Mapping[str, object] | None = None, *,
-               compiler: str | None = None,
+def export_fmu(model: DrivelineModel, path: str | os.PathLike,
+               params: Mapping[str, object] | None = None, *, compiler: str | None = None,
                fmi_include: str | os.PathLike | None = None) -> FmuExport:
     """Write ``model`` as an FMI 3.0 Model Exchange FMU for this platform.
 
@@ -385,12 +396,18 @@ def export_fmu(model, path: str | os.PathLike, params: Mapping[str, object] | No
     include = find_fmi3_headers(fmi_include)
     names = _fmu_names(model)
     ident = _model_identifier(model.name)
-    dae = build_dae(model, params, ident)
+    model.resolve_parameters(params)      # ParameterError before CasADi sees the values
     plat = fmi_platform()
     with tempfile.TemporaryDirectory(prefix="drivelines-fmu-") as tmp:
         work = Path(tmp)
-        with _CHDIR_LOCK, contextlib.chdir(work):
-            files = dae.export_fmu({"no_warning": True, "with_serialization": False})
+        try:
+            dae = build_dae(model, params, ident)
+            with _CHDIR_LOCK, contextlib.chdir(work):
+                files = dae.export_fmu({"no_warning": True, "with_serialization": False})
+        except RuntimeError as exc:      # CasADi reports everything as RuntimeError
+            first = str(exc).strip().splitlines()[-1] if str(exc).strip() else repr(exc)
+            raise FmuBuildError(f"FMU export of '{model.name}': CasADi code generation "
+                                f"failed: {first}") from None
         _fix_description(work / "modelDescription.xml", model, names)
         _patch_wrapper(work / f"{ident}_wrap.c")
         sources = sorted(f for f in files if f.endswith(".c"))

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import importlib.util
 import shutil
+import sys
 import xml.etree.ElementTree as ET
 import zipfile
 
@@ -234,25 +235,60 @@ def test_no_c_compiler_is_one_clear_error(tmp_path):
 
 def test_missing_fmi_headers(tmp_path):
     with pytest.raises(FmuBuildError, match="no fmi3Functions.h"):
-        export_fmu(templates.get("bev").compile(), tmp_path / "bev.fmu", compiler="sh",
-                   fmi_include=tmp_path)
+        export_fmu(templates.get("bev").compile(), tmp_path / "bev.fmu",
+                   compiler=sys.executable, fmi_include=tmp_path)
 
 
-@needs_fmpy
-def test_unknown_parameter(tmp_path):
+@pytest.fixture
+def fake_headers(tmp_path):
+    """A directory that passes the header check (for error paths that never compile)."""
+    folder = tmp_path / "include"
+    folder.mkdir()
+    (folder / "fmi3Functions.h").write_text("/* not used */\n")
+    return folder
+
+
+def test_unknown_parameter(tmp_path, fake_headers):
     with pytest.raises(ParameterError, match="unknown parameter 'mm'.*did you mean 'm'"):
-        templates.get("bev").compile().to_fmu(tmp_path / "bev.fmu", {"mm": 1.0}, compiler="sh")
-    assert list(tmp_path.iterdir()) == []
+        templates.get("bev").compile().to_fmu(tmp_path / "bev.fmu", {"mm": 1.0},
+                                              compiler=sys.executable, fmi_include=fake_headers)
+    assert [p.name for p in tmp_path.iterdir()] == ["include"]
 
 
-@needs_fmpy
-def test_failed_compile_leaves_old_file_untouched(tmp_path):
+def test_casadi_failure_is_a_build_error(tmp_path, fake_headers, monkeypatch):
+    import casadi
+
+    def broken(self, opts):
+        raise RuntimeError("Error in DaeBuilder::export_fmu\n.../dae_builder.cpp:1: disk full")
+
+    monkeypatch.setattr(casadi.DaeBuilder, "export_fmu", broken)
+    with pytest.raises(FmuBuildError, match="'bev': CasADi code generation failed: .*disk full"):
+        export_fmu(templates.get("bev").compile(), tmp_path / "bev.fmu", compiler=sys.executable,
+                   fmi_include=fake_headers)
+    assert not (tmp_path / "bev.fmu").exists()
+
+
+def _fake_compiler(folder, exit_code, message):
+    script = folder / "fakecc"
+    script.write_text(f"#!{sys.executable}\nimport sys\nsys.stderr.write({message!r})\n"
+                      f"sys.exit({exit_code})\n")
+    script.chmod(0o755)
+    return str(script)
+
+
+@pytest.mark.parametrize("exit_code, message, match", [
+    (1, "note: x\nbev.c:3: error: boom\n", r"compiling the model with .* failed: bev.c:3: error"),
+    (0, "", "exited without error but wrote no bev.so"),
+])
+def test_failed_compile_leaves_old_file_untouched(tmp_path, fake_headers, exit_code, message,
+                                                  match):
     target = tmp_path / "bev.fmu"
     target.write_bytes(b"old")
-    with pytest.raises(FmuBuildError, match="compiling the model with .*false.* failed"):
-        export_fmu(templates.get("bev").compile(), target, compiler="false")
+    cc = _fake_compiler(fake_headers, exit_code, message)
+    with pytest.raises(FmuBuildError, match=match):
+        export_fmu(templates.get("bev").compile(), target, compiler=cc, fmi_include=fake_headers)
     assert target.read_bytes() == b"old"
-    assert [p.name for p in tmp_path.iterdir()] == ["bev.fmu"]
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["bev.fmu", "include"]
 
 
 # -- CLI ---------------------------------------------------------------------------------------
