@@ -202,6 +202,45 @@ def test_binary_exports_only_the_fmi3_functions(flexible, tmp_path):
         assert not hasattr(lib, internal)
 
 
+@needs_cc
+@needs_fmpy
+def test_directional_derivatives_are_the_state_space_matrices(flexible, tmp_path):
+    """The FMU declares providesDirectionalDerivatives: they must be A, B, H and C."""
+    from fmpy import extract, read_model_description
+    from fmpy.fmi3 import FMU3Model
+
+    model, info = flexible
+    md = read_model_description(str(info.path), validate=False)
+    with zipfile.ZipFile(info.path) as zf:
+        me = ET.fromstring(zf.read("modelDescription.xml")).find("ModelExchange")
+    assert me.get("providesDirectionalDerivatives") == "true"
+    vr = {v.name: v.valueReference for v in md.modelVariables}
+    params = {"k_ds": 3000.0, "m": 1600.0}
+    nm = model.numeric(params)
+    fmu = FMU3Model(guid=md.guid, unzipDirectory=extract(str(info.path), str(tmp_path)),
+                    modelIdentifier=md.modelExchange.modelIdentifier, instanceName="jac")
+    fmu.instantiate()
+    try:
+        fmu.setFloat64([vr[k] for k in params], list(params.values()))
+        fmu.enterInitializationMode()
+        fmu.exitInitializationMode()
+        fmu.enterContinuousTimeMode()
+        ders = [vr[f"der({x})"] for x in model.states]
+        outs = [vr[y] for y in info.variables["outputs"]]
+
+        def column(of, wrt):
+            return np.array(fmu.getDirectionalDerivative(of, [vr[wrt]], [1.0]))
+
+        A = np.column_stack([column(ders, x) for x in model.states])
+        C = np.column_stack([column(outs, x) for x in model.states])
+        np.testing.assert_allclose(A, nm.A, rtol=1e-12, atol=1e-12)
+        np.testing.assert_allclose(C, nm.C, rtol=1e-12, atol=1e-12)
+        np.testing.assert_allclose(column(ders, "U_gm"), nm.B[:, 0], rtol=1e-12, atol=1e-15)
+        np.testing.assert_allclose(column(ders, "F_road"), nm.H[:, 0], rtol=1e-12, atol=1e-15)
+    finally:
+        fmu.freeInstance()
+
+
 # -- errors ------------------------------------------------------------------------------------
 def test_bad_suffix_refused_before_any_work(tmp_path):
     model = templates.get("bev").compile()
