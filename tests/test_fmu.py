@@ -111,6 +111,19 @@ def test_flexible_step_response_matches_model(flexible):
 
 @needs_cc
 @needs_fmpy
+def test_flexible_step_response_matches_driveline_simulate(flexible):
+    """The issue's check: FMPy on the FMU equals DrivelineModel.simulate on a step to 1e-6."""
+    model, info = flexible
+    t = np.arange(int(round(T_END / DT)) + 1) * DT
+    sim = model.simulate(t, u=120.0, l=250.0, x0={"w_tr": 2.0, "dtheta_ds": 0.005})
+    got = _simulate(info.path, list(model.outputs),
+                    {"U_gm": 120.0, "F_road": 250.0, "dtheta_ds": 0.005, "w_tr": 2.0})
+    assert np.abs(sim.y[:, 0]).max() > 0.1
+    np.testing.assert_allclose(got, sim.y, rtol=0, atol=TOL)
+
+
+@needs_cc
+@needs_fmpy
 def test_parameter_set_through_start_values_changes_response_like_model(flexible):
     model, info = flexible
     changed = {"k_ds": 1500.0, "m": 1800.0, "i_tr": 2.1}
