@@ -1,4 +1,5 @@
-"""Command line: ``drivelines show|templates|cycles|perf`` (also ``python -m drivelines``).
+"""Command line: ``drivelines show|modes|draw|reference|templates|cycles|perf``
+(also ``python -m drivelines``).
 
 Errors on bad input print one line on stderr and exit with code 2, never a traceback.
 """
@@ -70,8 +71,10 @@ def _print_text(model, report: dict) -> None:
 
 
 def _cmd_show(args) -> int:
+    from drivelines.modes import mode_from_arguments
+
     topo = _load_target(args.target)
-    mode = parse_pairs(args.mode, "--mode")
+    mode = mode_from_arguments(topo, args.mode)
     params = parse_pairs(args.param, "--param")
     model = topo.compile(mode, outputs=args.output, reduction=args.reduce)
     report = _model_report(model, params, args.symbolic)
@@ -79,6 +82,36 @@ def _cmd_show(args) -> int:
         print(json.dumps(report, indent=2))
     else:
         _print_text(model, report)
+    return 0
+
+
+def _cmd_modes(args) -> int:
+    from drivelines.modes import (check_limit, format_modes, mode_combinations,
+                                  mode_from_arguments, modes_report)
+
+    topo = _load_target(args.target)
+    combos = mode_combinations(topo, mode_from_arguments(topo, args.mode),
+                               limit=check_limit(args.limit))
+    report = modes_report(topo, combos)
+    print(json.dumps(report, indent=2) if args.json else format_modes(report))
+    return 0
+
+
+def _cmd_draw(args) -> int:
+    from drivelines.draw import check_format, draw_topology
+    from drivelines.modes import mode_from_arguments
+
+    check_format(args.output)
+    topo = _load_target(args.target)
+    draw_topology(topo, args.output, mode=mode_from_arguments(topo, args.mode))
+    print(f"wrote {args.output}")
+    return 0
+
+
+def _cmd_reference(args) -> int:
+    from drivelines.reference import reference_markdown
+
+    print(reference_markdown(), end="")
     return 0
 
 
@@ -139,8 +172,9 @@ def build_parser() -> argparse.ArgumentParser:
     sub = p.add_subparsers(dest="command", required=True, parser_class=OneLineParser)
     s = sub.add_parser("show", help="compile a template or TOML topology and print its model")
     s.add_argument("target", help="template name (see 'drivelines templates') or a .toml file")
-    s.add_argument("--mode", action="append", default=[], metavar="BLOCK=STATE",
-                   help="block mode, e.g. cl=open or tr=3 (repeatable)")
+    s.add_argument("--mode", action="append", default=[], metavar="NAME|BLOCK=STATE",
+                   help="a named mode (ev1) and/or block modes, e.g. cl=open or tr=3, "
+                        "overriding it (repeatable)")
     s.add_argument("--param", action="append", default=[], metavar="NAME=VALUE",
                    help="parameter override in SI units, e.g. m=1400 (repeatable)")
     s.add_argument("--output", action="append", default=[], metavar="BLOCK",
@@ -150,6 +184,24 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--json", action="store_true", help="print one JSON object")
     s.add_argument("--symbolic", action="store_true", help="include symbolic A, B, H, C")
     s.set_defaults(func=_cmd_show)
+    m = sub.add_parser("modes", help="list the mode combinations (clutch states x gears) and "
+                                     "what each compiles to")
+    m.add_argument("target", help="template name or a .toml file")
+    m.add_argument("--mode", action="append", default=[], metavar="NAME|BLOCK=STATE",
+                   help="pin blocks to a state (or to a named mode's states) (repeatable)")
+    m.add_argument("--limit", type=int, default=256,
+                   help="largest number of combinations to check (default 256)")
+    m.add_argument("--json", action="store_true", help="print one JSON object")
+    m.set_defaults(func=_cmd_modes)
+    dr = sub.add_parser("draw", help="draw the topology (matplotlib) to .svg, .png or .pdf")
+    dr.add_argument("target", help="template name or a .toml file")
+    dr.add_argument("-o", "--output", required=True, metavar="FILE",
+                    help="output picture: .svg, .png or .pdf")
+    dr.add_argument("--mode", action="append", default=[], metavar="NAME|BLOCK=STATE",
+                    help="draw clutches and gears in this mode (repeatable)")
+    dr.set_defaults(func=_cmd_draw)
+    r = sub.add_parser("reference", help="print the DSL/TOML vocabulary reference (markdown)")
+    r.set_defaults(func=_cmd_reference)
     t = sub.add_parser("templates", help="list the templates")
     t.add_argument("--json", action="store_true")
     t.set_defaults(func=_cmd_templates)

@@ -258,12 +258,16 @@ def _state_name(var: str) -> str:
     return "w_" + var.replace(".", "_")
 
 
-def compile_topology(topo, mode, outputs, reduction, preference):
+def compile_topology(topo, mode, outputs, reduction, preference, *, structure_only=False):
     """Compile ``topo`` in ``mode``; see the module docstring for the derivation.
+
+    With ``structure_only`` the derivation stops after the checks (kinematics, inertia of every
+    degree of freedom) and returns a :class:`ModeStructure` instead, without inverting the
+    inertia matrix: :mod:`drivelines.modes` lists many mode combinations this way.
 
     Returns
     -------
-    DrivelineModel
+    DrivelineModel or ModeStructure
     """
     from drivelines.model import DrivelineModel
 
@@ -329,6 +333,10 @@ def compile_topology(topo, mode, outputs, reduction, preference):
         d = len(speed_states)
 
     _check_mass_matrix(M, values, symbols, speed_states, kin)
+    if structure_only:
+        return ModeStructure(tuple(speed_states + [f"dtheta_{ld.block}" for ld in springs]),
+                             tuple(inputs), tuple(u for u, col in zip(inputs, G_cols)
+                                                  if any(c != 0 for c in col)))
 
     Minv = M.inv() if d <= 3 else M.inv(method="LU")
     if d > 1:
@@ -381,6 +389,19 @@ def compile_topology(topo, mode, outputs, reduction, preference):
         groups={_state_name(v): tuple(g) for v, g in kin.groups.items()},
         wheel=wheel.name, reduction=None if reduction is None else reduction.name,
         loop_constraints=tuple(kin.loops or ()))
+
+
+@dataclass(frozen=True)
+class ModeStructure:
+    """What a mode combination compiles to, short of the matrices.
+
+    ``acting_inputs`` are the inputs whose torque reaches a degree of freedom (a mover locked to
+    the ground by an engaged clutch does not).
+    """
+
+    states: tuple[str, ...]
+    inputs: tuple[str, ...]
+    acting_inputs: tuple[str, ...]
 
 
 def _output_name(o: str, states) -> str:

@@ -19,8 +19,10 @@
     from = "fd"
     to = "wh"
 
-Optional: ``description``, ``prefer = ["tr"]`` (state preference), and
-``[reductions.<name>]`` with ``fast``, ``slow``, ``reaction`` (and ``parameter``, ``default``).
+Optional: ``name``, ``description``, ``prefer = ["tr"]`` (state preference),
+``[reductions.<name>]`` with ``fast``, ``slow``, ``reaction`` (and ``parameter``, ``default``), and
+named operating modes ``[modes.<name>]`` (``cl = "open"``, ``tr = 2``). The complete vocabulary is
+in ``docs/reference.md`` (``python -m drivelines.reference``).
 """
 
 from __future__ import annotations

@@ -23,6 +23,29 @@ from dataclasses import dataclass
 from drivelines.blocks import BLOCK_KINDS, Block, Ground, Mover, Planetary, Wheel
 from drivelines.errors import TopologyError, suggest
 
+#: Top-level keys of a TOML topology file and what each means (the reference is generated
+#: from this table, and ``topology_from_mapping`` accepts exactly these keys).
+TOML_TOP_LEVEL_KEYS: dict[str, str] = {
+    "name": "model name used in reports (default: the file name without .toml)",
+    "description": "one-line description of the topology",
+    "prefer": "array of block names whose speeds are preferred as states after the wheel",
+    "blocks": "one table [blocks.<name>] per block, with kind = \"<kind>\" and the kind's keys",
+    "connect": "array of tables [[connect]] with from = \"<block>[.<port>]\" (nearer the mover) "
+               "and to = \"<block>[.<port>]\" (nearer the wheel)",
+    "reductions": "tables [reductions.<name>] with fast, slow, reaction (block names) and "
+                  "optional parameter (default \"beta\") and default (1.0)",
+    "modes": "tables [modes.<name>]: a named operating mode, block = state for blocks with "
+             "modes (clutch = \"engaged\" | \"open\", transmission = gear number)",
+}
+#: Keys of a ``[reductions.<name>]`` table: key -> (required, meaning).
+REDUCTION_KEYS: dict[str, tuple[bool, str]] = {
+    "fast": (True, "block whose speed is imposed: w_fast = parameter * w_slow"),
+    "slow": (True, "block the imposed speed is proportional to"),
+    "reaction": (True, "mover whose torque holds the ratio (it leaves the inputs)"),
+    "parameter": (False, "name of the ratio parameter (default \"beta\")"),
+    "default": (False, "default value of the ratio parameter [-] (default 1.0)"),
+}
+
 
 @dataclass(frozen=True)
 class Connection:
@@ -81,6 +104,7 @@ class Topology:
         self._connections: list[Connection] = []
         self._problems: list[str] = []
         self._reductions: dict[str, Reduction] = {}
+        self._modes: dict[str, dict[str, object]] = {}
         self.state_preference: tuple[str, ...] = ()
 
     # -- building ----------------------------------------------------------------------------
@@ -113,6 +137,30 @@ class Topology:
         self._reductions[reduction.name] = reduction
         return self
 
+    def add_mode(self, name: str, mapping: Mapping[str, object]) -> Topology:
+        """Register a named operating mode: ``add_mode("ev1", {"c1": "engaged", "tr": 2})``.
+
+        Blocks with modes that the mapping leaves out keep their defaults. The mapping is checked
+        with the topology (:meth:`problems`), so blocks may be added after the mode.
+
+        Parameters
+        ----------
+        name : str
+            Mode name, selectable with ``compile("ev1")`` or ``drivelines show --mode ev1``.
+        mapping : mapping
+            Block name -> state (clutch ``"engaged"``/``"open"``, transmission gear number).
+        """
+        if not isinstance(name, str) or not name or "=" in name or name != name.strip():
+            self._problems.append(f"mode name {name!r} is invalid (non-empty, no '=' or spaces)")
+        elif name in self._modes:
+            self._problems.append(f"mode '{name}' is defined twice")
+        elif not isinstance(mapping, Mapping):
+            self._problems.append(f"mode '{name}': expected a table of block = state, "
+                                  f"got {mapping!r}")
+        else:
+            self._modes[name] = dict(mapping)
+        return self
+
     def prefer_states(self, *blocks: str) -> Topology:
         """Prefer these blocks' speeds as states (after the wheel), e.g. ``tr`` as in Eq. 4.15."""
         self.state_preference = tuple(blocks)
@@ -130,6 +178,39 @@ class Topology:
     @property
     def reductions(self) -> Mapping[str, Reduction]:
         return dict(self._reductions)
+
+    @property
+    def modes(self) -> dict[str, dict[str, object]]:
+        """Named operating modes: mode name -> {block: state} as given."""
+        return {k: dict(v) for k, v in self._modes.items()}
+
+    def mode_mapping(self, mode: str | Mapping[str, object] | None = None,
+                     overrides: Mapping[str, object] | None = None) -> dict[str, object]:
+        """The block -> state mapping of a named mode (or a mapping) with ``overrides`` on top.
+
+        Parameters
+        ----------
+        mode : str or mapping, optional
+            A name registered with :meth:`add_mode` / ``[modes.<name>]``, or a mapping.
+        overrides : mapping, optional
+            Block -> state pairs replacing the named mode's (``--mode ev1 --mode c3=engaged``).
+
+        Raises
+        ------
+        TopologyError
+            Unknown mode name (with the closest match).
+        """
+        if mode is None:
+            out: dict[str, object] = {}
+        elif isinstance(mode, str):
+            if mode not in self._modes:
+                raise TopologyError(f"topology '{self.name}': unknown mode '{mode}' "
+                                    f"({suggest(mode, self._modes)})")
+            out = dict(self._modes[mode])
+        else:
+            out = dict(mode)
+        out.update(overrides or {})
+        return out
 
     def movers(self) -> list[Mover]:
         return [b for b in self._blocks.values() if isinstance(b, Mover)]
@@ -198,6 +279,7 @@ class Topology:
         problems = list(self._problems)
         for block in self._blocks.values():
             problems += block.problems()
+        problems += self._named_mode_problems()
         wheels = [b for b in self._blocks.values() if isinstance(b, Wheel)]
         problems += self._wheel_problems(wheels)
         connections = self.resolved_connections(problems)
@@ -264,6 +346,26 @@ class Topology:
                                 f"'{wheel}' nor to any mover")
         return problems
 
+    def _named_mode_problems(self) -> list[str]:
+        """One message per bad key of a named mode, naming the mode and the key."""
+        problems = []
+        choices = self.mode_choices()
+        for mname, mapping in self._modes.items():
+            for key, value in mapping.items():
+                block = self._blocks.get(key)
+                where = f"mode '{mname}', key '{key}'"
+                if block is None:
+                    problems.append(f"{where}: unknown block '{key}' ({suggest(str(key), choices)})")
+                elif not block.modes():
+                    problems.append(f"{where}: {block.kind} '{key}' has no modes (blocks with "
+                                    f"modes: {', '.join(choices) or 'none'})")
+                else:
+                    try:
+                        block.parse_mode(value)
+                    except ValueError as exc:
+                        problems.append(f"{where}: {exc} ({suggest(str(value), block.modes())})")
+        return problems
+
     def validate(self) -> Topology:
         """Raise :class:`TopologyError` listing every problem; return ``self`` when valid."""
         problems = self.problems()
@@ -296,15 +398,16 @@ class Topology:
         return parsed
 
     # -- compiling ---------------------------------------------------------------------------
-    def compile(self, mode: Mapping[str, object] | None = None, *,
+    def compile(self, mode: str | Mapping[str, object] | None = None, *,
                 outputs: Iterable[str] = (), reduction: str | Reduction | None = None,
                 prefer: Iterable[str] = ()):
         """Derive the state-space model ``x' = A x + B u + H l, y = C x + D u``.
 
         Parameters
         ----------
-        mode : mapping, optional
-            Block name -> mode value: ``{"cl": "open", "tr": 3}``. Defaults come from the blocks.
+        mode : str or mapping, optional
+            Block name -> mode value: ``{"cl": "open", "tr": 3}``, or the name of a mode
+            registered with :meth:`add_mode` (``"ev1"``). Defaults come from the blocks.
         outputs : iterable of str
             Extra outputs besides the vehicle speed ``v_veh`` [m/s]: block names (their output
             shaft speed [rad/s]), ``block.port`` names, or state names.
@@ -320,7 +423,7 @@ class Topology:
         from drivelines.compiler import compile_topology
 
         self.validate()
-        parsed = self.parse_mode(mode)
+        parsed = self.parse_mode(self.mode_mapping(mode) if isinstance(mode, str) else mode)
         if isinstance(reduction, str):
             if reduction not in self._reductions:
                 raise TopologyError(f"topology '{self.name}': unknown reduction '{reduction}' "
@@ -337,8 +440,8 @@ def topology_from_mapping(data: Mapping, name: str = "topology") -> Topology:
     raised together as one :class:`TopologyError`.
     """
     problems: list[str] = []
-    topo = Topology(name, str(data.get("description", "")))
-    known_top = {"blocks", "connect", "description", "name", "reductions", "prefer"}
+    topo = Topology(str(data.get("name") or name), str(data.get("description", "")))
+    known_top = TOML_TOP_LEVEL_KEYS
     for key in data:
         if key not in known_top:
             problems.append(f"unknown top-level key '{key}' ({suggest(key, known_top)})")
@@ -381,6 +484,10 @@ def topology_from_mapping(data: Mapping, name: str = "topology") -> Topology:
             problems.append(f"connection #{k}: unknown keys {', '.join(sorted(extra))}")
         topo.connect(str(entry["from"]), str(entry["to"]))
     for rname, spec in (data.get("reductions") or {}).items():
+        for key in (spec if isinstance(spec, Mapping) else ()):
+            if key not in REDUCTION_KEYS:
+                problems.append(f"reduction '{rname}': unknown key '{key}' "
+                                f"({suggest(key, REDUCTION_KEYS)})")
         try:
             topo.add_reduction(Reduction(str(rname), str(spec["fast"]), str(spec["slow"]),
                                          str(spec["reaction"]), str(spec.get("parameter", "beta")),
@@ -390,6 +497,16 @@ def topology_from_mapping(data: Mapping, name: str = "topology") -> Topology:
     prefer = data.get("prefer", [])
     if prefer:
         topo.prefer_states(*[str(p) for p in prefer])
+    modes = data.get("modes", {})
+    if not isinstance(modes, Mapping):
+        problems.append("'modes' must be tables [modes.<name>] of block = state")
+        modes = {}
+    for mname, spec in modes.items():
+        if not isinstance(spec, Mapping):
+            problems.append(f"mode '{mname}': expected a table [modes.{mname}] of block = state, "
+                            f"got {spec!r}")
+            continue
+        topo.add_mode(str(mname), spec)
     problems += [p for p in topo.problems() if p not in problems]
     if problems:
         raise TopologyError(problems)
