@@ -18,7 +18,7 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 
 from drivelines.cli_support import parse_pairs
-from drivelines.errors import DrivelineError, ParameterError, TopologyError
+from drivelines.errors import DrivelineError, ParameterError, TopologyError, suggest
 from drivelines.topology import Topology
 
 #: Default largest number of combinations :func:`mode_combinations` checks.
@@ -73,6 +73,13 @@ def mode_from_arguments(topo: Topology, items: Sequence[str]) -> dict[str, objec
     if len(names) > 1:
         raise ParameterError(f"--mode: at most one named mode, got {', '.join(names)}")
     pairs = parse_pairs([s for s in items if "=" in s], "--mode")
+    if names and names[0] not in topo.modes:
+        name, blocks = names[0], topo.blocks
+        if name in blocks and blocks[name].modes():
+            raise ParameterError(f"--mode '{name}': expected BLOCK=STATE or a named mode; "
+                                 f"'{name}' is a block ({name}={'|'.join(blocks[name].modes())})")
+        raise ParameterError(f"--mode '{name}': unknown named mode of topology '{topo.name}' "
+                             f"({suggest(name, topo.modes)}); or give BLOCK=STATE pairs")
     return topo.mode_mapping(names[0] if names else None, pairs)
 
 
@@ -153,7 +160,8 @@ def modes_report(topo: Topology, combos: list[ModeCombination]) -> dict:
 
 def format_modes(report: dict) -> str:
     """The text printed by ``drivelines modes``."""
-    lines = [f"{report['name']}: {report['n_combinations']} mode combinations "
+    n = report["n_combinations"]
+    lines = [f"{report['name']}: {n} mode combination{'s' if n != 1 else ''} "
              f"({report['n_compile']} compile, {report['n_fail']} fail)"]
     if not report["blocks_with_modes"]:
         lines.append("  no block has modes (clutches and transmissions have)")

@@ -85,7 +85,7 @@ def test_templates_listing(capsys):
 @pytest.mark.parametrize("args, pattern", [
     (["show", "spilt"], "unknown template 'spilt' (did you mean 'split'?"),
     (["show", "generic", "--mode", "cl=half"], "mode must be engaged or open"),
-    (["show", "generic", "--mode", "cl"], "--mode 'cl': expected NAME=VALUE"),
+    (["show", "generic", "--mode", "cl"], "--mode 'cl': expected BLOCK=STATE or a named mode"),
     (["show", "generic", "--param", "J_gm=-2"], "'J_gm': must be >= 0"),
     (["show", "generic", "--param", "mass=2"], "unknown parameter 'mass'"),
     (["show", "generic", "--output", "fdd"], "unknown block or state 'fdd'"),
