@@ -225,6 +225,25 @@ class Topology:
         """Block name -> the mode values it accepts, for blocks that have modes."""
         return {n: b.modes() for n, b in self._blocks.items() if b.modes()}
 
+    # -- exchange ----------------------------------------------------------------------------
+    def to_toml(self, path: str | None = None) -> str:
+        """The topology as TOML text (:mod:`drivelines.toml_writer`); also written to ``path``
+        atomically when given. Loading it back compiles to the same model."""
+        from drivelines.toml_writer import topology_to_toml
+
+        text = topology_to_toml(self)
+        if path is not None:
+            from drivelines.fileio import write_atomic
+
+            write_atomic(path, lambda fh: fh.write(text))
+        return text
+
+    def draw(self, path: str, mode: str | Mapping[str, object] | None = None) -> None:
+        """Draw the topology to a ``.svg``, ``.png`` or ``.pdf`` (:mod:`drivelines.draw`)."""
+        from drivelines.draw import draw_topology
+
+        draw_topology(self, path, mode=mode)
+
     # -- validation --------------------------------------------------------------------------
     def _wheel_problems(self, wheels: list[Wheel]) -> list[str]:
         if not wheels:
