@@ -170,13 +170,15 @@ class Mover(Block):
     name : str
         Block name; the input torque is ``U_<name>`` [N·m].
     J : float, optional
-        Rotor inertia [kg·m²].
+        Rotor inertia [kg·m²] (parameter ``J_<name>``).
     b : float, optional
-        Viscous friction [N·m·s/rad].
-    role : str
-        ``generic``, ``engine``, ``motor`` or ``generator`` (informational).
-    decoupled : bool
-        Set for a mover intentionally not linked to the wheels (a range extender's APU).
+        Viscous friction [N·m·s/rad] (parameter ``b_<name>``).
+    role : str, optional
+        ``generic``, ``engine``, ``motor`` or ``generator`` (informational, for naming and for
+        downstream components).
+    decoupled : bool, optional
+        Set for a mover intentionally not linked to the wheels (a range extender's APU); its
+        group is then not required to reach the wheel.
     """
 
     J: float | None = None
@@ -215,8 +217,10 @@ class Gear(Block):
     ----------
     ratio : float
         Speed ratio input/output [-], > 0; parameter ``i_<name>``.
-    J, b : float, optional
-        Inertia [kg·m²] and friction [N·m·s/rad] acting on the output shaft.
+    J : float, optional
+        Inertia [kg·m²] on the output shaft (parameter ``J_<name>``).
+    b : float, optional
+        Viscous friction [N·m·s/rad] on the output shaft (parameter ``b_<name>``).
     """
 
     ratio: float | None = None
@@ -265,8 +269,10 @@ class Transmission(Gear):
         Ratio of each gear [-], all > 0.
     gear : int
         Default engaged gear, 1-based.
-    J, b : float, optional
-        Inertia [kg·m²] and friction [N·m·s/rad] on the output shaft.
+    J : float, optional
+        Inertia [kg·m²] on the output shaft (parameter ``J_<name>``).
+    b : float, optional
+        Viscous friction [N·m·s/rad] on the output shaft (parameter ``b_<name>``).
     """
 
     ratios: tuple[float, ...] = ()
@@ -315,7 +321,15 @@ class Clutch(Block):
     """A clutch: ``engaged`` joins its two shafts, ``open`` splits them (a mode, not a multiplier).
 
     An open clutch transmits no torque, so the blocks above it become a separate degree of
-    freedom in the compiled model.
+    freedom in the compiled model. Its state is a mode (``--mode cl=open``, ``[modes.<name>]``).
+
+    Mode values: ``engaged`` (also ``closed``, ``true``, ``1``) or ``open`` (also
+    ``disengaged``, ``false``, ``0``).
+
+    Parameters
+    ----------
+    engaged : bool, optional
+        Default state: ``true`` engaged (joined), ``false`` open; a mode overrides it.
     """
 
     engaged: bool = True
@@ -366,11 +380,17 @@ class Shaft(Block):
     Parameters
     ----------
     k : float, optional
-        Torsional stiffness [N·m/rad], > 0; giving it makes the shaft flexible.
+        Torsional stiffness [N·m/rad], > 0 (parameter ``k_<name>``); giving it makes the shaft
+        flexible, with a twist state ``dtheta_<name>``.
     c : float, optional
-        Torsional damping [N·m·s/rad], >= 0 (flexible shafts only).
-    J, b : float, optional
-        Inertia [kg·m²] and friction [N·m·s/rad].
+        Torsional damping [N·m·s/rad], >= 0, flexible shafts only (parameter ``c_<name>``).
+    J : float, optional
+        Inertia [kg·m²] on the downstream end (parameter ``J_<name>``).
+    b : float, optional
+        Viscous friction [N·m·s/rad] on the downstream end (parameter ``b_<name>``).
+    flexible : bool, optional
+        ``true`` marks the shaft flexible explicitly (``k`` is then required); a shaft with
+        ``k`` is flexible either way.
     """
 
     k: float | None = None
@@ -500,7 +520,7 @@ class Wheel(Block):
     J : float, optional
         Inertia of all wheels [kg·m²] (parameter ``J_<name>``).
     b : float, optional
-        Viscous friction at the wheels [N·m·s/rad].
+        Viscous friction at the wheels [N·m·s/rad] (parameter ``b_<name>``).
     """
 
     radius: float | None = None
@@ -535,7 +555,10 @@ class Wheel(Block):
 
 @dataclass(frozen=True)
 class Ground(Block):
-    """The fixed frame: whatever port is connected to it stands still (a locked ring, a brake)."""
+    """The fixed frame: whatever port is connected to it stands still (a locked ring, a brake).
+
+    It has no keys and one port, ``frame``; several ports may be connected to one ground.
+    """
 
     kind: ClassVar[str] = "ground"
     port_names: ClassVar[tuple[str, ...]] = ("frame",)
