@@ -167,8 +167,11 @@ def draw_topology(topo, path: str | Path, mode: str | Mapping[str, object] | Non
         if title is None:
             title = topo.name + (f" — {topo.description}" if topo.description else "")
             if states:
-                label = f"mode {mode}: " if isinstance(mode, str) else "mode: "
-                title += "\n" + label + ", ".join(f"{k}={v}" for k, v in states.items())
+                from drivelines.modes import named_matches
+
+                named = named_matches(topo, states)
+                title += "\nmode: " + ", ".join(f"{k}={v}" for k, v in states.items()) + (
+                    f"  (named: {', '.join(named)})" if named else "")
         ax.set_title(title, fontsize=9)
         meta = {"Date": None} if fmt in ("svg", "pdf") else {}
         try:

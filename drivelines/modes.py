@@ -83,7 +83,8 @@ def mode_from_arguments(topo: Topology, items: Sequence[str]) -> dict[str, objec
     return topo.mode_mapping(names[0] if names else None, pairs)
 
 
-def _named_matches(topo: Topology, combo: Mapping[str, object]) -> tuple[str, ...]:
+def named_matches(topo: Topology, combo: Mapping[str, object]) -> tuple[str, ...]:
+    """Named modes whose every given key agrees with ``combo`` (parsed block -> state)."""
     blocks = topo.blocks
     out = []
     for name, mapping in topo.modes.items():
@@ -129,7 +130,7 @@ def mode_combinations(topo: Topology, fixed: Mapping[str, object] | None = None,
     out = []
     for values in itertools.product(*choices.values()):
         combo = dict(zip(names, values))
-        named = _named_matches(topo, combo)
+        named = named_matches(topo, combo)
         try:
             s = compile_topology(topo, combo, (), None, topo.state_preference,
                                  structure_only=True)

@@ -61,7 +61,7 @@ def test_svg_shows_names_ratios_and_mode(tmp_path):
     out = tmp_path / "volt.svg"
     topo.draw(str(out), mode="ev2")
     svg = out.read_text()
-    for text in ("c1: open", "c2: engaged", "c3: open", "mode ev2:", "pg  (γ = 2.24)",
+    for text in ("c1: open", "c2: engaged", "c3: open", "(named: ev2)", "pg  (γ = 2.24)",
                  "ring", "carrier", "sun", "hs (flexible)", "k = 10000, c = 20", "i = 2.16",
                  "frame (ground)", "r = 0.32 m", "generator", "engine"):
         assert text in svg, text
@@ -107,7 +107,7 @@ def test_cli_draw(tmp_path, capsys):
     assert code == 0, err
     assert text.strip() == f"wrote {out}"
     svg = out.read_text()
-    assert "cl: open" in svg and "gear 4 of 6" in svg and "mode ev:" not in svg
+    assert "cl: open" in svg and "gear 4 of 6" in svg and "(named: ev)" in svg
     code, _, err = run_cli(capsys, "draw", "bev", "-o", str(tmp_path / "no" / "d.png"),
                            main=main)
     assert code == 2 and "does not exist" in err and len(err.strip().splitlines()) == 1
