@@ -295,10 +295,9 @@ class Topology:
 
     def problems(self) -> list[str]:
         """Every structural problem of the topology (empty when it can be compiled)."""
-        problems = list(self._problems)
+        problems = list(self._problems) + self._named_mode_problems()
         for block in self._blocks.values():
             problems += block.problems()
-        problems += self._named_mode_problems()
         wheels = [b for b in self._blocks.values() if isinstance(b, Wheel)]
         problems += self._wheel_problems(wheels)
         connections = self.resolved_connections(problems)
@@ -374,7 +373,8 @@ class Topology:
                 block = self._blocks.get(key)
                 where = f"mode '{mname}', key '{key}'"
                 if block is None:
-                    problems.append(f"{where}: unknown block '{key}' ({suggest(str(key), choices)})")
+                    problems.append(f"{where}: unknown block '{key}' "
+                                    f"({suggest(str(key), choices)})")
                 elif not block.modes():
                     problems.append(f"{where}: {block.kind} '{key}' has no modes (blocks with "
                                     f"modes: {', '.join(choices) or 'none'})")
