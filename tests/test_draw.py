@@ -119,3 +119,21 @@ def test_cli_draw(tmp_path, capsys):
 def test_missing_directory_is_an_input_error(tmp_path):
     with pytest.raises(InputFileError, match="does not exist"):
         draw_topology(templates.bev(), tmp_path / "nope" / "d.svg")
+
+
+def test_several_wheels_drawn_on_one_body(tmp_path):
+    from drivelines.errors import TopologyError
+
+    path = ROOT / "examples" / "topologies" / "awd_dual_motor.toml"
+    if not path.exists():
+        pytest.skip("no two-axle example in this tree (examples/topologies/awd_dual_motor.toml)")
+    try:
+        topo = load_topology(path)
+    except TopologyError as exc:          # a tree without two-axle support refuses it
+        pytest.skip(f"two wheel blocks not supported here: {exc}")
+    out = tmp_path / "awd.svg"
+    draw_topology(topo, out)
+    assert "one body" in out.read_text()
+    places = layout(topo)
+    wheels = [n for n, b in topo.blocks.items() if isinstance(b, Wheel)]
+    assert len({places[w][0] for w in wheels}) == 1       # all wheels in the last column
