@@ -162,15 +162,15 @@ def draw_topology(topo, path: str | Path, mode: str | Mapping[str, object] | Non
             _draw_edge(ax, blocks, xy, c)
         wheels = [n for n, b in blocks.items() if isinstance(b, Wheel)]
         if len(wheels) > 1:      # several wheel blocks roll on one body: tie them visibly
-            xw = max(xy[n][0] for n in wheels) + 0.62
+            xw = max(xy[n][0] for n in wheels) + 0.95
             ys = [xy[n][1] for n in wheels]
             ax.plot([xw, xw], [min(ys), max(ys)], color="#555555", lw=1.2, ls="--", zorder=1)
             for n in wheels:
                 ax.plot([xy[n][0] + 0.45, xw], [xy[n][1]] * 2, color="#555555", lw=1.2,
                         ls="--", zorder=1)
-            _label(ax, xw + 0.12, sum(ys) / len(ys), "one body\n(no slip)", fontsize=7,
+            _label(ax, xw + 0.22, sum(ys) / len(ys), "one body\n(no slip)", fontsize=7,
                    rotation=90)
-        ax.set_xlim(-_DX * 0.5, (n_cols - 0.5) * _DX + (0.4 if len(wheels) > 1 else 0.0))
+        ax.set_xlim(-_DX * 0.5, (n_cols - 0.5) * _DX + (0.9 if len(wheels) > 1 else 0.0))
         top = max(y + _height(blocks[n]) / 2 for n, (_, y) in xy.items()) + 0.15
         bottom = min(y - _height(blocks[n]) / 2 for n, (_, y) in xy.items()) - 0.15
         ax.set_ylim(bottom, top)
