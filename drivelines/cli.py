@@ -1,5 +1,4 @@
-"""Command line: ``drivelines show|modes|draw|reference|templates|cycles|perf``
-(also ``python -m drivelines``).
+"""Command line: ``drivelines show|templates|cycles|perf`` (also ``python -m drivelines``).
 
 Errors on bad input print one line on stderr and exit with code 2, never a traceback.
 """
