@@ -45,10 +45,11 @@ def _model_report(model, params, symbolic: bool) -> dict:
     }
     if symbolic:
         report["symbolic"] = model.symbolic_strings()
+        report["structured"] = model.structured_equations().to_dict()
     return report
 
 
-def _print_text(model, report: dict) -> None:
+def _print_text(model, report: dict, expanded: bool = False) -> None:
     import numpy as np
 
     from drivelines.analysis import Verdict
@@ -60,8 +61,11 @@ def _print_text(model, report: dict) -> None:
     print(f"  inputs  u = [{', '.join(report['inputs'])}]   [N·m]")
     print("  load    l = [F_road]   [N]")
     print(f"  outputs y = [{', '.join(report['outputs'])}]")
-    print("equations (x' = A x + B u + H l, y = C x):")
-    for line in model.equations():
+    if expanded:
+        print("equations (x' = A x + B u + H l, y = C x):")
+    else:
+        print("equations (structured; --expanded for x' = A x + B u + H l multiplied out):")
+    for line in model.equations(expanded=expanded):
         print("  " + line)
     np.set_printoptions(precision=5, suppress=False, linewidth=110)
     for key in ("A", "B", "H", "C"):
@@ -74,11 +78,18 @@ def _cmd_show(args) -> int:
     mode = parse_pairs(args.mode, "--mode")
     params = parse_pairs(args.param, "--param")
     model = topo.compile(mode, outputs=args.output, reduction=args.reduce)
+    if args.latex:
+        if args.json or args.expanded:
+            raise ParameterError("--latex prints only the LaTeX fragment: drop "
+                                 + ("--json" if args.json else "--expanded"))
+        model.resolve_parameters(params)   # a bad --param still fails
+        print(model.latex(), end="")
+        return 0
     report = _model_report(model, params, args.symbolic)
     if args.json:
         print(json.dumps(report, indent=2))
     else:
-        _print_text(model, report)
+        _print_text(model, report, expanded=args.expanded)
     return 0
 
 
@@ -148,7 +159,12 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--reduce", default=None, metavar="NAME",
                    help="apply a named reduction (split: 'beta')")
     s.add_argument("--json", action="store_true", help="print one JSON object")
-    s.add_argument("--symbolic", action="store_true", help="include symbolic A, B, H, C")
+    s.add_argument("--symbolic", action="store_true",
+                   help="JSON: include symbolic A, B, H, C and the structured form")
+    s.add_argument("--expanded", action="store_true",
+                   help="print x' = A x + B u + H l multiplied out instead of the structured form")
+    s.add_argument("--latex", action="store_true",
+                   help="print the structured equations as a LaTeX fragment (amsmath align)")
     s.set_defaults(func=_cmd_show)
     t = sub.add_parser("templates", help="list the templates")
     t.add_argument("--json", action="store_true")

@@ -380,7 +380,8 @@ def compile_topology(topo, mode, outputs, reduction, preference):
         road_vector=h, speed_rows=speed_map, port_rows=dict(row),
         groups={_state_name(v): tuple(g) for v, g in kin.groups.items()},
         wheel=wheel.name, reduction=None if reduction is None else reduction.name,
-        loop_constraints=tuple(kin.loops or ()))
+        loop_constraints=tuple(kin.loops or ()), stiffness_matrix=Km, twist_matrix=E,
+        loads=tuple(loads))
 
 
 def _output_name(o: str, states) -> str:

@@ -105,6 +105,11 @@ class DrivelineModel:
     reduction: str | None = None
     #: Kinematic loops whose ratios agree at the defaults: (lhs, rhs, speed variable).
     loop_constraints: tuple = ()
+    #: Spring columns ``K`` (d x n_twist) [N·m/rad] and twist map ``E`` (``theta' = E q``).
+    stiffness_matrix: sp.Matrix | None = field(default=None, repr=False)
+    twist_matrix: sp.Matrix | None = field(default=None, repr=False)
+    #: The blocks' loads (:class:`drivelines.blocks.Load`) the matrices were assembled from.
+    loads: tuple = field(default=(), repr=False)
 
     # -- parameters --------------------------------------------------------------------------
     @cached_property
@@ -243,8 +248,18 @@ class DrivelineModel:
         return {k: [[sp.sstr(e) for e in M.row(i)] for i in range(M.shape[0])]
                 for k, M in (("A", self.A), ("B", self.B), ("H", self.H), ("C", self.C))}
 
-    def equations(self) -> list[str]:
-        """Readable state equations ``d/dt x_i = ...`` and output equations."""
+    def equations(self, expanded: bool = False) -> list[str]:
+        """Readable equations, one per line.
+
+        Parameters
+        ----------
+        expanded : bool
+            False (default): the structured form ``M q' = -D q - K theta + G u + h l``,
+            ``theta' = E q``, ``y = C x`` in named speed ratios and reflected inertias
+            (:mod:`drivelines.equations`). True: ``d/dt x_i = ...`` with A, B, H multiplied out.
+        """
+        if not expanded:
+            return self.structured_equations().lines()
         lines = []
         x = [sp.Symbol(s) for s in self.states]
         u = [sp.Symbol(s) for s in self.inputs]
@@ -256,6 +271,20 @@ class DrivelineModel:
         for k, o in enumerate(self.outputs):
             lines.append(f"{o} = {sp.sstr(y[k])}")
         return lines
+
+    def structured_equations(self):
+        """The structured form (:class:`drivelines.equations.StructuredEquations`), cached."""
+        return self._structured
+
+    @cached_property
+    def _structured(self):
+        from drivelines.equations import structured_equations
+
+        return structured_equations(self)
+
+    def latex(self) -> str:
+        """The structured equations as a LaTeX fragment (``align`` environments, amsmath)."""
+        return self.structured_equations().latex()
 
     def speed_of(self, block: str) -> sp.Expr:
         """Speed of a block's output shaft as a linear expression in the speed states [rad/s]."""
