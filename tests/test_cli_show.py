@@ -60,7 +60,7 @@ def test_show_modes_params_outputs(capsys):
 def test_show_text_prints_equations(capsys):
     code, out, _ = run_cli(capsys, "show", "generic_flexible")
     assert code == 0
-    assert "d/dt dtheta_ds = -w_wh + w_tr/i_fd" in out
+    assert "dtheta_ds' = n_ds_in_tr*w_tr - w_wh" in out and "n_ds_in_tr = n_fd_tr" in out
     assert "controllable: yes (rank 3 of 3)" in out
 
 

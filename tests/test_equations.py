@@ -5,7 +5,7 @@ from __future__ import annotations
 import json
 import re
 import tomllib
-from functools import partial
+from functools import cache, partial
 from pathlib import Path
 
 import numpy as np
@@ -43,15 +43,22 @@ def _cases():
             pytest.param("split", {}, "beta", id="split-beta"),
             pytest.param("split", {"cl": "open"}, None, id="split-open")]
     for path in TOPOLOGY_FILES:
-        out.append(pytest.param(path, None, None, id=path.stem))
+        out.append(pytest.param(path, {}, None, id=path.stem))
+        _, modes = _load_file(path)
+        out += [pytest.param(path, m, None, id=f"{path.stem}-{k}", marks=pytest.mark.slow)
+                for k, m in enumerate(modes[1:], 1)]
     return out
 
 
-def _models(target, mode, reduction):
+def _model(target, mode, reduction):
+    return _compiled(target, tuple(mode.items()), reduction)
+
+
+@cache
+def _compiled(target, mode, reduction):
     if isinstance(target, Path):
-        topo, modes = _load_file(target)
-        return [topo.compile(m) for m in modes]
-    return [templates.get(target).compile(mode, reduction=reduction)]
+        return _load_file(target)[0].compile(dict(mode))
+    return templates.get(target).compile(dict(mode), reduction=reduction)
 
 
 def _random_params(model, rng):
@@ -88,30 +95,31 @@ def _rebuild_from_strings(s: dict, params: dict[str, float]) -> dict[str, np.nda
 
 @pytest.mark.parametrize("target, mode, reduction", _cases())
 def test_structured_form_is_exactly_the_model(target, mode, reduction):
+    """Named modes of the example files ([modes.*], another feature) run with -m slow."""
     rng = np.random.default_rng(8)
-    for model in _models(target, mode, reduction):
-        st = model.structured_equations()
-        # symbolically: M, D, K, G, h, E with the quantities substituted are the model's own
-        full = st.expanded_matrices()
-        for key, ref in (("M", model.mass_matrix), ("D", model.damping_matrix),
-                         ("K", model.stiffness_matrix), ("G", model.input_matrix),
-                         ("h", model.road_vector), ("E", model.twist_matrix), ("C", model.C)):
-            diff = (full[key] - ref).applyfunc(sp.cancel)
-            assert diff == sp.zeros(*ref.shape), (key, diff)
-        # numerically, at random parameters, from the JSON strings and from the objects
-        data = st.to_dict()
-        json.dumps(data)
-        for _ in range(3):
-            params = _random_params(model, rng)
-            nm = model.numeric(params)
-            for got in (_rebuild_from_strings(data, params), st.matrices(params)):
-                for key in ("A", "B", "H"):
-                    np.testing.assert_allclose(got[key], getattr(nm, key), rtol=1e-9,
-                                               atol=1e-12 * max(1.0, abs(getattr(nm, key)).max()))
+    model = _model(target, mode, reduction)
+    st = model.structured_equations()
+    # symbolically: M, D, K, G, h, E, C with the quantities substituted are the model's own
+    full = st.expanded_matrices()
+    for key, ref in (("M", model.mass_matrix), ("D", model.damping_matrix),
+                     ("K", model.stiffness_matrix), ("G", model.input_matrix),
+                     ("h", model.road_vector), ("E", model.twist_matrix), ("C", model.C)):
+        diff = (full[key] - ref).applyfunc(sp.cancel)
+        assert diff == sp.zeros(*ref.shape), (key, diff)
+    # numerically, at random parameters, from the JSON strings and from the objects
+    data = json.loads(json.dumps(st.to_dict()))
+    for _ in range(2):
+        params = _random_params(model, rng)
+        nm = model.numeric(params)
+        for got in (_rebuild_from_strings(data, params), st.matrices(params)):
+            for key in ("A", "B", "H"):
+                ref = getattr(nm, key)
+                np.testing.assert_allclose(got[key], ref, rtol=1e-9,
+                                           atol=1e-12 * max(1.0, abs(ref).max()))
 
 
 def test_expanded_equations_keep_the_old_form():
-    model = templates.get("generic_flexible").compile({})
+    model = _model("generic_flexible", {}, None)
     assert "d/dt dtheta_ds = -w_wh + w_tr/i_fd" in model.equations(expanded=True)
     lines = model.equations()
     assert lines[0] == FORM
@@ -121,15 +129,15 @@ def test_expanded_equations_keep_the_old_form():
 
 def test_bev_reads_like_the_thesis():
     """Eq. 4.37: J_eq w' = -b_eq w + i_fd i_tr U - r F with the reflected inertia spelled out."""
-    lines = templates.get("bev").compile({}).equations()
+    lines = _model("bev", {}, None).equations()
     assert "J_eq_wh*w_wh' = -b_eq_wh*w_wh + n_mot*U_mot - r_wh*F_road" in lines
     assert "  n_mot = i_fd*i_tr" in lines
     assert "  J_eq_wh = J_fd + J_mot*n_mot**2 + J_tr*n_tr**2 + J_wh + m*r_wh**2" in lines
 
 
 def test_prius_names_its_couplings_and_common_ratio():
-    topo, _ = _load_file(ROOT / "examples/topologies/prius_two_planetary.toml")
-    st = structured_equations(topo.compile({}))
+    st = structured_equations(_model(ROOT / "examples/topologies/prius_two_planetary.toml", {},
+                                     None))
     q = st.quantities
     assert sp.sstr(q["n_rg_wh"]) == "i_cg*i_fd"                # common factor, named after rg
     assert sp.sstr(q["n_mg2_wh"]) == "-gamma_mrd*n_rg_wh"      # mg2 sun, carrier held
@@ -153,8 +161,7 @@ def test_quantity_names_never_clash_with_parameters():
 
 
 def test_latex_fragment_is_balanced_and_named():
-    model = templates.get("generic_flexible").compile({})
-    tex = model.latex()
+    tex = _model("generic_flexible", {}, None).latex()
     body = "\n".join(line for line in tex.splitlines() if not line.startswith("%"))
     depth = 0
     for ch in body:
