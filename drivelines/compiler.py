@@ -323,9 +323,12 @@ def compile_topology(topo, mode, outputs, reduction, preference):
 
     state_vars = list(kin.dof_vars)
     speed_states = [_state_name(v) for v in state_vars]
+    reduction_maps = None
     if reduction is not None:
-        M, Dm, Km, G, h, E, row, speed_states, inputs = _reduce(
+        full = dict(speed_states=tuple(speed_states), rows=dict(row), inputs=tuple(inputs))
+        M, Dm, Km, G, h, E, row, speed_states, inputs, P, V = _reduce(
             reduction, topo, mode, M, Dm, Km, G, h, E, row, speed_states, inputs, symbols)
+        reduction_maps = dict(full, P=P, V=V)
         d = len(speed_states)
 
     _check_mass_matrix(M, values, symbols, speed_states, kin)
@@ -381,7 +384,7 @@ def compile_topology(topo, mode, outputs, reduction, preference):
         groups={_state_name(v): tuple(g) for v, g in kin.groups.items()},
         wheel=wheel.name, reduction=None if reduction is None else reduction.name,
         loop_constraints=tuple(kin.loops or ()), stiffness_matrix=Km, twist_matrix=E,
-        loads=tuple(loads))
+        loads=tuple(loads), reduction_maps=reduction_maps)
 
 
 def _output_name(o: str, states) -> str:
@@ -411,7 +414,11 @@ def _output_row(o, topo, mode, row, states, nf):
 
 
 def _reduce(red, topo, mode, M, Dm, Km, G, h, E, row, speed_states, inputs, symbols):
-    """Impose ``w_fast = beta * w_slow`` held by the reacting mover; project out its torque."""
+    """Impose ``w_fast = beta * w_slow`` held by the reacting mover; project out its torque.
+
+    ``q_full = V q`` and the reduced equations are ``P`` times the full ones, so
+    ``M_r = P M V``, ``D_r = P D V``, ``K_r = P K``, ``G_r = P G``, ``h_r = P h``, ``E_r = E V``.
+    """
     blocks = topo.blocks
     beta = symbols[red.parameter]
     fast = row[blocks[red.fast].speed_variable(mode.get(red.fast))]
@@ -452,7 +459,8 @@ def _reduce(red, topo, mode, M, Dm, Km, G, h, E, row, speed_states, inputs, symb
     E_r = cancel(E * V)
     row_r = {v: cancel(r * V) for v, r in row.items()}
     states_r = [s for k, s in enumerate(speed_states) if k != j]
-    return M_r, D_r, K_r, G_r, h_r, E_r, row_r, states_r, [inputs[k] for k in keep_inputs]
+    return (M_r, D_r, K_r, G_r, h_r, E_r, row_r, states_r, [inputs[k] for k in keep_inputs],
+            P, V)
 
 
 def _check_mass_matrix(M, values, symbols, states, kin):

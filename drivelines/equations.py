@@ -71,13 +71,12 @@ class StructuredEquations:
     E: sp.Matrix
     C: sp.Matrix
     reduction: str | None = None
+    reduction_note: str = ""
 
     # -- exact reconstruction ----------------------------------------------------------------
     def expanded_matrices(self) -> dict[str, sp.Matrix]:
         """M, D, K, G, h, E, C with every named quantity substituted (parameters only)."""
-        full: dict[sp.Symbol, sp.Expr] = {}
-        for name, expr in self.quantities.items():
-            full[sp.Symbol(name, real=True)] = expr.xreplace(full)
+        full = _substitution(self.quantities)
         return {k: getattr(self, k).xreplace(full) for k in "M D K G h E C".split()}
 
     def matrices(self, params: dict[str, float]) -> dict[str, np.ndarray]:
@@ -131,15 +130,28 @@ class StructuredEquations:
         """The structured equations as text lines (SymPy syntax for every expression)."""
         q, th = self.speed_states, self.twist_states
         dyn, twist, out = self._rows(sp.sstr, str, lambda s: f"{s}'", "*")
-        lines = [f"{FORM}",
-                 f"  q = [{', '.join(q)}]   theta = [{', '.join(th)}]"
-                 + (f"   (reduction '{self.reduction}')" if self.reduction else "")]
+        lines = [f"{FORM}", f"  q = [{', '.join(q)}]   theta = [{', '.join(th)}]"]
+        if self.reduction:
+            note = self.reduction_note or f"reduction '{self.reduction}'"
+            lines += ["  " + part for part in note.splitlines()]
         lines += [f"{lhs} = {rhs}" for lhs, rhs in dyn + twist + out]
         if self.quantities:
-            lines.append("where (n_X_Y: speed of X per unit speed state w_Y; J_eq, b_eq: "
-                         "inertia, damping reflected to a state)")
+            lines.append(f"where ({self._legend()})")
             lines += [f"  {k} = {sp.sstr(v)}" for k, v in self.quantities.items()]
         return lines
+
+    def _legend(self) -> str:
+        kinds = {re.match(r"[a-z]+|[A-Z]+_[a-z]+", k).group() for k in self.quantities}
+        out = []
+        if "n" in kinds:
+            out.append("n_X_Y: speed of X per unit speed state w_Y")
+        if kinds & {"J_eq", "b_eq"}:
+            out.append("J_eq, b_eq: inertia, damping reflected to a state")
+        if kinds & {"J_red", "b_red"}:
+            out.append("J_red, b_red: the same after the reduction")
+        if "s" in kinds:
+            out.append("s1, s2...: common subexpressions")
+        return "; ".join(out)
 
     def latex(self) -> str:
         """A LaTeX fragment (``align`` environments; needs ``amsmath``) of the structured form."""
@@ -153,7 +165,9 @@ class StructuredEquations:
                                      lambda s: _latex_dot(latex_name(s)), r"\,")
         body = [f"{lhs} &= {rhs}" for lhs, rhs in dyn + twist + out]
         text = [f"% Structured equations of the driveline model '{self.name}' (drivelines)",
-                "% " + FORM + (f"; reduction '{self.reduction}'" if self.reduction else ""),
+                "% " + FORM] + ["% " + part for part in (
+                    self.reduction_note or f"reduction '{self.reduction}'").splitlines()
+                    if self.reduction] + [
                 r"\begin{align}", " \\\\\n".join(body), r"\end{align}"]
         if self.quantities:
             text += ["where", r"\begin{align*}",
@@ -169,7 +183,7 @@ class StructuredEquations:
 
         return {"form": FORM, "q": list(self.speed_states), "theta": list(self.twist_states),
                 "u": list(self.inputs), "l": ["F_road"], "y": list(self.outputs),
-                "reduction": self.reduction,
+                "reduction": self.reduction, "reduction_note": self.reduction_note,
                 "quantities": {k: sp.sstr(v) for k, v in self.quantities.items()},
                 **{k: rows(getattr(self, k)) for k in "M D K G h E C".split()}}
 
@@ -259,18 +273,23 @@ def structured_equations(model) -> StructuredEquations:
     K_model = model.stiffness_matrix if model.stiffness_matrix is not None \
         else (-(model.mass_matrix * model.A[:d, d:])).applyfunc(sp.cancel)
     if model.reduction is None and model.loads:
-        quantities, M, D, K, G, h, E = _from_loads(model, d, short, names)
+        quantities, M, D, K, G, h, E = _from_loads(model, model.port_rows, short, names)
+        note = ""
+    elif model.loads and model.reduction_maps:
+        quantities, M, D, K, G, h, E, note = _reduced(model, short, names)
     else:
         quantities, M, D, K, G, h, E = _from_matrices(model, K_model, E_model, short, names)
+        note = ""
     return StructuredEquations(
         name=model.name, speed_states=tuple(q), twist_states=tuple(th), inputs=model.inputs,
         outputs=model.outputs, parameters=tuple(model.parameters), quantities=quantities,
-        M=M, D=D, K=K, G=G, h=h, E=E, C=model.C, reduction=model.reduction)
+        M=M, D=D, K=K, G=G, h=h, E=E, C=model.C, reduction=model.reduction,
+        reduction_note=note)
 
 
-def _from_loads(model, d, short, names):
+def _from_loads(model, rows, short, names, name_entries=True):
     """Rebuild M, D, K, G, h, E from the loads with each kinematic ratio named once."""
-    rows, sym = model.port_rows, model.symbols
+    sym, d = model.symbols, len(short)
     ratio_defs: dict[str, sp.Expr] = {}
     ratio_of: dict[tuple[str, int], sp.Expr] = {}
 
@@ -315,6 +334,49 @@ def _from_loads(model, d, short, names):
     return quantities, M, D, K, G, h, E
 
 
+def _reduced(model, short, names):
+    """A reduced model as ``P (full form) V``: the full structure, then the two maps named."""
+    maps = model.reduction_maps
+    full_q = maps["speed_states"]
+    full_short = [s[2:] if s.startswith("w_") else s for s in full_q]
+    quantities, M, D, K, G, h, E = _from_loads(model, maps["rows"], full_short, names)
+    P, V = maps["P"].copy(), maps["V"].copy()
+    kept = [full_q.index(s) for s in model.states[:len(short)]]
+    gone = [k for k in range(len(full_q)) if k not in kept]
+    for i in range(V.shape[0]):          # V: q_full = V q (the constraint on the dropped state)
+        for j in range(V.shape[1]):
+            if not V[i, j].is_Number:
+                name = names.fresh(f"v_{full_short[i]}_{short[j]}")
+                quantities[name], V[i, j] = V[i, j], _symbol(name)
+    # P keeps every full row but the reacting one (jr) and adds a multiple of it to each
+    jr = next(c for c in range(P.shape[1])
+              if P[:, [k for k in range(P.shape[1]) if k != c]] == sp.eye(P.shape[0]))
+    own = [k for k in range(P.shape[1]) if k != jr]
+    dropped = [c for c, u in enumerate(maps["inputs"]) if u not in model.inputs]
+    full = _substitution(quantities)
+    for i in range(P.shape[0]):
+        if not P[i, jr].is_Number:
+            # written in the named ratios when it is -G[k, reaction] / G[jr, reaction]
+            named = [-G[own[i], c] / G[jr, c] for c in dropped if G[jr, c] != 0]
+            expr = next((e for e in named if sp.cancel(e.xreplace(full) - P[i, jr]) == 0),
+                        P[i, jr])
+            name = names.fresh(f"p_{full_short[own[i]]}_{full_short[jr]}")
+            quantities[name], P[i, jr] = expr, _symbol(name)
+    keep_u = [maps["inputs"].index(u) for u in model.inputs]
+    dropped_u = [u for u in maps["inputs"] if u not in model.inputs]
+    Mr, Dr = (P * M * V).applyfunc(sp.expand), (P * D * V).applyfunc(sp.expand)
+    for X, letter in ((Mr, "J_red"), (Dr, "b_red")):
+        _name_unsymmetric(X, letter, short, names, quantities, diag=letter + "_{}")
+    Gr = (P * G[:, keep_u]) if keep_u else sp.zeros(len(short), 0)
+    note = (f"reduction '{model.reduction}': [{', '.join(full_q)}] = V q "
+            f"({', '.join(full_q[k] for k in gone)} follows; v_ entries), the full rows "
+            f"combined by P (p_ entries) to drop {', '.join(dropped_u) or 'no input'}:\n"
+            "  M = P M_full V, D = P D_full V, K = P K_full, G = P G_full, h = P h_full, "
+            "E = E_full V  (J_eq, b_eq: the full model's)")
+    return (quantities, Mr, Dr, (P * K).applyfunc(sp.expand), Gr.applyfunc(sp.expand),
+            (P * h).applyfunc(sp.expand), (E * V).applyfunc(sp.expand), note)
+
+
 def _factor_ratios(ratio_defs, names) -> dict[str, sp.Expr]:
     """Common factors of the ratios (``sympy.cse``), named after the ratio they equal if any."""
     keys = list(ratio_defs)
@@ -335,7 +397,15 @@ def _factor_ratios(ratio_defs, names) -> dict[str, sp.Expr]:
     return out
 
 
-def _name_entries(X, letter, short, names, quantities) -> None:
+def _substitution(quantities) -> dict[sp.Symbol, sp.Expr]:
+    """Quantity symbol -> its definition in parameters only."""
+    full: dict[sp.Symbol, sp.Expr] = {}
+    for name, expr in quantities.items():
+        full[_symbol(name)] = expr.xreplace(full)
+    return full
+
+
+def _name_entries(X, letter, short, names, quantities, diag=None) -> None:
     """Name every compound entry of ``X`` (symmetric): ``J_eq_<state>`` on the diagonal, ``J_<a>_<b>`` off."""
     d = X.shape[0]
     for i in range(d):
@@ -343,7 +413,8 @@ def _name_entries(X, letter, short, names, quantities) -> None:
             e = X[i, j]
             if e.is_Number or isinstance(e, sp.Symbol):
                 continue
-            base = f"{letter}_eq_{short[i]}" if i == j else f"{letter}_{short[i]}_{short[j]}"
+            base = (diag or f"{letter}_eq_{{}}").format(short[i]) if i == j \
+                else f"{letter}_{short[i]}_{short[j]}"
             name = names.fresh(base)
             quantities[name] = e
             X[i, j] = _symbol(name)
@@ -376,7 +447,7 @@ def _from_matrices(model, K, E, short, names):
     return quantities, M, D, K, G, h, E
 
 
-def _name_unsymmetric(X, letter, short, names, quantities) -> None:
+def _name_unsymmetric(X, letter, short, names, quantities, diag=None) -> None:
     """As :func:`_name_entries` for a reduced (no longer symmetric) matrix."""
     d = X.shape[0]
     for i in range(d):
@@ -384,7 +455,8 @@ def _name_unsymmetric(X, letter, short, names, quantities) -> None:
             e = X[i, j]
             if e.is_Number or isinstance(e, sp.Symbol):
                 continue
-            base = f"{letter}_eq_{short[i]}" if i == j else f"{letter}_{short[i]}_{short[j]}"
+            base = (diag or f"{letter}_eq_{{}}").format(short[i]) if i == j \
+                else f"{letter}_{short[i]}_{short[j]}"
             name = names.fresh(base)
             quantities[name] = e
             X[i, j] = _symbol(name)

@@ -110,6 +110,9 @@ class DrivelineModel:
     twist_matrix: sp.Matrix | None = field(default=None, repr=False)
     #: The blocks' loads (:class:`drivelines.blocks.Load`) the matrices were assembled from.
     loads: tuple = field(default=(), repr=False)
+    #: A reduced model's full form: ``speed_states``, ``rows`` (port rows), ``inputs`` before the
+    #: reduction and the maps ``P``, ``V`` (``q_full = V q``, ``M = P M_full V``, ...).
+    reduction_maps: dict | None = field(default=None, repr=False)
 
     # -- parameters --------------------------------------------------------------------------
     @cached_property

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import re
 import tomllib
@@ -13,6 +14,8 @@ import pytest
 import sympy as sp
 
 from _shared import run_cli
+from hypothesis import given
+from test_properties import build_chain, fast, flexible_chains, wheels
 from drivelines import templates
 from drivelines.cli import main
 from drivelines.equations import FORM, latex_name, structured_equations
@@ -118,6 +121,21 @@ def test_structured_form_is_exactly_the_model(target, mode, reduction):
                                            atol=1e-12 * max(1.0, abs(ref).max()))
 
 
+@fast(10)
+@given(chain=flexible_chains(max_flex=2, max_rigid=4), wheel=wheels)
+def test_structured_form_of_random_chains(chain, wheel):
+    """Random chains of gears, movers, clutches and up to two flexible shafts."""
+    model = build_chain(chain, wheel).compile()
+    st = model.structured_equations()
+    full = st.expanded_matrices()
+    for key, ref in (("M", model.mass_matrix), ("D", model.damping_matrix),
+                     ("K", model.stiffness_matrix), ("E", model.twist_matrix)):
+        assert (full[key] - ref).applyfunc(sp.cancel) == sp.zeros(*ref.shape), key
+    got, nm = st.matrices(dict(model.parameters)), model.numeric()
+    for key in ("A", "B", "H"):
+        np.testing.assert_allclose(got[key], getattr(nm, key), rtol=1e-9, atol=1e-12)
+
+
 def test_expanded_equations_keep_the_old_form():
     model = _model("generic_flexible", {}, None)
     assert "d/dt dtheta_ds = -w_wh + w_tr/i_fd" in model.equations(expanded=True)
@@ -143,6 +161,31 @@ def test_prius_names_its_couplings_and_common_ratio():
     assert sp.sstr(q["n_mg2_wh"]) == "-gamma_mrd*n_rg_wh"      # mg2 sun, carrier held
     assert sp.sstr(q["J_ice_wh"]) == "J_mg1*n_mg1_ice*n_mg1_wh"
     assert st.M[0, 1] == st.M[1, 0] == sp.Symbol("J_ice_wh", real=True)
+
+
+def test_reduced_split_is_the_full_form_combined_by_p_and_v():
+    """The thesis' one-state split (w_ice = beta w_mot, U_gen reacting) as P (full) V."""
+    lines = _model("split", {}, "beta").equations()
+    assert "J_red_wh*w_wh' = -b_red_wh*w_wh + U_ice + n_mot_wh*p_ice_wh*U_mot " \
+           "- p_ice_wh*r_wh*F_road" in lines
+    assert "  v_ice_wh = beta*i_fd" in lines and "  p_ice_wh = -n_gen_ice/n_gen_wh" in lines
+    assert "  J_eq_ice = J_gen*n_gen_ice**2 + J_ice" in lines      # the full model's
+
+
+@pytest.mark.parametrize("name, reduction", [("split", "beta"), ("generic_flexible", None)])
+def test_models_without_loads_name_matrix_entries_with_cse(name, reduction):
+    """A model built without its loads (hand-made) still gets an exact structured form."""
+    model = dataclasses.replace(_model(name, {}, reduction), loads=(), reduction_maps=None)
+    st = structured_equations(model)
+    assert any(re.fullmatch(r"s\d+", k) for k in st.quantities)       # sympy.cse names
+    assert "J_eq_wh" in st.quantities and not any(k.startswith("n_") for k in st.quantities)
+    full = st.expanded_matrices()
+    for key, ref in (("M", model.mass_matrix), ("D", model.damping_matrix),
+                     ("G", model.input_matrix), ("h", model.road_vector)):
+        assert (full[key] - ref).applyfunc(sp.cancel) == sp.zeros(*ref.shape), key
+    got, nm = st.matrices(dict(model.parameters)), model.numeric()
+    for key in ("A", "B", "H"):
+        np.testing.assert_allclose(got[key], getattr(nm, key), rtol=1e-9, atol=1e-12)
 
 
 def test_quantity_names_never_clash_with_parameters():
