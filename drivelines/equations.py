@@ -16,10 +16,11 @@ with every entry written in named intermediate quantities, each defined once:
   ``b_<state>_<state>`` of ``D = sum b N^T N + sum c E^T E``.
 
 The structure is rebuilt from the blocks' loads stored on the model, so it is the derivation,
-not a simplification of ``A``. A model reduced with a named reduction only keeps its reduced
-matrices: its entries are named as above and their common subexpressions pulled out by
-``sympy.cse``. :meth:`StructuredEquations.matrices` turns the form back into ``A, B, H`` (the
-tests check it equals the model at random parameters).
+not a simplification of ``A``. A reduced model is the full form combined by the reduction's maps
+(``q_full = V q``, ``M = P M_full V``, ...; entries ``v_``, ``p_``, ``J_red_``, ``b_red_``). A
+model without stored loads (built by hand) gets its matrix entries named and their common
+subexpressions ``s1, s2, ...`` pulled out by ``sympy.cse``. :meth:`StructuredEquations.matrices`
+turns the form back into ``A, B, H`` (the tests check it equals the model at random parameters).
 """
 
 from __future__ import annotations
@@ -29,6 +30,8 @@ from dataclasses import dataclass
 
 import numpy as np
 import sympy as sp
+
+from drivelines.errors import ParameterError
 
 #: The form every structured model follows (printed in the header and stored in the JSON).
 FORM = "M q' = -D q - K theta + G u + h l,  theta' = E q,  y = C x"
@@ -52,8 +55,12 @@ class StructuredEquations:
     M, D, K, G, h, E, C : sympy.Matrix
         Inertia [kg·m²], damping [N·m·s/rad], stiffness [N·m/rad], input map [-], road map [m],
         twist map [-] and output map, in parameters and quantity symbols.
+    parameters : tuple of str
+        The model's parameter names (the other free symbols).
     reduction : str or None
         The reduction applied to the model (its matrices are then the reduced ones).
+    reduction_note : str
+        How the reduced matrices follow from the full ones (empty without a reduction).
     """
 
     name: str
@@ -87,7 +94,16 @@ class StructuredEquations:
         dict
             ``M, D, K, G, h, E, C`` and the state space ``A, B, H`` they give
             (``A = [[-M^-1 D, -M^-1 K], [E, 0]]``, ``B = [M^-1 G; 0]``, ``H = [M^-1 h; 0]``).
+
+        Raises
+        ------
+        ParameterError
+            A parameter of the model has no value in ``params``.
         """
+        missing = [k for k in self.parameters if k not in params]
+        if missing:
+            raise ParameterError(f"model '{self.name}': no value for parameter '{missing[0]}' "
+                                 "(use model.resolve_parameters(...) for the defaults)")
         env: dict[sp.Symbol, sp.Expr] = {sp.Symbol(k, positive=True): sp.Float(v)
                                          for k, v in params.items()}
         for name, expr in self.quantities.items():
@@ -131,17 +147,21 @@ class StructuredEquations:
         q, th = self.speed_states, self.twist_states
         dyn, twist, out = self._rows(sp.sstr, str, lambda s: f"{s}'", "*")
         lines = [f"{FORM}", f"  q = [{', '.join(q)}]   theta = [{', '.join(th)}]"]
-        if self.reduction:
-            note = self.reduction_note or f"reduction '{self.reduction}'"
-            lines += ["  " + part for part in note.splitlines()]
+        lines += ["  " + part for part in self._note()]
         lines += [f"{lhs} = {rhs}" for lhs, rhs in dyn + twist + out]
         if self.quantities:
             lines.append(f"where ({self._legend()})")
             lines += [f"  {k} = {sp.sstr(v)}" for k, v in self.quantities.items()]
         return lines
 
+    def _note(self) -> list[str]:
+        if not self.reduction:
+            return []
+        return (self.reduction_note or f"reduction '{self.reduction}'").splitlines()
+
     def _legend(self) -> str:
-        kinds = {re.match(r"[a-z]+|[A-Z]+_[a-z]+", k).group() for k in self.quantities}
+        kinds = {m.group() for m in (re.match(r"[a-z]+|[A-Z]+_[a-z]+", k)
+                                     for k in self.quantities) if m}
         out = []
         if "n" in kinds:
             out.append("n_X_Y: speed of X per unit speed state w_Y")
@@ -165,10 +185,9 @@ class StructuredEquations:
                                      lambda s: _latex_dot(latex_name(s)), r"\,")
         body = [f"{lhs} &= {rhs}" for lhs, rhs in dyn + twist + out]
         text = [f"% Structured equations of the driveline model '{self.name}' (drivelines)",
-                "% " + FORM] + ["% " + part for part in (
-                    self.reduction_note or f"reduction '{self.reduction}'").splitlines()
-                    if self.reduction] + [
-                r"\begin{align}", " \\\\\n".join(body), r"\end{align}"]
+                "% " + FORM]
+        text += ["% " + part for part in self._note()]
+        text += [r"\begin{align}", " \\\\\n".join(body), r"\end{align}"]
         if self.quantities:
             text += ["where", r"\begin{align*}",
                      " \\\\\n".join(f"{latex_name(k)} &= {printer(v)}"
@@ -406,7 +425,8 @@ def _substitution(quantities) -> dict[sp.Symbol, sp.Expr]:
 
 
 def _name_entries(X, letter, short, names, quantities, diag=None) -> None:
-    """Name every compound entry of ``X`` (symmetric): ``J_eq_<state>`` on the diagonal, ``J_<a>_<b>`` off."""
+    """Name every compound entry of symmetric ``X``: ``J_eq_<s>`` on the diagonal, ``J_<a>_<b>``
+    off it (``diag`` overrides the diagonal pattern)."""
     d = X.shape[0]
     for i in range(d):
         for j in range(i, d):

@@ -188,6 +188,16 @@ def test_models_without_loads_name_matrix_entries_with_cse(name, reduction):
         np.testing.assert_allclose(got[key], getattr(nm, key), rtol=1e-9, atol=1e-12)
 
 
+def test_matrices_needs_every_parameter():
+    from drivelines.errors import ParameterError
+
+    st = _model("bev", {}, None).structured_equations()
+    params = dict(_model("bev", {}, None).parameters)
+    del params["J_fd"]
+    with pytest.raises(ParameterError, match="no value for parameter 'J_fd'"):
+        st.matrices(params)
+
+
 def test_quantity_names_never_clash_with_parameters():
     from drivelines.blocks import Gear, Mover, Wheel
     from drivelines.topology import Topology
@@ -203,9 +213,12 @@ def test_quantity_names_never_clash_with_parameters():
     assert "n_n" in st.quantities and sp.sstr(st.quantities["n_n"]) == "i_g"
 
 
-def test_latex_fragment_is_balanced_and_named():
-    tex = _model("generic_flexible", {}, None).latex()
-    body = "\n".join(line for line in tex.splitlines() if not line.startswith("%"))
+@pytest.mark.parametrize("target, reduction", [(n, None) for n in templates.TEMPLATES]
+                         + [("split", "beta"), (ROOT / "examples/topologies/prius_two_planetary.toml",
+                                                None)])
+def test_latex_fragment_is_balanced(target, reduction):
+    st = _model(target, {}, reduction).structured_equations()
+    body = "\n".join(line for line in st.latex().splitlines() if not line.startswith("%"))
     depth = 0
     for ch in body:
         depth += {"{": 1, "}": -1}.get(ch, 0)
@@ -214,13 +227,19 @@ def test_latex_fragment_is_balanced_and_named():
     envs = re.findall(r"\\(begin|end)\{([^}]*)\}", body)
     assert envs == [("begin", "align"), ("end", "align"), ("begin", "align*"), ("end", "align*")]
     assert body.count(r"\left(") == body.count(r"\right)")
+    rows = [line for line in body.splitlines() if "&=" in line]
+    # one row per equation and per quantity, each "lhs &= rhs" in LaTeX (no sympy str syntax)
+    n_eq = len(st.speed_states) + len(st.twist_states) + len(st.outputs)
+    assert len(rows) == n_eq + len(st.quantities)
+    for r in rows:
+        assert r.count("&=") == 1 and "**" not in r and "'" not in r and r.count("$") == 0
+
+
+def test_latex_uses_the_names():
+    tex = _model("generic_flexible", {}, None).latex()
     assert r"J_{\mathrm{eq,tr}}\,\dot{\omega}_{\mathrm{tr}} &=" in tex
     assert r"n_{\mathrm{fd,tr}} &= \frac{1}{i_{\mathrm{fd}}}" in tex
-    # every row is "lhs &= rhs" and both sides are plain math (no sympy str leftovers)
-    for row in re.split(r"\\\\\n", body):
-        for line in row.splitlines():
-            if "&=" in line:
-                assert "**" not in line and "d/dt" not in line
+    assert r"\dot{\Delta\theta}_{\mathrm{ds}} &= n_{\mathrm{ds,in,tr}}\,\omega_{\mathrm{tr}}" in tex
 
 
 @pytest.mark.parametrize("name, expected", [("w_wh", r"\omega_{\mathrm{wh}}"),
