@@ -1,28 +1,46 @@
 """Controllability and observability of compiled driveline models (thesis Eq. 4.31-4.36).
 
-Two methods:
+Three verdicts, all built from the small structured matrices of the derivation
+(``M q' = -D q - K theta + G u + h l``, ``theta' = E q``, ``y = C x``), never from the expanded A:
 
-* **numeric**: the Kalman matrices at a parameter set, rank by SVD with the tolerance
-  ``rtol * sigma_max`` (default ``rtol = 1e-9``, SI units as the states are); the lost
-  directions are the singular vectors of the negligible singular values.
-* **symbolic**: the Kalman matrices in the parameter symbols; their *generic* rank is the rank
-  at random rational parameter points evaluated exactly (Schwartz-Zippel: a rank deficiency that
-  holds generically holds at every point, a spurious drop at a random point has probability ~0;
-  the maximum over three points is taken).
+* **numeric** (:func:`analyse`, the default): the model in *energy coordinates*
+  ``z = [L^T q; sqrt(k) theta]`` (``M = L L^T``), where the conservative part of ``A`` is
+  skew-symmetric, time-scaled by ``||A_z||_2``, inputs and outputs normalised; then an orthogonal
+  staircase (controllability Hessenberg) reduction with the relative tolerance ``rtol``, and a PBH
+  test at each eigenvalue of the controllable (observable) part for the margin. The *margin* is
+  the smallest singular value the verdict relies on (relative to the scaled problem): a
+  perturbation of that relative size would lose a direction. A margin below ``weak`` flags the
+  verdict *weak* and names the direction that hangs on the small coupling.
+* **exact** (:func:`analyse_exact`): every float parameter converted exactly to a rational,
+  ``A, B, C`` assembled in rational arithmetic, exact controllable/observable subspaces (Krylov
+  iteration with exact reduced row echelon bases) and exact null spaces for the lost directions.
+* **generic** (:func:`analyse_symbolic`): the exact verdict at random rational parameter points;
+  the generic rank is the maximum (Schwartz-Zippel: a deficiency holding for all parameters holds
+  at every point, a spurious drop at a random point has probability ~0).
 
 Directions are named in the state names, which are block speeds (``w_<block>``) and twists
-(``dtheta_<shaft>``); the blocks rigidly attached to each speed state are listed too.
+(``dtheta_<shaft>``); the blocks rigidly attached to each speed state are listed too. Lost
+controllability directions are functionals of the state (combinations no input can move), lost
+observability directions are state directions (motions no output sees).
 """
 
 from __future__ import annotations
 
 import random
+import weakref
 from dataclasses import asdict, dataclass, field
+from fractions import Fraction
 
 import numpy as np
 import sympy as sp
 
+from drivelines.errors import ParameterError
 from drivelines.model import DrivelineModel
+
+#: Default relative rank tolerance of the numeric verdict (scaled problem, norm 1).
+RTOL = 1e-10
+#: Margins below this flag a verdict as weak (it hangs on a small coupling).
+WEAK = 1e-4
 
 
 def controllability_matrix(A, B):
@@ -59,7 +77,22 @@ class Verdict:
     uncontrollable, unobservable : list of str
         The lost directions as combinations of state names, e.g. ``"w_ice"``.
     method : str
-        ``"numeric (SVD, rtol=1e-09)"`` or ``"symbolic (generic rank, exact)"``.
+        How the verdict was reached (numeric with its tolerance, exact, or generic).
+    groups : dict
+        Speed state -> the blocks rigidly attached to it.
+    controllability_margin, observability_margin : float or None
+        Numeric verdict only: the smallest singular value the retained rank relies on, relative
+        to the scaled problem (1 = as strong as the fastest dynamics); 0 when nothing is retained.
+    controllability_residual, observability_residual : float or None
+        Numeric verdict only: the largest singular value treated as zero (0 if none).
+    weakly_controllable, weakly_observable : bool
+        The margin is below the weak threshold: the verdict hangs on a small coupling.
+    weak_uncontrollable, weak_unobservable : list of str
+        The directions that would be lost without that small coupling.
+    weak_controllability_reason, weak_observability_reason : str
+        Why the verdict is weak: ``"carried only by friction/damping (b_x=0.002)"`` (the rank
+        drops with all frictions and dampings zero; the parameters that alone restore it are
+        named) or ``"margin 3e-06 < 0.0001"``.
     """
 
     controllable: bool
@@ -71,28 +104,51 @@ class Verdict:
     unobservable: list[str] = field(default_factory=list)
     method: str = ""
     groups: dict[str, list[str]] = field(default_factory=dict)
+    controllability_margin: float | None = None
+    observability_margin: float | None = None
+    controllability_residual: float | None = None
+    observability_residual: float | None = None
+    weakly_controllable: bool = False
+    weakly_observable: bool = False
+    weak_uncontrollable: list[str] = field(default_factory=list)
+    weak_unobservable: list[str] = field(default_factory=list)
+    weak_controllability_reason: str = ""
+    weak_observability_reason: str = ""
 
     def to_dict(self) -> dict:
         return asdict(self)
 
     def summary(self) -> str:
-        """One readable paragraph: the verdict and the lost directions with their blocks."""
-        def part(word, ok, rank, lost):
+        """One readable paragraph: the verdict, its margin and the lost directions."""
+        def part(word, ok, rank, lost, margin, residual, weak, weak_lost, reason):
             text = f"{word}: {'yes' if ok else 'NO'} (rank {rank} of {self.order})"
+            if margin is not None:
+                text += f"; margin {margin:.2g}"
+                if not ok and residual is not None:
+                    text += f", residual {residual:.2g}"
             if lost:
                 text += "; lost directions: " + ", ".join(self._describe(d) for d in lost)
+            if weak:
+                text += (f"\n  weakly {word}: {reason or 'hangs on a small coupling'}; "
+                         "without it would lose: "
+                         + (", ".join(self._describe(d) for d in weak_lost) or "a mode"))
             return text
         return (part("controllable", self.controllable, self.controllability_rank,
-                     self.uncontrollable) + "\n"
+                     self.uncontrollable, self.controllability_margin,
+                     self.controllability_residual, self.weakly_controllable,
+                     self.weak_uncontrollable, self.weak_controllability_reason) + "\n"
                 + part("observable", self.observable, self.observability_rank,
-                       self.unobservable) + f"\n[{self.method}]")
+                       self.unobservable, self.observability_margin,
+                       self.observability_residual, self.weakly_observable,
+                       self.weak_unobservable, self.weak_observability_reason)
+                + f"\n[{self.method}]")
 
     def _describe(self, direction: str) -> str:
         blocks = self.groups.get(direction)
         return f"{direction} (blocks {', '.join(blocks)})" if blocks else direction
 
 
-def _direction_text(vec: np.ndarray, names) -> str:
+def _direction_text(vec, names) -> str:
     vec = np.asarray(vec, float)
     k = int(np.argmax(np.abs(vec)))
     vec = vec / vec[k]
@@ -106,23 +162,251 @@ def _direction_text(vec: np.ndarray, names) -> str:
     return " + ".join(out).replace("+ -", "- ")
 
 
-def _lost_directions(M: np.ndarray, names, rtol: float, side: str) -> tuple[int, list[str]]:
-    """Rank of ``M`` and its lost directions (left null space or null space) as text."""
-    n = len(names)
-    if M.size == 0:
-        return 0, [names[j] for j in range(n)]
-    U, s, Vt = np.linalg.svd(M)
-    tol = rtol * (s[0] if s.size else 0.0)
-    rank = int(np.sum(s > tol))
-    if side == "left":   # directions orthogonal to the reachable subspace
-        lost = [U[:, j] for j in range(rank, U.shape[1])]
-    else:                # null space: unobservable states
-        lost = [Vt[j, :] for j in range(rank, Vt.shape[0])]
-    return rank, [_direction_text(v, names) for v in lost]
+def _groups(model: DrivelineModel) -> dict[str, list[str]]:
+    return {s: list(g) for s, g in model.groups.items()}
 
 
-def analyse(model: DrivelineModel, params=None, *, rtol: float = 1e-9) -> Verdict:
+# ---------------------------------------------------------------------------------------------
+# the structured matrices M, D, K, E, G, C
+# ---------------------------------------------------------------------------------------------
+
+_CACHE: dict[int, dict] = {}
+
+
+def _cache(model: DrivelineModel) -> dict:
+    """Per-model cache (models are frozen and unhashable; entries die with the model)."""
+    key = id(model)
+    if key not in _CACHE:
+        _CACHE[key] = {}
+        weakref.finalize(model, _CACHE.pop, key, None)
+    return _CACHE[key]
+
+
+def _structure(model: DrivelineModel) -> tuple[sp.Matrix, ...]:
+    """``(M, D, K, E, G, C)`` symbolic; K and E from the model, else recovered from A."""
+    c = _cache(model)
+    if "structure" not in c:
+        d = model.mass_matrix.shape[0]
+        n = len(model.states)
+        M = model.mass_matrix
+        if model.twist_map is not None and model.stiffness_matrix is not None:
+            K, E = model.stiffness_matrix, model.twist_map
+        else:   # models built without them: K = -M A_qtheta (slow for large models)
+            E = model.A[d:, :d]
+            K = (-(M * model.A[:d, d:])).applyfunc(sp.cancel) if n > d else sp.zeros(d, 0)
+        c["structure"] = (M, model.damping_matrix, K, E, model.input_matrix, model.C)
+    return c["structure"]
+
+
+def _numeric_structure(model: DrivelineModel, values: dict[str, float]):
+    c = _cache(model)
+    mats = _structure(model)
+    if "lambdified" not in c:
+        c["lambdified"] = sp.lambdify(list(model.symbols.values()), list(mats),
+                                      modules="numpy", cse=True)
+    arrays = c["lambdified"](*values.values())
+    return tuple(np.array(a, dtype=float).reshape(m.shape) for a, m in zip(arrays, mats))
+
+
+def _dissipative_parameters(model: DrivelineModel) -> list[str]:
+    """Parameters that enter only the damping matrix (frictions ``b_*``, dampings ``c_*``)."""
+    c = _cache(model)
+    if "dissipative" not in c:
+        M, D, K, E, G, C = _structure(model)
+        other = set().union(*(X.free_symbols for X in (M, K, E, G, C)))
+        names = {v: k for k, v in model.symbols.items()}
+        c["dissipative"] = sorted(names[s] for s in D.free_symbols - other
+                                  if s in names and names[s].startswith(("b", "c_")))
+    return c["dissipative"]
+
+
+@dataclass
+class _Scaled:
+    """The model in scaled energy coordinates (see :func:`_energy_coordinates`)."""
+
+    A: np.ndarray          # time-scaled A_z
+    A0: np.ndarray         # the same without damping (all frictions and dampings zero)
+    B: np.ndarray
+    C: np.ndarray
+    f_to_x: np.ndarray     # functional f_z -> f_x = T^-T f_z
+    v_to_x: np.ndarray     # vector v_z -> v_x = T v_z
+
+
+def _energy_coordinates(model: DrivelineModel, values: dict[str, float]) -> _Scaled:
+    """The scaled model in energy coordinates ``z = T^-1 x``.
+
+    ``T = blockdiag(L^-T, diag(1/sqrt(k)))`` with ``M = L L^T``: ``|z|^2 / 2`` is the stored
+    energy, the conservative part of ``A_z`` is skew-symmetric and the damping part symmetric.
+    ``A_z`` is divided by its 2-norm, ``B_z`` and ``C_z`` have unit columns/rows and norm 1.
+    """
+    M, D, K, E, G, C = _numeric_structure(model, values)
+    d, nf = M.shape[0], E.shape[0]
+    try:
+        L = np.linalg.cholesky(M)
+    except np.linalg.LinAlgError:
+        raise ParameterError(f"model '{model.name}': these parameters leave a degree of "
+                             "freedom without inertia (the reduced inertia matrix is "
+                             "singular); give its blocks an inertia J > 0") from None
+    Linv = np.linalg.solve(L, np.eye(d))
+    # spring constants from the columns k_j E_j^T of K
+    k = np.array([K[:, j] @ E[j] / (E[j] @ E[j]) if E[j].any() else 1.0 for j in range(nf)])
+    if np.any(~np.isfinite(k)) or np.any(k <= 0):
+        raise ParameterError(f"model '{model.name}': a flexible shaft has no stiffness > 0")
+    sk = np.sqrt(k)
+    S = sk[:, None] * (E @ Linv.T)
+    n = d + nf
+    A0 = np.zeros((n, n))
+    A0[:d, d:] = -S.T
+    A0[d:, :d] = S
+    A = A0.copy()
+    A[:d, :d] = -(Linv @ D @ Linv.T)
+    rho = np.linalg.norm(A, 2)
+    if rho > 0:
+        A, A0 = A / rho, A0 / rho
+    Bz = np.zeros((n, G.shape[1]))
+    Bz[:d] = Linv @ G
+    Cz = np.hstack([C[:, :d] @ Linv.T, C[:, d:] / sk]) if nf else C @ Linv.T
+    T = np.zeros((n, n))
+    T[:d, :d] = Linv.T
+    T[d:, d:] = np.diag(1 / sk)
+    Tinv_T = np.zeros((n, n))
+    Tinv_T[:d, :d] = L
+    Tinv_T[d:, d:] = np.diag(sk)
+    return _Scaled(A, A0, _normalise(Bz, axis=0), _normalise(Cz, axis=1), Tinv_T, T)
+
+
+def _normalise(X: np.ndarray, axis: int) -> np.ndarray:
+    """Unit rows/columns, then unit 2-norm: ranks unchanged, singular values relative."""
+    norms = np.linalg.norm(X, axis=axis, keepdims=True)
+    X = X / np.where(norms > 0, norms, 1.0)
+    total = np.linalg.norm(X, 2) if X.size else 0.0
+    return X / total if total > 0 else X
+
+
+# ---------------------------------------------------------------------------------------------
+# numeric: staircase + PBH
+# ---------------------------------------------------------------------------------------------
+
+def _staircase(A: np.ndarray, B: np.ndarray, tol: float):
+    """Orthogonal controllability staircase of ``(A, B)``.
+
+    Returns ``(r, Q, accepted, rejected)``: the first ``r`` columns of the orthogonal ``Q`` span
+    the controllable subspace, ``accepted`` the smallest singular value kept at each step,
+    ``rejected`` the largest one treated as zero (0 if none).
+    """
+    n = A.shape[0]
+    A = A.copy()
+    Q = np.eye(n)
+    r, accepted, rejected = 0, [], 0.0
+    Z = B
+    while r < n and Z.shape[1]:
+        U, s, _ = np.linalg.svd(Z[r:], full_matrices=True)
+        k = int(np.sum(s > tol))
+        if k < len(s):
+            rejected = max(rejected, float(s[k]))
+        if k == 0:
+            break
+        accepted.append(float(s[k - 1]))
+        P = np.eye(n)
+        P[r:, r:] = U
+        A = P.T @ A @ P
+        Q = Q @ P
+        Z = A[:, r:r + k]
+        r += k
+    return r, Q, accepted, rejected
+
+
+def _pbh_margin(A: np.ndarray, B: np.ndarray):
+    """``min over eigenvalues lambda of A of sigma_min([A - lambda I, B])`` and its left
+    singular vector (a near-uncontrollable functional), or ``(inf, None)`` for empty ``A``."""
+    r = A.shape[0]
+    if r == 0:
+        return np.inf, None
+    best, vec = np.inf, None
+    for lam in np.linalg.eigvals(A):
+        W = np.hstack([A - lam * np.eye(r), B.astype(complex)])
+        U, s, _ = np.linalg.svd(W)
+        if s[-1] < best:
+            best, vec = float(s[-1]), U[:, -1]
+    return best, vec
+
+
+@dataclass
+class _Part:
+    """One side (controllability, or observability via the dual) of the numeric verdict."""
+
+    rank: int
+    lost: list            # lost vectors (scaled coordinates)
+    margin: float
+    residual: float
+    weak_lost: list       # vectors lost without the weak coupling
+    weak_reason: str      # "" when not weak; "damping" or "margin"
+
+
+def _extra_lost(Q_w, r_w, Q, r) -> list:
+    """Columns of ``Q_w[:, r_w:]`` not already in ``Q[:, r:]`` (orthonormal basis)."""
+    extra = Q_w[:, r_w:]
+    if r < Q.shape[1]:
+        extra = extra - Q[:, r:] @ (Q[:, r:].T @ extra)
+    u, s, _ = np.linalg.svd(extra, full_matrices=False)
+    return [u[:, j] for j in range(int(np.sum(s > 0.5)))]
+
+
+def _numeric_part(A, A0, B, rtol, weak) -> _Part:
+    n = A.shape[0]
+    r, Q, accepted, rejected = _staircase(A, B, rtol)
+    lost = [Q[:, j] for j in range(r, n)]
+    Qc = Q[:, :r]
+    pbh, pbh_vec = _pbh_margin(Qc.T @ A @ Qc, Qc.T @ B)
+    margin = min([*accepted, pbh]) if r else 0.0
+    weak_lost, reason = [], ""
+    r0, Q0, _, _ = _staircase(A0, B, rtol)
+    if r0 < r:      # the rank needs friction or damping: a small, dissipative coupling
+        weak_lost, reason = _extra_lost(Q0, r0, Q, r), "damping"
+    elif r and margin < weak:
+        reason = "margin"
+        r_w, Q_w, _, _ = _staircase(A, B, weak)
+        if r_w < r:
+            weak_lost = _extra_lost(Q_w, r_w, Q, r)
+        elif pbh_vec is not None:
+            f = Qc @ pbh_vec
+            weak_lost = [f.real if np.linalg.norm(f.real) >= np.linalg.norm(f.imag) else f.imag]
+    return _Part(r, lost, float(margin), float(rejected), weak_lost, reason)
+
+
+def _canonical(vectors, names, rel: float = 1e-8) -> list[str]:
+    """Name a subspace by its reduced row echelon basis (pivots in state order)."""
+    if not vectors:
+        return []
+    V = np.array([np.asarray(v, float) for v in vectors])
+    V = V / np.abs(V).max(axis=1, keepdims=True)
+    rows, col = [], 0
+    R = V.copy()
+    for row in range(R.shape[0]):
+        while col < R.shape[1]:
+            piv = row + int(np.argmax(np.abs(R[row:, col])))
+            if abs(R[piv, col]) > rel:
+                break
+            col += 1
+        if col == R.shape[1]:
+            break
+        R[[row, piv]] = R[[piv, row]]
+        R[row] /= R[row, col]
+        for other in range(R.shape[0]):
+            if other != row:
+                R[other] -= R[other, col] * R[row]
+        rows.append(row)
+        col += 1
+    R[np.abs(R) < rel] = 0.0
+    return [_direction_text(R[k], names) for k in rows]
+
+
+def analyse(model: DrivelineModel, params=None, *, rtol: float = RTOL,
+            weak: float = WEAK) -> Verdict:
     """Numeric controllability and observability verdict at a parameter set.
+
+    The model is taken to energy coordinates and time-scaled (see the module docstring), then
+    reduced to controllability/observability staircase form by orthogonal transformations.
 
     Parameters
     ----------
@@ -130,61 +414,297 @@ def analyse(model: DrivelineModel, params=None, *, rtol: float = 1e-9) -> Verdic
     params : mapping, optional
         Parameter overrides (SI units).
     rtol : float
-        Relative singular-value tolerance (singular values below ``rtol * sigma_max`` count as
-        zero).
+        Rank tolerance: a singular value below ``rtol`` of the scaled problem (norm 1) counts as
+        zero.
+    weak : float
+        Margin below which a verdict is flagged weak (it hangs on a small coupling).
 
     Returns
     -------
     Verdict
+        With margins, residuals and the weak flags.
     """
-    nm = model.numeric(params)
-    n = len(model.states)
-    Cm = controllability_matrix(nm.A, nm.B) if nm.B.size else np.zeros((n, 0))
-    Om = observability_matrix(nm.A, nm.C)
-    ctrl_rank, unctrl = _lost_directions(Cm, model.states, rtol, "left")
-    obs_rank, unobs = _lost_directions(Om, model.states, rtol, "right")
-    return Verdict(ctrl_rank == n, obs_rank == n, ctrl_rank, obs_rank, n, unctrl, unobs,
-                   f"numeric (SVD, rtol={rtol:g})", _groups(model))
+    if not 0 < rtol < weak < 1:
+        raise ParameterError(f"analyse: need 0 < rtol < weak < 1, got rtol={rtol:g}, "
+                             f"weak={weak:g}")
+    values = model.resolve_parameters(params)
+    z = _energy_coordinates(model, values)
+    names = model.states
+    n = len(names)
+    ctrl = _numeric_part(z.A, z.A0, z.B, rtol, weak)
+    obs = _numeric_part(z.A.T, z.A0.T, z.C.T, rtol, weak)
+    reasons = [_weak_reason(model, values, part, weak, side, rtol)
+               for part, side in ((ctrl, "c"), (obs, "o"))]
+    return Verdict(
+        ctrl.rank == n, obs.rank == n, ctrl.rank, obs.rank, n,
+        _canonical([z.f_to_x @ v for v in ctrl.lost], names),
+        _canonical([z.v_to_x @ v for v in obs.lost], names),
+        f"numeric (energy coordinates, staircase + PBH, rtol={rtol:g}, weak<{weak:g})",
+        _groups(model),
+        controllability_margin=ctrl.margin, observability_margin=obs.margin,
+        controllability_residual=ctrl.residual, observability_residual=obs.residual,
+        weakly_controllable=bool(ctrl.weak_reason), weakly_observable=bool(obs.weak_reason),
+        weak_uncontrollable=_canonical([z.f_to_x @ v for v in ctrl.weak_lost], names),
+        weak_unobservable=_canonical([z.v_to_x @ v for v in obs.weak_lost], names),
+        weak_controllability_reason=reasons[0], weak_observability_reason=reasons[1])
 
 
-def _groups(model: DrivelineModel) -> dict[str, list[str]]:
-    return {s: list(g) for s, g in model.groups.items()}
+def _weak_reason(model, values, part: _Part, weak: float, side: str, rtol: float) -> str:
+    """Readable cause of a weak verdict; for damping, the parameters that alone carry it."""
+    if part.weak_reason == "margin":
+        return f"margin {part.margin:.2g} < {weak:g}"
+    if part.weak_reason != "damping":
+        return ""
+    diss = _dissipative_parameters(model)
+    carriers = []
+    for name in diss:
+        if not values[name]:
+            continue
+        only = {k: (0.0 if k in diss and k != name else v) for k, v in values.items()}
+        z = _energy_coordinates(model, only)
+        A, B = (z.A, z.B) if side == "c" else (z.A.T, z.C.T)
+        if _staircase(A, B, rtol)[0] == part.rank:
+            carriers.append(f"{name}={values[name]:g}")
+    return ("carried only by friction/damping"
+            + (f" ({', '.join(carriers)})" if carriers else ""))
+
+
+# ---------------------------------------------------------------------------------------------
+# exact: rational arithmetic at a point
+# ---------------------------------------------------------------------------------------------
+
+def _fraction(x) -> Fraction:
+    """A float (or SymPy number) as the exact rational it represents."""
+    if isinstance(x, (sp.Rational, sp.Float)):
+        q = sp.Rational(x)
+        return Fraction(int(q.p), int(q.q))
+    return Fraction(x)
+
+
+def _evaluate(expr: sp.Expr, point: dict, memo: dict) -> Fraction:
+    """Exact value of a rational expression in the parameters at a rational point."""
+    hit = memo.get(expr)
+    if hit is not None:
+        return hit
+    if expr.is_Symbol:
+        val = point[expr]
+    elif expr.is_Number:
+        val = _fraction(expr)
+    elif expr.is_Add:
+        val = sum((_evaluate(a, point, memo) for a in expr.args), Fraction(0))
+    elif expr.is_Mul:
+        val = Fraction(1)
+        for a in expr.args:
+            val *= _evaluate(a, point, memo)
+    elif expr.is_Pow and expr.exp.is_Integer:
+        base = _evaluate(expr.base, point, memo)
+        if base == 0 and expr.exp < 0:
+            raise ZeroDivisionError(str(expr))
+        val = base ** int(expr.exp)
+    else:
+        raise ValueError(f"cannot evaluate {expr} exactly (not a rational function)")
+    memo[expr] = val
+    return val
+
+
+def _exact_matrix(M: sp.Matrix, point: dict, memo: dict) -> list[list[Fraction]]:
+    return [[_evaluate(M[i, j], point, memo) for j in range(M.shape[1])]
+            for i in range(M.shape[0])]
+
+
+def _solve(M: list[list[Fraction]], X: list[list[Fraction]]) -> list[list[Fraction]]:
+    """``M^-1 X`` by exact Gauss-Jordan elimination; ZeroDivisionError when singular."""
+    n = len(M)
+    W = [list(M[i]) + list(X[i]) for i in range(n)]
+    for c in range(n):
+        piv = next((r for r in range(c, n) if W[r][c] != 0), None)
+        if piv is None:
+            raise ZeroDivisionError("singular mass matrix")
+        W[c], W[piv] = W[piv], W[c]
+        inv = 1 / W[c][c]
+        W[c] = [v * inv for v in W[c]]
+        for r in range(n):
+            if r != c and W[r][c] != 0:
+                f = W[r][c]
+                W[r] = [a - f * b for a, b in zip(W[r], W[c])]
+    return [row[n:] for row in W]
+
+
+def _exact_abc(model: DrivelineModel, values: dict[str, Fraction]):
+    """Exact ``A, B, C`` (lists of Fractions) at a rational parameter point."""
+    M, D, K, E, G, C = _structure(model)
+    point = {model.symbols[k]: v for k, v in values.items()}
+    memo: dict = {}
+    Mx, Dx, Kx, Ex, Gx, Cx = (_exact_matrix(X, point, memo) for X in (M, D, K, E, G, C))
+    d, nf, m = len(Mx), len(Ex), G.shape[1]
+    try:
+        sol = _solve(Mx, [Dx[i] + Kx[i] + Gx[i] for i in range(d)])
+    except ZeroDivisionError:
+        raise ParameterError(f"model '{model.name}': these parameters leave a degree of "
+                             "freedom without inertia (the reduced inertia matrix is "
+                             "singular); give its blocks an inertia J > 0") from None
+    n = d + nf
+    zero = Fraction(0)
+    A = [[-v for v in sol[i][:d + nf]] for i in range(d)] + [Ex[j] + [zero] * nf
+                                                             for j in range(nf)]
+    B = [sol[i][d + nf:] for i in range(d)] + [[zero] * m for _ in range(nf)]
+    assert all(len(row) == n for row in A)
+    return A, B, Cx
+
+
+class _Echelon:
+    """A subspace of Q^n held as an exact reduced row echelon basis."""
+
+    def __init__(self, n: int):
+        self.n, self.rows, self.pivots = n, [], []
+
+    def add(self, v: list[Fraction]) -> bool:
+        """Add ``v``; True if it enlarged the subspace."""
+        v = list(v)
+        for row, p in zip(self.rows, self.pivots):
+            if v[p] != 0:
+                f = v[p]
+                v = [a - f * b for a, b in zip(v, row)]
+        p = next((j for j in range(self.n) if v[j] != 0), None)
+        if p is None:
+            return False
+        inv = 1 / v[p]
+        v = [a * inv for a in v]
+        for k, row in enumerate(self.rows):
+            if row[p] != 0:
+                f = row[p]
+                self.rows[k] = [a - f * b for a, b in zip(row, v)]
+        self.rows.append(v)
+        self.pivots.append(p)
+        return True
+
+    def complement(self) -> list[list[Fraction]]:
+        """Reduced row echelon basis of ``{w : w . v = 0 for all v in the subspace}``."""
+        out = _Echelon(self.n)
+        for free in (j for j in range(self.n) if j not in self.pivots):
+            w = [Fraction(0)] * self.n
+            w[free] = Fraction(1)
+            for row, p in zip(self.rows, self.pivots):
+                w[p] = -row[free]
+            out.add(w)
+        order = sorted(range(len(out.rows)), key=out.pivots.__getitem__)
+        return [out.rows[k] for k in order]
+
+
+def _krylov(A: list[list[Fraction]], start: list[list[Fraction]], left: bool) -> _Echelon:
+    """Smallest subspace containing ``start`` invariant under ``v -> A v`` (or ``v -> v A``)."""
+    n = len(A)
+    space = _Echelon(n)
+    frontier = [v for v in start if space.add(v)]
+    while frontier and len(space.rows) < n:
+        nxt = []
+        for v in frontier:
+            if left:
+                w = [sum((v[i] * A[i][j] for i in range(n) if v[i]), Fraction(0))
+                     for j in range(n)]
+            else:
+                w = [sum((A[i][j] * v[j] for j in range(n) if v[j]), Fraction(0))
+                     for i in range(n)]
+            if space.add(w):
+                nxt.append(w)
+        frontier = nxt
+    return space
+
+
+def _exact_verdict(model: DrivelineModel, values: dict[str, Fraction], method: str) -> Verdict:
+    A, B, C = _exact_abc(model, values)
+    n = len(A)
+    names = model.states
+    reach = _krylov(A, [[B[i][j] for i in range(n)] for j in range(len(B[0]) if B else 0)],
+                    left=False)
+    seen = _krylov(A, [list(row) for row in C], left=True)
+    # uncontrollable functionals: annihilate the reachable subspace; unobservable states:
+    # annihilated by every row of the observability row space
+    lost_c = [_direction_text([float(x) for x in w], names) for w in reach.complement()]
+    lost_o = [_direction_text([float(x) for x in w], names) for w in seen.complement()]
+    rc, ro = len(reach.rows), len(seen.rows)
+    return Verdict(rc == n, ro == n, rc, ro, n, lost_c, lost_o, method, _groups(model))
+
+
+def analyse_exact(model: DrivelineModel, params=None) -> Verdict:
+    """Exact controllability and observability verdict at a parameter set.
+
+    Every parameter value (a binary float) is converted to the rational it represents, the
+    structured matrices are evaluated in rational arithmetic and ``A, B, C`` assembled from them;
+    ranks and lost directions come from exact controllable and observable subspaces.
+
+    Parameters
+    ----------
+    model : DrivelineModel
+    params : mapping, optional
+        Parameter overrides (SI units).
+
+    Returns
+    -------
+    Verdict
+        With ``method = "exact (rational arithmetic at the parameter point)"`` and no margins.
+    """
+    values = {k: _fraction(v) for k, v in model.resolve_parameters(params).items()}
+    return _exact_verdict(model, values, "exact (rational arithmetic at the parameter point)")
+
+
+def exact_summary(verdict: Verdict) -> dict:
+    """The JSON form ``{"controllable", "observable", "ranks", ...}`` of an exact verdict."""
+    return {"controllable": verdict.controllable, "observable": verdict.observable,
+            "ranks": {"controllability": verdict.controllability_rank,
+                      "observability": verdict.observability_rank, "order": verdict.order},
+            "uncontrollable": list(verdict.uncontrollable),
+            "unobservable": list(verdict.unobservable)}
+
+
+def exact_text(summary: dict) -> str:
+    """Two readable lines of an :func:`exact_summary`."""
+    ranks, n = summary["ranks"], summary["ranks"]["order"]
+    lines = []
+    for word, key, lost in (("controllable", "controllability", "uncontrollable"),
+                            ("observable", "observability", "unobservable")):
+        ok = summary[word]
+        text = f"exact: {word}: {'yes' if ok else 'NO'} (rank {ranks[key]} of {n})"
+        if summary[lost]:
+            text += "; lost directions: " + ", ".join(summary[lost])
+        lines.append(text)
+    return "\n".join(lines)
 
 
 def analyse_symbolic(model: DrivelineModel, points: int = 3, seed: int = 1) -> Verdict:
-    """Generic-rank verdict from the symbolic Kalman matrices (exact rational evaluation).
+    """Generic-rank verdict: the exact verdict at ``points`` random rational parameter points.
 
     Returns
     -------
     Verdict
-        With ``method = "symbolic (generic rank, exact)"``; lost directions come from the exact
-        null spaces at the first random point.
+        With ``method = "symbolic (generic rank, exact)"``; the ranks are the maxima over the
+        points, the lost directions those of the first point reaching them.
     """
-    Cm = controllability_matrix(model.A, model.B)
-    Om = observability_matrix(model.A, model.C)
-    n = len(model.states)
+    if points < 1:
+        raise ParameterError(f"analyse_symbolic: points must be >= 1, got {points}")
     rng = random.Random(seed)
-    syms = list(model.symbols.values())
-    best_c, best_o, lost_c, lost_o = -1, -1, [], []
+    best: Verdict | None = None
     for _ in range(points):
-        point = {s: sp.Rational(rng.randint(2, 97), rng.randint(2, 97)) for s in syms}
-        Cn, On = Cm.subs(point), Om.subs(point)
-        rc = Cn.rank() if Cn.shape[1] else 0
-        ro = On.rank()
-        if rc > best_c:
-            best_c = rc
-            lost_c = [_direction_text(np.array(v, dtype=float).ravel(), model.states)
-                      for v in Cn.T.nullspace()] if Cn.shape[1] else list(model.states)
-        if ro > best_o:
-            best_o = ro
-            lost_o = [_direction_text(np.array(v, dtype=float).ravel(), model.states)
-                      for v in On.nullspace()]
-    return Verdict(best_c == n, best_o == n, best_c, best_o, n, lost_c, lost_o,
-                   "symbolic (generic rank, exact)", _groups(model))
+        values = {k: Fraction(rng.randint(2, 97), rng.randint(2, 97)) for k in model.parameters}
+        v = _exact_verdict(model, values, "symbolic (generic rank, exact)")
+        if best is None:
+            best = v
+            continue
+        if v.controllability_rank > best.controllability_rank:
+            best.controllability_rank, best.uncontrollable = v.controllability_rank, \
+                v.uncontrollable
+        if v.observability_rank > best.observability_rank:
+            best.observability_rank, best.unobservable = v.observability_rank, v.unobservable
+    best.controllable = best.controllability_rank == best.order
+    best.observable = best.observability_rank == best.order
+    return best
 
 
 def symbolic_kalman(model: DrivelineModel) -> tuple[sp.Matrix, sp.Matrix]:
-    """The symbolic controllability and observability matrices (entries simplified)."""
+    """The symbolic controllability and observability matrices (entries simplified).
+
+    Slow for planetary models (the entries grow quickly); verdicts do not use it.
+    """
     Cm = controllability_matrix(model.A, model.B).applyfunc(sp.cancel)
     Om = observability_matrix(model.A, model.C).applyfunc(sp.cancel)
     return Cm, Om

@@ -23,8 +23,8 @@ def _load_target(target: str):
     return templates.get(target)
 
 
-def _model_report(model, params, symbolic: bool) -> dict:
-    from drivelines.analysis import analyse
+def _model_report(model, params, symbolic: bool, exact: bool = False) -> dict:
+    from drivelines.analysis import analyse, analyse_exact, exact_summary
 
     nm = model.numeric(params)
     verdict = analyse(model, params)
@@ -45,13 +45,15 @@ def _model_report(model, params, symbolic: bool) -> dict:
     }
     if symbolic:
         report["symbolic"] = model.symbolic_strings()
+    if exact:
+        report["exact"] = exact_summary(analyse_exact(model, params))
     return report
 
 
 def _print_text(model, report: dict) -> None:
     import numpy as np
 
-    from drivelines.analysis import Verdict
+    from drivelines.analysis import Verdict, exact_text
 
     mode = ", ".join(f"{k}={v}" for k, v in report["mode"].items()) or "none"
     print(f"model {report['name']}  (mode: {mode}"
@@ -67,6 +69,8 @@ def _print_text(model, report: dict) -> None:
     for key in ("A", "B", "H", "C"):
         print(f"{key} =\n{np.array(report[key])}")
     print(Verdict(**report["analysis"]).summary())
+    if "exact" in report:
+        print(exact_text(report["exact"]))
 
 
 def _cmd_show(args) -> int:
@@ -74,7 +78,7 @@ def _cmd_show(args) -> int:
     mode = parse_pairs(args.mode, "--mode")
     params = parse_pairs(args.param, "--param")
     model = topo.compile(mode, outputs=args.output, reduction=args.reduce)
-    report = _model_report(model, params, args.symbolic)
+    report = _model_report(model, params, args.symbolic, args.exact)
     if args.json:
         print(json.dumps(report, indent=2))
     else:
@@ -149,6 +153,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help="apply a named reduction (split: 'beta')")
     s.add_argument("--json", action="store_true", help="print one JSON object")
     s.add_argument("--symbolic", action="store_true", help="include symbolic A, B, H, C")
+    s.add_argument("--exact", action="store_true",
+                   help="also the exact verdict in rational arithmetic at the parameters")
     s.set_defaults(func=_cmd_show)
     t = sub.add_parser("templates", help="list the templates")
     t.add_argument("--json", action="store_true")

@@ -380,7 +380,7 @@ def compile_topology(topo, mode, outputs, reduction, preference):
         road_vector=h, speed_rows=speed_map, port_rows=dict(row),
         groups={_state_name(v): tuple(g) for v, g in kin.groups.items()},
         wheel=wheel.name, reduction=None if reduction is None else reduction.name,
-        loop_constraints=tuple(kin.loops or ()))
+        loop_constraints=tuple(kin.loops or ()), stiffness_matrix=Km, twist_map=E)
 
 
 def _output_name(o: str, states) -> str:

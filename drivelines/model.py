@@ -105,6 +105,10 @@ class DrivelineModel:
     reduction: str | None = None
     #: Kinematic loops whose ratios agree at the defaults: (lhs, rhs, speed variable).
     loop_constraints: tuple = ()
+    #: Spring columns ``k_j E_j^T`` (rigid dofs x flexible shafts) and the twist map ``E``
+    #: (``theta' = E q``); kept for exact point evaluation (drivelines.analysis).
+    stiffness_matrix: sp.Matrix | None = None
+    twist_map: sp.Matrix | None = None
 
     # -- parameters --------------------------------------------------------------------------
     @cached_property

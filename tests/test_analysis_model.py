@@ -9,8 +9,8 @@ import pytest
 import sympy as sp
 
 from drivelines import templates
-from drivelines.analysis import (analyse, analyse_symbolic, controllability_matrix,
-                                 observability_matrix, symbolic_kalman)
+from drivelines.analysis import (analyse, analyse_exact, analyse_symbolic,
+                                 controllability_matrix, observability_matrix, symbolic_kalman)
 
 
 @pytest.mark.parametrize("name", ["generic", "generic_flexible", "bev", "hybrid_p0p4", "split"])
@@ -37,11 +37,19 @@ def test_open_clutch_leaves_the_wheel_uncontrollable():
     assert verdict.uncontrollable == ["w_wh"] and verdict.unobservable == ["w_gm"]
 
 
-def test_flexible_model_loses_controllability_without_compliance_coupling():
-    """With no stiffness or damping path the wheel cannot be driven: a rank drop is found."""
+def test_flexible_model_with_a_vanishing_shaft_stiffness_is_weak_then_lost():
+    """k_ds = 1e-14 N·m/rad is still a link (exactly controllable) but a weak one; at 1e-30 it
+    is below the rank tolerance and the numeric verdict drops the wheel side."""
     model = templates.get("generic_flexible").compile()
-    verdict = analyse(model, {"k_ds": 1e-14, "c_ds": 0.0})
-    assert not verdict.controllable
+    soft = {"k_ds": 1e-14, "c_ds": 0.0}
+    verdict = analyse(model, soft)
+    assert analyse_exact(model, soft).controllable
+    assert verdict.controllable and verdict.weakly_controllable
+    assert verdict.controllability_margin < 1e-4
+    assert verdict.weak_uncontrollable == ["w_wh", "dtheta_ds"]
+    assert "weakly controllable: margin" in verdict.summary()
+    lost = analyse(model, {"k_ds": 1e-30, "c_ds": 0.0})
+    assert not lost.controllable and lost.uncontrollable == ["w_wh", "dtheta_ds"]
 
 
 def test_flexible_kalman_matrix_matches_eq_4_33_first_column():
