@@ -150,7 +150,8 @@ class Verdict:
 
 def _direction_text(vec, names) -> str:
     vec = np.asarray(vec, float)
-    k = int(np.argmax(np.abs(vec)))
+    big = np.abs(vec)
+    k = int(np.flatnonzero(big >= big.max() * (1 - 1e-6))[0])   # ties: the first state wins
     vec = vec / vec[k]
     terms = [(names[j], vec[j]) for j in range(len(vec)) if abs(vec[j]) > 1e-6]
     if len(terms) == 1:
