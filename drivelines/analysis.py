@@ -231,6 +231,15 @@ class _Scaled:
     C: np.ndarray
     f_to_x: np.ndarray     # functional f_z -> f_x = T^-T f_z
     v_to_x: np.ndarray     # vector v_z -> v_x = T v_z
+    Linv: np.ndarray       # L^-1 with M = L L^T
+    rho: float             # the time scale: A_z was divided by it
+
+    def with_damping(self, D: np.ndarray) -> np.ndarray:
+        """The scaled ``A_z`` for another damping matrix ``D`` (same scaling)."""
+        d = D.shape[0]
+        A = self.A0.copy()
+        A[:d, :d] = -(self.Linv @ D @ self.Linv.T) / self.rho
+        return A
 
 
 def _energy_coordinates(model: DrivelineModel, values: dict[str, float]) -> _Scaled:
@@ -261,9 +270,8 @@ def _energy_coordinates(model: DrivelineModel, values: dict[str, float]) -> _Sca
     A0[d:, :d] = S
     A = A0.copy()
     A[:d, :d] = -(Linv @ D @ Linv.T)
-    rho = np.linalg.norm(A, 2)
-    if rho > 0:
-        A, A0 = A / rho, A0 / rho
+    rho = _norm2(A) or 1.0
+    A, A0 = A / rho, A0 / rho
     Bz = np.zeros((n, G.shape[1]))
     Bz[:d] = Linv @ G
     Cz = np.hstack([C[:, :d] @ Linv.T, C[:, d:] / sk]) if nf else C @ Linv.T
@@ -273,14 +281,19 @@ def _energy_coordinates(model: DrivelineModel, values: dict[str, float]) -> _Sca
     Tinv_T = np.zeros((n, n))
     Tinv_T[:d, :d] = L
     Tinv_T[d:, d:] = np.diag(sk)
-    return _Scaled(A, A0, _normalise(Bz, axis=0), _normalise(Cz, axis=1), Tinv_T, T)
+    return _Scaled(A, A0, _normalise(Bz, axis=0), _normalise(Cz, axis=1), Tinv_T, T, Linv,
+                   rho)
+
+
+def _norm2(X: np.ndarray) -> float:
+    return float(np.linalg.svd(X, compute_uv=False)[0]) if X.size else 0.0
 
 
 def _normalise(X: np.ndarray, axis: int) -> np.ndarray:
     """Unit rows/columns, then unit 2-norm: ranks unchanged, singular values relative."""
-    norms = np.linalg.norm(X, axis=axis, keepdims=True)
+    norms = np.sqrt((X * X).sum(axis=axis, keepdims=True))
     X = X / np.where(norms > 0, norms, 1.0)
-    total = np.linalg.norm(X, 2) if X.size else 0.0
+    total = _norm2(X)
     return X / total if total > 0 else X
 
 
@@ -434,7 +447,7 @@ def analyse(model: DrivelineModel, params=None, *, rtol: float = RTOL,
     n = len(names)
     ctrl = _numeric_part(z.A, z.A0, z.B, rtol, weak)
     obs = _numeric_part(z.A.T, z.A0.T, z.C.T, rtol, weak)
-    reasons = [_weak_reason(model, values, part, weak, side, rtol)
+    reasons = [_weak_reason(model, values, z, part, weak, side, rtol)
                for part, side in ((ctrl, "c"), (obs, "o"))]
     return Verdict(
         ctrl.rank == n, obs.rank == n, ctrl.rank, obs.rank, n,
@@ -450,20 +463,25 @@ def analyse(model: DrivelineModel, params=None, *, rtol: float = RTOL,
         weak_controllability_reason=reasons[0], weak_observability_reason=reasons[1])
 
 
-def _weak_reason(model, values, part: _Part, weak: float, side: str, rtol: float) -> str:
+def _weak_reason(model, values, z: _Scaled, part: _Part, weak: float, side: str,
+                 rtol: float) -> str:
     """Readable cause of a weak verdict; for damping, the parameters that alone carry it."""
     if part.weak_reason == "margin":
         return f"margin {part.margin:.2g} < {weak:g}"
     if part.weak_reason != "damping":
         return ""
     diss = _dissipative_parameters(model)
+    c = _cache(model)
+    if "damping" not in c:
+        c["damping"] = sp.lambdify(list(model.symbols.values()), _structure(model)[1],
+                                   modules="numpy")
     carriers = []
     for name in diss:
         if not values[name]:
             continue
-        only = {k: (0.0 if k in diss and k != name else v) for k, v in values.items()}
-        z = _energy_coordinates(model, only)
-        A, B = (z.A, z.B) if side == "c" else (z.A.T, z.C.T)
+        only = [0.0 if k in diss and k != name else v for k, v in values.items()]
+        A = z.with_damping(np.array(c["damping"](*only), dtype=float))
+        A, B = (A, z.B) if side == "c" else (A.T, z.C.T)
         if _staircase(A, B, rtol)[0] == part.rank:
             carriers.append(f"{name}={values[name]:g}")
     return ("carried only by friction/damping"

@@ -1,0 +1,118 @@
+"""Timing of the controllability/observability verdicts (issue 8 goals, on 2 cores).
+
+For every example topology (``examples/topologies/*.toml``, ``[modes.*]`` tables stripped when
+this checkout cannot read them) and every template, compiled in its default mode:
+
+* numeric verdict (:func:`drivelines.analysis.analyse`), goal < 10 ms;
+* exact verdict at the defaults (:func:`drivelines.analysis.analyse_exact`), goal < 1 s for
+  <= 6 states;
+* generic symbolic verdict (:func:`drivelines.analysis.analyse_symbolic`), goal < 5 s for
+  <= 6 states.
+
+Each is timed on a freshly compiled model (``first``: includes the one-off evaluator build) and
+as the median of ``--repeat`` warm runs.
+
+Run: ``python benchmarks/bench_verdicts.py [--repeat N] [--json]``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import re
+import statistics
+import tempfile
+import time
+from pathlib import Path
+
+from drivelines import templates
+from drivelines.analysis import analyse, analyse_exact, analyse_symbolic
+from drivelines.errors import DrivelineError
+from drivelines.toml_file import load_topology
+
+ROOT = Path(__file__).resolve().parents[1]
+GOALS_S = {"numeric": 0.010, "exact": 1.0, "generic": 5.0}
+GOAL_MAX_STATES = 6
+
+
+def _load_example(path: Path):
+    try:
+        return load_topology(str(path))
+    except DrivelineError:   # a checkout without named modes: drop the [modes.*] tables
+        text = re.sub(r"^\[modes\.[^\]]*\]\n(?:(?!\[).*\n)*", "", path.read_text(), flags=re.M)
+        with tempfile.TemporaryDirectory() as tmp:
+            stripped = Path(tmp) / path.name
+            stripped.write_text(text)
+            return load_topology(str(stripped))
+
+
+def topologies() -> dict:
+    """Label -> topology: the example TOML files, then the templates."""
+    out = {f"{p.stem}.toml": _load_example(p)
+           for p in sorted((ROOT / "examples/topologies").glob("*.toml"))}
+    out.update({name: templates.get(name) for name in templates.TEMPLATES})
+    return out
+
+
+def _timed(fn, repeat: int) -> tuple[float, float]:
+    samples = []
+    for _ in range(repeat + 1):
+        t0 = time.perf_counter()
+        fn()
+        samples.append(time.perf_counter() - t0)
+    return samples[0], statistics.median(samples[1:]) if repeat else samples[0]
+
+
+def verdict_timings(repeat: int = 5) -> list[dict]:
+    """Per model: states and (first, median) seconds of the numeric, exact, generic verdicts."""
+    rows = []
+    for label, topo in topologies().items():
+        model = topo.compile()
+        numeric = _timed(lambda: analyse(model), repeat)
+        exact = _timed(lambda: analyse_exact(model), repeat)
+        generic = _timed(lambda: analyse_symbolic(model), max(1, repeat // 2))
+        v, e = analyse(model), analyse_exact(model)
+        rows.append({"model": label, "states": len(model.states),
+                     "numeric_s": numeric, "exact_s": exact, "generic_s": generic,
+                     "ranks": [v.controllability_rank, v.observability_rank],
+                     "numeric_equals_exact": (v.controllability_rank, v.observability_rank)
+                     == (e.controllability_rank, e.observability_rank)})
+    return rows
+
+
+def _goals_met(row: dict) -> bool:
+    if row["numeric_s"][1] >= GOALS_S["numeric"]:
+        return False
+    if row["states"] <= GOAL_MAX_STATES:
+        return row["exact_s"][0] < GOALS_S["exact"] and row["generic_s"][0] < GOALS_S["generic"]
+    return True
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--repeat", type=int, default=5)
+    ap.add_argument("--json", action="store_true")
+    args = ap.parse_args(argv)
+    rows = verdict_timings(args.repeat)
+    if args.json:
+        print(json.dumps({"goals_s": GOALS_S, "rows": rows}, indent=2))
+        return 0
+    print(f"{'model':26s} {'n':>2s} {'numeric ms':>16s} {'exact ms':>16s} {'generic ms':>16s}"
+          "  ranks  ==exact  goals")
+    print(f"{'':26s} {'':>2s} {'first / median':>16s} {'first / median':>16s} "
+          f"{'first / median':>16s}")
+    for r in rows:
+        cells = [f"{1e3 * a:7.1f} /{1e3 * b:7.2f}" for a, b in
+                 (r["numeric_s"], r["exact_s"], r["generic_s"])]
+        print(f"{r['model']:26s} {r['states']:2d} {cells[0]:>16s} {cells[1]:>16s} "
+              f"{cells[2]:>16s}  {r['ranks'][0]},{r['ranks'][1]:<4d} "
+              f"{'yes' if r['numeric_equals_exact'] else 'NO':7s}  "
+              f"{'met' if _goals_met(r) else 'MISSED'}")
+    print(f"goals: numeric median < {1e3 * GOALS_S['numeric']:.0f} ms; for <= "
+          f"{GOAL_MAX_STATES} states exact < {GOALS_S['exact']:g} s and generic < "
+          f"{GOALS_S['generic']:g} s on the first run")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
