@@ -27,8 +27,10 @@ from pathlib import Path
 
 from drivelines import templates
 from drivelines.analysis import analyse, analyse_exact, analyse_symbolic
+from drivelines.blocks import Gear, Mover, Shaft, Wheel
 from drivelines.errors import DrivelineError
 from drivelines.toml_file import load_topology
+from drivelines.topology import Topology
 
 ROOT = Path(__file__).resolve().parents[1]
 GOALS_S = {"numeric": 0.010, "exact": 1.0, "generic": 5.0}
@@ -46,11 +48,28 @@ def _load_example(path: Path):
             return load_topology(str(stripped))
 
 
+def flexible_chain(n_flex: int) -> Topology:
+    """A motor, ``n_flex`` flexible shafts with inertia and a gear after every other one."""
+    t = Topology(f"flex_chain_{n_flex}")
+    t.add(Mover("mot", J=0.1, b=0.01))
+    names = ["mot"]
+    for k in range(n_flex):
+        t.add(Shaft(f"s{k}", k=1000.0 * (k + 1), c=1.0, J=0.05, b=0.001))
+        names.append(f"s{k}")
+        if k % 2 == 0:
+            t.add(Gear(f"g{k}", ratio=2.0, J=0.01, b=0.001))
+            names.append(f"g{k}")
+    t.add(Wheel("wh", radius=0.3, mass=1500.0, J=1.0, b=0.1))
+    t.chain(*names, "wh")
+    return t
+
+
 def topologies() -> dict:
-    """Label -> topology: the example TOML files, then the templates."""
+    """Label -> topology: the example TOML files, the templates, two larger flexible chains."""
     out = {f"{p.stem}.toml": _load_example(p)
            for p in sorted((ROOT / "examples/topologies").glob("*.toml"))}
     out.update({name: templates.get(name) for name in templates.TEMPLATES})
+    out.update({f"flex_chain_{n}": flexible_chain(n) for n in (3, 5)})
     return out
 
 

@@ -697,15 +697,18 @@ def analyse_symbolic(model: DrivelineModel, points: int = 3, seed: int = 1) -> V
     -------
     Verdict
         With ``method = "symbolic (generic rank, exact)"``; the ranks are the maxima over the
-        points, the lost directions those of the first point reaching them.
+        points. The lost directions are those at the model's parameter values when these reach
+        the generic ranks (their coefficients then mean something to the user), else those of
+        the first random point reaching them.
     """
     if points < 1:
         raise ParameterError(f"analyse_symbolic: points must be >= 1, got {points}")
+    method = "symbolic (generic rank, exact)"
     rng = random.Random(seed)
     best: Verdict | None = None
     for _ in range(points):
         values = {k: Fraction(rng.randint(2, 97), rng.randint(2, 97)) for k in model.parameters}
-        v = _exact_verdict(model, values, "symbolic (generic rank, exact)")
+        v = _exact_verdict(model, values, method)
         if best is None:
             best = v
             continue
@@ -714,6 +717,15 @@ def analyse_symbolic(model: DrivelineModel, points: int = 3, seed: int = 1) -> V
                 v.uncontrollable
         if v.observability_rank > best.observability_rank:
             best.observability_rank, best.unobservable = v.observability_rank, v.unobservable
+    try:
+        here = _exact_verdict(model, {k: _fraction(v) for k, v in model.parameters.items()},
+                              method)
+    except ParameterError:     # defaults without inertia somewhere: keep the random points
+        here = None
+    if here is not None and here.controllability_rank == best.controllability_rank:
+        best.uncontrollable = here.uncontrollable
+    if here is not None and here.observability_rank == best.observability_rank:
+        best.unobservable = here.unobservable
     best.controllable = best.controllability_rank == best.order
     best.observable = best.observability_rank == best.order
     return best
