@@ -52,14 +52,29 @@ def stripped(name: str, tmp_path: Path) -> Path:
 # random topologies and parameters: numeric == exact
 # ---------------------------------------------------------------------------------------------
 
-@settings(max_examples=12, **SETTINGS)
+def stiff_value(name: str):
+    if name.startswith("J"):
+        return num(1e-3, 2.0)
+    if name.startswith("k_"):
+        return st.one_of(num(1e2, 1e6), st.sampled_from([1e5, 1e6]))
+    if name.startswith(("b", "c_")):
+        return st.one_of(st.just(0.0), st.just(1e-3), num(1e-3, 10.0))
+    if name.startswith("i_"):
+        return num(0.3, 6.0)
+    if name == "r_wh":
+        return num(0.2, 0.4)
+    return num(800.0, 2500.0)   # m
+
+
+@settings(max_examples=25, **SETTINGS)
 @given(chain=flexible_chains(max_flex=4, max_rigid=4), wheel=wheels,
        branch=st.one_of(st.none(), st.tuples(st.integers(0, 20), num(200.0, 3000.0))),
-       open_clutches=st.booleans())
-def test_numeric_equals_exact_on_random_chains_and_trees(chain, wheel, branch, open_clutches):
+       open_clutches=st.booleans(), stiff=st.booleans(), data=st.data())
+def test_numeric_equals_exact_on_random_chains_and_trees(chain, wheel, branch, open_clutches,
+                                                         stiff, data):
     """Chains of gears, shafts, movers, clutches (engaged or open) and up to four flexible
     shafts, optionally with a second mover joined to one element through its own flexible shaft
-    (a tree)."""
+    (a tree); half of them with every parameter redrawn from the stiff ranges."""
     extra, conns = (), ()
     if branch is not None:
         at, k = branch
@@ -71,7 +86,8 @@ def test_numeric_equals_exact_on_random_chains_and_trees(chain, wheel, branch, o
         model = build_chain(chain, wheel, extra=extra, extra_conns=conns).compile(mode)
     except TopologyError:
         assume(False)
-    assert_same(analyse(model), analyse_exact(model))
+    params = {k: data.draw(stiff_value(k), label=k) for k in model.parameters} if stiff else {}
+    assert_same(analyse(model, params), analyse_exact(model, params))
 
 
 def stiff_model() -> Topology:
@@ -90,20 +106,6 @@ def stiff_model() -> Topology:
 
 
 STIFF = stiff_model().compile()
-
-
-def stiff_value(name: str):
-    if name.startswith("J"):
-        return num(1e-3, 2.0)
-    if name.startswith("k_"):
-        return st.one_of(num(1e2, 1e6), st.sampled_from([1e5, 1e6]))
-    if name.startswith(("b", "c_")):
-        return st.one_of(st.just(0.0), st.just(1e-3), num(1e-3, 10.0))
-    if name.startswith("i_"):
-        return num(0.3, 6.0)
-    if name == "r_wh":
-        return num(0.2, 0.4)
-    return num(800.0, 2500.0)   # m
 
 
 @settings(max_examples=40, **SETTINGS)
