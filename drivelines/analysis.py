@@ -204,7 +204,7 @@ def _numeric_structure(model: DrivelineModel, values: dict[str, float]):
     mats = _structure(model)
     if "lambdified" not in c:
         c["lambdified"] = sp.lambdify(list(model.symbols.values()), list(mats),
-                                      modules="numpy", cse=True)
+                                      modules="numpy")  # small entries: cse costs more
     arrays = c["lambdified"](*values.values())
     return tuple(np.array(a, dtype=float).reshape(m.shape) for a, m in zip(arrays, mats))
 
