@@ -493,10 +493,19 @@ def _weak_reason(model, values, z: _Scaled, part: _Part, weak: float, side: str,
 # ---------------------------------------------------------------------------------------------
 
 def _fraction(x) -> Fraction:
-    """A float (or SymPy number) as the exact rational it represents."""
-    if isinstance(x, (sp.Rational, sp.Float)):
-        q = sp.Rational(x)
-        return Fraction(int(q.p), int(q.q))
+    """A float as the decimal it prints as (``0.04`` -> 1/25), exactly; SymPy numbers exactly.
+
+    The shortest round-tripping decimal is the value the user wrote. Reading the binary double
+    instead (``Fraction(0.04)``) adds representation errors of ~1e-17 that can break an exact
+    symmetry: with ``J_mg1 + J_ring = 0.04 + 0.02`` against ``J_mg2 = 0.06`` the binary values
+    differ and a decoupled planetary mode would count as observable.
+    """
+    if isinstance(x, sp.Rational):
+        return Fraction(int(x.p), int(x.q))
+    if isinstance(x, sp.Float):
+        x = float(x)
+    if isinstance(x, float):
+        return Fraction(repr(x))
     return Fraction(x)
 
 
@@ -648,9 +657,10 @@ def _exact_verdict(model: DrivelineModel, values: dict[str, Fraction], method: s
 def analyse_exact(model: DrivelineModel, params=None) -> Verdict:
     """Exact controllability and observability verdict at a parameter set.
 
-    Every parameter value (a binary float) is converted to the rational it represents, the
-    structured matrices are evaluated in rational arithmetic and ``A, B, C`` assembled from them;
-    ranks and lost directions come from exact controllable and observable subspaces.
+    Every parameter value is converted exactly to the rational of its shortest decimal form
+    (the value as written: ``0.002`` is 1/500), the structured matrices are evaluated in rational
+    arithmetic and ``A, B, C`` assembled from them; ranks and lost directions come from exact
+    controllable and observable subspaces.
 
     Parameters
     ----------

@@ -212,6 +212,28 @@ def test_volt_like_default_mode_loses_only_the_decoupled_machines(tmp_path):
     assert not numeric.weakly_controllable
 
 
+def test_volt_like_ev2_planetary_mode_hangs_on_an_exact_symmetry(tmp_path):
+    """EV2 (c1 open, c2 engaged): MG1 + ring (0.04 + 0.02 kg·m²) and MG2 (0.06) have equal
+    inertia and friction, so the planetary's internal mode never reaches the wheel. The exact
+    verdict reads 0.04 as 1/25 (not the binary double, whose 1e-17 error would break the
+    symmetry) and agrees with the numeric one; breaking the symmetry makes the mode observable,
+    but only through friction, which the weak flag says."""
+    model = load_topology(stripped("volt_like.toml", tmp_path)).compile(
+        {"c1": "open", "c2": "engaged", "c3": "open"})
+    assert model.states == ("w_ice", "w_mg1", "w_mg2", "w_wh", "dtheta_hs")
+    numeric, exact = analyse(model), analyse_exact(model)
+    assert_same(numeric, exact)
+    assert exact.unobservable == numeric.unobservable == ["w_ice", "-0.4464*w_mg1 + w_mg2"]
+    assert ranks(analyse_symbolic(model)) == (5, 4)        # generically observable
+    skewed = {"J_mg2": 0.061}
+    numeric, exact = analyse(model, skewed), analyse_exact(model, skewed)
+    assert_same(numeric, exact)
+    assert exact.unobservable == ["w_ice"]
+    assert numeric.weakly_observable
+    assert numeric.weak_unobservable == ["-0.4464*w_mg1 + w_mg2"]
+    assert "b_mg2=0.001" in numeric.weak_observability_reason
+
+
 # ---------------------------------------------------------------------------------------------
 # margins and weak flags
 # ---------------------------------------------------------------------------------------------
