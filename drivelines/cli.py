@@ -23,8 +23,8 @@ def _load_target(target: str):
     return templates.get(target)
 
 
-def _model_report(model, params, symbolic: bool) -> dict:
-    from drivelines.analysis import analyse
+def _model_report(model, params, symbolic: bool, exact: bool = False) -> dict:
+    from drivelines.analysis import analyse, analyse_exact, exact_summary
 
     nm = model.numeric(params)
     verdict = analyse(model, params)
@@ -46,13 +46,15 @@ def _model_report(model, params, symbolic: bool) -> dict:
     if symbolic:
         report["symbolic"] = model.symbolic_strings()
         report["structured"] = model.structured_equations().to_dict()
+    if exact:
+        report["exact"] = exact_summary(analyse_exact(model, params))
     return report
 
 
 def _print_text(model, report: dict, expanded: bool = False) -> None:
     import numpy as np
 
-    from drivelines.analysis import Verdict
+    from drivelines.analysis import Verdict, exact_text
 
     mode = ", ".join(f"{k}={v}" for k, v in report["mode"].items()) or "none"
     print(f"model {report['name']}  (mode: {mode}"
@@ -71,6 +73,8 @@ def _print_text(model, report: dict, expanded: bool = False) -> None:
     for key in ("A", "B", "H", "C"):
         print(f"{key} =\n{np.array(report[key])}")
     print(Verdict(**report["analysis"]).summary())
+    if "exact" in report:
+        print(exact_text(report["exact"]))
 
 
 def _cmd_show(args) -> int:
@@ -87,7 +91,7 @@ def _cmd_show(args) -> int:
         model.resolve_parameters(params)   # a bad --param still fails
         print(model.latex(), end="")
         return 0
-    report = _model_report(model, params, args.symbolic)
+    report = _model_report(model, params, args.symbolic, args.exact)
     modal = model.modal(params) if args.modal else None
     if modal is not None:
         report["modal"] = modal.to_dict()      # {"modes": [...], "real_modes": [...]}
@@ -221,6 +225,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help="print the structured equations as a LaTeX fragment (amsmath align)")
     s.add_argument("--modal", action="store_true",
                    help="also print natural frequencies, damping ratios and mode shapes")
+    s.add_argument("--exact", action="store_true",
+                   help="also the exact verdict in rational arithmetic at the parameters")
     s.set_defaults(func=_cmd_show)
     m = sub.add_parser("modes", help="list the mode combinations (clutch states x gears) and "
                                      "what each compiles to")
