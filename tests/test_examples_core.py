@@ -25,3 +25,7 @@ def test_bench_compile_runs_and_meets_goals():
                            "--repeat", "1"], capture_output=True, text=True, timeout=120)
     assert proc.returncode == 0, proc.stderr
     assert "compile hybrid_p0p4" in proc.stdout
+    for name in ("two_speed_ev", "p2_six_speed", "awd_dual_motor", "prius_two_planetary",
+                 "volt_like"):   # the issue-8 topologies: numeric verdict equals the exact one
+        line = next(r for r in proc.stdout.splitlines() if r.startswith(name))
+        assert " yes " in line, line
