@@ -20,9 +20,12 @@ multiplies torque; a gear's inertia and friction act on its output shaft.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass
 from typing import ClassVar
+
+from drivelines.errors import BlockArgumentError, suggest
 
 #: Modes a clutch accepts (``--mode cl=open``).
 CLUTCH_STATES = ("engaged", "open")
@@ -65,8 +68,50 @@ class Load:
     var2: str | None = None
 
 
+def _check_arguments(cls: type, args: tuple, kwargs: dict) -> None:
+    """Refuse a bad block call with one line naming kind, name and keyword (not a bare TypeError).
+
+    Only the name is positional: the dataclass field order is an implementation detail (a
+    ``Transmission`` inherits ``Gear``'s ``ratio`` as its second field, so ``Transmission("tr",
+    (3.0, 2.0))`` would set the wrong one). Keywords must be in the block's ``fields`` (the TOML
+    vocabulary); an inherited dataclass field outside it (``ratio`` on a transmission) is accepted
+    only at its default, which is what :func:`dataclasses.replace` passes along.
+    """
+    kind = getattr(cls, "kind", cls.__name__.lower())
+    name = args[0] if args else kwargs.get("name")
+    where = f"{kind} {name!r}" if isinstance(name, str) else kind
+    vocabulary = tuple(cls.fields)
+    if len(args) > 1:
+        extra = ", ".join(repr(a) for a in args[1:])
+        raise BlockArgumentError(
+            f"{where}: only the name is positional, got {len(args) - 1} more ({extra}); "
+            f"give the others as keywords: {', '.join(vocabulary) or 'none accepted'}")
+    if args and "name" in kwargs:
+        raise BlockArgumentError(f"{where}: name given twice (positionally and as name=)")
+    if "name" not in kwargs and not args:
+        raise BlockArgumentError(f"{kind}: missing the block name ({cls.__name__}('name', ...))")
+    defaults = {f.name: f.default for f in dataclasses.fields(cls) if f.init}
+    for key, value in kwargs.items():
+        if key == "name" or key in vocabulary:
+            continue
+        if key in defaults and value == defaults[key]:
+            continue  # an inherited field left at its default (dataclasses.replace)
+        hint = cls.keyword_hints.get(key, "")
+        raise BlockArgumentError(f"{where}: unknown keyword '{key}' ("
+                                 + (f"{hint}; " if hint else "")
+                                 + f"{suggest(key, vocabulary)})")
+
+
+class _BlockMeta(type):
+    """Checks the arguments of every block construction once, for all block classes."""
+
+    def __call__(cls, *args, **kwargs):
+        _check_arguments(cls, args, kwargs)
+        return super().__call__(*args, **kwargs)
+
+
 @dataclass(frozen=True)
-class Block:
+class Block(metaclass=_BlockMeta):
     """Base class of every driveline block.
 
     Parameters
@@ -79,8 +124,11 @@ class Block:
     kind: ClassVar[str] = "block"
     #: Port names; the first is the upstream (mover side) default, the last the downstream default.
     port_names: ClassVar[tuple[str, ...]] = ("in", "out")
-    #: Keyword arguments accepted from a TOML file besides ``kind``.
+    #: Keyword arguments accepted from a TOML file besides ``kind`` (and from the DSL besides
+    #: ``name``).
     fields: ClassVar[tuple[str, ...]] = ()
+    #: Keyword -> why it is refused, for keywords a user may expect (``ratio`` on a transmission).
+    keyword_hints: ClassVar[dict[str, str]] = {}
 
     # -- description -------------------------------------------------------------------------
     def variables(self, mode: object = None) -> tuple[str, ...]:
@@ -273,6 +321,9 @@ class Transmission(Gear):
     gear: int = 1
     kind: ClassVar[str] = "transmission"
     fields: ClassVar[tuple[str, ...]] = ("ratios", "gear", "J", "b")
+    keyword_hints: ClassVar[dict[str, str]] = {
+        "ratio": "a transmission takes ratios = [...], one per gear; for one speed give "
+                 "ratios = [3.0] or use a gear block"}
 
     def modes(self):
         return tuple(str(k) for k in range(1, len(self.ratios) + 1))
@@ -298,6 +349,9 @@ class Transmission(Gear):
 
     def problems(self):
         out = []
+        if self.ratio is not None:  # reached only by bypassing the constructor check
+            out.append(f"{self._where()}: ratio is not a transmission key; "
+                       "use ratios = [...], one per gear")
         if not isinstance(self.ratios, (list, tuple)) or len(self.ratios) == 0:
             out.append(f"{self._where()}: ratios must be a non-empty list, got {self.ratios!r}")
         else:
@@ -410,6 +464,12 @@ class Shaft(Block):
 
     def problems(self):
         out = self._check_number("J", self.J) + self._check_number("b", self.b)
+        if self.flexible is not None and not isinstance(self.flexible, bool):
+            return out + [f"{self._where()}: flexible must be true or false, "
+                          f"got {self.flexible!r}"]
+        if self.flexible is False and self.k is not None:
+            out.append(f"{self._where()}: flexible = false contradicts k = {self.k!r}; "
+                       "drop k for a rigid shaft")
         if self.is_flexible:
             out += self._check_number("k", self.k, positive=True, optional=False)
             out += self._check_number("c", self.c)

@@ -35,6 +35,14 @@ class TopologyError(DrivelineError, ValueError):
         super().__init__(message)
 
 
+class BlockArgumentError(TopologyError, TypeError):
+    """A block was constructed with an unknown keyword or a misused positional argument.
+
+    It is a :class:`TopologyError` (one line naming the block kind, name and keyword with a
+    close-match hint) and also a ``TypeError``, what Python itself raises for a bad call.
+    """
+
+
 class ParameterError(DrivelineError, ValueError):
     """A parameter value is missing, of the wrong type or outside its physical range."""
 

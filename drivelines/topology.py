@@ -17,6 +17,8 @@ connections into one port form a torque junction (parallel hybrids).
 
 from __future__ import annotations
 
+import math
+import re
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass
 
@@ -80,6 +82,10 @@ class Topology:
         self._blocks: dict[str, Block] = {}
         self._connections: list[Connection] = []
         self._problems: list[str] = []
+        # Blocks declared (in a file) but not built, and connection entries that could not be
+        # read: their problem is already reported, so no follow-on "unknown block"/"not connected".
+        self._unbuilt: set[str] = set()
+        self._unread_connections = 0
         self._reductions: dict[str, Reduction] = {}
         self.state_preference: tuple[str, ...] = ()
 
@@ -91,8 +97,9 @@ class Topology:
             return block
         if block.name in self._blocks:
             self._problems.append(f"block '{block.name}' is defined twice")
-        elif not block.name or "." in block.name:
-            self._problems.append(f"block name {block.name!r} is invalid (non-empty, no dots)")
+        elif _name_problem(block.name):
+            self._problems.append(f"{block.kind} {block.name!r}: {_name_problem(block.name)}")
+            self._unbuilt.add(str(block.name))
         else:
             self._blocks[block.name] = block
         return block
@@ -157,6 +164,8 @@ class Topology:
     def _resolve_endpoint(self, text: str, side: str, problems: list[str]) -> tuple[str, str] | None:
         name, _, port = text.partition(".")
         block = self._blocks.get(name)
+        if block is None and name in self._unbuilt:
+            return None  # the block's own problem (bad kind, bad name) is the root cause
         if block is None:
             problems.append(f"connection '{text}': unknown block '{name}' "
                             f"({suggest(name, self._blocks)})")
@@ -178,20 +187,49 @@ class Topology:
         return name, port
 
     def resolved_connections(self, problems: list[str] | None = None) -> list[ResolvedConnection]:
-        """Connections with explicit ports; unresolvable ones are reported in ``problems``."""
+        """Connections with explicit ports; unresolvable ones are reported in ``problems``.
+
+        A connection repeated (also reversed: ``a -> b`` and ``b -> a`` between the same two
+        ports) is reported too: it adds nothing and usually hides a connection meant elsewhere.
+        """
         own = [] if problems is None else problems
-        out = []
-        for c in self._connections:
-            a = self._resolve_endpoint(c.source, "source", own)
-            b = self._resolve_endpoint(c.target, "target", own)
-            if a and b:
-                if a[0] == b[0]:
-                    own.append(f"connection '{c}': block '{a[0]}' is connected to itself")
-                    continue
-                out.append(ResolvedConnection(a[0], a[1], b[0], b[1], str(c)))
+        out, _ = self._resolve_all(own)
         if problems is None and own:
             raise TopologyError(own)
         return out
+
+    def _resolve_all(self, problems: list[str]) -> tuple[list[ResolvedConnection], set[str]]:
+        """Resolved connections, and the blocks a dropped connection named (or meant).
+
+        Those blocks must not be reported as "not connected" as well: the dropped connection's
+        own message is the root cause.
+        """
+        out: list[ResolvedConnection] = []
+        excused: set[str] = set()
+        seen: dict[frozenset, tuple[str, tuple[str, str]]] = {}
+        for c in self._connections:
+            a = self._resolve_endpoint(c.source, "source", problems)
+            b = self._resolve_endpoint(c.target, "target", problems)
+            if not (a and b):
+                for text in (c.source, c.target):
+                    name = text.partition(".")[0]
+                    excused.add(name)
+                    if name not in self._blocks:   # a misspelt name: excuse what it meant
+                        excused.update(_close_names(name, self._blocks))
+                continue
+            if a[0] == b[0]:
+                problems.append(f"connection '{c}': block '{a[0]}' is connected to itself")
+                continue
+            key = frozenset((a, b))
+            if key in seen:
+                first, first_source = seen[key]
+                how = "repeats" if first_source == a else "reverses"
+                problems.append(f"connection '{c}' {how} connection '{first}' (both join "
+                                f"{a[0]}.{a[1]} and {b[0]}.{b[1]}); remove one")
+                continue
+            seen[key] = (str(c), a)
+            out.append(ResolvedConnection(a[0], a[1], b[0], b[1], str(c)))
+        return out, excused
 
     def problems(self) -> list[str]:
         """Every structural problem of the topology (empty when it can be compiled)."""
@@ -199,8 +237,11 @@ class Topology:
         for block in self._blocks.values():
             problems += block.problems()
         wheels = [b for b in self._blocks.values() if isinstance(b, Wheel)]
-        problems += self._wheel_problems(wheels)
-        connections = self.resolved_connections(problems)
+        if wheels or not self._unbuilt:   # an unbuilt block may be the wheel: no follow-on
+            problems += self._wheel_problems(wheels)
+        connections, excused = self._resolve_all(problems)
+        # With a connection dropped the graph is incomplete: reachability would be a follow-on.
+        complete = not excused and not self._unbuilt and not self._unread_connections
 
         touched: dict[str, set[str]] = {n: set() for n in self._blocks}
         neighbours: dict[str, set[str]] = {n: set() for n in self._blocks}
@@ -212,19 +253,20 @@ class Topology:
                 neighbours[c.source].add(c.target)
                 neighbours[c.target].add(c.source)
         for name, block in self._blocks.items():
+            if name in excused or self._unread_connections:
+                continue
             if not touched[name] and len(self._blocks) > 1:
                 problems.append(f"{block.kind} '{name}' is not connected to anything")
             if isinstance(block, Planetary):
-                members = [p for p in block.port_names if p in touched[name]]
-                if len(members) < 2:
-                    got = ", ".join(members) if members else "none"
-                    problems.append(f"planetary '{name}' needs at least two connected members "
-                                    f"(sun, carrier, ring), got {got}")
-        if len(wheels) == 1:
+                problems += _planetary_member_problems(block, touched[name])
+        if len(wheels) == 1 and complete:
             problems += self._reachability_problems(wheels[0].name, neighbours, touched)
+        for p in self.state_preference:
+            if p not in self._blocks and p not in self._unbuilt:
+                problems.append(f"prefer: unknown block '{p}' ({suggest(p, self._blocks)})")
         for red in self._reductions.values():
             for role, blk in (("fast", red.fast), ("slow", red.slow), ("reaction", red.reaction)):
-                if blk not in self._blocks:
+                if blk not in self._blocks and blk not in self._unbuilt:
                     problems.append(f"reduction '{red.name}': unknown {role} block '{blk}' "
                                     f"({suggest(blk, self._blocks)})")
             if red.reaction in self._blocks and not isinstance(self._blocks[red.reaction], Mover):
@@ -247,7 +289,16 @@ class Topology:
                 group.add(n)
                 stack.extend(neighbours[n] - group)
             seen |= group
-            if wheel in group or not any(touched[n] for n in group):
+            if wheel in group:
+                for n in [m for m in self._blocks if m in group]:
+                    block = self._blocks[n]
+                    if isinstance(block, Mover) and block.decoupled is True:
+                        problems.append(
+                            f"mover '{n}': decoupled = true, but it is connected to the wheel "
+                            f"'{wheel}'; remove decoupled (it marks a mover not linked to the "
+                            "wheels, such as an APU; an open clutch is a mode)")
+                continue
+            if not any(touched[n] for n in group):
                 continue
             movers = [n for n in group if isinstance(self._blocks[n], Mover)]
             if any(self._blocks[n].decoupled for n in movers):
@@ -330,67 +381,199 @@ class Topology:
         return compile_topology(self, parsed, tuple(outputs), reduction, preference)
 
 
+_NAME = re.compile(r"[A-Za-z_][A-Za-z0-9_]*\Z")
+
+
+def _name_problem(name: object) -> str:
+    """Why a block name cannot be used ('' when it can).
+
+    Names become parts of parameter and state names (``J_<name>``, ``w_<name>``), of
+    ``block.port`` endpoints and ``--mode name=value``: an identifier keeps them unambiguous
+    (``J_front-motor`` would read as a subtraction). Names starting with ``__`` are the
+    compiler's own (``__ground__`` is the fixed frame: a block so named would be grounded).
+    """
+    if not isinstance(name, str) or not name:
+        return f"the name must be a non-empty string, got {name!r}"
+    if not _NAME.match(name):
+        return ("the name must be an identifier (letters, digits, underscores; not starting "
+                "with a digit; no dots or spaces)")
+    if name.startswith("__"):
+        return "names starting with '__' are reserved (the compiler's __ground__)"
+    return ""
+
+
+def _close_names(name: str, valid: Iterable[str]) -> list[str]:
+    """The name the ``suggest`` hint would offer for a misspelt block name (if any)."""
+    import difflib
+
+    return difflib.get_close_matches(name, sorted(valid), n=1, cutoff=0.5)
+
+
+def _planetary_member_problems(block: Planetary, touched: set[str]) -> list[str]:
+    """Fewer than two members connected, or a third member free and massless.
+
+    A member with neither a connection nor an inertia carries no torque, and by the Willis
+    torque ratios 1 : gamma : -(1 + gamma) then neither do the other two: the set splits the
+    model into two decoupled parts instead of coupling them.
+    """
+    name = block.name
+    members = [p for p in block.port_names if p in touched]
+    if len(members) < 2:
+        got = ", ".join(members) if members else "none"
+        return [f"planetary '{name}' needs at least two connected members "
+                f"(sun, carrier, ring), got {got}"]
+    out = []
+    for member, J in block._member_inertias().items():
+        if member not in touched and (J is None or J == 0):
+            out.append(f"planetary '{name}': {member} is free and massless, so the set "
+                       f"transmits no torque and splits the model in two; connect "
+                       f"{name}.{member}, ground it, or give J_{member} > 0")
+    return out
+
+
 def topology_from_mapping(data: Mapping, name: str = "topology") -> Topology:
     """Build a topology from the TOML vocabulary (``blocks`` table and ``connect`` list).
 
     Every problem (unknown kind or key, bad value type, bad connection entry) is collected and
-    raised together as one :class:`TopologyError`.
+    raised together as one :class:`TopologyError`, each once: a block whose kind is bad is not
+    reported again as an unknown block in the connections that name it.
     """
     problems: list[str] = []
-    topo = Topology(name, str(data.get("description", "")))
+    description = data.get("description", "")
+    if not isinstance(description, str):
+        problems.append(f"'description' must be a string, got {description!r}")
+    if "name" in data and not isinstance(data["name"], str):
+        problems.append(f"'name' must be a string, got {data['name']!r}")
+    topo = Topology(name, str(description))
     known_top = {"blocks", "connect", "description", "name", "reductions", "prefer"}
     for key in data:
         if key not in known_top:
             problems.append(f"unknown top-level key '{key}' ({suggest(key, known_top)})")
     blocks = data.get("blocks", {})
-    if not isinstance(blocks, Mapping) or not blocks:
-        problems.append("no [blocks.<name>] tables found")
+    if not isinstance(blocks, Mapping):
+        problems.append(f"'blocks' must be a table of [blocks.<name>] tables, got {blocks!r}")
         blocks = {}
+    elif not blocks:
+        problems.append("no [blocks.<name>] tables found")
+    quiet: list[str] = []
     for bname, spec in blocks.items():
-        if not isinstance(spec, Mapping):
-            problems.append(f"block '{bname}': expected a table, got {spec!r}")
-            continue
-        kind = spec.get("kind")
-        cls = BLOCK_KINDS.get(kind) if isinstance(kind, str) else None
-        if cls is None:
-            problems.append(f"block '{bname}': unknown kind {kind!r} "
-                            f"({suggest(str(kind), BLOCK_KINDS)})")
-            continue
-        kwargs = {}
-        for key, value in spec.items():
-            if key == "kind":
-                continue
-            if key not in cls.fields:
-                problems.append(f"{kind} '{bname}': unknown key '{key}' "
-                                f"({suggest(key, cls.fields)})")
-                continue
-            if key == "ratios" and isinstance(value, list):
-                value = tuple(value)
-            kwargs[key] = value
-        topo.add(cls(str(bname), **kwargs))
-    connections = data.get("connect", [])
-    if not isinstance(connections, list):
-        problems.append("'connect' must be an array of tables ([[connect]])")
-        connections = []
-    for k, entry in enumerate(connections, start=1):
-        if not isinstance(entry, Mapping) or "from" not in entry or "to" not in entry:
-            problems.append(f"connection #{k}: needs 'from' and 'to', got {entry!r}")
-            continue
-        extra = set(entry) - {"from", "to"}
-        if extra:
-            problems.append(f"connection #{k}: unknown keys {', '.join(sorted(extra))}")
-        topo.connect(str(entry["from"]), str(entry["to"]))
-    for rname, spec in (data.get("reductions") or {}).items():
-        try:
-            topo.add_reduction(Reduction(str(rname), str(spec["fast"]), str(spec["slow"]),
-                                         str(spec["reaction"]), str(spec.get("parameter", "beta")),
-                                         float(spec.get("default", 1.0))))
-        except (KeyError, TypeError, ValueError, AttributeError):
-            problems.append(f"reduction '{rname}': needs fast, slow and reaction block names")
+        quiet += _block_from_spec(topo, str(bname), spec, problems)
+    _connections_from_list(topo, data.get("connect", []), problems)
+    _reductions_from_table(topo, data.get("reductions", {}), problems)
     prefer = data.get("prefer", [])
-    if prefer:
-        topo.prefer_states(*[str(p) for p in prefer])
-    problems += [p for p in topo.problems() if p not in problems]
+    if not isinstance(prefer, list) or not all(isinstance(p, str) for p in prefer):
+        problems.append(f"'prefer' must be an array of block names (prefer = [\"tr\"]), "
+                        f"got {prefer!r}")
+    elif prefer:
+        topo.prefer_states(*prefer)
+    if blocks:   # without blocks every structural problem would be a follow-on
+        problems += [p for p in topo.problems()
+                     if p not in problems and not p.startswith(tuple(quiet))]
     if problems:
         raise TopologyError(problems)
     return topo
+
+
+def _block_from_spec(topo: Topology, bname: str, spec: object, problems: list[str]) -> list[str]:
+    """Add the block a ``[blocks.<name>]`` table describes, or record why it cannot be built.
+
+    Returns the prefixes of the block's follow-on problems to leave out: a misspelt key is the
+    root cause of "<the key it meant> is required".
+    """
+    kinds = ", ".join(sorted(BLOCK_KINDS))
+    kind = spec.get("kind") if isinstance(spec, Mapping) else None
+    cls = BLOCK_KINDS.get(kind) if isinstance(kind, str) else None
+    if not isinstance(spec, Mapping):
+        problems.append(f"block '{bname}': expected a table ([blocks.{bname}] with kind = ...), "
+                        f"got {spec!r}")
+    elif "kind" not in spec:
+        problems.append(f"block '{bname}': missing 'kind' (one of {kinds})")
+    elif not isinstance(kind, str):
+        problems.append(f"block '{bname}': kind must be a string (one of {kinds}), got {kind!r}")
+    elif cls is None:
+        problems.append(f"block '{bname}': unknown kind {kind!r} ({suggest(kind, BLOCK_KINDS)})")
+    if cls is None:
+        topo._unbuilt.add(bname)
+        return []
+    kwargs, meant = {}, set()
+    for key, value in spec.items():
+        if key == "kind":
+            continue
+        if key not in cls.fields:
+            hint = cls.keyword_hints.get(key, "")
+            problems.append(f"{kind} '{bname}': unknown key '{key}' ("
+                            + (f"{hint}; " if hint else "") + f"{suggest(key, cls.fields)})")
+            meant.update(k for k in _close_names(key, cls.fields) if k not in spec)
+            if key == "ratio" and "ratios" not in spec:
+                meant.add("ratios")
+            continue
+        if key == "ratios" and isinstance(value, list):
+            value = tuple(value)
+        kwargs[key] = value
+    block = topo.add(cls(bname, **kwargs))
+    return [f"{block._where()}: {k} " for k in meant]
+
+
+def _connections_from_list(topo: Topology, connections: object, problems: list[str]) -> None:
+    """Add the ``[[connect]]`` entries; a malformed entry is reported once, not as follow-ons."""
+    if not isinstance(connections, list):
+        problems.append(f"'connect' must be an array of tables ([[connect]] with from and to), "
+                        f"got {connections!r}")
+        topo._unread_connections += 1
+        return
+    for k, entry in enumerate(connections, start=1):
+        if not isinstance(entry, Mapping) or "from" not in entry or "to" not in entry:
+            missing = ("" if not isinstance(entry, Mapping) else
+                       " (missing " + ", ".join(repr(x) for x in ("from", "to")
+                                                if x not in entry) + ")")
+            problems.append(f"connection #{k}: needs 'from' and 'to'{missing}, got {entry!r}")
+            topo._unread_connections += 1
+            continue
+        extra = set(entry) - {"from", "to"}
+        if extra:
+            problems.append(f"connection #{k}: unknown keys {', '.join(sorted(extra))} "
+                            f"(valid: from, to)")
+        bad = [f"'{x}' must be a block name (\"block\" or \"block.port\"), got {entry[x]!r}"
+               for x in ("from", "to") if not isinstance(entry[x], str)]
+        if bad:
+            problems.append(f"connection #{k}: " + "; ".join(bad))
+            topo._unread_connections += 1
+            continue
+        topo.connect(entry["from"], entry["to"])
+
+
+_REDUCTION_KEYS = ("fast", "slow", "reaction", "parameter", "default")
+
+
+def _reductions_from_table(topo: Topology, table: object, problems: list[str]) -> None:
+    """Add the ``[reductions.<name>]`` tables, reporting every bad entry by name and key."""
+    if not isinstance(table, Mapping):
+        problems.append(f"'reductions' must be a table of [reductions.<name>] tables, "
+                        f"got {table!r}")
+        return
+    for rname, spec in table.items():
+        where = f"reduction '{rname}'"
+        if not isinstance(spec, Mapping):
+            problems.append(f"{where}: expected a table with fast, slow and reaction, "
+                            f"got {spec!r}")
+            continue
+        bad = [f"unknown key '{k}' ({suggest(k, _REDUCTION_KEYS)})"
+               for k in spec if k not in _REDUCTION_KEYS]
+        missing = [k for k in ("fast", "slow", "reaction") if k not in spec]
+        if missing:
+            bad.append(f"missing {', '.join(missing)} (block names)")
+        bad += [f"{k} must be a block name, got {spec[k]!r}"
+                for k in ("fast", "slow", "reaction") if k in spec and not isinstance(spec[k], str)]
+        parameter = spec.get("parameter", "beta")
+        if not isinstance(parameter, str) or not _NAME.match(parameter):
+            bad.append(f"parameter must be an identifier, got {parameter!r}")
+        default = spec.get("default", 1.0)
+        if isinstance(default, bool) or not isinstance(default, (int, float)):
+            bad.append(f"default must be a number, got {default!r}")
+        elif not math.isfinite(default) or default <= 0:
+            bad.append(f"default must be finite and > 0, got {default!r}")
+        if bad:
+            problems += [f"{where}: {b}" for b in bad]
+            continue
+        topo.add_reduction(Reduction(str(rname), spec["fast"], spec["slow"], spec["reaction"],
+                                     parameter, float(default)))
