@@ -148,6 +148,7 @@ def _kinematics(topo, mode, connections, symbols, values, preference) -> Kinemat
                     problems.append(_loop_message(f"{block.kind} '{name}'", va, vb, bad))
             else:
                 multi.append((name, coeffs))
+    problems += _grounded_wheel_problems(blocks, mode, connections, uf)
     if problems:
         raise TopologyError(problems)
 
@@ -204,9 +205,12 @@ def _kinematics(topo, mode, connections, symbols, values, preference) -> Kinemat
             if not combo:
                 names = ", ".join(group_blocks(columns[pc]))
                 culprits = ", ".join(sorted({n for n, _ in rows}))
+                held = _ground_connections_near(blocks, mode, connections,
+                                                {n for n, _ in rows})
                 raise TopologyError(
                     f"over-constrained kinematics: {culprits} force blocks {names} to stand "
-                    "still; free a member or remove a connection")
+                    "still" + (f" (through the ground connections {held})" if held else "")
+                    + "; free a member or remove a connection")
             dependent[columns[pc]] = combo
         free = [c for j, c in enumerate(columns) if j not in pivots]
 
@@ -245,6 +249,90 @@ def _kinematics(topo, mode, connections, symbols, values, preference) -> Kinemat
             sp.cancel)
     return Kinematics([reps[r] for r in free], var_rows,
                       {reps[r]: group_blocks(r) for r in free}, uf.loops)
+
+
+def _rigid_groups(blocks, mode, connections) -> dict[str, str]:
+    """Speed variable -> a representative of its rigid group, ignoring the ground.
+
+    The same merging as the kinematic step but without the fixed frame, so that a group held
+    still by the ground can be traced back to the connections that tie it there.
+    """
+    parent: dict[str, str] = {}
+
+    def find(v):
+        parent.setdefault(v, v)
+        while parent[v] != v:
+            parent[v] = parent[parent[v]]
+            v = parent[v]
+        return v
+
+    def port_var(name, port):
+        return blocks[name].port_variable(port, mode.get(name))
+
+    for c in connections:
+        if not isinstance(blocks[c.source], Ground) and not isinstance(blocks[c.target], Ground):
+            parent[find(port_var(c.source, c.source_port))] = find(port_var(c.target,
+                                                                           c.target_port))
+    for name, block in blocks.items():
+        if isinstance(block, Ground):
+            continue
+        for v in block.variables(mode.get(name)):
+            find(v)
+        for rel in block.relations(mode.get(name)):
+            names = list(dict.fromkeys(rel.variables))
+            if len(names) == 2:
+                parent[find(names[0])] = find(names[1])
+    return {v: find(v) for v in list(parent)}
+
+
+def _ground_links(blocks, mode, connections):
+    """``(connection, ground block, speed variable it holds)`` for every connection to a ground."""
+    out = []
+    for c in connections:
+        for g, (other, port) in ((c.target, (c.source, c.source_port)),
+                                 (c.source, (c.target, c.target_port))):
+            if isinstance(blocks[g], Ground) and not isinstance(blocks[other], Ground):
+                out.append((c, g, blocks[other].port_variable(port, mode.get(other))))
+    return out
+
+
+def _grounded_wheel_problems(blocks, mode, connections, uf) -> list[str]:
+    """A wheel rigidly tied to a ground stands still: name the connections that tie it."""
+    wheels = [n for n, b in blocks.items() if isinstance(b, Wheel)]
+    grounded = [w for w in wheels
+                if uf.find(blocks[w].speed_variable(mode.get(w)))[0] == GROUND_VARIABLE]
+    if not grounded:
+        return []
+    group = _rigid_groups(blocks, mode, connections)
+    owner = {v: n for n, b in blocks.items() if not isinstance(b, Ground)
+             for v in b.variables(mode.get(n))}
+    problems = []
+    for w in grounded:
+        root = group[blocks[w].speed_variable(mode.get(w))]
+        links = [(c, g) for c, g, v in _ground_links(blocks, mode, connections)
+                 if group.get(v) == root]
+        held = {owner[v] for v in group if group[v] == root}
+        path = ", ".join(n for n in blocks if n in held)
+        if links:
+            which = ", ".join(f"'{c.text}' (ground '{g}')" for c, g in links)
+            clutches = [n for n in blocks if n in held and blocks[n].kind == "clutch"]
+            fix = (f"open clutch '{clutches[0]}' (mode {clutches[0]}=open)" if clutches
+                   else "put a clutch between and open it")
+            problems.append(f"wheel '{w}' is held still by the ground: connection {which} "
+                            f"ties the rigidly linked blocks {path} to the frame; remove it, or "
+                            f"{fix}")
+        else:   # reached through a set whose other members are held (rare)
+            problems.append(f"wheel '{w}' is held still by the ground through blocks {path}; "
+                            "free a member or remove a connection to a ground")
+    return problems
+
+
+def _ground_connections_near(blocks, mode, connections, names) -> str:
+    """The connections to a ground that hold a member of one of the named blocks."""
+    group = _rigid_groups(blocks, mode, connections)
+    roots = {group[v] for n in names for v in blocks[n].variables(mode.get(n)) if v in group}
+    return ", ".join(f"'{c.text}'" for c, _, v in _ground_links(blocks, mode, connections)
+                     if group.get(v) in roots)
 
 
 def _loop_message(where, a, b, bad) -> str:

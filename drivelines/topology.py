@@ -161,27 +161,31 @@ class Topology:
                     "lump them into one wheel block"]
         return []
 
-    def _resolve_endpoint(self, text: str, side: str, problems: list[str]) -> tuple[str, str] | None:
+    def _resolve_endpoint(self, text: str, side: str, problems: list[str],
+                          where: str | None = None) -> tuple[str, str] | None:
+        """``(block, port)`` of an endpoint, or None with the problem (``where``: the connection)."""
+        text = str(text)
+        where = text if where is None else where
         name, _, port = text.partition(".")
         block = self._blocks.get(name)
         if block is None and name in self._unbuilt:
             return None  # the block's own problem (bad kind, bad name) is the root cause
         if block is None:
-            problems.append(f"connection '{text}': unknown block '{name}' "
+            problems.append(f"connection '{where}': unknown block '{name}' "
                             f"({suggest(name, self._blocks)})")
             return None
         if not port:
             if isinstance(block, Planetary):
-                problems.append(f"connection '{text}': planetary '{name}' needs a port: "
+                problems.append(f"connection '{where}': planetary '{name}' needs a port: "
                                 + ", ".join(f"{name}.{p}" for p in block.port_names))
                 return None
             if side == "source" and isinstance(block, Wheel):
-                problems.append(f"connection '{text}': wheel '{name}' has no downstream side; "
+                problems.append(f"connection '{where}': wheel '{name}' has no downstream side; "
                                 "it must be the last block (use it as 'to')")
                 return None
             port = block.port_names[-1] if side == "source" else block.port_names[0]
         elif port not in block.port_names:
-            problems.append(f"connection '{text}': {block.kind} '{name}' has no port '{port}' "
+            problems.append(f"connection '{where}': {block.kind} '{name}' has no port '{port}' "
                             f"({suggest(port, block.port_names)})")
             return None
         return name, port
@@ -207,9 +211,23 @@ class Topology:
         out: list[ResolvedConnection] = []
         excused: set[str] = set()
         seen: dict[frozenset, tuple[str, tuple[str, str]]] = {}
+        unknown: dict[str, list[str]] = {}   # a misspelt name is reported once, for all its uses
         for c in self._connections:
-            a = self._resolve_endpoint(c.source, "source", problems)
-            b = self._resolve_endpoint(c.target, "target", problems)
+            for text in (c.source, c.target):
+                name = text.partition(".")[0]
+                if name not in self._blocks and name not in self._unbuilt:
+                    unknown.setdefault(name, []).append(str(c))
+        for name, uses in unknown.items():
+            uses = list(dict.fromkeys(uses))
+            which = (f"connection '{uses[0]}'" if len(uses) == 1 else
+                     "connections " + ", ".join(f"'{u}'" for u in uses))
+            problems.append(f"{which}: unknown block '{name}' ({suggest(name, self._blocks)})")
+        for c in self._connections:
+            a = b = None
+            if c.source.partition(".")[0] not in unknown:
+                a = self._resolve_endpoint(c.source, "source", problems, str(c))
+            if c.target.partition(".")[0] not in unknown:
+                b = self._resolve_endpoint(c.target, "target", problems, str(c))
             if not (a and b):
                 for text in (c.source, c.target):
                     name = text.partition(".")[0]
