@@ -211,23 +211,25 @@ class Topology:
         out: list[ResolvedConnection] = []
         excused: set[str] = set()
         seen: dict[frozenset, tuple[str, tuple[str, str]]] = {}
-        unknown: dict[str, list[str]] = {}   # a misspelt name is reported once, for all its uses
+        # A misspelt endpoint used by several connections (``chain("mot", "fdd", "wh")``) is
+        # reported once, naming all of them: messages are collected with a placeholder.
+        mark = "\x00"
+        uses: dict[str, list[str]] = {}
+        resolved = []
         for c in self._connections:
-            for text in (c.source, c.target):
-                name = text.partition(".")[0]
-                if name not in self._blocks and name not in self._unbuilt:
-                    unknown.setdefault(name, []).append(str(c))
-        for name, uses in unknown.items():
-            uses = list(dict.fromkeys(uses))
-            which = (f"connection '{uses[0]}'" if len(uses) == 1 else
-                     "connections " + ", ".join(f"'{u}'" for u in uses))
-            problems.append(f"{which}: unknown block '{name}' ({suggest(name, self._blocks)})")
-        for c in self._connections:
-            a = b = None
-            if c.source.partition(".")[0] not in unknown:
-                a = self._resolve_endpoint(c.source, "source", problems, str(c))
-            if c.target.partition(".")[0] not in unknown:
-                b = self._resolve_endpoint(c.target, "target", problems, str(c))
+            ends = []
+            for text, side in ((c.source, "source"), (c.target, "target")):
+                found: list[str] = []
+                ends.append(self._resolve_endpoint(text, side, found, mark))
+                for message in found:
+                    uses.setdefault(message, []).append(str(c))
+            resolved.append((c, *ends))
+        for message, conns in uses.items():
+            conns = list(dict.fromkeys(conns))
+            which = (f"connection '{conns[0]}'" if len(conns) == 1 else
+                     "connections " + ", ".join(f"'{u}'" for u in conns))
+            problems.append(message.replace(f"connection '{mark}'", which, 1))
+        for c, a, b in resolved:
             if not (a and b):
                 for text in (c.source, c.target):
                     name = text.partition(".")[0]
@@ -464,15 +466,19 @@ def topology_from_mapping(data: Mapping, name: str = "topology") -> Topology:
         problems.append(f"'name' must be a string, got {data['name']!r}")
     topo = Topology(name, str(description))
     known_top = {"blocks", "connect", "description", "name", "reductions", "prefer"}
+    meant = set()   # top-level keys a misspelt key stands for: no follow-ons of their absence
     for key in data:
         if key not in known_top:
             problems.append(f"unknown top-level key '{key}' ({suggest(key, known_top)})")
+            meant.update(k for k in _close_names(key, known_top) if k not in data)
     blocks = data.get("blocks", {})
     if not isinstance(blocks, Mapping):
         problems.append(f"'blocks' must be a table of [blocks.<name>] tables, got {blocks!r}")
         blocks = {}
-    elif not blocks:
+    elif not blocks and "blocks" not in meant:
         problems.append("no [blocks.<name>] tables found")
+    if "connect" in meant:
+        topo._unread_connections += 1
     quiet: list[str] = []
     for bname, spec in blocks.items():
         quiet += _block_from_spec(topo, str(bname), spec, problems)
@@ -540,17 +546,21 @@ def _connections_from_list(topo: Topology, connections: object, problems: list[s
         topo._unread_connections += 1
         return
     for k, entry in enumerate(connections, start=1):
-        if not isinstance(entry, Mapping) or "from" not in entry or "to" not in entry:
-            missing = ("" if not isinstance(entry, Mapping) else
-                       " (missing " + ", ".join(repr(x) for x in ("from", "to")
-                                                if x not in entry) + ")")
-            problems.append(f"connection #{k}: needs 'from' and 'to'{missing}, got {entry!r}")
+        if not isinstance(entry, Mapping):
+            problems.append(f"connection #{k}: needs a table with 'from' and 'to' "
+                            f"([[connect]]), got {entry!r}")
             topo._unread_connections += 1
             continue
-        extra = set(entry) - {"from", "to"}
-        if extra:
-            problems.append(f"connection #{k}: unknown keys {', '.join(sorted(extra))} "
-                            f"(valid: from, to)")
+        missing = [x for x in ("from", "to") if x not in entry]
+        notes = [f"unknown key '{x}' ({suggest(x, ('from', 'to'))})"
+                 for x in entry if x not in ("from", "to")]
+        if missing:
+            notes.insert(0, "missing " + " and ".join(f"'{x}'" for x in missing))
+            problems.append(f"connection #{k}: needs 'from' and 'to': " + "; ".join(notes))
+            topo._unread_connections += 1
+            continue
+        if notes:
+            problems.append(f"connection #{k}: " + "; ".join(notes))
         bad = [f"'{x}' must be a block name (\"block\" or \"block.port\"), got {entry[x]!r}"
                for x in ("from", "to") if not isinstance(entry[x], str)]
         if bad:
