@@ -353,7 +353,8 @@ class Transmission(Gear):
             out.append(f"{self._where()}: ratio is not a transmission key; "
                        "use ratios = [...], one per gear")
         if not isinstance(self.ratios, (list, tuple)) or len(self.ratios) == 0:
-            out.append(f"{self._where()}: ratios must be a non-empty list, got {self.ratios!r}")
+            got = list(self.ratios) if isinstance(self.ratios, tuple) else self.ratios
+            out.append(f"{self._where()}: ratios must be a non-empty list, got {got!r}")
         else:
             for k, r in enumerate(self.ratios, start=1):
                 out += self._check_number(f"ratio of gear {k}", r, positive=True, optional=False)

@@ -699,7 +699,7 @@ TOML_CASES = [
     pytest.param(toml('kind = "transmission"\nratios = 5'),
                  "transmission 'x': ratios must be a non-empty list, got 5", id="ratios-number"),
     pytest.param(toml('kind = "transmission"\nratios = []'),
-                 "transmission 'x': ratios must be a non-empty list", id="ratios-empty"),
+                 "transmission 'x': ratios must be a non-empty list, got []", id="ratios-empty"),
     pytest.param(toml('kind = "transmission"\nratios = [3.0, 2.0]\ngear = 2.5'),
                  "transmission 'x': gear must be an integer 1..2, got 2.5", id="gear-float"),
     pytest.param(toml('kind = "transmission"\nratios = [3.0, 2.0]\ngear = true'),
