@@ -311,19 +311,19 @@ def _grounded_wheel_problems(blocks, mode, connections, uf) -> list[str]:
         root = group[blocks[w].speed_variable(mode.get(w))]
         links = [(c, g) for c, g, v in _ground_links(blocks, mode, connections)
                  if group.get(v) == root]
+        if not links:
+            continue   # held through another wheel (one body): that wheel's message names it
         held = {owner[v] for v in group if group[v] == root}
         path = ", ".join(n for n in blocks if n in held)
-        if links:
-            which = ", ".join(f"'{c.text}' (ground '{g}')" for c, g in links)
-            clutches = [n for n in blocks if n in held and blocks[n].kind == "clutch"]
-            fix = (f"open clutch '{clutches[0]}' (mode {clutches[0]}=open)" if clutches
-                   else "put a clutch between and open it")
-            problems.append(f"wheel '{w}' is held still by the ground: connection {which} "
-                            f"ties the rigidly linked blocks {path} to the frame; remove it, or "
-                            f"{fix}")
-        else:   # reached through a set whose other members are held (rare)
-            problems.append(f"wheel '{w}' is held still by the ground through blocks {path}; "
-                            "free a member or remove a connection to a ground")
+        which = ", ".join(f"'{c.text}' (ground '{g}')" for c, g in links)
+        clutches = [n for n in blocks if n in held and blocks[n].kind == "clutch"]
+        fix = (f"open clutch '{clutches[0]}' (mode {clutches[0]}=open)" if clutches
+               else "put a clutch between and open it")
+        problems.append(f"wheel '{w}' is held still by the ground: connection {which} ties "
+                        f"the rigidly linked blocks {path} to the frame; remove it, or {fix}")
+    if not problems:   # not reached by the rigid links alone (defensive)
+        problems.append(f"wheel '{grounded[0]}' is held still by the ground; free a member or "
+                        "remove a connection to a ground")
     return problems
 
 

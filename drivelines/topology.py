@@ -279,6 +279,8 @@ class Topology:
                 problems.append(f"{block.kind} '{name}' is not connected to anything")
             if isinstance(block, Planetary):
                 problems += _planetary_member_problems(block, touched[name])
+        if wheels and complete:
+            problems += self._decoupled_problems([w.name for w in wheels], neighbours)
         if len(wheels) == 1 and complete:
             problems += self._reachability_problems(wheels[0].name, neighbours, touched)
         for p in self.state_preference:
@@ -293,6 +295,26 @@ class Topology:
                 problems.append(f"reduction '{red.name}': reaction block '{red.reaction}' "
                                 "must be a mover")
         return problems
+
+    def _decoupled_problems(self, wheels: list[str], neighbours) -> list[str]:
+        """``decoupled = true`` on a mover linked to a wheel contradicts the topology.
+
+        The flag only excuses a mover that cannot reach the wheels (an APU); a mover behind a
+        clutch is linked, and the clutch's mode, not this flag, decouples it.
+        """
+        linked: dict[str, str] = {}   # block -> the wheel its group reaches
+        for wheel in wheels:
+            stack = [wheel]
+            while stack:
+                n = stack.pop()
+                if n not in linked:
+                    linked[n] = wheel
+                    stack.extend(neighbours[n] - set(linked))
+        return [f"mover '{n}': decoupled = true, but it is connected to the wheel "
+                f"'{linked[n]}'; remove decoupled (it marks a mover not linked to the wheels, "
+                "such as an APU; an open clutch is a mode)"
+                for n, b in self._blocks.items()
+                if isinstance(b, Mover) and b.decoupled is True and n in linked]
 
     def _reachability_problems(self, wheel: str, neighbours, touched) -> list[str]:
         """Movers that cannot reach the wheel, unless their group is declared decoupled."""
@@ -309,16 +331,7 @@ class Topology:
                 group.add(n)
                 stack.extend(neighbours[n] - group)
             seen |= group
-            if wheel in group:
-                for n in [m for m in self._blocks if m in group]:
-                    block = self._blocks[n]
-                    if isinstance(block, Mover) and block.decoupled is True:
-                        problems.append(
-                            f"mover '{n}': decoupled = true, but it is connected to the wheel "
-                            f"'{wheel}'; remove decoupled (it marks a mover not linked to the "
-                            "wheels, such as an APU; an open clutch is a mode)")
-                continue
-            if not any(touched[n] for n in group):
+            if wheel in group or not any(touched[n] for n in group):
                 continue
             movers = [n for n in group if isinstance(self._blocks[n], Mover)]
             if any(self._blocks[n].decoupled for n in movers):
