@@ -94,7 +94,7 @@ def _check_arguments(cls: type, args: tuple, kwargs: dict) -> None:
     for key, value in kwargs.items():
         if key == "name" or key in vocabulary:
             continue
-        if key in defaults and value == defaults[key]:
+        if key in defaults and value is defaults[key]:
             continue  # an inherited field left at its default (dataclasses.replace)
         hint = cls.keyword_hints.get(key, "")
         raise BlockArgumentError(f"{where}: unknown keyword '{key}' ("

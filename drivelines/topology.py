@@ -163,7 +163,7 @@ class Topology:
 
     def _resolve_endpoint(self, text: str, side: str, problems: list[str],
                           where: str | None = None) -> tuple[str, str] | None:
-        """``(block, port)`` of an endpoint, or None with the problem (``where``: the connection)."""
+        """``(block, port)`` of an endpoint, or None with its problem (``where``: connection)."""
         text = str(text)
         where = text if where is None else where
         name, _, port = text.partition(".")
