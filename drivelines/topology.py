@@ -415,21 +415,21 @@ class Topology:
 
 
 _NAME = re.compile(r"[A-Za-z_][A-Za-z0-9_]*\Z")
+_NAME_BREAKERS = re.compile(r"[\s.=]")
 
 
 def _name_problem(name: object) -> str:
     """Why a block name cannot be used ('' when it can).
 
-    Names become parts of parameter and state names (``J_<name>``, ``w_<name>``), of
-    ``block.port`` endpoints and ``--mode name=value``: an identifier keeps them unambiguous
-    (``J_front-motor`` would read as a subtraction). Names starting with ``__`` are the
-    compiler's own (``__ground__`` is the fixed frame: a block so named would be grounded).
+    A dot separates ``block.port``, ``=`` separates ``--mode name=value`` and ``--param``, and
+    whitespace splits or blurs names in the printed equations; names starting with ``__`` are the
+    compiler's own (``__ground__`` is the fixed frame: a block so named would be held still).
+    Other characters (``e-mot``) are accepted: the FMU export names its variables flat.
     """
     if not isinstance(name, str) or not name:
         return f"the name must be a non-empty string, got {name!r}"
-    if not _NAME.match(name):
-        return ("the name must be an identifier (letters, digits, underscores; not starting "
-                "with a digit; no dots or spaces)")
+    if _NAME_BREAKERS.search(name):
+        return "the name must not contain spaces, dots or '=' (use letters, digits, _ or -)"
     if name.startswith("__"):
         return "names starting with '__' are reserved (the compiler's __ground__)"
     return ""

@@ -525,9 +525,10 @@ def test_planetary_held_still_names_the_ground_connections():
 
 
 @pytest.mark.parametrize("name, pattern", [
-    ("front motor", r"mover 'front motor': the name must be an identifier"),
+    ("front motor", r"mover 'front motor': the name must not contain spaces, dots or '='"),
+    ("tr=2", r"mover 'tr=2': the name must not contain"),
     ("__ground__", r"mover '__ground__': names starting with '__' are reserved"),
-    ("m.1", r"mover 'm.1': the name must be an identifier"),
+    ("m.1", r"mover 'm.1': the name must not contain spaces, dots"),
     ("", r"mover '': the name must be a non-empty string"),
     (3, r"mover 3: the name must be a non-empty string, got 3"),
 ])
@@ -537,6 +538,11 @@ def test_bad_block_names(name, pattern):
     with pytest.raises(TopologyError, match=pattern) as err:
         t.compile()
     assert len(err.value.problems) == 1
+
+
+def test_hyphenated_name_is_accepted():
+    """The FMU export names variables flat (``U_e-mot``), so only what breaks parsing is refused."""
+    assert chain(Mover("e-mot", J=0.2), wheel()).compile().inputs == ("U_e-mot",)
 
 
 def test_prefer_unknown_block():
@@ -750,7 +756,8 @@ TOML_CASES = [
     # names
     pytest.param(toml(top='[blocks."front motor"]\nkind = "mover"\nJ = 0.1\n'
                           '[[connect]]\nfrom = "front motor"\nto = "wh"'),
-                 "mover 'front motor': the name must be an identifier", id="name-spaces"),
+                 "mover 'front motor': the name must not contain spaces, dots or '='",
+                 id="name-spaces"),
     pytest.param(toml(top='[blocks.__ground__]\nkind = "mover"\nJ = 0.1\n'
                           '[[connect]]\nfrom = "__ground__"\nto = "wh"'),
                  "mover '__ground__': names starting with '__' are reserved",
