@@ -326,7 +326,9 @@ class Transmission(Gear):
                  "ratios = [3.0] or use a gear block"}
 
     def modes(self):
-        return tuple(str(k) for k in range(1, len(self.ratios) + 1))
+        # ratios may still be invalid here (problems() reports it): no gears then, no crash
+        n = len(self.ratios) if isinstance(self.ratios, (list, tuple)) else 0
+        return tuple(str(k) for k in range(1, n + 1))
 
     def default_mode(self):
         return self.gear
@@ -336,8 +338,9 @@ class Transmission(Gear):
             gear = int(str(value))
         except ValueError:
             gear = None
-        if gear is None or not 1 <= gear <= len(self.ratios):
-            raise ValueError(f"{self._where()}: gear must be 1..{len(self.ratios)}, got {value!r}")
+        n = len(self.modes())
+        if gear is None or not 1 <= gear <= n:
+            raise ValueError(f"{self._where()}: gear must be 1..{n}, got {value!r}")
         return gear
 
     def _ratio_value(self, mode=None):
