@@ -21,6 +21,7 @@ import math
 import re
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass
+from difflib import get_close_matches
 
 from drivelines.blocks import BLOCK_KINDS, Block, Ground, Mover, Planetary, Wheel
 from drivelines.errors import TopologyError, suggest
@@ -677,7 +678,9 @@ def _block_from_spec(topo: Topology, bname: str, spec: object, problems: list[st
         problems.append(f"block '{bname}': expected a table ([blocks.{bname}] with kind = ...), "
                         f"got {spec!r}")
     elif "kind" not in spec:
-        problems.append(f"block '{bname}': missing 'kind' (one of {kinds})")
+        near = get_close_matches("kind", [str(k) for k in spec], n=1, cutoff=0.6)
+        typo = f"; is '{near[0]}' a misspelt 'kind'?" if near else ""
+        problems.append(f"block '{bname}': missing 'kind' (one of {kinds}){typo}")
     elif not isinstance(kind, str):
         problems.append(f"block '{bname}': kind must be a string (one of {kinds}), got {kind!r}")
     elif cls is None:

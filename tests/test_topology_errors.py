@@ -657,6 +657,9 @@ TOML_CASES = [
     pytest.param(toml("ratio = 3.0"),
                  "block 'x': missing 'kind' (one of clutch, gear, ground, mover, planetary,",
                  id="kind-missing"),
+    pytest.param(toml('knd = "gear"\nratio = 3.0'),
+                 "block 'x': missing 'kind' (one of clutch, gear, ground, mover, planetary, shaft, "
+                 "transmission, wheel); is 'knd' a misspelt 'kind'?", id="kind-key-misspelt"),
     pytest.param(toml("kind = 3"), "block 'x': kind must be a string (one of clutch,",
                  id="kind-not-a-string"),
     pytest.param(toml('kind = "gear"\nraito = 3.0'),
