@@ -13,7 +13,7 @@ $(STAMP): pyproject.toml
 
 .PHONY: demo test bench
 demo: $(STAMP)
-	$(BIN)/drivelines show generic_flexible
+	$(BIN)/drivelines show generic_flexible --exact --modal
 	$(BIN)/ems label spark_ev
 	$(BIN)/python examples/bevx_ems.py
 
@@ -22,6 +22,8 @@ test: $(STAMP)
 
 bench: $(STAMP)
 	$(BIN)/python benchmarks/bench_compile.py
+	$(BIN)/python benchmarks/bench_verdicts.py
+	$(BIN)/python benchmarks/bench_fmu.py
 	$(BIN)/python benchmarks/bench_dp.py
 	$(BIN)/python benchmarks/bench_ems.py
 	$(BIN)/python benchmarks/bench_tuning.py
