@@ -201,6 +201,30 @@ def test_p2_six_speed_is_controllable_and_observable(tmp_path):
     assert ranks(analyse_symbolic(model)) == (5, 5)
 
 
+AWD = Path(__file__).resolve().parents[1] / "examples" / "topologies" / "awd_dual_motor.toml"
+
+
+def test_dual_motor_awd_is_controllable_and_observable_by_every_method():
+    """The case the old unscaled SVD got wrong ("controllable: NO ... + w_wh")."""
+    model = load_topology(AWD).compile()
+    exact = analyse_exact(model)
+    assert ranks(exact) == (5, 5)
+    assert_same(analyse(model), exact)
+    assert ranks(analyse_symbolic(model)) == (5, 5)
+
+
+def test_symmetric_awd_loses_the_axles_twisting_against_each_other():
+    """Identical axles: the antisymmetric motion leaves v_veh unchanged (numeric == exact)."""
+    model = load_topology(AWD).compile()
+    same = {"J_motr": 0.045, "i_gr": 9.3, "k_hsr": 15000.0, "c_hsr": 20.0, "b_gr": 0.002}
+    exact, numeric = analyse_exact(model, same), analyse(model, same)
+    assert ranks(exact) == (5, 3)
+    assert_same(numeric, exact)
+    assert numeric.unobservable == exact.unobservable == ["w_motf - w_motr",
+                                                          "dtheta_hsf - dtheta_hsr"]
+    assert ranks(analyse_symbolic(model)) == (5, 5)     # generically observable
+
+
 def test_volt_like_default_mode_loses_only_the_decoupled_machines(tmp_path):
     model = load_topology(stripped("volt_like.toml", tmp_path)).compile()
     exact = analyse_exact(model)
