@@ -282,8 +282,10 @@ def modal_analysis(model: DrivelineModel,
             relation = together
         elif other:
             relation = f"{', '.join(same)} against {', '.join(other)}{where}"
-        else:
-            relation = f"{', '.join(same)} against the ground{where}"
+        else:   # the other end barely moves (a heavy body) or is grounded: name what it is
+            still = [s for s in speed_states if s in wheel_states and s not in same]
+            anchor = f"the nearly still {', '.join(still)}" if still else "the ground"
+            relation = f"{', '.join(same)} against {anchor}{where}"
         record = dict(eigenvalue=z, omega_n_rad_s=omega_n, frequency_hz=omega_n / (2 * math.pi),
                       omega_d_rad_s=abs(z.imag), damping_ratio=zeta, time_constant_s=tau,
                       shape=shape, twist=twist, states=dict(zip(model.states, v)),
