@@ -385,7 +385,7 @@ def _reduced(model, short, names):
     dropped_u = [u for u in maps["inputs"] if u not in model.inputs]
     Mr, Dr = (P * M * V).applyfunc(sp.expand), (P * D * V).applyfunc(sp.expand)
     for X, letter in ((Mr, "J_red"), (Dr, "b_red")):
-        _name_unsymmetric(X, letter, short, names, quantities, diag=letter + "_{}")
+        _name_entries(X, letter, short, names, quantities, diag=letter + "_{}", symmetric=False)
     Gr = (P * G[:, keep_u]) if keep_u else sp.zeros(len(short), 0)
     note = (f"reduction '{model.reduction}': [{', '.join(full_q)}] = V q "
             f"({', '.join(full_q[k] for k in gone)} follows; v_ entries), the full rows "
@@ -424,12 +424,13 @@ def _substitution(quantities) -> dict[sp.Symbol, sp.Expr]:
     return full
 
 
-def _name_entries(X, letter, short, names, quantities, diag=None) -> None:
-    """Name every compound entry of symmetric ``X``: ``J_eq_<s>`` on the diagonal, ``J_<a>_<b>``
-    off it (``diag`` overrides the diagonal pattern)."""
+def _name_entries(X, letter, short, names, quantities, diag=None, symmetric=True) -> None:
+    """Name every compound entry of ``X``: ``J_eq_<s>`` on the diagonal, ``J_<a>_<b>`` off it
+    (``diag`` overrides the diagonal pattern). A symmetric ``X`` names each pair once; a reduced
+    model's matrices are no longer symmetric (``symmetric=False``)."""
     d = X.shape[0]
     for i in range(d):
-        for j in range(i, d):
+        for j in range(i if symmetric else 0, d):
             e = X[i, j]
             if e.is_Number or isinstance(e, sp.Symbol):
                 continue
@@ -438,7 +439,7 @@ def _name_entries(X, letter, short, names, quantities, diag=None) -> None:
             name = names.fresh(base)
             quantities[name] = e
             X[i, j] = _symbol(name)
-            if i != j:
+            if symmetric and i != j:
                 X[j, i] = X[i, j]
 
 
@@ -463,20 +464,6 @@ def _from_matrices(model, K, E, short, names):
                 X[i, j] = reduced[k].xreplace(rename)
                 k += 1
     for X, letter in ((M, "J"), (D, "b")):
-        _name_unsymmetric(X, letter, short, names, quantities)
+        _name_entries(X, letter, short, names, quantities, symmetric=False)
     return quantities, M, D, K, G, h, E
 
-
-def _name_unsymmetric(X, letter, short, names, quantities, diag=None) -> None:
-    """As :func:`_name_entries` for a reduced (no longer symmetric) matrix."""
-    d = X.shape[0]
-    for i in range(d):
-        for j in range(d):
-            e = X[i, j]
-            if e.is_Number or isinstance(e, sp.Symbol):
-                continue
-            base = (diag or f"{letter}_eq_{{}}").format(short[i]) if i == j \
-                else f"{letter}_{short[i]}_{short[j]}"
-            name = names.fresh(base)
-            quantities[name] = e
-            X[i, j] = _symbol(name)
