@@ -1,7 +1,6 @@
 """Timing of the controllability/observability verdicts (issue 8 goals, on 2 cores).
 
-For every example topology (``examples/topologies/*.toml``, ``[modes.*]`` tables stripped when
-this checkout cannot read them) and every template, compiled in its default mode:
+For every example topology (``examples/topologies/*.toml``) and every template, compiled in its default mode:
 
 * numeric verdict (:func:`drivelines.analysis.analyse`), goal < 10 ms;
 * exact verdict at the defaults (:func:`drivelines.analysis.analyse_exact`), goal < 1 s for
@@ -19,33 +18,19 @@ from __future__ import annotations
 
 import argparse
 import json
-import re
-import statistics
-import tempfile
-import time
 from pathlib import Path
+
+from bench_compile import timed
 
 from drivelines import templates
 from drivelines.analysis import analyse, analyse_exact, analyse_symbolic
 from drivelines.blocks import Gear, Mover, Shaft, Wheel
-from drivelines.errors import DrivelineError
 from drivelines.toml_file import load_topology
 from drivelines.topology import Topology
 
 ROOT = Path(__file__).resolve().parents[1]
 GOALS_S = {"numeric": 0.010, "exact": 1.0, "generic": 5.0}
 GOAL_MAX_STATES = 6
-
-
-def _load_example(path: Path):
-    try:
-        return load_topology(str(path))
-    except DrivelineError:   # a checkout without named modes: drop the [modes.*] tables
-        text = re.sub(r"^\[modes\.[^\]]*\]\n(?:(?!\[).*\n)*", "", path.read_text(), flags=re.M)
-        with tempfile.TemporaryDirectory() as tmp:
-            stripped = Path(tmp) / path.name
-            stripped.write_text(text)
-            return load_topology(str(stripped))
 
 
 def flexible_chain(n_flex: int) -> Topology:
@@ -66,20 +51,11 @@ def flexible_chain(n_flex: int) -> Topology:
 
 def topologies() -> dict:
     """Label -> topology: the example TOML files, the templates, two larger flexible chains."""
-    out = {f"{p.stem}.toml": _load_example(p)
+    out = {f"{p.stem}.toml": load_topology(str(p))
            for p in sorted((ROOT / "examples/topologies").glob("*.toml"))}
     out.update({name: templates.get(name) for name in templates.TEMPLATES})
     out.update({f"flex_chain_{n}": flexible_chain(n) for n in (3, 5)})
     return out
-
-
-def _timed(fn, repeat: int) -> tuple[float, float]:
-    samples = []
-    for _ in range(repeat + 1):
-        t0 = time.perf_counter()
-        fn()
-        samples.append(time.perf_counter() - t0)
-    return samples[0], statistics.median(samples[1:]) if repeat else samples[0]
 
 
 def verdict_timings(repeat: int = 5) -> list[dict]:
@@ -87,9 +63,9 @@ def verdict_timings(repeat: int = 5) -> list[dict]:
     rows = []
     for label, topo in topologies().items():
         model = topo.compile()
-        numeric = _timed(lambda: analyse(model), repeat)
-        exact = _timed(lambda: analyse_exact(model), repeat)
-        generic = _timed(lambda: analyse_symbolic(model), max(1, repeat // 2))
+        numeric = timed(lambda: analyse(model), repeat)
+        exact = timed(lambda: analyse_exact(model), repeat)
+        generic = timed(lambda: analyse_symbolic(model), max(1, repeat // 2))
         v, e = analyse(model), analyse_exact(model)
         rows.append({"model": label, "states": len(model.states),
                      "numeric_s": numeric, "exact_s": exact, "generic_s": generic,
