@@ -254,7 +254,7 @@ def build_parser() -> argparse.ArgumentParser:
     c.add_argument("--cycle-dir", default=None, help="also a directory of user cycles")
     c.set_defaults(func=_cmd_cycles)
     pf = sub.add_parser("perf", help="full-pedal acceleration and top speed of a vehicle")
-    pf.add_argument("vehicle", help="vehicle name (spark_ev)")
+    pf.add_argument("vehicle", help="bundled vehicle name (spark_ev, bevx) or a .toml vehicle file")
     pf.add_argument("--param", action="append", default=[], metavar="NAME=VALUE",
                     help="vehicle parameter override, e.g. m=1500 (repeatable)")
     pf.add_argument("--load-kg", type=float, default=None,

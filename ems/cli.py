@@ -7,7 +7,8 @@
     The EPA 2-cycle label: full-depletion UDDS and HWFET tests, MPGe unadjusted/adjusted,
     combined, range (see :mod:`ems.procedures`).
 ``ems vehicles``
-    The registered vehicles.
+    The bundled vehicles (name, file, summary). Every command that takes a vehicle takes a
+    bundled name or a path to a ``.toml`` vehicle file (``docs/vehicles.md``).
 
 Errors on bad input (unknown vehicle or cycle, bad ``--param``, unreadable or malformed cycle
 file, unwritable output) print one line on stderr and exit with code 2, never a traceback;
@@ -27,6 +28,7 @@ from collections.abc import Sequence
 from drivelines.cli_support import OneLineParser, parse_pairs, run_command
 from drivelines.errors import ParameterError
 
+_VEHICLE_HELP = "bundled vehicle name (see 'ems vehicles') or a .toml vehicle file"
 _UNIT_NOTE = ("wh_per_mi: battery DC (terminal) energy per mile; wh_per_mi_ac: energy from the "
               "wall to restore the initial SOC, per mile")
 
@@ -237,12 +239,15 @@ def _cmd_label(args) -> int:
 def _cmd_vehicles(args) -> int:
     from drivelines.vehicle import VEHICLES
 
-    rows = [{"name": s.name, "description": s.description} for s in VEHICLES.values()]
+    rows = [{"name": s.name, "file": str(s.path), "description": s.description,
+             "summary": s.summary()} for s in VEHICLES.values()]
     if args.json:
         print(json.dumps(rows, indent=2))
     else:
         for r in rows:
             print(f"{r['name']:12s} {r['description']}")
+            print(f"{'':12s} {r['summary']}")
+            print(f"{'':12s} {r['file']}")
     return 0
 
 
@@ -355,7 +360,7 @@ def build_parser() -> argparse.ArgumentParser:
     sub = p.add_subparsers(dest="command", required=True, parser_class=OneLineParser)
     r = sub.add_parser("run", help="simulate one cycle (backward energy + forward trace)",
                        description=_UNIT_NOTE)
-    r.add_argument("vehicle", help="vehicle name (see 'ems vehicles')")
+    r.add_argument("vehicle", help=_VEHICLE_HELP)
     r.add_argument("cycle", help="cycle name (udds, hwfet, us06, ftp75) or a CSV file")
     r.add_argument("--param", action="append", default=[], metavar="NAME=VALUE",
                    help="vehicle parameter override, e.g. m=1500 or aux_w=500 (repeatable)")
@@ -382,18 +387,18 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--progress", action="store_true", help="show a progress bar")
     r.set_defaults(func=_cmd_run)
     lb = sub.add_parser("label", help="EPA 2-cycle label (MPGe, range)")
-    lb.add_argument("vehicle")
+    lb.add_argument("vehicle", help=_VEHICLE_HELP)
     lb.add_argument("--param", action="append", default=[], metavar="NAME=VALUE")
     lb.add_argument("--soc-end", type=float, default=0.05,
                     help="end-of-test SOC of the full-depletion tests (default 0.05)")
     lb.add_argument("--json", action="store_true")
     lb.set_defaults(func=_cmd_label)
-    vs = sub.add_parser("vehicles", help="list the registered vehicles")
+    vs = sub.add_parser("vehicles", help="list the bundled vehicle files")
     vs.add_argument("--json", action="store_true")
     vs.set_defaults(func=_cmd_vehicles)
     tu = sub.add_parser("tune", help="tune ECMS / R-ECMS parameters with NSGA-II (thesis "
                         "§5.3.5)")
-    tu.add_argument("vehicle", help="vehicle with an APU (bevx)")
+    tu.add_argument("vehicle", help="vehicle with an APU: bevx or a .toml vehicle file")
     tu.add_argument("--strategy", default="recms", help="recms or ecms (default recms)")
     tu.add_argument("--param", action="append", default=[], metavar="NAME=VALUE",
                     help="vehicle parameter override (repeatable)")
@@ -428,7 +433,7 @@ def build_parser() -> argparse.ArgumentParser:
     tu.set_defaults(func=_cmd_tune)
     cs = sub.add_parser("cs", help="charge-sustaining procedures of a BEVx (CS tests, 5-cycle, "
                         "MDT sweep, label)")
-    cs.add_argument("vehicle", help="vehicle with an APU (bevx)")
+    cs.add_argument("vehicle", help="vehicle with an APU: bevx or a .toml vehicle file")
     cs.add_argument("--strategy", choices=("dp", "ecms", "recms", "rule"), default="recms",
                     help="energy management strategy (default recms)")
     cs.add_argument("--procedure", choices=("cycles", "five-cycle", "mdt", "label"),

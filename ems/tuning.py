@@ -600,7 +600,8 @@ def load_cycles(cycles, cycle_dir=None) -> dict:
 
 def _vehicle_identity(vehicle) -> tuple[str, tuple]:
     overrides = tuple(sorted((k, float(vehicle.parameters[k])) for k in vehicle.overridden))
-    return vehicle.name, overrides
+    # the source (bundled name or vehicle file path) rebuilds the vehicle in a worker
+    return getattr(vehicle, "source", "") or vehicle.name, overrides
 
 
 def _progress_bar(progress, total, initial, desc):
