@@ -260,11 +260,10 @@ def parse_params(params: Mapping[str, object] | None) -> dict[str, float]:
 
 
 def _bundled() -> dict[str, VehicleSpec]:
-    specs = {}
-    for path in sorted(BUNDLED_DIR.glob("*.toml")):
-        spec = load_spec(path, bundled=True)
-        specs[spec.name] = spec
-    return specs
+    specs = [load_spec(path) for path in sorted(BUNDLED_DIR.glob("*.toml"))]
+    # listed by how many files each is based on (spark_ev before bevx), then by name
+    depth = {s.name: s.depth for s in specs}
+    return {s.name: s for s in sorted(specs, key=lambda s: (depth[s.name], s.name))}
 
 
 #: Bundled vehicles by name (each read from ``drivelines/data/vehicles/<name>.toml``).
@@ -295,8 +294,8 @@ def vehicle_spec(vehicle: str | os.PathLike) -> VehicleSpec:
         if spec is None:
             spec = _FILE_SPECS[cache_key] = load_spec(path)
         return spec
-    raise ParameterError(f"unknown vehicle '{key}' ({suggest(key, VEHICLES)}; or give a path "
-                         f"to a .toml vehicle file)")
+    raise ParameterError(f"unknown vehicle '{key}' ({suggest(key, VEHICLES)}); give a bundled "
+                         f"name or a path to a .toml vehicle file")
 
 
 def get_vehicle(name: str | os.PathLike, params: Mapping[str, object] | None = None) -> Vehicle:

@@ -185,7 +185,7 @@ def build_vehicle(spec: VehicleSpec, values: Mapping[str, float], overridden: fr
                         spec.driven_axle, _p(p, checks, "mu"))
     params = dict(p)
     params.update(nm.parameters)
-    source = spec.name if _is_bundled(spec) else str(spec.path)
+    source = spec.name if _is_bundled(spec) else str(spec.path.resolve())
     vehicle = Vehicle(spec.name, spec.description, model, nm, motors, battery, road, blending,
                       aux, _p(p, checks, "charger_eff"), _p(p, checks, "charge_power_w"), axle,
                       params, overridden, dict(spec.sources), source=source)
@@ -221,6 +221,6 @@ def _topology(spec: VehicleSpec):
 
 
 def _is_bundled(spec: VehicleSpec) -> bool:
-    from drivelines.vehicle import BUNDLED_DIR, VEHICLES
+    from drivelines.vehicle import BUNDLED_DIR
 
-    return spec.path.parent == BUNDLED_DIR and VEHICLES.get(spec.name) is spec
+    return spec.path.resolve().parent == BUNDLED_DIR

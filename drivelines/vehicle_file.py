@@ -150,7 +150,7 @@ def _read_with_base(path: Path, seen: tuple = ()) -> dict:
     data = _read_toml(path)
     base = data.get("based_on")
     if base is None:
-        return data
+        return {**data, "__depth__": len(seen)}
     if not isinstance(base, str):
         raise InputFileError(f"vehicle file '{path}': based_on: must be a path string, got "
                              f"{base!r}")
@@ -158,12 +158,14 @@ def _read_with_base(path: Path, seen: tuple = ()) -> dict:
     if base_path in seen:
         raise InputFileError(f"vehicle file '{path}': based_on: '{base}' is based on itself")
     parent = _read_with_base(base_path, seen + (path.resolve(),))
+    depth = parent.pop("__depth__")
     parent.pop("based_on", None)
     parent.pop("name", None)
     merged = _merge(parent, {k: v for k, v in data.items() if k != "based_on"})
     # the topology is one choice: a file that names a new one replaces the base's entirely
     if "topology" in data:
         merged["topology"] = data["topology"]
+    merged["__depth__"] = depth
     return merged
 
 
@@ -191,6 +193,8 @@ class VehicleSpec:
     components, movers : dict
         The ``[components]`` and ``[movers]`` tables (text options included).
     road_load_kind, driven_axle : str
+    depth : int
+        How many files this one is based on (``based_on`` chain length).
     """
 
     name: str
@@ -207,6 +211,7 @@ class VehicleSpec:
     movers: dict = field(repr=False)
     road_load_kind: str = "epa_coastdown"
     driven_axle: str = "front"
+    depth: int = 0
 
     @property
     def file(self) -> str:
@@ -371,15 +376,13 @@ def _map_family(reader: _Reader, where: str, kind: str, comp: Mapping) -> str:
     return family
 
 
-def load_spec(path: str | Path, *, bundled: bool = False) -> VehicleSpec:
+def load_spec(path: str | Path) -> VehicleSpec:
     """Read and check a vehicle file.
 
     Parameters
     ----------
     path : str or Path
         A ``.toml`` vehicle file; relative paths inside it are relative to its folder.
-    bundled : bool, optional
-        The file is one of the package's vehicles (only changes nothing but the messages).
 
     Returns
     -------
@@ -395,6 +398,7 @@ def load_spec(path: str | Path, *, bundled: bool = False) -> VehicleSpec:
     """
     path = Path(path)
     data = _read_with_base(path)
+    depth = data.pop("__depth__")
     r = _Reader(path)
     for key in data:
         if key not in TOP_KEYS:
@@ -494,7 +498,7 @@ def load_spec(path: str | Path, *, bundled: bool = False) -> VehicleSpec:
         topology=topology_key, defaults=dict(r.values), sources=dict(sources),
         driveline_defaults={k: float(v) for k, v in driveline.items()}, keys=dict(r.keys),
         checks=dict(r.checks), components=comps, movers={b: dict(m) for b, m in movers.items()},
-        road_load_kind=road_kind, driven_axle=driven)
+        road_load_kind=road_kind, driven_axle=driven, depth=depth)
 
 
 def _topology_key(r: _Reader, table: Mapping, mass_kg: float) -> tuple[tuple, str | None]:

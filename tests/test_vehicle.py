@@ -118,7 +118,7 @@ def test_unknown_vehicle_lists_valid_names(name, hint):
     ({"charger_eff": 1.5}, r"'charger_eff': must be in \(0, 1\]"),
     ({"coulombic_eff": 0}, r"'coulombic_eff': must be in \(0, 1\]"),
     ({"mu": 0}, r"'mu': must be > 0"),
-    ({"aux_w": -1}, r"power_w must be >= 0"),
+    ({"aux_w": -1}, r"'aux_w': must be >= 0"),
     ({"curb_kg": 0}, r"'curb_kg': must be > 0"),
     ({"cg_to_front_m": 3.0}, r"cg_to_front_m must be < wheelbase_m"),
     ({"m": True}, r"must be a number"),
