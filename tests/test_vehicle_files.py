@@ -23,6 +23,8 @@ from ems.cli import main as ems_main
 
 EXAMPLE = REPO / "examples" / "vehicles" / "two_speed_bev.toml"
 SPARK_TEXT = (BUNDLED_DIR / "spark_ev.toml").read_text(encoding="utf-8")
+FASTSIM_MAP_LINE = next(line for line in SPARK_TEXT.splitlines()
+                        if line.startswith("map = \"fastsim:"))
 REFERENCE = json.loads((Path(__file__).parent / "data" / "vehicle_reference.json").read_text())
 
 
@@ -117,6 +119,9 @@ def test_every_vehicle_command_takes_a_path(capsys, tmp_path):
                            main=ems_main)
     by_name = json.loads(out)
     assert by_path["wh_per_mi"] == by_name["wh_per_mi"] and by_path["mass_kg"] == 1500.0
+    code, _, err = run_cli(capsys, "perf", str(copy), "--param", "aux_kw=1",
+                           main=drivelines_main)
+    assert code == 2 and "unknown parameter 'aux_kw' (did you mean 'aux_w'?" in err
 
 
 # --- the example file through the command lines ----------------------------------------------
@@ -155,7 +160,7 @@ def test_example_first_gear_cannot_follow_udds(capsys):
 
 # --- map kinds ------------------------------------------------------------------------------
 def test_loss_and_csv_machine_maps_physical_road_load_and_ramp(tmp_path):
-    text = SPARK_TEXT.replace('''map = "fastsim:spark_ev_fastsim"   # efficiency over output-power fraction, FASTSim 2.1.5 record
+    text = SPARK_TEXT.replace(FASTSIM_MAP_LINE + '''
 lookup = "linear"
 label = "Spark EV traction motor"''', '''map = "loss"
 motor_k_c_w_per_nm2 = 0.05
