@@ -405,8 +405,6 @@ def load_spec(path: str | Path) -> VehicleSpec:
             raise _unknown_key(r.file, "(top level)", key, sorted(TOP_KEYS))
     name = r.text(data, "(top level)", "name", default=path.stem)
     description = r.text(data, "(top level)", "description", default="")
-
-
     driveline = r.table(data, "driveline", required=False)
     for key, value in driveline.items():
         if key == "m":
@@ -426,7 +424,29 @@ def load_spec(path: str | Path) -> VehicleSpec:
     driven = r.text(axle, "axle", "driven_axle", choices=("front", "rear"), default="front")
     r.numbers(axle, "axle", GROUPS["axle"], {"driven_axle"})
 
-    components = r.table(data, "components")
+    comps = _read_components(r, r.table(data, "components"))
+    movers = r.table(data, "movers")
+    has_apu = _read_movers(r, movers, comps)
+    control = r.table(data, "control", required=False)
+    r.numbers(control, "control", GROUPS["control"], required=has_apu)
+
+    sources = r.table(data, "sources")
+    for key, text in sources.items():
+        if not isinstance(text, str) or not text.strip():
+            raise r.fail(f"sources.{key}", f"must be a non-empty string, got {text!r}")
+    for key, where in r.keys.items():
+        if key not in sources:
+            raise r.fail(where, f"no source: add sources.{key} = \"...\"")
+    return VehicleSpec(
+        name=name, description=description, path=path, template=template,
+        topology=topology_key, defaults=dict(r.values), sources=dict(sources),
+        driveline_defaults={k: float(v) for k, v in driveline.items()}, keys=dict(r.keys),
+        checks=dict(r.checks), components=comps, movers={b: dict(m) for b, m in movers.items()},
+        road_load_kind=road_kind, driven_axle=driven, depth=depth)
+
+
+def _read_components(r: _Reader, components: Mapping) -> dict[str, dict]:
+    """The ``[components]`` tables: kind, map family, parameter keys; one of each single kind."""
     kinds = sorted({k for k, _ in COMPONENT_MAPS})
     comps: dict[str, dict] = {}
     for cname, comp in components.items():
@@ -448,8 +468,11 @@ def load_spec(path: str | Path) -> VehicleSpec:
         if len(found) != 1:
             raise r.fail("components", f"needs exactly one component of kind '{kind}', got "
                                        f"{', '.join(found) or 'none'}")
+    return comps
 
-    movers = r.table(data, "movers")
+
+def _read_movers(r: _Reader, movers: Mapping, comps: Mapping[str, dict]) -> bool:
+    """The ``[movers]`` tables (role and component of each); returns whether there is an APU."""
     used: set[str] = set()
     for block, mover in movers.items():
         where = f"movers.{block}"
@@ -460,15 +483,14 @@ def load_spec(path: str | Path) -> VehicleSpec:
         for key in mover:
             if key not in ("role", slot):
                 raise _unknown_key(r.file, where, key, ["role", slot])
+        want = "engine" if slot == "engine" else "electric_machine"
         if slot not in mover:
-            want = "engine" if slot == "engine" else "electric_machine"
             raise r.fail(f"{where}.{slot}", f"missing: a '{role}' mover needs a {slot} (a "
                                             f"component of kind '{want}')")
         comp = r.text(mover, where, slot)
         if comp not in comps:
             raise r.fail(f"{where}.{slot}", f"unknown component '{comp}' "
                                             f"({suggest(comp, comps)})")
-        want = "engine" if slot == "engine" else "electric_machine"
         if comps[comp]["kind"] != want:
             raise r.fail(f"{where}.{slot}", f"component '{comp}' is a {comps[comp]['kind']}, "
                                             f"not a {want}")
@@ -483,22 +505,7 @@ def load_spec(path: str | Path) -> VehicleSpec:
     for cname, comp in comps.items():
         if comp["kind"] in ("electric_machine", "engine") and cname not in used:
             raise r.fail(f"components.{cname}", "not used by any mover")
-    control = r.table(data, "control", required=False)
-    r.numbers(control, "control", GROUPS["control"], required=has_apu)
-
-    sources = r.table(data, "sources")
-    for key, text in sources.items():
-        if not isinstance(text, str) or not text.strip():
-            raise r.fail(f"sources.{key}", f"must be a non-empty string, got {text!r}")
-    for key, where in r.keys.items():
-        if key not in sources:
-            raise r.fail(where, f"no source: add sources.{key} = \"...\"")
-    return VehicleSpec(
-        name=name, description=description, path=path, template=template,
-        topology=topology_key, defaults=dict(r.values), sources=dict(sources),
-        driveline_defaults={k: float(v) for k, v in driveline.items()}, keys=dict(r.keys),
-        checks=dict(r.checks), components=comps, movers={b: dict(m) for b, m in movers.items()},
-        road_load_kind=road_kind, driven_axle=driven, depth=depth)
+    return has_apu
 
 
 def _topology_key(r: _Reader, table: Mapping, mass_kg: float) -> tuple[tuple, str | None]:
