@@ -57,6 +57,25 @@ def _machine(spec: VehicleSpec, cname: str, p, checks):
                                                  torque, power, speed_rpm * RPM_TO_RADPS)
 
 
+def _battery(spec: VehicleSpec, cname: str, p, checks):
+    from drivelines.components import NMC_OCV_SOC, NMC_OCV_V, Battery, spark_ev_battery
+
+    if spec.components[cname]["family"] == "spark_ev":
+        return spark_ev_battery(capacity_ah=_p(p, checks, "battery_capacity_ah"),
+                                coulombic_efficiency=_p(p, checks, "coulombic_eff"))
+    # a pack of NMC cells (the generic OCV curve of components.battery), constant resistance
+    r_cell = _p(p, checks, "battery_cell_resistance_ohm")
+    power = _p(p, checks, "battery_max_power_w")
+    return Battery.from_cells(
+        spec.components[cname].get("label", cname), int(_p(p, checks, "battery_n_series")),
+        int(_p(p, checks, "battery_n_parallel")), _p(p, checks, "battery_cell_capacity_ah"),
+        NMC_OCV_SOC, NMC_OCV_V, r_cell, r_cell, cell_v_min=_p(p, checks, "battery_cell_v_min"),
+        cell_v_max=_p(p, checks, "battery_cell_v_max"),
+        coulombic_efficiency=_p(p, checks, "coulombic_eff"),
+        soc_min=_p(p, checks, "battery_soc_min"), soc_max=_p(p, checks, "battery_soc_max"),
+        max_discharge_power_w=power, max_charge_power_w=power)
+
+
 def read_efficiency_csv(path: Path, file: str, key: str):
     """An efficiency map CSV: header ``speed_rpm,torque_nm,efficiency``, one row per grid
     point of a full rectilinear grid. Returns ``(speed_rpm, torque_nm, efficiency table)``."""
@@ -143,7 +162,7 @@ def build_vehicle(spec: VehicleSpec, values: Mapping[str, float], overridden: fr
     """Build the vehicle of ``spec`` with ``values`` (checked names) on top of its defaults."""
     import dataclasses
 
-    from drivelines.components import AuxiliaryLoad, BrakeBlending, apu_engine, spark_ev_battery
+    from drivelines.components import AuxiliaryLoad, BrakeBlending, apu_engine
     from drivelines.components.apu import Apu
     from drivelines.roadload import CoastdownRoadLoad, PhysicalRoadLoad
     from drivelines.vehicle import AxleGeometry, Vehicle
@@ -165,8 +184,7 @@ def build_vehicle(spec: VehicleSpec, values: Mapping[str, float], overridden: fr
     kinds = {c["kind"]: name for name, c in spec.components.items()}
     motors = {u: (b, _machine(spec, spec.movers[b]["machine"], p, checks))
               for u, b in blocks.items()}
-    battery = spark_ev_battery(capacity_ah=_p(p, checks, "battery_capacity_ah"),
-                               coulombic_efficiency=_p(p, checks, "coulombic_eff"))
+    battery = _battery(spec, kinds["battery"], p, checks)
     if spec.road_load_kind == "epa_coastdown":
         road = CoastdownRoadLoad.from_epa(_p(p, checks, "road_a_lbf"),
                                           _p(p, checks, "road_b_lbf_per_mph"),

@@ -42,12 +42,13 @@ ROLES = {
 
 # value checks of the parameter keys ------------------------------------------------------------
 POSITIVE, NONNEGATIVE, FRACTION, FINITE = "> 0", ">= 0", "in (0, 1]", "finite"
+COUNT, SHARE = "an integer >= 1", "in [0, 1]"
 
 # Unit suffixes recognised in key names (longest first when stripped). A key whose stem is a
 # known key's stem but whose unit differs is reported as a unit that does not fit.
 UNIT_SUFFIXES = tuple(sorted((
     "kg", "lb", "g", "m", "mm", "cm", "in", "m2", "w", "kw", "hp", "nm", "lbft", "rpm", "radps",
-    "ah", "wh", "kwh", "v", "s", "ms", "h", "min", "lbf", "n", "lbf_per_mph", "lbf_per_mph2",
+    "ah", "wh", "kwh", "v", "mv", "s", "ms", "h", "min", "lbf", "n", "lbf_per_mph", "lbf_per_mph2",
     "n_per_mps", "n_per_mps2", "j_per_kg", "mj_per_kg", "kwh_per_g", "kg_per_l", "g_per_l",
     "kph", "mph", "mps", "s_per_m", "ohm", "w_per_nm2", "w_per_radps", "w_per_radps3", "pct",
     "eff"), key=len, reverse=True))
@@ -66,14 +67,18 @@ COMPONENT_MAPS: dict[tuple[str, str], dict[str, str]] = {
     ("engine", "apu_engine"): {"q_lhv_j_per_kg": POSITIVE, "fuel_density_kg_per_l": POSITIVE,
                                "engine_start_s": POSITIVE},
     ("battery", "spark_ev"): {"battery_capacity_ah": POSITIVE, "coulombic_eff": FRACTION},
+    ("battery", "nmc_cells"): {"battery_n_series": COUNT, "battery_n_parallel": COUNT,
+                               "battery_cell_capacity_ah": POSITIVE,
+                               "battery_cell_resistance_ohm": NONNEGATIVE,
+                               "battery_cell_v_min": POSITIVE, "battery_cell_v_max": POSITIVE,
+                               "battery_max_power_w": POSITIVE, "battery_soc_min": SHARE,
+                               "battery_soc_max": FRACTION, "coulombic_eff": FRACTION},
     ("brake_blending", "fastsim"): {"max_regen": FRACTION},
     ("brake_blending", "ramp"): {"regen_start_mps": NONNEGATIVE, "regen_full_mps": POSITIVE,
                                  "max_regen": FRACTION},
     ("auxiliary_load", ""): {"aux_w": NONNEGATIVE},
     ("charger", ""): {"charger_eff": FRACTION, "charge_power_w": POSITIVE},
 }
-#: Text options of a component table (not parameters).
-COMPONENT_OPTIONS = {"kind", "map", "lookup", "label"}
 #: The components a vehicle needs exactly one of.
 SINGLE_KINDS = ("battery", "brake_blending", "auxiliary_load", "charger")
 
@@ -98,7 +103,8 @@ DERIVED_MASS = ("the driveline mass m is derived from [mass] (curb_kg + load_kg)
 def check_value(name: str, value: float, check: str, where: str) -> float:
     """Check one parameter value; ``where`` prefixes the message (``parameter 'x'``)."""
     ok = {POSITIVE: value > 0, NONNEGATIVE: value >= 0, FRACTION: 0 < value <= 1,
-          FINITE: True}[check]
+          FINITE: True, COUNT: value >= 1 and float(value).is_integer(),
+          SHARE: 0 <= value <= 1}[check]
     if not ok:
         raise ParameterError(f"{where}: must be {check}, got {value:g}")
     return float(value)
@@ -457,10 +463,11 @@ def _read_components(r: _Reader, components: Mapping) -> dict[str, dict]:
         family = _map_family(r, where, kind, comp)
         schema = {k.format(c=cname): v for k, v in COMPONENT_MAPS[(kind, family)].items()}
         options = {"kind"} | ({"map"} if family else set())
-        if kind == "electric_machine":
-            options |= {"label"} | ({"lookup"} if family == "fastsim" else set())
-            if family == "fastsim":
-                r.text(comp, where, "lookup", choices=("fastsim", "linear"), default="fastsim")
+        if kind == "electric_machine" or family == "nmc_cells":
+            options |= {"label"}     # the component's name in messages
+        if kind == "electric_machine" and family == "fastsim":
+            options |= {"lookup"}
+            r.text(comp, where, "lookup", choices=("fastsim", "linear"), default="fastsim")
         r.numbers(comp, where, schema, options)
         comps[cname] = {**comp, "family": family}
     for kind in SINGLE_KINDS:

@@ -210,6 +210,49 @@ road_frontal_area_m2 = 2.2''')
     assert float(m.efficiency(2500 * math.pi / 30, 200.0)) == pytest.approx(0.905)
 
 
+NMC_PACK = """[components.battery]
+kind = "battery"
+map = "nmc_cells"
+label = "my pack"
+battery_n_series = 100
+battery_n_parallel = 3
+battery_cell_capacity_ah = 20.0
+battery_cell_resistance_ohm = 0.002
+battery_cell_v_min = 2.8
+battery_cell_v_max = 4.2
+battery_max_power_w = 150e3
+battery_soc_min = 0.05
+battery_soc_max = 0.95
+coulombic_eff = 0.97
+"""
+
+
+def test_battery_from_cell_parameters(tmp_path):
+    from drivelines.components import NMC_OCV_SOC, NMC_OCV_V, Battery
+
+    start = SPARK_TEXT.index("[components.battery]")
+    end = SPARK_TEXT.index("[components.brakes]")
+    keys = [line.split(" = ")[0] for line in NMC_PACK.splitlines()[4:]]
+    text = (SPARK_TEXT[:start] + NMC_PACK + "\n" + SPARK_TEXT[end:]).replace(
+        'battery_capacity_ah = "thesis', 'n_cells_note = "thesis')
+    text = "\n".join(line for line in text.splitlines() if not line.startswith("n_cells_note"))
+    text += "".join(f'\n{k} = "test value"' for k in keys if k != "coulombic_eff")
+    path = tmp_path / "nmc.toml"
+    path.write_text(text)
+    b = get_vehicle(path).battery
+    ref = Battery.from_cells("x", 100, 3, 20.0, NMC_OCV_SOC, NMC_OCV_V, 0.002, 0.002,
+                             cell_v_min=2.8, cell_v_max=4.2, coulombic_efficiency=0.97,
+                             soc_min=0.05, soc_max=0.95, max_discharge_power_w=150e3,
+                             max_charge_power_w=150e3)
+    soc, pw = np.linspace(0.05, 0.95, 7), np.linspace(-100e3, 140e3, 7)
+    np.testing.assert_array_equal(b.current(soc, pw)[0], ref.current(soc, pw)[0])
+    assert b.capacity_ah == 60.0 and b.name == "my pack" and b.n_series == 100
+    assert get_vehicle(path, {"battery_n_parallel": 4}).battery.capacity_ah == 80.0
+    with pytest.raises(ParameterError, match=r"'battery_n_series': must be an integer >= 1, "
+                                             r"got 96\.5"):
+        get_vehicle(path, {"battery_n_series": 96.5})
+
+
 # --- bad files --------------------------------------------------------------------------------
 BAD = [
     ("unknown component kind", [('kind = "auxiliary_load"', 'kind = "auxilary_load"')],
