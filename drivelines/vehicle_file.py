@@ -168,9 +168,26 @@ def _read_with_base(path: Path, seen: tuple = ()) -> dict:
     parent.pop("based_on", None)
     parent.pop("name", None)
     merged = _merge(parent, {k: v for k, v in data.items() if k != "based_on"})
-    # the topology is one choice: a file that names a new one replaces the base's entirely
+    # A table that makes a new choice (a topology; a component or road load with its own kind
+    # or map) replaces the base's entirely, and the base's sources of its numbers go with it.
+    replaced: list[tuple[Mapping, Mapping]] = []
     if "topology" in data:
+        replaced.append((parent.get("topology", {}), data["topology"]))
         merged["topology"] = data["topology"]
+    if isinstance(data.get("road_load"), Mapping) and "kind" in data["road_load"]:
+        replaced.append((parent.get("road_load", {}), data["road_load"]))
+        merged["road_load"] = data["road_load"]
+    for name, comp in (data.get("components") or {}).items():
+        if isinstance(comp, Mapping) and ("kind" in comp or "map" in comp):
+            replaced.append((parent.get("components", {}).get(name, {}), comp))
+            merged["components"][name] = comp
+    sources = merged.get("sources")
+    if isinstance(sources, dict):
+        own = data.get("sources") or {}
+        for old, _new in replaced:
+            for key in old if isinstance(old, Mapping) else ():
+                if key in sources and key not in own:
+                    del sources[key]
     merged["__depth__"] = depth
     return merged
 

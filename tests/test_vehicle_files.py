@@ -253,6 +253,19 @@ def test_battery_from_cell_parameters(tmp_path):
         get_vehicle(path, {"battery_n_series": 96.5})
 
 
+def test_based_on_merges_and_a_new_map_replaces_the_component(tmp_path):
+    keys = [line.split(" = ")[0] for line in NMC_PACK.splitlines()[4:]]
+    path = tmp_path / "bevx_nmc.toml"
+    path.write_text(f'name = "bevx_nmc"\nbased_on = "{BUNDLED_DIR / "bevx.toml"}"\n'
+                    + NMC_PACK + "\n[components.aux]\naux_w = 400.0\n[sources]\n"
+                    + "".join(f'{k} = "test"\n' for k in keys + ["aux_w"]))
+    v = get_vehicle(path)
+    assert v.battery.n_series == 100 and v.apu is not None and v.aux.power_w == 400.0
+    assert "battery_capacity_ah" not in v.parameters and "battery_capacity_ah" not in v.sources
+    assert v.parameters["q_lhv_j_per_kg"] == 43e6            # the rest comes from bevx.toml
+    assert v.sources["curb_kg"] == get_vehicle("bevx").sources["curb_kg"]
+
+
 # --- bad files --------------------------------------------------------------------------------
 BAD = [
     ("unknown component kind", [('kind = "auxiliary_load"', 'kind = "auxilary_load"')],
