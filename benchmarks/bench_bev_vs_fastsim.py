@@ -84,7 +84,7 @@ def main(argv=None) -> int:
     rows = []
     for cycle_name in ("udds", "hwfet"):
         cyc = load_cycle(cycle_name)
-        ours = _median_s(lambda _: backward(vehicle, cyc), args.repeat)
+        ours = _median_s(lambda _, cyc=cyc: backward(vehicle, cyc), args.repeat)
         fs_cyc = fsim.Cycle.from_resource(f"{cycle_name}.csv")
         for bev in bevs:
             veh = fsim.Vehicle.from_resource(bev)

@@ -80,16 +80,17 @@ def example_rows(repeat: int, fmu: bool) -> list[dict]:
         for name in EXAMPLES:
             path = ROOT / "examples" / "topologies" / f"{name}.toml"
             topo = load_topology(path)
-            compile_s = timed(lambda: load_topology(path).compile(), max(1, repeat // 2))
+            compile_s = timed(lambda path=path: load_topology(path).compile(), max(1, repeat // 2))
             model = topo.compile()
             numeric = analyse(model)
             exact = analyse_exact(model)
             row = {
                 "model": name, "states": len(model.states),
                 "compile_s": compile_s,
-                "numeric_s": timed(lambda: analyse(model), repeat),
-                "exact_s": timed(lambda: analyse_exact(model), repeat),
-                "generic_s": timed(lambda: analyse_symbolic(model), max(1, repeat // 2)),
+                "numeric_s": timed(lambda model=model: analyse(model), repeat),
+                "exact_s": timed(lambda model=model: analyse_exact(model), repeat),
+                "generic_s": timed(lambda model=model: analyse_symbolic(model),
+                                   max(1, repeat // 2)),
                 "ranks": [exact.controllability_rank, exact.observability_rank],
                 "numeric_equals_exact": (numeric.controllability_rank,
                                          numeric.observability_rank)

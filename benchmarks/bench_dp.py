@@ -23,9 +23,9 @@ state-control evaluations per second, the peak memory (tracemalloc during one so
 process's maximum RSS), and, in the same run, a plain per-step numpy DP of the same problem
 (written here: a loop over steps, ``np.interp`` per engine speed and control, ``np.min`` over
 controls, infinite cost outside the feasible set), its time, the ratio, and the fuel of both
-(ours must not use more than 0.5 % more fuel; the exit code is 1 otherwise). The first numba call compiles
-the kernels or loads them from numba's on-disk cache; it is not counted in the run: its time
-in this process is printed, and for the full cycle also the compile time from an empty cache
+(ours must not use more than 0.5 % more fuel; the exit code is 1 otherwise). The first numba call
+compiles the kernels or loads them from numba's on-disk cache; it is not counted in the run: its
+time in this process is printed, and for the full cycle also the compile time from an empty cache
 (a subprocess).
 
 The same figures are then measured on the real problem that ``ems run bevx udds --strategy dp``
@@ -163,7 +163,7 @@ def plain_numpy_dp(cycle_steps: int | None = None, x0=X0) -> dict:
     for k in range(n_steps - 1, -1, -1):
         candidates.fill(np.inf)
         for j, dw in enumerate(SHIFTS):
-            for iw, w in enumerate(SPEEDS):
+            for iw in range(len(SPEEDS)):
                 iw_next = iw + int(dw // 500)
                 if not 0 <= iw_next < nw:
                     continue
@@ -311,9 +311,10 @@ def cold_jit_s() -> float:
     """Compile time of the kernels from scratch: a subprocess with an empty numba cache."""
     with tempfile.TemporaryDirectory() as cache:
         env = dict(os.environ, NUMBA_CACHE_DIR=cache)
-        code = ("import time, sys; sys.path.insert(0, %r); import bench_dp as b; "
+        here = str(Path(__file__).parent)
+        code = (f"import time, sys; sys.path.insert(0, {here!r}); import bench_dp as b; "
                 "t = time.perf_counter(); b.dp.solve(b.make_problem(20), b.X0, "
-                "backend='numba'); print(time.perf_counter() - t)" % str(Path(__file__).parent))
+                "backend='numba'); print(time.perf_counter() - t)")
         out = subprocess.run([sys.executable, "-c", code], env=env, check=True,
                              capture_output=True, text=True)
         return float(out.stdout.strip().splitlines()[-1])

@@ -107,7 +107,8 @@ def main(argv=None) -> int:
     rows = {}
     for name in ("recms", "ecms"):
         params = THESIS_PARAMETERS[name]
-        ms, res = _median_ms(lambda: run_strategy(problem, name, params), args.repeat)
+        ms, res = _median_ms(lambda name=name, params=params: run_strategy(problem, name, params),
+                             args.repeat)
         rows[name] = {"median_ms": ms, "fuel_g": res.summary["fuel_g"],
                       "goal_ms": GOAL_CAUSAL_MS, "goal_met": ms < GOAL_CAUSAL_MS}
     p = THESIS_PARAMETERS["recms"]

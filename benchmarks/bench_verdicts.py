@@ -1,6 +1,7 @@
 """Timing of the controllability/observability verdicts (issue 8 goals, on 2 cores).
 
-For every example topology (``examples/topologies/*.toml``) and every template, compiled in its default mode:
+For every example topology (``examples/topologies/*.toml``) and every template, compiled in its
+default mode:
 
 * numeric verdict (:func:`drivelines.analysis.analyse`), goal < 10 ms;
 * exact verdict at the defaults (:func:`drivelines.analysis.analyse_exact`), goal < 1 s for
@@ -63,9 +64,9 @@ def verdict_timings(repeat: int = 5) -> list[dict]:
     rows = []
     for label, topo in topologies().items():
         model = topo.compile()
-        numeric = timed(lambda: analyse(model), repeat)
-        exact = timed(lambda: analyse_exact(model), repeat)
-        generic = timed(lambda: analyse_symbolic(model), max(1, repeat // 2))
+        numeric = timed(lambda model=model: analyse(model), repeat)
+        exact = timed(lambda model=model: analyse_exact(model), repeat)
+        generic = timed(lambda model=model: analyse_symbolic(model), max(1, repeat // 2))
         v, e = analyse(model), analyse_exact(model)
         rows.append({"model": label, "states": len(model.states),
                      "numeric_s": numeric, "exact_s": exact, "generic_s": generic,

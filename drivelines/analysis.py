@@ -206,7 +206,8 @@ def _numeric_structure(model: DrivelineModel, values: dict[str, float]):
         c["lambdified"] = sp.lambdify(list(model.symbols.values()), list(mats),
                                       modules="numpy")  # small entries: cse costs more
     arrays = c["lambdified"](*values.values())
-    return tuple(np.array(a, dtype=float).reshape(m.shape) for a, m in zip(arrays, mats))
+    return tuple(np.array(a, dtype=float).reshape(m.shape)
+                 for a, m in zip(arrays, mats, strict=True))
 
 
 def _dissipative_parameters(model: DrivelineModel) -> list[str]:
@@ -554,7 +555,7 @@ def _solve(M: list[list[Fraction]], X: list[list[Fraction]]) -> list[list[Fracti
         for r in range(n):
             if r != c and W[r][c] != 0:
                 f = W[r][c]
-                W[r] = [a - f * b for a, b in zip(W[r], W[c])]
+                W[r] = [a - f * b for a, b in zip(W[r], W[c], strict=True)]
     return [row[n:] for row in W]
 
 
@@ -589,10 +590,10 @@ class _Echelon:
     def add(self, v: list[Fraction]) -> bool:
         """Add ``v``; True if it enlarged the subspace."""
         v = list(v)
-        for row, p in zip(self.rows, self.pivots):
+        for row, p in zip(self.rows, self.pivots, strict=True):
             if v[p] != 0:
                 f = v[p]
-                v = [a - f * b for a, b in zip(v, row)]
+                v = [a - f * b for a, b in zip(v, row, strict=True)]
         p = next((j for j in range(self.n) if v[j] != 0), None)
         if p is None:
             return False
@@ -601,7 +602,7 @@ class _Echelon:
         for k, row in enumerate(self.rows):
             if row[p] != 0:
                 f = row[p]
-                self.rows[k] = [a - f * b for a, b in zip(row, v)]
+                self.rows[k] = [a - f * b for a, b in zip(row, v, strict=True)]
         self.rows.append(v)
         self.pivots.append(p)
         return True
@@ -612,7 +613,7 @@ class _Echelon:
         for free in (j for j in range(self.n) if j not in self.pivots):
             w = [Fraction(0)] * self.n
             w[free] = Fraction(1)
-            for row, p in zip(self.rows, self.pivots):
+            for row, p in zip(self.rows, self.pivots, strict=True):
                 w[p] = -row[free]
             out.add(w)
         order = sorted(range(len(out.rows)), key=out.pivots.__getitem__)

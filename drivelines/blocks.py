@@ -2,7 +2,8 @@
 
 Every block describes itself through three things the compiler needs and nothing else:
 
-* its **speed variables** (one per rigid part of the block) and which variable each **port** sits on;
+* its **speed variables** (one per rigid part of the block) and which variable each **port**
+  sits on;
 * its **kinematic relations** between those variables (a gear: ``w_in = i * w_out``; a planetary:
   ``w_sun + gamma * w_ring - (1 + gamma) * w_carrier = 0``);
 * its **loads**: inertia and viscous friction on a speed variable, an input torque (movers), a
@@ -164,7 +165,7 @@ class Block(metaclass=_BlockMeta):
         return None
 
     def parse_mode(self, value: object) -> object:
-        """Turn a user-given mode value into the block's mode; raise ``ValueError`` naming choices."""
+        """Turn a user-given mode value into the block's mode (``ValueError`` naming choices)."""
         raise ValueError(f"{self.kind} '{self.name}' has no modes")
 
     def problems(self) -> list[str]:
@@ -209,7 +210,7 @@ class Block(metaclass=_BlockMeta):
 
 @dataclass(frozen=True)
 class Mover(Block):
-    """A torque source: engine, motor, generator or generic mover (thesis ``U_n``, ``J_n``, ``b_n``).
+    """A torque source: engine, motor, generator or any mover (thesis ``U_n``, ``J_n``, ``b_n``).
 
     It has an upstream port ``in`` (for in-line machines such as a P2 motor between clutch and
     gearbox, or a crankshaft-mounted machine) and a downstream port ``out``, both on its shaft.
@@ -512,7 +513,8 @@ class Planetary(Block):
     """A simple planetary gear set with ports ``sun``, ``carrier`` and ``ring``.
 
     Willis relation: ``w_sun + gamma * w_ring = (1 + gamma) * w_carrier`` with
-    ``gamma = Z_ring / Z_sun``; ideal torques ``T_sun : T_ring : T_carrier = 1 : gamma : -(1+gamma)``
+    ``gamma = Z_ring / Z_sun``; ideal torques
+    ``T_sun : T_ring : T_carrier = 1 : gamma : -(1+gamma)``
     follow from it by virtual work.
 
     Parameters

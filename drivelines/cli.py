@@ -105,8 +105,13 @@ def _cmd_show(args) -> int:
 
 
 def _cmd_modes(args) -> int:
-    from drivelines.modes import (check_limit, format_modes, mode_combinations,
-                                  mode_from_arguments, modes_report)
+    from drivelines.modes import (
+        check_limit,
+        format_modes,
+        mode_combinations,
+        mode_from_arguments,
+        modes_report,
+    )
 
     topo = _load_target(args.target)
     combos = mode_combinations(topo, mode_from_arguments(topo, args.mode),

@@ -465,7 +465,7 @@ def compile_topology(topo, mode, outputs, reduction, preference, *, structure_on
     _check_mass_matrix(M, values, symbols, speed_states, kin)
     if structure_only:
         return ModeStructure(tuple(speed_states + [f"dtheta_{ld.block}" for ld in springs]),
-                             tuple(inputs), tuple(u for u, col in zip(inputs, G_cols)
+                             tuple(inputs), tuple(u for u, col in zip(inputs, G_cols, strict=True)
                                                   if any(c != 0 for c in col)))
 
     Minv = M.inv() if d <= 3 else M.inv(method="LU")
@@ -549,7 +549,8 @@ def _output_row(o, topo, mode, row, states, nf):
     name, _, port = o.partition(".")
     if name not in blocks:
         valid = list(blocks) + list(states)
-        raise TopologyError(f"output '{o}': unknown block or state '{name}' ({suggest(name, valid)})")
+        raise TopologyError(
+            f"output '{o}': unknown block or state '{name}' ({suggest(name, valid)})")
     block = blocks[name]
     if port:
         if port not in block.port_names:

@@ -568,7 +568,7 @@ def cycles_summary(cycle_dir: str | os.PathLike | None = None) -> list[dict]:
     return out
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def _bundled(key: str) -> Cycle:
     res = resources.files("drivelines").joinpath("data", "cycles", _BUNDLED_FILES[key])
     text = res.read_text(encoding="utf-8")

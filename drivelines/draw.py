@@ -14,10 +14,10 @@ wheel as a circle, the ground hatched.
 from __future__ import annotations
 
 from collections.abc import Mapping
+from itertools import pairwise
 from pathlib import Path
 
-from drivelines.blocks import (Clutch, Gear, Ground, Mover, Planetary, Shaft, Transmission,
-                               Wheel)
+from drivelines.blocks import Clutch, Gear, Ground, Mover, Planetary, Shaft, Transmission, Wheel
 from drivelines.errors import ParameterError, suggest
 
 #: Picture formats :func:`draw_topology` writes (by file suffix).
@@ -210,7 +210,7 @@ def _row_pitch(blocks, places) -> float:
         by_col.setdefault(c, []).append((r, n))
     for members in by_col.values():
         members.sort()
-        for (ra, a), (rb, b) in zip(members, members[1:]):
+        for (ra, a), (rb, b) in pairwise(members):
             need = (_height(blocks[a]) + _height(blocks[b])) / 2 + 0.25
             pitch = max(pitch, need / (rb - ra))
     return pitch

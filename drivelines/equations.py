@@ -403,14 +403,15 @@ def _factor_ratios(ratio_defs, names) -> dict[str, sp.Expr]:
     out: dict[str, sp.Expr] = {}
     rename: dict[sp.Symbol, sp.Symbol] = {}
     claimed = {}
-    for k, r in zip(keys, reduced):   # a ratio that *is* a common factor gives it its name
+    # a ratio that *is* a common factor gives it its name
+    for k, r in zip(keys, reduced, strict=True):
         if isinstance(r, sp.Symbol) and r.name.startswith("_cse") and r not in claimed:
             claimed[r] = k
     for x, expr in reps:
         name = claimed.get(x) or names.fresh("n_common")
         rename[x] = _symbol(name)
         out[name] = expr.xreplace(rename)
-    for k, r in zip(keys, reduced):
+    for k, r in zip(keys, reduced, strict=True):
         if k not in out:
             out[k] = r.xreplace(rename)
     return out

@@ -17,7 +17,8 @@ hence
 .. math::
 
     \\dot v_y &= -\\frac{C_f + C_r}{m v_x} v_y
-                + \\left(\\frac{a_2 C_r - a_1 C_f}{m v_x} - v_x\\right) r + \\frac{C_f}{m}\\delta \\\\
+                + \\left(\\frac{a_2 C_r - a_1 C_f}{m v_x} - v_x\\right) r
+                + \\frac{C_f}{m}\\delta \\\\
     \\dot r   &= \\frac{a_2 C_r - a_1 C_f}{I_{zz} v_x} v_y
                 - \\frac{a_1^2 C_f + a_2^2 C_r}{I_{zz} v_x} r + \\frac{a_1 C_f}{I_{zz}}\\delta
 

@@ -288,7 +288,7 @@ def modal_analysis(model: DrivelineModel,
             relation = f"{', '.join(same)} against {anchor}{where}"
         record = dict(eigenvalue=z, omega_n_rad_s=omega_n, frequency_hz=omega_n / (2 * math.pi),
                       omega_d_rad_s=abs(z.imag), damping_ratio=zeta, time_constant_s=tau,
-                      shape=shape, twist=twist, states=dict(zip(model.states, v)),
+                      shape=shape, twist=twist, states=dict(zip(model.states, v, strict=True)),
                       shafts=tuple(order))
         if not is_real:
             oscillatory.append((relation, same + other, record))

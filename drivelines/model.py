@@ -183,7 +183,8 @@ class DrivelineModel:
                                  "matrices (a degree of freedom without inertia?)")
         shapes = [m.shape for m in (self.A, self.B, self.H, self.C, self.D, self.mass_matrix,
                                     self.damping_matrix, self.input_matrix, self.road_vector)]
-        mats = [np.array(a, dtype=float).reshape(s) for a, s in zip(arrays[:9], shapes)]
+        mats = [np.array(a, dtype=float).reshape(s)
+                for a, s in zip(arrays[:9], shapes, strict=True)]
         n_speed = self.mass_matrix.shape[0]
         speed = np.array(arrays[9], dtype=float).reshape(len(self.speed_rows), n_speed)
         speed_map = {b: speed[k] for k, b in enumerate(self.speed_rows)}
@@ -268,7 +269,7 @@ class DrivelineModel:
                           name=self.name)
 
     def discretize(self, dt_s: float, params: Mapping[str, object] | None = None):
-        """Zero-order-hold discretisation at step ``dt_s`` [s] (a discrete ``control.StateSpace``)."""
+        """Zero-order-hold discretisation at step ``dt_s`` [s] (discrete ``control.StateSpace``)."""
         if not (isinstance(dt_s, (int, float)) and dt_s > 0 and math.isfinite(dt_s)):
             raise ParameterError(f"discretize: dt_s must be > 0, got {dt_s!r}")
         return self.to_control(params).sample(float(dt_s), method="zoh")

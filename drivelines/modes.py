@@ -129,7 +129,7 @@ def mode_combinations(topo: Topology, fixed: Mapping[str, object] | None = None,
     names = list(choices)
     out = []
     for values in itertools.product(*choices.values()):
-        combo = dict(zip(names, values))
+        combo = dict(zip(names, values, strict=True))
         named = named_matches(topo, combo)
         try:
             s = compile_topology(topo, combo, (), None, topo.state_preference,

@@ -256,7 +256,7 @@ def _simulate_ode(A, BH, t, w, x0, w_of_t, rtol, atol) -> np.ndarray:
     change = np.flatnonzero(np.any(np.diff(w, axis=0) != 0, axis=1)) + 1
     starts = np.concatenate([[0], change])
     ends = np.concatenate([change, [t.size - 1]])
-    for s, e in zip(starts, ends):
+    for s, e in zip(starts, ends, strict=True):
         if e <= s:
             continue
         wk = w[s]

@@ -22,6 +22,7 @@ import re
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass
 from difflib import get_close_matches
+from itertools import pairwise
 
 from drivelines.blocks import BLOCK_KINDS, Block, Ground, Mover, Planetary, Wheel
 from drivelines.errors import TopologyError, suggest
@@ -136,7 +137,7 @@ class Topology:
 
     def chain(self, *endpoints: str) -> Topology:
         """Connect each endpoint to the next: ``chain("mot", "fd", "wh")``."""
-        for a, b in zip(endpoints, endpoints[1:]):
+        for a, b in pairwise(endpoints):
             self.connect(a, b)
         return self
 

@@ -72,7 +72,7 @@ def report() -> None:
     line = eng.optimal_operating_line(np.array([1000, 1500, 2000, 2500, 3000, 3500, 4000,
                                                 4500]) * RPM)
     print("  optimal operating line: " + ", ".join(
-        f"{s:.0f} rpm {tq:.0f} N m" for s, tq in zip(line.speed_rpm, line.torque_nm)))
+        f"{s:.0f} rpm {tq:.0f} N m" for s, tq in zip(line.speed_rpm, line.torque_nm, strict=True)))
     for p_kw in (10, 20, 30, 40):
         w, t, eta, ok = eng.best_torque_for_power(p_kw * 1e3)
         print(f"  best point for {p_kw} kW: {float(w) / RPM:.0f} rpm, {float(t):.1f} N m, "

@@ -9,8 +9,14 @@ import pytest
 import sympy as sp
 
 from drivelines import templates
-from drivelines.analysis import (analyse, analyse_exact, analyse_symbolic,
-                                 controllability_matrix, observability_matrix, symbolic_kalman)
+from drivelines.analysis import (
+    analyse,
+    analyse_exact,
+    analyse_symbolic,
+    controllability_matrix,
+    observability_matrix,
+    symbolic_kalman,
+)
 
 
 @pytest.mark.parametrize("name", ["generic", "generic_flexible", "bev", "hybrid_p0p4", "split"])

@@ -225,7 +225,7 @@ def test_power_balance():
         speeds = {f"mot{ax}": wm[ax] for ax in "fr"} | {f"g{ax}": wm[ax] / p[f"i_g{ax}"]
                                                         for ax in "fr"}
         speeds |= {f"wh{ax}": ww[ax] for ax in "fr"}
-        rates = dict(zip(model.states, xd))
+        rates = dict(zip(model.states, xd, strict=True))
         accel = {f"mot{ax}": rates[f"w_mot{ax}"] for ax in "fr"}
         accel |= {f"g{ax}": rates[f"w_mot{ax}"] / p[f"i_g{ax}"] for ax in "fr"}
         accel |= {"whf": rates["w_whf"], "whr": p["r_whf"] / p["r_whr"] * rates["w_whf"]}

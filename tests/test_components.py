@@ -303,7 +303,7 @@ def test_best_torque_for_power():
     assert ok.tolist() == [True, True, True, True, False, False]
     assert (w[0], t[0], eta[0]) == (0.0, 0.0, 0.0)
     np.testing.assert_allclose(w[1:4] * t[1:4], powers[1:4], rtol=1e-9)
-    for p, e in zip(powers[1:4], eta[1:4]):
+    for p, e in zip(powers[1:4], eta[1:4], strict=True):
         ws = np.linspace(eng.idle_speed_radps, eng.max_speed_radps, 300)
         ts = p / ws
         okk = ts <= eng.max_torque(ws)

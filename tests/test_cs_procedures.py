@@ -6,10 +6,12 @@ import functools
 import json
 import math
 import re
+from itertools import pairwise
 
 import numpy as np
 import pytest
 
+from _shared import SHARED_CYCLES, loopback_dask_client, run_cli
 from drivelines.cycles import load_cycle
 from drivelines.errors import InputFileError, ParameterError
 from drivelines.vehicle import get_vehicle
@@ -17,7 +19,6 @@ from ems import cli
 from ems import cs_procedures as csp
 from ems.problem import LITRES_PER_GALLON
 from ems.procedures import ADJUSTMENT_FACTOR
-from _shared import SHARED_CYCLES, loopback_dask_client, run_cli
 
 SHARED = SHARED_CYCLES
 
@@ -43,7 +44,7 @@ def test_five_cycle_problem_follows_table_5_18(bevx):
     assert [s["aux_w"] for s in segments] == [300.0, 300.0, 300.0, 1500.0, 300.0]
     # contiguous, covering every step, each segment as long as its cycle
     assert segments[0]["first_step"] == 0 and segments[-1]["end_step"] == problem.n_steps
-    for a, b in zip(segments, segments[1:]):
+    for a, b in pairwise(segments):
         assert a["end_step"] == b["first_step"]
     for s in segments:
         cyc = load_cycle(s["cycle"], SHARED)
@@ -64,7 +65,7 @@ def test_five_cycle_segments_add_up_to_the_total(five):
         tot["net_energy_change_wh"], abs=1e-9)
     # the SOC carries over: each segment starts where the previous one ended
     assert segs[0]["soc_start"] == 0.065
-    for a, b in zip(segs, segs[1:]):
+    for a, b in pairwise(segs):
         assert b["soc_start"] == a["soc_end"] and b["start_s"] == a["end_s"]
     # MPG is total miles / total gallons, not a mean of the segments' MPG
     gallons = tot["fuel_g"] / 745.0 / LITRES_PER_GALLON
@@ -250,7 +251,7 @@ def test_cli_cs_bad_input_is_one_line(capsys, argv, message):
     assert re.match(r"ems( cs)?: error: ", lines[0])
 
 
-# ---- DP reference (a 4700-step DP at 800 SOC points: ~5 s with the numba backend) -----------------
+# ---- DP reference (a 4700-step DP at 800 SOC points: ~5 s with the numba backend) -------------
 def test_five_cycle_dp_reference(bevx):
     rep = csp.five_cycle(bevx, "recms", SHARED, soc_points=800)
     dp = rep["dp"]

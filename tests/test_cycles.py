@@ -12,8 +12,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from _shared import SHARED_CYCLES
 
+from _shared import SHARED_CYCLES
 from drivelines import cycles as cy
 from drivelines.cycles import (
     Cycle,
@@ -271,13 +271,13 @@ def test_kph_and_mph_csv_equal_mps(tmp_path):
     u = load_cycle("udds")
     kph = tmp_path / "u_kph.csv"
     kph.write_text("t,speed_kph\n" + "".join(
-        f"{t:g},{float(v) * 3.6!r}\n" for t, v in zip(u.time_s, u.speed_mps)))
+        f"{t:g},{float(v) * 3.6!r}\n" for t, v in zip(u.time_s, u.speed_mps, strict=True)))
     mph = tmp_path / "u_mph.csv"
     mph.write_text("time,speed_mph,grade\n" + "".join(
-        f"{t:g},{float(v) / MPH!r},0\n" for t, v in zip(u.time_s, u.speed_mps)))
+        f"{t:g},{float(v) / MPH!r},0\n" for t, v in zip(u.time_s, u.speed_mps, strict=True)))
     bare = tmp_path / "u_bare.csv"
     bare.write_text("time_seconds,speed\n" + "".join(
-        f"{t:g},{float(v) / MPH!r}\n" for t, v in zip(u.time_s, u.speed_mps)))
+        f"{t:g},{float(v) / MPH!r}\n" for t, v in zip(u.time_s, u.speed_mps, strict=True)))
     for c in (load_cycle(kph), load_cycle(mph), load_cycle(bare, units="mph"),
               load_cycle(str(bare), units="MPH")):
         np.testing.assert_allclose(c.speed_mps, u.speed_mps, rtol=1e-12, atol=1e-12)

@@ -178,7 +178,7 @@ def _affine_problem(grids, discrete, n_steps, seed):
         return ucost[u] + sum(grad[a] * x[a] for a in range(n))
 
     def state_ok(x):
-        return all(g[0] - 1e-9 <= v <= g[-1] + 1e-9 for g, v in zip(grids, x))
+        return all(g[0] - 1e-9 <= v <= g[-1] + 1e-9 for g, v in zip(grids, x, strict=True))
 
     prob = DPProblem(grids, u_grid, n_steps, model, [None] * n, discrete=discrete)
     return prob, step, cost, state_ok

@@ -13,9 +13,9 @@ from pathlib import Path
 
 import pytest
 
+from _shared import SHARED_CYCLES, run_cli
 from drivelines import cli as drivelines_cli
 from ems import cli
-from _shared import SHARED_CYCLES, run_cli
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -134,7 +134,7 @@ def test_bad_input_is_one_line_and_exit_2(capsys, tmp_path, argv, match):
 @pytest.mark.parametrize("which, match", [("badheader", "time"), ("badcell", "fast"),
                                           ("backwards", "not monotonic")])
 def test_cycle_file_problems(capsys, tmp_path, which, match):
-    files = dict(zip(("badheader", "badcell", "backwards"), _bad_files(tmp_path)))
+    files = dict(zip(("badheader", "badcell", "backwards"), _bad_files(tmp_path), strict=True))
     out_csv = tmp_path / "out.csv"
     code, out, err = run(capsys, "run", "spark_ev", str(files[which]), "--csv", str(out_csv))
     assert code == 2 and out == ""

@@ -12,15 +12,20 @@ import math
 import numpy as np
 import pytest
 
+from _shared import SHARED_CYCLES
 from drivelines.cycles import Cycle, load_cycle, repeat
 from drivelines.errors import InfeasibleError, ParameterError
 from drivelines.vehicle import get_vehicle
-from ems.cs_procedures import (CYCLE_AUX_W, apu_best_efficiency, corrected_fuel_g,
-                               dwell_episodes, short_dwells)
+from ems.cs_procedures import (
+    CYCLE_AUX_W,
+    apu_best_efficiency,
+    corrected_fuel_g,
+    dwell_episodes,
+    short_dwells,
+)
 from ems.problem import EnergyProblem
 from ems.simulate import candidate_shifts
 from ems.strategies import THESIS_PARAMETERS, run_strategy
-from _shared import SHARED_CYCLES
 
 SHARED = SHARED_CYCLES
 CAUSAL = ("ecms", "recms", "rule")
@@ -129,15 +134,16 @@ def test_dp_grid_refinement_converges(bevx, cycle):
 def test_dp_level_set_keeps_interior_with_a_degenerate_final_bound():
     """A DP with a feasible final window must solve it whatever the other state's bound.
 
-    Regression test of a fixed bug (ems/dp.py, ``solve``): the final level set was ``max`` over the axes of the distance
-    outside each bound, starting from -1. A degenerate bound (``lo == hi``, here the engine
-    speed ``[0, 0]`` of the BEVx DP) gives distance 0 on its node, so ``L_N = 0`` everywhere in
-    the feasible set instead of negative inside it. Interpolating ``L`` between a feasible node
-    (0) and an infeasible one (> 0) then gives a positive value for next states that are
-    truly inside the window, and the feasible set erodes by up to one SOC cell per step. On the
-    BEVx this makes ``run_strategy(EnergyProblem(bevx, "hwfet"), "dp", soc_points=600)`` (and
-    500, 700; UDDS at 300-400) raise "final-state constraint ... is unreachable" although 800
-    points and every causal strategy reach it.
+    Regression test of a fixed bug (ems/dp.py, ``solve``): the final level set was ``max`` over
+    the axes of the distance outside each bound, starting from -1. A degenerate bound
+    (``lo == hi``, here the engine speed ``[0, 0]`` of the BEVx DP) gives distance 0 on its
+    node, so ``L_N = 0`` everywhere in the feasible set instead of negative inside it.
+    Interpolating ``L`` between a feasible node (0) and an infeasible one (> 0) then gives a
+    positive value for next states that are truly inside the window, and the feasible set erodes
+    by up to one SOC cell per step. On the BEVx this makes
+    ``run_strategy(EnergyProblem(bevx, "hwfet"), "dp", soc_points=600)`` (and 500, 700; UDDS at
+    300-400) raise "final-state constraint ... is unreachable" although 800 points and every
+    causal strategy reach it.
     """
     from ems.dp import DPProblem, solve
 

@@ -12,10 +12,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 import sympy as sp
-
-from _shared import run_cli
 from hypothesis import given
 from test_properties import build_chain, fast, flexible_chains, wheels
+
+from _shared import run_cli
 from drivelines import templates
 from drivelines.cli import main
 from drivelines.equations import FORM, latex_name, structured_equations
@@ -213,9 +213,11 @@ def test_quantity_names_never_clash_with_parameters():
     assert "n_n" in st.quantities and sp.sstr(st.quantities["n_n"]) == "i_g"
 
 
+_PRIUS = ROOT / "examples/topologies/prius_two_planetary.toml"
+
+
 @pytest.mark.parametrize("target, reduction", [(n, None) for n in templates.TEMPLATES]
-                         + [("split", "beta"), (ROOT / "examples/topologies/prius_two_planetary.toml",
-                                                None)])
+                         + [("split", "beta"), (_PRIUS, None)])
 def test_latex_fragment_is_balanced(target, reduction):
     st = _model(target, {}, reduction).structured_equations()
     body = "\n".join(line for line in st.latex().splitlines() if not line.startswith("%"))

@@ -33,7 +33,7 @@ def _reference(model, params, x0, steps):
 
     ``steps``: list of ``(t_on, {input: value})``: the values hold from ``t_on``.
     """
-    from scipy.linalg import expm   # exact ZOH step; python-control's import alone takes seconds
+    from scipy.linalg import expm  # exact ZOH step; python-control's import alone takes seconds
 
     nm = model.numeric(params)
     B = np.hstack([nm.B, nm.H])

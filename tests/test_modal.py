@@ -133,7 +133,7 @@ def test_two_shafts_give_two_oscillatory_modes_named_by_shaft():
     assert abs(dmf.shape["wh"]) < 0.01                           # the wheel hardly moves
     # the same poles as python-control's damp(), independent pairing and sorting
     wn, zeta, poles = control.damp(model.to_control(), doprint=False)
-    osc = sorted((w, z) for w, z, p in zip(wn, zeta, poles) if p.imag > 0)
+    osc = sorted((w, z) for w, z, p in zip(wn, zeta, poles, strict=True) if p.imag > 0)
     assert [m.omega_n_rad_s for m in modes] == pytest.approx([w for w, _ in osc], rel=1e-9)
     assert [m.damping_ratio for m in modes] == pytest.approx([z for _, z in osc], rel=1e-8)
 
@@ -190,7 +190,8 @@ def test_cli_show_modal_text_and_json(capsys):
     report = json.loads(out)
     expected = templates.get("generic_flexible").compile().modal({"k_ds": 12000})
     assert report["modal"]["modes"][0]["frequency_hz"] == pytest.approx(expected[0].frequency_hz)
-    assert report["modal"]["modes"][0]["shape"]["wh"] < 0 < report["modal"]["modes"][0]["shape"]["tr"]
+    shape = report["modal"]["modes"][0]["shape"]
+    assert shape["wh"] < 0 < shape["tr"]
     assert report["modal"]["real_modes"][0]["label"] == "rigid-body"
     code, out, _ = run_cli(capsys, "show", "generic_flexible", "--json", main=drivelines_main)
     assert "modal" not in json.loads(out)                 # only on request

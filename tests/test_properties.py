@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from itertools import pairwise
 
 import numpy as np
 import pytest
@@ -138,7 +139,7 @@ def build_chain(chain, wheel, *, add_order=None, conn_order=None, extra=(), extr
     for b in blocks:
         t.add(b)
     names = [e.name for e in chain] + ["wh"]
-    conns = list(zip(names, names[1:])) + list(extra_conns)
+    conns = list(pairwise(names)) + list(extra_conns)
     if conn_order is not None:
         conns = [conns[k] for k in conn_order]
     for a, b in conns:
@@ -183,8 +184,12 @@ def name_chain(elements, top):
         dataclasses.replace(e, name=f"n{k}") for k, e in enumerate(elements)]
 
 
+#: Default inertia strategy of the top mover (module level: strategies are immutable values).
+TOP_J = opt(0.01, 1.0)
+
+
 @st.composite
-def rigid_chains(draw, min_size=1, max_size=8, top_J=opt(0.01, 1.0)):
+def rigid_chains(draw, min_size=1, max_size=8, top_J=TOP_J):
     top = El("mover", J=draw(top_J), b=draw(opt(0.0, 0.5)))
     elements = draw(st.lists(rigid_element(), min_size=min_size, max_size=max_size))
     return name_chain(elements, top)
@@ -308,7 +313,7 @@ def test_planetary_with_a_locked_member_is_a_fixed_ratio(members, gamma, Jm, bm,
     ``w_I = q * w_O`` with ``q = -c_O / c_I`` (ring locked, sun->carrier: 1+gamma; carrier
     locked, sun->ring: -gamma; ...)."""
     lock, inp, outp = members
-    J_member = dict(zip(("sun", "carrier", "ring"), Jpg))
+    J_member = dict(zip(("sun", "carrier", "ring"), Jpg, strict=True))
     q = -WILLIS[outp](gamma) / WILLIS[inp](gamma)
     down_ = [dataclasses.replace(e, name=f"d{k}") for k, e in enumerate(down)]
 
@@ -645,7 +650,7 @@ def planetary_topology(members, flex, v):
     t.chain(*[e.name for e in els], f"pg.{a}")
     t.connect("mb", f"pg.{b}")
     t.chain(f"pg.{c}", "gc", "wh")
-    pairs = [(x.out_var, y.in_var) for x, y in zip(els, els[1:])]
+    pairs = [(x.out_var, y.in_var) for x, y in pairwise(els)]
     pairs += [(els[-1].out_var, f"pg.{a}"), ("mb", f"pg.{b}"), (f"pg.{c}", "gc.in"), ("gc", "wh")]
     return t, [*els, mb, gc], pairs
 

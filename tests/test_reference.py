@@ -12,9 +12,16 @@ import pytest
 from drivelines.blocks import BLOCK_KINDS
 from drivelines.cli import main
 from drivelines.errors import TopologyError
-from drivelines.reference import (COMPLETE_EXAMPLE, KIND_EXAMPLES, documented_keys, key_docs,
-                                  main as reference_main, minimal_topology, parse_parameters,
-                                  reference_markdown)
+from drivelines.reference import (
+    COMPLETE_EXAMPLE,
+    KIND_EXAMPLES,
+    documented_keys,
+    key_docs,
+    minimal_topology,
+    parse_parameters,
+    reference_markdown,
+)
+from drivelines.reference import main as reference_main
 from drivelines.topology import REDUCTION_KEYS, TOML_TOP_LEVEL_KEYS, topology_from_mapping
 from tests._shared import run_cli
 

@@ -15,6 +15,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from _shared import SHARED_CYCLES
 from drivelines import templates
 from drivelines.cycles import MPS_PER_MPH, Cycle, load_cycle
 from drivelines.errors import InfeasibleError, InputFileError, ParameterError
@@ -27,8 +28,6 @@ from drivelines.simulate import (
     write_atomic,
 )
 from drivelines.vehicle import get_vehicle
-from _shared import SHARED_CYCLES
-
 
 
 @pytest.fixture(scope="module")

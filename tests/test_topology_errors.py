@@ -369,7 +369,6 @@ import dataclasses  # noqa: E402
 from drivelines.blocks import BLOCK_KINDS  # noqa: E402
 from drivelines.cli import main as drivelines_main  # noqa: E402
 from drivelines.errors import BlockArgumentError  # noqa: E402
-
 from tests._shared import run_cli  # noqa: E402
 
 

@@ -14,17 +14,19 @@ import pytest
 
 pytest.importorskip("pymoo")
 
+from _shared import loopback_dask_client, run_cli  # noqa: E402
 from drivelines.cycles import load_cycle  # noqa: E402
 from drivelines.errors import DrivelineError, ParameterError  # noqa: E402
 from drivelines.vehicle import get_vehicle  # noqa: E402
-from ems import cli  # noqa: E402
-from ems import tuning  # noqa: E402
+from ems import (
+    cli,  # noqa: E402
+    tuning,  # noqa: E402
+)
 from ems.ecms import ECMS  # noqa: E402
 from ems.problem import EnergyProblem  # noqa: E402
 from ems.recms import RECMS  # noqa: E402
 from ems.simulate import simulate  # noqa: E402
 from ems.tuning import Archive, box_statistics, pareto_mask, select_parameters, tune  # noqa: E402
-from _shared import loopback_dask_client, run_cli  # noqa: E402
 
 SMALL = dict(pop=8, progress=False, check_cycles=())
 # tiny populations on short cycles rarely sustain the charge with the median set

@@ -11,9 +11,9 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from _shared import REPO, run_cli
 from _vehicle_dump import dump
 
+from _shared import REPO, run_cli
 from drivelines.cli import main as drivelines_main
 from drivelines.components import ElectricMachine
 from drivelines.errors import InputFileError, ParameterError, TopologyError
@@ -36,7 +36,7 @@ def _same(a, b, where=""):
             _same(a[k], b[k], f"{where}.{k}")
     elif isinstance(a, list):
         assert len(a) == len(b), f"{where}: length"
-        for i, (x, y) in enumerate(zip(a, b)):
+        for i, (x, y) in enumerate(zip(a, b, strict=True)):
             _same(x, y, f"{where}[{i}]")
     elif isinstance(a, float) and isinstance(b, float):
         assert (math.isnan(a) and math.isnan(b)) or a == pytest.approx(b, rel=1e-12, abs=0), \
