@@ -585,7 +585,9 @@ class _Echelon:
     """A subspace of Q^n held as an exact reduced row echelon basis."""
 
     def __init__(self, n: int):
-        self.n, self.rows, self.pivots = n, [], []
+        self.n = n
+        self.rows: list[list[Fraction]] = []
+        self.pivots: list[int] = []
 
     def add(self, v: list[Fraction]) -> bool:
         """Add ``v``; True if it enlarged the subspace."""
@@ -594,9 +596,10 @@ class _Echelon:
             if v[p] != 0:
                 f = v[p]
                 v = [a - f * b for a, b in zip(v, row, strict=True)]
-        p = next((j for j in range(self.n) if v[j] != 0), None)
-        if p is None:
+        pivot = next((j for j in range(self.n) if v[j] != 0), None)
+        if pivot is None:
             return False
+        p = pivot
         inv = 1 / v[p]
         v = [a * inv for a in v]
         for k, row in enumerate(self.rows):
@@ -728,6 +731,7 @@ def analyse_symbolic(model: DrivelineModel, points: int = 3, seed: int = 1) -> V
                 v.uncontrollable
         if v.observability_rank > best.observability_rank:
             best.observability_rank, best.unobservable = v.observability_rank, v.unobservable
+    assert best is not None   # points >= 1 was checked above
     try:
         here = _exact_verdict(model, {k: _fraction(v) for k, v in model.parameters.items()},
                               method)

@@ -70,7 +70,7 @@ class Load:
     var2: str | None = None
 
 
-def _check_arguments(cls: type, args: tuple, kwargs: dict) -> None:
+def _check_arguments(cls: type[Block], args: tuple, kwargs: dict) -> None:
     """Refuse a bad block call with one line naming kind, name and keyword (not a bare TypeError).
 
     Only the name is positional: the dataclass field order is an implementation detail (a

@@ -97,7 +97,7 @@ class Kinematics:
     dof_vars: list[str]                  # representative speed variable of each rigid DOF
     rows: dict[str, sp.Matrix]           # speed variable -> 1 x d row
     groups: dict[str, list[str]]         # representative -> blocks in that rigid group
-    loops: list = None                   # (lhs, rhs, variable): ratios that must stay equal
+    loops: list | None = None            # (lhs, rhs, variable): ratios that must stay equal
 
 
 def _coefficient(term, symbols) -> sp.Expr:

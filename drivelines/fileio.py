@@ -10,11 +10,12 @@ import os
 import tempfile
 from collections.abc import Callable
 from pathlib import Path
+from typing import IO, Any
 
 from drivelines.errors import InputFileError
 
 
-def write_atomic(path: str | os.PathLike, writer: Callable[[object], None], *,
+def write_atomic(path: str | os.PathLike, writer: Callable[[IO[Any]], object], *,
                  binary: bool = False) -> Path:
     """Write a file atomically: ``writer(fh)`` fills a temporary file that is then renamed.
 
@@ -57,8 +58,12 @@ def write_atomic(path: str | os.PathLike, writer: Callable[[object], None], *,
                              f"({exc.strerror})") from None
     try:
         os.chmod(tmp, mode)          # mkstemp makes it 0600
-        with os.fdopen(fd, "wb" if binary else "w", **({} if binary else
-                                                       {"newline": "", "encoding": "utf-8"})) as fh:
+        fh: IO[Any]
+        if binary:
+            fh = os.fdopen(fd, "wb")
+        else:
+            fh = os.fdopen(fd, "w", newline="", encoding="utf-8")
+        with fh:
             writer(fh)
             fh.flush()
             os.fsync(fh.fileno())

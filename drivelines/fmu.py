@@ -29,7 +29,7 @@ import zipfile
 from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 from drivelines.errors import DrivelineError, InputFileError
 from drivelines.fileio import write_atomic
@@ -252,7 +252,7 @@ def build_dae(model: DrivelineModel, params: Mapping[str, object] | None = None,
     p = []
     for n in model.parameters:
         unit, text = _parameter_meta(n)
-        opts = {"start": values[n], "description": text, "min": 0.0}
+        opts: dict[str, Any] = {"start": values[n], "description": text, "min": 0.0}
         if unit:
             opts["unit"] = unit
         p.append(dae.add(n, "parameter", "tunable", opts))
@@ -285,9 +285,12 @@ def _fix_description(xml_path: Path, model, names: dict) -> None:
     root.set("description", f"drivelines model '{model.name}'" + (f" (mode {mode})" if mode
                                                                    else "")
              + (f", reduction {model.reduction}" if model.reduction else ""))
-    root.set("generationTool", f"drivelines with CasADi {casadi.__version__}")
+    version = casadi.__version__  # type: ignore[attr-defined]  # not in casadi's stubs
+    root.set("generationTool", f"drivelines with CasADi {version}")
     variables = root.find("ModelVariables")
-    used = set()
+    if variables is None:
+        raise RuntimeError(f"{xml_path}: CasADi wrote no ModelVariables element")
+    used: set[str] = set()
     states = set(names["states"])
     for var in list(variables):
         name = var.get("name", "")
@@ -295,8 +298,9 @@ def _fix_description(xml_path: Path, model, names: dict) -> None:
             # CasADi's internal binding copies: not FMI-legal names, never read by importers.
             variables.remove(var)
             continue
-        if var.get("unit"):
-            used.add(var.get("unit"))
+        unit = var.get("unit")
+        if unit:
+            used.add(unit)
         if name in states:
             var.set("initial", "exact")    # the importer sets the initial state (default 0)
             var.set("start", var.get("start", "0"))

@@ -26,6 +26,7 @@ from __future__ import annotations
 import math
 from collections.abc import Iterator, Mapping
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 import scipy.linalg
@@ -209,7 +210,8 @@ def _sides(v: np.ndarray, weights: np.ndarray, names) -> tuple[list[str], list[s
     if e.size == 0 or e.max() == 0:
         return [], []
     ref = int(np.argmax(e))
-    same, other = [], []
+    same: list[str] = []
+    other: list[str] = []
     for k in np.flatnonzero(e >= PARTICIPATION * e.max()):
         (same if (v[k] * np.conj(v[ref])).real >= 0 else other).append(names[k])
     return same, other
@@ -286,10 +288,12 @@ def modal_analysis(model: DrivelineModel,
             still = [s for s in speed_states if s in wheel_states and s not in same]
             anchor = f"the nearly still {', '.join(still)}" if still else "the ground"
             relation = f"{', '.join(same)} against {anchor}{where}"
-        record = dict(eigenvalue=z, omega_n_rad_s=omega_n, frequency_hz=omega_n / (2 * math.pi),
-                      omega_d_rad_s=abs(z.imag), damping_ratio=zeta, time_constant_s=tau,
-                      shape=shape, twist=twist, states=dict(zip(model.states, v, strict=True)),
-                      shafts=tuple(order))
+        # the Mode fields shared by every kind (heterogeneous values: Any)
+        record: dict[str, Any] = dict(
+            eigenvalue=z, omega_n_rad_s=omega_n, frequency_hz=omega_n / (2 * math.pi),
+            omega_d_rad_s=abs(z.imag), damping_ratio=zeta, time_constant_s=tau,
+            shape=shape, twist=twist, states=dict(zip(model.states, v, strict=True)),
+            shafts=tuple(order))
         if not is_real:
             oscillatory.append((relation, same + other, record))
         elif zero:

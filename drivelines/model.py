@@ -188,7 +188,8 @@ class DrivelineModel:
         n_speed = self.mass_matrix.shape[0]
         speed = np.array(arrays[9], dtype=float).reshape(len(self.speed_rows), n_speed)
         speed_map = {b: speed[k] for k, b in enumerate(self.speed_rows)}
-        return NumericModel(self.states, self.inputs, self.outputs, *mats[:5],
+        A, B, H, C, D = mats[:5]
+        return NumericModel(self.states, self.inputs, self.outputs, A, B, H, C, D,
                             parameters=values, speed_map=speed_map, mass_matrix=mats[5],
                             damping_matrix=mats[6], input_matrix=mats[7], road_vector=mats[8])
 

@@ -303,7 +303,7 @@ def _kind_section(kind: str, cls: type[Block]) -> list[str]:
         lines.append("Modes: none.")
     params = [f"`{_generic(p, example.name)}`" for p in example.parameters()]
     inputs = [f"`{_generic(ld.param, example.name)}`" for ld in example.loads()
-              if ld.kind == "torque"]
+              if ld.kind == "torque" and ld.param is not None]
     lines.append("Parameters (symbols, with every key of the example given): "
                  + (", ".join(params) or "none") + ".")
     if inputs:

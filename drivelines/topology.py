@@ -320,22 +320,22 @@ class Topology:
         # reported once, naming all of them: messages are collected with a placeholder.
         mark = "\x00"
         uses: dict[str, list[str]] = {}
-        resolved = []
+        resolved: list[tuple[Connection, tuple[str, str] | None, tuple[str, str] | None]] = []
         for c in self._connections:
-            ends = []
+            ends: list[tuple[str, str] | None] = []
             for text, side in ((c.source, "source"), (c.target, "target")):
                 found: list[str] = []
                 ends.append(self._resolve_endpoint(text, side, found, mark))
                 for message in found:
                     uses.setdefault(message, []).append(str(c))
-            resolved.append((c, *ends))
+            resolved.append((c, ends[0], ends[1]))
         for message, conns in uses.items():
             conns = list(dict.fromkeys(conns))
             which = (f"connection '{conns[0]}'" if len(conns) == 1 else
                      "connections " + ", ".join(f"'{u}'" for u in conns))
             problems.append(message.replace(f"connection '{mark}'", which, 1))
         for c, a, b in resolved:
-            if not (a and b):
+            if a is None or b is None:
                 for text in (c.source, c.target):
                     name = text.partition(".")[0]
                     excused.add(name)
@@ -445,17 +445,17 @@ class Topology:
             seen |= group
             if not any(touched[n] for n in group):
                 continue
-            movers = [n for n in group if isinstance(self._blocks[n], Mover)]
+            movers = {n: b for n in group if isinstance(b := self._blocks[n], Mover)}
             ordered = [n for n in self._blocks if n in group]
             reached = [w for w in wheels if w in group]
             if reached:
-                if several and not any(not self._blocks[n].decoupled for n in movers):
+                if several and not any(not m.decoupled for m in movers.values()):
                     problems.append(
                         f"wheel '{reached[0]}' has no driven path: no mover reaches it (its "
                         f"group: {', '.join(ordered)}); connect a mover to it, or put an "
                         "undriven axle's inertia and mass share into a driven wheel block")
                 continue
-            if any(self._blocks[n].decoupled for n in movers):
+            if any(m.decoupled for m in movers.values()):
                 continue
             if movers:
                 for n in [m for m in ordered if m in movers]:
@@ -624,7 +624,7 @@ def topology_from_mapping(data: Mapping, name: str = "topology") -> Topology:
         problems.append(f"'name' must be a string, got {given!r}")
     topo = Topology(given if isinstance(given, str) and given else name, str(description))
     known_top = TOML_TOP_LEVEL_KEYS
-    meant = set()   # top-level keys a misspelt key stands for: no follow-ons of their absence
+    meant: set[str] = set()   # top-level keys a misspelt key stands for: no follow-ons of absence
     for key in data:
         if key not in known_top:
             problems.append(f"unknown top-level key '{key}' ({suggest(key, known_top)})")
@@ -686,10 +686,11 @@ def _block_from_spec(topo: Topology, bname: str, spec: object, problems: list[st
         problems.append(f"block '{bname}': kind must be a string (one of {kinds}), got {kind!r}")
     elif cls is None:
         problems.append(f"block '{bname}': unknown kind {kind!r} ({suggest(kind, BLOCK_KINDS)})")
-    if cls is None:
+    if cls is None or not isinstance(spec, Mapping):   # (no cls without a table)
         topo._unbuilt.add(bname)
         return []
-    kwargs, meant = {}, set()
+    kwargs: dict[str, object] = {}
+    meant: set[str] = set()
     for key, value in spec.items():
         if key == "kind":
             continue
