@@ -17,7 +17,13 @@ demo: $(STAMP)
 	$(BIN)/ems label spark_ev
 	$(BIN)/python examples/bevx_ems.py
 
+# Fail fast: lint (ruff, config in pyproject.toml), types of the driveline core (mypy, the
+# files listed in [tool.mypy]), then the tests.
 test: $(STAMP)
+	@echo "ruff check . (lint: drivelines, ems, tests, examples, benchmarks)"
+	$(BIN)/ruff check .
+	@echo "mypy (types: the public driveline-core modules in [tool.mypy] files)"
+	$(BIN)/mypy
 	$(BIN)/python -m pytest -q
 
 bench: $(STAMP)
