@@ -210,7 +210,8 @@ class Block(metaclass=_BlockMeta):
 
 @dataclass(frozen=True)
 class Mover(Block):
-    """A torque source: engine, motor, generator or any mover (thesis ``U_n``, ``J_n``, ``b_n``).
+    """A torque source: engine, motor, generator or generic mover
+    (thesis ``U_n``, ``J_n``, ``b_n``).
 
     It has an upstream port ``in`` (for in-line machines such as a P2 motor between clutch and
     gearbox, or a crankshaft-mounted machine) and a downstream port ``out``, both on its shaft.
