@@ -372,11 +372,11 @@ def recharge_energy_wh(vehicle: Vehicle, soc_from: float, soc_to: float) -> floa
         return 0.0
     lo, hi = sorted((soc_from, soc_to))
     s = np.linspace(lo, hi, 401)
-    ocv = bat.ocv(s)
-    r = bat.r_charge(s)
     p_dc = vehicle.charge_power_w * vehicle.charger_eff
-    i = 2 * p_dc / (ocv + np.sqrt(ocv**2 + 4 * r * p_dc))  # charging current magnitude
-    v_term = ocv + r * i
+    # the battery step at the charging power (negative current); its limits do not apply to
+    # this energy estimate
+    i, _ = bat.current(s, np.full(s.shape, -p_dc))
+    v_term = bat.terminal_voltage(s, i)
     wh = bat.capacity_ah * np.trapezoid(v_term, s) / bat.coulombic_efficiency
     return float(wh if soc_to > soc_from else -wh)
 

@@ -1,6 +1,6 @@
 """Equivalent consumption minimisation strategy (thesis Eq. 5.12, §5.3.6).
 
-Cost of each candidate: ``m_f + s / Q_LHV * P_batt * p(SOC)`` [g/s] with ``s = s_chg`` when the
+Cost of each candidate (:func:`ems.costs.ecms_cost`, shared with the compiled loop): ``m_f + s / Q_LHV * P_batt * p(SOC)`` [g/s] with ``s = s_chg`` when the
 battery is charged (``P_batt < 0``) and ``s_dis`` otherwise, and the SOC correction
 ``p(SOC) = 1 - ((SOC - SOC_target) / (ΔSOC / 2))**3`` over the SOC window ΔSOC (Onori, Serrao &
 Rizzoni 2016, §5.4). In charge depletion (SOC above the target) an engine start costs
@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from ems.costs import ecms_costs, f64
 from ems.problem import EnergyProblem
 
 
@@ -52,11 +53,11 @@ class ECMS:
 
     def choose(self, k, soc, index, candidates, out, ok, starting):
         pr = self.problem
-        dt = pr.dt_s[k]
-        p_batt = np.broadcast_to(out.battery_power_w, out.soc_next.shape)
-        s = np.where(p_batt < 0, self.s_chg_b, self.s_dis_b)
-        corr = 1.0 - ((soc[:, None] - pr.soc_target) / self.half_window) ** 3
-        cost = out.fuel_g / dt + s / pr.q_lhv_j_per_g * p_batt * corr
-        depleting = (soc > pr.soc_target)[:, None]
-        cost = cost + np.where(depleting & starting, self.start_penalty_g, 0.0)
+        shape = out.soc_next.shape
+        cost = ecms_costs(f64(out.fuel_g, shape), float(pr.dt_s[k]),
+                          f64(out.battery_power_w, shape), f64(soc, shape[:1]),
+                          float(pr.soc_target), float(self.half_window),
+                          f64(self.s_chg_b[:, 0], shape[:1]), f64(self.s_dis_b[:, 0], shape[:1]),
+                          pr.q_lhv_j_per_g, np.ascontiguousarray(np.broadcast_to(starting, shape)),
+                          self.start_penalty_g)
         return np.argmin(np.where(ok, cost, np.inf), axis=1)

@@ -190,17 +190,11 @@ class EnergyProblem:
         -------
         soc_next, battery_power_w, feasible, spilled_j
         """
-        dt = float(self.dt_s[k])
-        p_batt = self.demand_w[k] - p_apu
-        bat = self.vehicle.battery
-        i, ok = bat.current(soc, p_batt)
-        soc_raw = soc + bat.soc_derivative(i) * dt
-        over = soc_raw > self.soc_max
-        soc_next = np.where(over, np.maximum(self.soc_max, soc), soc_raw)
-        spilled = np.where(over, (soc_raw - soc_next) * self.battery_energy_per_soc_j, 0.0)
-        # the engine may not charge above the ceiling; braking energy is spilled instead
-        feasible = ok & ~(over & (p_apu > 0)) & (soc_next >= self.soc_min - 1e-12)
-        return soc_next, p_batt, feasible, spilled
+        # drivelines.components.battery_step.advance: the engine may not charge above the
+        # ceiling; braking energy is spilled instead
+        soc_next, p_batt, feasible, spilled = self.vehicle.battery.advance(
+            soc, p_apu, self.demand_w[k], self.dt_s[k], self.soc_min, self.soc_max)
+        return soc_next, p_batt, feasible, spilled * self.battery_energy_per_soc_j
 
     # -- reporting helpers -----------------------------------------------------------------
     @property

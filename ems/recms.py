@@ -9,7 +9,7 @@ For every candidate APU transition:
    from the vehicle itself: the compiled driveline, the traction motor, the brake blending and
    the battery, run backward over synthetic constant-deceleration stops (:class:`RegenPredictor`);
 3. the residual power ``P_res = (SOC_target - SOC_final_predict) * Q V / dt`` (Eq. 5.8);
-4. the cost ``m_f + r / Q_LHV * P_res`` with ``r = r_dis`` for a deficit (``P_res > 0``) and
+4. the cost ``m_f + r / Q_LHV * P_res`` (:func:`ems.costs.recms_cost`, shared with the compiled loop) with ``r = r_dis`` for a deficit (``P_res > 0``) and
    ``r_chg`` for a surplus (Eq. 5.9); the argmin is applied (Eq. 5.10).
 
 With the target as reference there is no SOC correction term: charge depletion above the target
@@ -24,6 +24,7 @@ from functools import lru_cache
 import numpy as np
 
 from drivelines.cycles import Cycle
+from ems.costs import f64, recms_costs
 from ems.problem import EnergyProblem
 
 #: Drive-off acceleration assumed before the first launch of a cycle [m/s²].
@@ -173,8 +174,9 @@ class RECMS:
 
     def choose(self, k, soc, index, candidates, out, ok, starting):
         pr = self.problem
-        final = out.soc_next + self.regen[k][:, None]
-        p_res = (pr.soc_target - final) * self.power_per_soc / pr.dt_s[k]
-        r = np.where(p_res > 0, self.r_dis_b, self.r_chg_b)
-        cost = out.fuel_g / pr.dt_s[k] + r / pr.q_lhv_j_per_g * p_res
+        shape = out.soc_next.shape
+        cost = recms_costs(f64(out.fuel_g, shape), float(pr.dt_s[k]), f64(out.soc_next, shape),
+                           f64(self.regen[k], shape[:1]), float(pr.soc_target),
+                           float(self.power_per_soc), f64(self.r_chg_b[:, 0], shape[:1]),
+                           f64(self.r_dis_b[:, 0], shape[:1]), pr.q_lhv_j_per_g)
         return np.argmin(np.where(ok, cost, np.inf), axis=1)

@@ -278,13 +278,10 @@ def spilled_regen_j(problem: EnergyProblem, res: EmsResult) -> float:
     The battery step of :meth:`EnergyProblem.advance` replayed along the run (all steps at
     once): the charge that would have taken the SOC above ``soc_max``.
     """
-    soc = res.soc[:-1]
-    bat = problem.vehicle.battery
-    current, _ = bat.current(soc, problem.demand_w - res.apu_power_w)
-    soc_raw = soc + bat.soc_derivative(current) * problem.dt_s
-    over = soc_raw > problem.soc_max
-    soc_next = np.where(over, np.maximum(problem.soc_max, soc), soc_raw)
-    return float(np.sum((soc_raw - soc_next) * problem.battery_energy_per_soc_j))
+    _, _, _, spilled = problem.vehicle.battery.advance(
+        res.soc[:-1], res.apu_power_w, problem.demand_w, problem.dt_s, problem.soc_min,
+        problem.soc_max)
+    return float(np.sum(spilled * problem.battery_energy_per_soc_j))
 
 
 class PlannedStrategy:
@@ -312,5 +309,8 @@ class PlannedStrategy:
         return PLAN_KIND, np.zeros((batch, 1)), planned, 0
 
     def choose(self, k, soc, index, candidates, predicted, ok, starting):
-        distance = np.abs(candidates - self.plan[k + 1]).astype(float)
+        from ems.costs import plan_costs
+
+        distance = plan_costs(np.ascontiguousarray(candidates, dtype=np.int64),
+                              int(self.plan[k + 1]))
         return np.argmin(np.where(ok, distance, np.inf), axis=1)

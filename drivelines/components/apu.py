@@ -22,6 +22,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from drivelines.components import apu_rules
 from drivelines.components.electric_machine import ElectricMachine
 from drivelines.components.engine import Engine
 from drivelines.errors import ParameterError
@@ -56,12 +57,13 @@ class ApuTable:
     crank_power_w: float
     idle_index: int
 
+    # The rules themselves are drivelines.components.apu_rules (one implementation, shared
+    # with the compiled strategy loop); these methods broadcast their arguments.
     def next_index(self, index: NDArray[np.intp], shift: NDArray[np.intp]) -> NDArray[np.intp]:
         """Grid index after commanding ``index + shift`` (start and shutdown rules applied)."""
-        idle = self.idle_index
-        cmd = np.clip(index + shift, 0, self.speed_rpm.size - 1)
-        off = index == 0
-        return np.where(off, np.where(shift > 0, idle, 0), np.where(cmd < idle, 0, cmd))
+        shape, (i, s) = apu_rules.flat_int(index, shift)
+        out = apu_rules.next_index_many(i, s, self.idle_index, self.speed_rpm.size)
+        return out.reshape(shape)
 
     def command_candidates(self, command: NDArray[np.intp], shifts: NDArray[np.intp]
                            ) -> NDArray[np.intp]:
@@ -70,34 +72,31 @@ class ApuTable:
         While running, ``command + shifts`` (commands below idle mean "off") and "off" itself
         (fuel can always be cut). From off, the reference is idle: off, or a start towards
         idle ... idle + window, so that a start can be judged by the running point it leads to.
+        ``command`` broadcasts against ``shifts`` along the last axis (one command per row).
         Returns one more column than ``shifts``.
         """
-        idle = self.idle_index
-        n = self.speed_rpm.size
-        up = shifts[shifts >= 0]
-        running = np.clip(command + shifts, 0, n - 1)
-        running = np.where(running < idle, 0, running)
-        starting = np.zeros(shifts.size, dtype=np.intp)       # off, then idle + each upshift
-        targets = np.clip(idle + up, 0, n - 1)[: shifts.size - 1]
-        starting[1:1 + targets.size] = targets
-        off = np.asarray(command) == 0
-        cand = np.where(off, np.broadcast_to(starting, running.shape), running)
-        return np.concatenate([cand, np.zeros(cand.shape[:-1] + (1,), dtype=cand.dtype)],
-                              axis=-1)
+        sh = np.ascontiguousarray(np.asarray(shifts).reshape(-1), dtype=np.int64)
+        cmd = np.asarray(command)
+        shape = np.broadcast_shapes(cmd.shape, np.asarray(shifts).shape)[:-1]
+        rows = np.broadcast_to(cmd, shape + (cmd.shape[-1] if cmd.ndim else 1,))[..., 0]
+        out = apu_rules.candidates_many(
+            np.ascontiguousarray(rows, dtype=np.int64).reshape(-1), sh, self.idle_index,
+            self.speed_rpm.size)
+        return out.reshape(shape + (sh.size + 1,))
 
     def follow(self, index: NDArray[np.intp], command: NDArray[np.intp]) -> NDArray[np.intp]:
         """Grid index the engine reaches in one step towards a command (start: rest -> idle)."""
-        idle = self.idle_index
-        off = index == 0
-        return np.where(off, np.where(command > 0, idle, 0), np.where(command < idle, 0, command))
+        shape, (i, c) = apu_rules.flat_int(index, command)
+        return apu_rules.follow_many(i, c, self.idle_index).reshape(shape)
 
     def stage(self, index: NDArray[np.intp], next_index: NDArray[np.intp]
               ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.bool_]]:
         """Fuel rate [g/s], electrical power [W] and start flag of the step ``index -> next``."""
-        start = (index == 0) & (next_index > 0)
-        fuel = np.where(start, 0.0, self.fuel_g_per_s[next_index])
-        power = np.where(start, -self.crank_power_w, self.power_w[next_index])
-        return fuel, power, start
+        shape, (i, n) = apu_rules.flat_int(index, next_index)
+        fuel, power, start = apu_rules.stage_many(
+            i, n, np.ascontiguousarray(self.fuel_g_per_s, float),
+            np.ascontiguousarray(self.power_w, float), float(self.crank_power_w))
+        return fuel.reshape(shape), power.reshape(shape), start.reshape(shape)
 
 
 @dataclass(frozen=True)

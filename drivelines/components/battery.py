@@ -28,6 +28,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from drivelines.components import battery_step
 from drivelines.components._common import as_axis, as_float, as_table, interp1
 from drivelines.errors import ParameterError
 
@@ -273,35 +274,60 @@ class Battery:
             Solution exists and current, power and voltage limits hold.
         """
         # tables are read at the SOC's own shape and broadcast afterwards: on a DP grid the
-        # SOC axis is much smaller than the SOC x power product
+        # SOC axis is much smaller than the SOC x power product; the step itself is
+        # drivelines.components.battery_step.current (one implementation for every consumer)
         soc = np.asarray(soc, float)
-        p = np.asarray(power_w, float)
-        ocv0, r_dis, r_chg = self.ocv(soc), self.r_discharge(soc), self.r_charge(soc)
-        shape = np.broadcast_shapes(soc.shape, p.shape)
-        soc, p = np.broadcast_to(soc, shape), np.broadcast_to(p, shape)
-        ocv = np.broadcast_to(ocv0, shape)
-        r = np.where(p >= 0, r_dis, r_chg)
-        disc = ocv**2 - 4.0 * r * p
-        solvable = disc >= 0
-        i = 2.0 * p / (ocv + np.sqrt(np.maximum(disc, 0.0)))
-        with np.errstate(divide="ignore"):
-            i_maxpower = np.where(r > 0, ocv / (2.0 * np.maximum(r, 1e-300)), 0.0)
-        i = np.where(solvable, i, i_maxpower)
-        v = ocv - r * i
-        ok = (solvable & np.isfinite(p) & np.isfinite(soc)
-              & (i <= self.max_discharge_current_a * (1 + _TOL))
-              & (-i <= self.max_charge_current_a * (1 + _TOL))
-              & (p <= self.max_discharge_power_w * (1 + _TOL))
-              & (-p <= self.max_charge_power_w * (1 + _TOL))
-              & (v >= self.v_min * (1 - _TOL)) & (v <= self.v_max * (1 + _TOL)))
-        i = np.where(np.isfinite(i), i, 0.0)
-        return i, ok
+        shape, (s, o, rd, rc, p) = battery_step.flat(
+            soc, self.ocv(soc), self.r_discharge(soc), self.r_charge(soc), power_w)
+        i, ok = battery_step.current_many(s, o, rd, rc, p, self.kernel_limits())
+        return i.reshape(shape), ok.reshape(shape)
+
+    def kernel_limits(self) -> NDArray[np.float64]:
+        """Limits in the layout of :mod:`~drivelines.components.battery_step`:
+        ``(i_dis, i_chg, p_dis, p_chg, v_min, v_max, tol)`` (A, A, W, W, V, V, -)."""
+        return np.array([self.max_discharge_current_a, self.max_charge_current_a,
+                         self.max_discharge_power_w, self.max_charge_power_w, self.v_min,
+                         self.v_max, _TOL], float)
 
     def soc_derivative(self, current_a: ArrayLike) -> NDArray[np.float64]:
         """``d soc / dt`` in 1/s for a current (coulombic efficiency on charge only)."""
         i = np.asarray(current_a, dtype=float)
-        eta = np.where(i < 0, self.coulombic_efficiency, 1.0)
-        return -eta * i / (3600.0 * self.capacity_ah)
+        out = battery_step.soc_rate_many(np.ascontiguousarray(i).reshape(-1),
+                                         self.coulombic_efficiency, self.capacity_ah)
+        return out.reshape(i.shape)
+
+    def advance(self, soc: ArrayLike, p_apu_w: ArrayLike, demand_w: ArrayLike,
+                dt_s: ArrayLike, soc_min: float, soc_max: float,
+                ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.bool_],
+                           NDArray[np.float64]]:
+        """The energy-management step (:func:`battery_step.advance`), broadcast.
+
+        Parameters
+        ----------
+        soc : array_like
+            SOC at the start of the step.
+        p_apu_w : array_like
+            Power fed into the DC bus by the APU, W (the battery delivers ``demand - p_apu``).
+        demand_w : array_like
+            Electrical demand of traction and auxiliaries, W.
+        dt_s : array_like
+            Step length, s.
+        soc_min, soc_max : float
+            SOC floor (feasibility) and ceiling (regeneration above it is spilled).
+
+        Returns
+        -------
+        soc_next, battery_power_w, feasible, spilled_soc : numpy.ndarray
+            ``spilled_soc`` is the charge sent to the friction brakes, in SOC units.
+        """
+        soc = np.asarray(soc, float)
+        shape, (s, o, rd, rc, pa, d, dt) = battery_step.flat(
+            soc, self.ocv(soc), self.r_discharge(soc), self.r_charge(soc), p_apu_w, demand_w,
+            dt_s)
+        out = battery_step.advance_many(s, o, rd, rc, pa, d, dt, self.kernel_limits(),
+                                        self.coulombic_efficiency, self.capacity_ah,
+                                        float(soc_min), float(soc_max))
+        return tuple(a.reshape(shape) for a in out)
 
     def step(self, soc: ArrayLike, power_w: ArrayLike, dt_s: ArrayLike,
              ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.bool_]]:
