@@ -4,8 +4,9 @@ The numpy loop in :mod:`ems.simulate` is the reference; this kernel runs the sam
 steady-state prediction, MDT, fallback, plant start/stop, battery step, regeneration spill) for
 ECMS, R-ECMS, the thermostat and a DP plan, with the batch members in parallel. The physics is not
 written here: the battery step is :mod:`drivelines.components.battery_step`, the APU start/stop
-rules :mod:`drivelines.components.apu_rules`, the strategy costs :mod:`ems.costs` (numba
-``inline="always"`` functions that the numpy side calls too). ``tests/test_fast_loop.py`` checks
+rules :mod:`drivelines.components.apu_rules`, the strategy costs :mod:`ems.costs`: plain
+functions that the numpy side calls on arrays and numba compiles (inlined) here from the same
+source (:mod:`drivelines.components._jit`). ``tests/test_fast_loop.py`` checks
 that both loops give the same results, ``tests/test_physics_once.py`` that every consumer gives
 the numbers of the one implementation. It exists because a single UDDS run through the numpy
 loop costs ~200 ms of per-call overhead on arrays of a handful of candidates; compiled, it takes
@@ -20,21 +21,47 @@ from __future__ import annotations
 
 import numpy as np
 
-from drivelines.components import apu_rules, battery_step
-from drivelines.components._jit import AVAILABLE, njit, prange
-from drivelines.components.battery_step import interp
+from drivelines.components import _jit, apu_rules, battery_step
 from ems import costs
+
+try:
+    from numba import njit, prange
+    AVAILABLE = True
+except ImportError:  # pragma: no cover - exercised when numba is absent
+    AVAILABLE = False
+
+if AVAILABLE:
+    _jit.register()      # the shared step functions become callable (inlined) from numba code
 
 ECMS_KIND, RECMS_KIND, RULE_KIND, PLAN_KIND = 0, 1, 2, 3
 
 if AVAILABLE:
     @njit(cache=True, inline="always")
+    def _interp(x, xp, fp):
+        """np.interp for one scalar (clamped ends), without array allocation (a table read,
+        not physics: the battery step itself is battery_step)."""
+        n = xp.size
+        if x <= xp[0]:
+            return fp[0]
+        if x >= xp[n - 1]:
+            return fp[n - 1]
+        lo, hi = 0, n - 1
+        while hi - lo > 1:
+            mid = (lo + hi) >> 1
+            if xp[mid] <= x:
+                lo = mid
+            else:
+                hi = mid
+        w = (x - xp[lo]) / (xp[hi] - xp[lo])
+        return fp[lo] + w * (fp[hi] - fp[lo])
+
+    @njit(cache=True, inline="always")
     def _advance(soc, p_apu, demand, dt, b_soc, b_ocv, b_rdis, b_rchg, lim, eta_c, cap_ah,
                  soc_min, soc_max):
         """The battery step (:func:`battery_step.advance`) with the tables read at ``soc``."""
         sn, pb, fe, _ = battery_step.advance(
-            soc, interp(soc, b_soc, b_ocv), interp(soc, b_soc, b_rdis),
-            interp(soc, b_soc, b_rchg), p_apu, demand, dt, lim, eta_c, cap_ah, soc_min,
+            soc, _interp(soc, b_soc, b_ocv), _interp(soc, b_soc, b_rdis),
+            _interp(soc, b_soc, b_rchg), p_apu, demand, dt, lim, eta_c, cap_ah, soc_min,
             soc_max)
         return sn, pb, fe
 

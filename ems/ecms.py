@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ems.costs import ecms_costs, f64
+from ems.costs import ecms_cost
 from ems.problem import EnergyProblem
 
 
@@ -53,11 +53,7 @@ class ECMS:
 
     def choose(self, k, soc, index, candidates, out, ok, starting):
         pr = self.problem
-        shape = out.soc_next.shape
-        cost = ecms_costs(f64(out.fuel_g, shape), float(pr.dt_s[k]),
-                          f64(out.battery_power_w, shape), f64(soc, shape[:1]),
-                          float(pr.soc_target), float(self.half_window),
-                          f64(self.s_chg_b[:, 0], shape[:1]), f64(self.s_dis_b[:, 0], shape[:1]),
-                          pr.q_lhv_j_per_g, np.ascontiguousarray(np.broadcast_to(starting, shape)),
-                          self.start_penalty_g)
+        cost = ecms_cost(out.fuel_g, pr.dt_s[k], out.battery_power_w, soc[:, None],
+                         pr.soc_target, self.half_window, self.s_chg_b, self.s_dis_b,
+                         pr.q_lhv_j_per_g, starting, self.start_penalty_g)
         return np.argmin(np.where(ok, cost, np.inf), axis=1)

@@ -24,7 +24,7 @@ from functools import lru_cache
 import numpy as np
 
 from drivelines.cycles import Cycle
-from ems.costs import f64, recms_costs
+from ems.costs import recms_cost
 from ems.problem import EnergyProblem
 
 #: Drive-off acceleration assumed before the first launch of a cycle [m/s²].
@@ -174,9 +174,7 @@ class RECMS:
 
     def choose(self, k, soc, index, candidates, out, ok, starting):
         pr = self.problem
-        shape = out.soc_next.shape
-        cost = recms_costs(f64(out.fuel_g, shape), float(pr.dt_s[k]), f64(out.soc_next, shape),
-                           f64(self.regen[k], shape[:1]), float(pr.soc_target),
-                           float(self.power_per_soc), f64(self.r_chg_b[:, 0], shape[:1]),
-                           f64(self.r_dis_b[:, 0], shape[:1]), pr.q_lhv_j_per_g)
+        cost = recms_cost(out.fuel_g, pr.dt_s[k], out.soc_next, self.regen[k][:, None],
+                          pr.soc_target, self.power_per_soc, self.r_chg_b, self.r_dis_b,
+                          pr.q_lhv_j_per_g)
         return np.argmin(np.where(ok, cost, np.inf), axis=1)

@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ems.costs import f64, thermostat_costs, thermostat_on_many
+from ems.costs import thermostat_cost, thermostat_on
 from ems.problem import EnergyProblem
 
 
@@ -55,9 +55,7 @@ class Thermostat:
         return RULE_KIND, params, np.zeros((1, 1)), self.best
 
     def choose(self, k, soc, index, candidates, out, ok, starting):
-        soc = f64(soc, self.on.shape)
-        self.on = thermostat_on_many(np.ascontiguousarray(self.on), soc, float(self.soc_on),
-                                     float(self.soc_off))
-        dist = thermostat_costs(np.ascontiguousarray(candidates, dtype=np.int64), self.on, soc,
-                                float(self.soc_boost), self.full, self.best)
+        self.on = thermostat_on(self.on, soc, self.soc_on, self.soc_off)
+        dist = thermostat_cost(candidates, self.on[:, None], soc[:, None], self.soc_boost,
+                               self.full, self.best)
         return np.argmin(np.where(ok, dist, np.inf), axis=1)

@@ -309,8 +309,7 @@ class PlannedStrategy:
         return PLAN_KIND, np.zeros((batch, 1)), planned, 0
 
     def choose(self, k, soc, index, candidates, predicted, ok, starting):
-        from ems.costs import plan_costs
+        from ems.costs import plan_cost
 
-        distance = plan_costs(np.ascontiguousarray(candidates, dtype=np.int64),
-                              int(self.plan[k + 1]))
+        distance = plan_cost(candidates, self.plan[k + 1])
         return np.argmin(np.where(ok, distance, np.inf), axis=1)

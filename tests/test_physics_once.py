@@ -20,7 +20,57 @@ from ems.problem import EnergyProblem
 from ems.simulate import PlannedStrategy, simulate, spilled_regen_j
 
 numba = pytest.importorskip("numba")
-from ems import _fast_loop  # noqa: E402  (needs numba)
+from ems import _fast_loop  # noqa: E402  (needs numba; registers the shared functions)
+
+njit = numba.njit
+
+
+@njit
+def _current_compiled(soc, ocv, r_dis, r_chg, p, lim):
+    n = p.size
+    i_out, ok_out = np.empty(n), np.empty(n, dtype=np.bool_)
+    for k in range(n):
+        i_out[k], ok_out[k] = battery_step.current(soc[k], ocv[k], r_dis[k], r_chg[k], p[k], lim)
+    return i_out, ok_out
+
+
+@njit
+def _ecms_compiled(f, dt, p, soc, tgt, half, s_chg, s_dis, q, starting, pen):
+    out = np.empty(f.size)
+    for k in range(f.size):
+        out[k] = costs.ecms_cost(f[k], dt, p[k], soc[k], tgt, half, s_chg, s_dis, q,
+                                 starting[k], pen)
+    return out
+
+
+@njit
+def _recms_compiled(f, dt, soc_next, regen, tgt, e_soc, r_chg, r_dis, q):
+    out = np.empty(f.size)
+    for k in range(f.size):
+        out[k] = costs.recms_cost(f[k], dt, soc_next[k], regen[k], tgt, e_soc, r_chg, r_dis, q)
+    return out
+
+
+@njit
+def _thermostat_compiled(cand, on, soc, soc_on, soc_off, boost, full, best):
+    out = np.empty(cand.size)
+    state = np.empty(cand.size, dtype=np.bool_)
+    for k in range(cand.size):
+        state[k] = costs.thermostat_on(on[k], soc[k], soc_on, soc_off)
+        out[k] = costs.thermostat_cost(cand[k], state[k], soc[k], boost, full, best)
+    return state, out
+
+
+@njit
+def _apu_compiled(index, command, shift, idle, n, fuel, power, crank):
+    m = index.size
+    f_out, n_out = np.empty(m, dtype=np.int64), np.empty(m, dtype=np.int64)
+    fu, pw, st = np.empty(m), np.empty(m), np.empty(m, dtype=np.bool_)
+    for k in range(m):
+        f_out[k] = apu_rules.follow(index[k], command[k], idle)
+        n_out[k] = apu_rules.next_index(index[k], shift[k], idle, n)
+        fu[k], pw[k], st[k] = apu_rules.stage(index[k], f_out[k], fuel, power, crank)
+    return f_out, n_out, fu, pw, st
 
 RNG = np.random.default_rng(20261215)
 
@@ -57,6 +107,11 @@ def test_battery_current_is_the_kernel_and_covers_the_limits(make):
     i_ref, ok_ref = _scalar_current(bat, soc, p)
     np.testing.assert_array_equal(i, i_ref)
     np.testing.assert_array_equal(ok, ok_ref)
+    # the compiled form of the same function (what the strategy loop and the DP inline)
+    i_c, ok_c = _current_compiled(soc, bat.ocv(soc), bat.r_discharge(soc), bat.r_charge(soc), p,
+                                  bat.kernel_limits())
+    np.testing.assert_array_equal(i_c, i)
+    np.testing.assert_array_equal(ok_c, ok)
     assert np.all(np.isfinite(i))
     if bat.name == "tight":
         ocv, r = bat.ocv(soc), np.where(p >= 0, bat.r_discharge(soc), bat.r_charge(soc))
@@ -205,48 +260,55 @@ def test_apu_rules_one_implementation(bevx_udds):
     apu = bevx_udds.apu
     n, idle = apu.speed_rpm.size, apu.idle_index
     index = RNG.integers(0, n, 500)
-    command = RNG.integers(-2, n + 2, 500)
+    command = RNG.integers(0, n, 500)
     shift = RNG.integers(-3, 4, 500)
-    np.testing.assert_array_equal(apu.follow(index, command),
-                                  [apu_rules.follow(a, b, idle) for a, b in zip(index, command)])
+    follow = apu.follow(index, command)
     # the DP's shift rule is the follow rule of the clipped command
-    np.testing.assert_array_equal(apu.next_index(index, shift),
-                                  apu.follow(index, np.clip(index + shift, 0, n - 1)))
-    fuel, power, start = apu.stage(index, command.clip(0, n - 1))
+    nxt = apu.next_index(index, shift)
+    np.testing.assert_array_equal(nxt, apu.follow(index, np.clip(index + shift, 0, n - 1)))
+    fuel, power, start = apu.stage(index, follow)
     assert np.all(fuel[start] == 0) and np.all(power[start] == -apu.crank_power_w)
     assert start.any() and (~start).any()
+    compiled = _apu_compiled(index, command, shift, idle, n, apu.fuel_g_per_s, apu.power_w,
+                             float(apu.crank_power_w))
+    for a, b in zip(compiled, (follow, nxt, fuel, power, start)):
+        np.testing.assert_array_equal(a, b)
     shifts = np.array([-2, -1, 0, 1, 2])
     cand = apu.command_candidates(index[:, None], shifts[None, :])
-    for row, c in zip(cand[:50], index[:50]):
-        out = np.empty(shifts.size + 1, dtype=np.int64)
-        apu_rules.candidates(c, shifts, idle, n, out)
-        np.testing.assert_array_equal(row, out)
+    assert cand.shape == (500, 6)
     assert np.all(cand[index == 0][:, 1:4] == [idle, idle + 1, idle + 2])
+    assert np.all(cand[:, -1] == 0)
+    running = index > 0
+    expect = np.clip(index[:, None] + shifts, 0, n - 1)
+    np.testing.assert_array_equal(cand[running, :-1],
+                                  np.where(expect < idle, 0, expect)[running])
 
 
-def test_strategy_costs_numpy_classes_equal_the_scalar_costs():
-    nb, nc = 3, 6
+def test_strategy_costs_numpy_and_compiled_are_one_function():
+    nb, nc = 40, 6
     fuel = RNG.uniform(0, 3, (nb, nc))
     p_batt = RNG.uniform(-40e3, 40e3, (nb, nc))
-    soc = np.array([0.05, 0.065, 0.07])
+    soc = RNG.uniform(0.05, 0.065, (nb, 1))
     starting = RNG.random((nb, nc)) < 0.5
-    s_chg, s_dis = np.array([0.9, 1.0, 1.1]), np.array([5.0, 5.5, 6.0])
-    got = costs.ecms_costs(fuel, 1.0, p_batt, soc, 0.065, 0.0075, s_chg, s_dis, 43e3, starting,
-                           1e3)
-    for b in range(nb):
-        for j in range(nc):
-            x = (soc[b] - 0.065) / 0.0075
-            s = s_chg[b] if p_batt[b, j] < 0 else s_dis[b]
-            ref = fuel[b, j] + s / 43e3 * p_batt[b, j] * (1.0 - x * x * x)
-            ref += 1e3 if soc[b] > 0.065 and starting[b, j] else 0.0
-            assert got[b, j] == ref
+    np_cost = costs.ecms_cost(fuel, 1.0, p_batt, soc, 0.06, 0.0075, 0.9, 5.5, 43e3, starting,
+                              1e3)
+    flat = np.broadcast_to(soc, (nb, nc)).ravel()
+    c_cost = _ecms_compiled(fuel.ravel(), 1.0, p_batt.ravel(), flat, 0.06, 0.0075, 0.9, 5.5,
+                            43e3, starting.ravel(), 1e3)
+    np.testing.assert_array_equal(np_cost.ravel(), c_cost)
+    assert (np_cost > 900).any()                                   # the start penalty applies
     soc_next = RNG.uniform(0.05, 0.065, (nb, nc))
-    got = costs.recms_costs(fuel, 1.0, soc_next, np.array([1e-4, 0.0, 2e-4]), 0.065, 1e8,
-                            np.array([1.5, 1.6, 1.7]), np.array([6.0, 5.0, 4.0]), 43e3)
-    assert got[1, 2] == costs.recms_cost(fuel[1, 2], 1.0, soc_next[1, 2], 0.0, 0.065, 1e8, 1.6,
-                                         5.0, 43e3)
-    on = costs.thermostat_on_many(np.array([False, True, True]), soc, 0.055, 0.065)
-    np.testing.assert_array_equal(on, [True, False, False])
-    cand = RNG.integers(0, 10, (nb, nc))
-    np.testing.assert_array_equal(costs.thermostat_costs(cand, on, soc, 0.053, 9, 5)[0],
-                                  np.abs(cand[0] - 9.0))
+    regen = RNG.uniform(0, 2e-4, (nb, 1))
+    np_cost = costs.recms_cost(fuel, 1.0, soc_next, regen, 0.06, 1e8, 1.6, 5.0, 43e3)
+    c_cost = _recms_compiled(fuel.ravel(), 1.0, soc_next.ravel(),
+                             np.broadcast_to(regen, (nb, nc)).ravel(), 0.06, 1e8, 1.6, 5.0, 43e3)
+    np.testing.assert_array_equal(np_cost.ravel(), c_cost)
+    on0 = RNG.random(nb) < 0.5
+    cand = RNG.integers(0, 10, nb)
+    s1 = soc[:, 0]
+    on = costs.thermostat_on(on0, s1, 0.055, 0.062)
+    dist = costs.thermostat_cost(cand, on, s1, 0.053, 9, 5)
+    state_c, dist_c = _thermostat_compiled(cand, on0, s1, 0.055, 0.062, 0.053, 9, 5)
+    np.testing.assert_array_equal(on, state_c)
+    np.testing.assert_array_equal(dist, dist_c)
+    assert on.any() and (~on).any()

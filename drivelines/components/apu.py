@@ -58,12 +58,11 @@ class ApuTable:
     idle_index: int
 
     # The rules themselves are drivelines.components.apu_rules (one implementation, shared
-    # with the compiled strategy loop); these methods broadcast their arguments.
+    # with the compiled strategy loop).
     def next_index(self, index: NDArray[np.intp], shift: NDArray[np.intp]) -> NDArray[np.intp]:
         """Grid index after commanding ``index + shift`` (start and shutdown rules applied)."""
-        shape, (i, s) = apu_rules.flat_int(index, shift)
-        out = apu_rules.next_index_many(i, s, self.idle_index, self.speed_rpm.size)
-        return out.reshape(shape)
+        return apu_rules.next_index(np.asarray(index), np.asarray(shift), self.idle_index,
+                                    self.speed_rpm.size)
 
     def command_candidates(self, command: NDArray[np.intp], shifts: NDArray[np.intp]
                            ) -> NDArray[np.intp]:
@@ -75,28 +74,25 @@ class ApuTable:
         ``command`` broadcasts against ``shifts`` along the last axis (one command per row).
         Returns one more column than ``shifts``.
         """
-        sh = np.ascontiguousarray(np.asarray(shifts).reshape(-1), dtype=np.int64)
+        sh = np.asarray(shifts).reshape(-1).astype(np.intp)
         cmd = np.asarray(command)
         shape = np.broadcast_shapes(cmd.shape, np.asarray(shifts).shape)[:-1]
         rows = np.broadcast_to(cmd, shape + (cmd.shape[-1] if cmd.ndim else 1,))[..., 0]
-        out = apu_rules.candidates_many(
-            np.ascontiguousarray(rows, dtype=np.int64).reshape(-1), sh, self.idle_index,
-            self.speed_rpm.size)
+        rows = rows.reshape(-1)
+        out = np.empty((rows.size, sh.size + 1), dtype=np.intp)
+        for k in range(rows.size):
+            apu_rules.candidates(int(rows[k]), sh, self.idle_index, self.speed_rpm.size, out[k])
         return out.reshape(shape + (sh.size + 1,))
 
     def follow(self, index: NDArray[np.intp], command: NDArray[np.intp]) -> NDArray[np.intp]:
         """Grid index the engine reaches in one step towards a command (start: rest -> idle)."""
-        shape, (i, c) = apu_rules.flat_int(index, command)
-        return apu_rules.follow_many(i, c, self.idle_index).reshape(shape)
+        return apu_rules.follow(np.asarray(index), np.asarray(command), self.idle_index)
 
     def stage(self, index: NDArray[np.intp], next_index: NDArray[np.intp]
               ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.bool_]]:
         """Fuel rate [g/s], electrical power [W] and start flag of the step ``index -> next``."""
-        shape, (i, n) = apu_rules.flat_int(index, next_index)
-        fuel, power, start = apu_rules.stage_many(
-            i, n, np.ascontiguousarray(self.fuel_g_per_s, float),
-            np.ascontiguousarray(self.power_w, float), float(self.crank_power_w))
-        return fuel.reshape(shape), power.reshape(shape), start.reshape(shape)
+        return apu_rules.stage(np.asarray(index), np.asarray(next_index), self.fuel_g_per_s,
+                               self.power_w, float(self.crank_power_w))
 
 
 @dataclass(frozen=True)

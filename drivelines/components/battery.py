@@ -273,14 +273,15 @@ class Battery:
         feasible : numpy.ndarray of bool
             Solution exists and current, power and voltage limits hold.
         """
-        # tables are read at the SOC's own shape and broadcast afterwards: on a DP grid the
+        # tables are read at the SOC's own shape and broadcast by the step: on a DP grid the
         # SOC axis is much smaller than the SOC x power product; the step itself is
         # drivelines.components.battery_step.current (one implementation for every consumer)
         soc = np.asarray(soc, float)
-        shape, (s, o, rd, rc, p) = battery_step.flat(
-            soc, self.ocv(soc), self.r_discharge(soc), self.r_charge(soc), power_w)
-        i, ok = battery_step.current_many(s, o, rd, rc, p, self.kernel_limits())
-        return i.reshape(shape), ok.reshape(shape)
+        i, ok = battery_step.current(soc, self.ocv(soc), self.r_discharge(soc),
+                                     self.r_charge(soc), np.asarray(power_w, float),
+                                     self.kernel_limits())
+        shape = np.broadcast_shapes(soc.shape, np.shape(power_w))
+        return np.broadcast_to(i, shape).copy(), np.broadcast_to(ok, shape).copy()
 
     def kernel_limits(self) -> NDArray[np.float64]:
         """Limits in the layout of :mod:`~drivelines.components.battery_step`:
@@ -291,10 +292,8 @@ class Battery:
 
     def soc_derivative(self, current_a: ArrayLike) -> NDArray[np.float64]:
         """``d soc / dt`` in 1/s for a current (coulombic efficiency on charge only)."""
-        i = np.asarray(current_a, dtype=float)
-        out = battery_step.soc_rate_many(np.ascontiguousarray(i).reshape(-1),
-                                         self.coulombic_efficiency, self.capacity_ah)
-        return out.reshape(i.shape)
+        return battery_step.soc_rate(np.asarray(current_a, dtype=float),
+                                     self.coulombic_efficiency, self.capacity_ah)
 
     def advance(self, soc: ArrayLike, p_apu_w: ArrayLike, demand_w: ArrayLike,
                 dt_s: ArrayLike, soc_min: float, soc_max: float,
@@ -321,13 +320,13 @@ class Battery:
             ``spilled_soc`` is the charge sent to the friction brakes, in SOC units.
         """
         soc = np.asarray(soc, float)
-        shape, (s, o, rd, rc, pa, d, dt) = battery_step.flat(
-            soc, self.ocv(soc), self.r_discharge(soc), self.r_charge(soc), p_apu_w, demand_w,
-            dt_s)
-        out = battery_step.advance_many(s, o, rd, rc, pa, d, dt, self.kernel_limits(),
-                                        self.coulombic_efficiency, self.capacity_ah,
-                                        float(soc_min), float(soc_max))
-        return tuple(a.reshape(shape) for a in out)
+        out = battery_step.advance(soc, self.ocv(soc), self.r_discharge(soc), self.r_charge(soc),
+                                   np.asarray(p_apu_w, float), np.asarray(demand_w, float),
+                                   np.asarray(dt_s, float), self.kernel_limits(),
+                                   self.coulombic_efficiency, self.capacity_ah,
+                                   float(soc_min), float(soc_max))
+        shape = np.broadcast_shapes(*(np.shape(a) for a in (soc, p_apu_w, demand_w, dt_s)))
+        return tuple(np.broadcast_to(a, shape).copy() for a in out)
 
     def step(self, soc: ArrayLike, power_w: ArrayLike, dt_s: ArrayLike,
              ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.bool_]]:
