@@ -1,6 +1,7 @@
 """Equivalent consumption minimisation strategy (thesis Eq. 5.12, §5.3.6).
 
-Cost of each candidate (:func:`ems.costs.ecms_cost`, shared with the compiled loop): ``m_f + s / Q_LHV * P_batt * p(SOC)`` [g/s] with ``s = s_chg`` when the
+Cost of each candidate (:func:`ems.costs.ecms_cost`, shared with the compiled loop):
+``m_f + s / Q_LHV * P_batt * p(SOC)`` [g/s] with ``s = s_chg`` when the
 battery is charged (``P_batt < 0``) and ``s_dis`` otherwise, and the SOC correction
 ``p(SOC) = 1 - ((SOC - SOC_target) / (ΔSOC / 2))**3`` over the SOC window ΔSOC (Onori, Serrao &
 Rizzoni 2016, §5.4). In charge depletion (SOC above the target) an engine start costs

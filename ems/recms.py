@@ -9,7 +9,8 @@ For every candidate APU transition:
    from the vehicle itself: the compiled driveline, the traction motor, the brake blending and
    the battery, run backward over synthetic constant-deceleration stops (:class:`RegenPredictor`);
 3. the residual power ``P_res = (SOC_target - SOC_final_predict) * Q V / dt`` (Eq. 5.8);
-4. the cost ``m_f + r / Q_LHV * P_res`` (:func:`ems.costs.recms_cost`, shared with the compiled loop) with ``r = r_dis`` for a deficit (``P_res > 0``) and
+4. the cost ``m_f + r / Q_LHV * P_res`` (:func:`ems.costs.recms_cost`, shared with the compiled
+   loop) with ``r = r_dis`` for a deficit (``P_res > 0``) and
    ``r_chg`` for a surplus (Eq. 5.9); the argmin is applied (Eq. 5.10).
 
 With the target as reference there is no SOC correction term: charge depletion above the target

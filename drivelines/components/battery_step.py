@@ -9,7 +9,8 @@ referenced from numba code they compile scalar by scalar (see :mod:`drivelines.c
 
 Conventions (SI): terminal power ``p`` positive = discharge, current the same sign; the battery
 tables (OCV and the two resistances) are read by the caller at the SOC (``np.interp`` on the
-numpy side, ``ems._fast_loop._interp`` in compiled loops) so that a DP grid reads them once per SOC node.
+numpy side, ``ems._fast_loop._interp`` in compiled loops) so that a DP grid reads them once
+per SOC node.
 ``lim`` is :meth:`Battery.kernel_limits`: ``(i_dis, i_chg, p_dis, p_chg, v_min, v_max, tol)``.
 """
 
