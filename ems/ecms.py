@@ -1,6 +1,7 @@
 """Equivalent consumption minimisation strategy (thesis Eq. 5.12, §5.3.6).
 
-Cost of each candidate: ``m_f + s / Q_LHV * P_batt * p(SOC)`` [g/s] with ``s = s_chg`` when the
+Cost of each candidate (:func:`ems.costs.ecms_cost`, shared with the compiled loop):
+``m_f + s / Q_LHV * P_batt * p(SOC)`` [g/s] with ``s = s_chg`` when the
 battery is charged (``P_batt < 0``) and ``s_dis`` otherwise, and the SOC correction
 ``p(SOC) = 1 - ((SOC - SOC_target) / (ΔSOC / 2))**3`` over the SOC window ΔSOC (Onori, Serrao &
 Rizzoni 2016, §5.4). In charge depletion (SOC above the target) an engine start costs
@@ -14,6 +15,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from ems.costs import ecms_cost
 from ems.problem import EnergyProblem
 
 
@@ -52,11 +54,7 @@ class ECMS:
 
     def choose(self, k, soc, index, candidates, out, ok, starting):
         pr = self.problem
-        dt = pr.dt_s[k]
-        p_batt = np.broadcast_to(out.battery_power_w, out.soc_next.shape)
-        s = np.where(p_batt < 0, self.s_chg_b, self.s_dis_b)
-        corr = 1.0 - ((soc[:, None] - pr.soc_target) / self.half_window) ** 3
-        cost = out.fuel_g / dt + s / pr.q_lhv_j_per_g * p_batt * corr
-        depleting = (soc > pr.soc_target)[:, None]
-        cost = cost + np.where(depleting & starting, self.start_penalty_g, 0.0)
+        cost = ecms_cost(out.fuel_g, pr.dt_s[k], out.battery_power_w, soc[:, None],
+                         pr.soc_target, self.half_window, self.s_chg_b, self.s_dis_b,
+                         pr.q_lhv_j_per_g, starting, self.start_penalty_g)
         return np.argmin(np.where(ok, cost, np.inf), axis=1)
