@@ -95,7 +95,8 @@ def _samples(n: int = 4000):
 def _scalar_current(bat, soc, p):
     lim = bat.kernel_limits()
     out = [battery_step.current(s, float(bat.ocv(s)), float(bat.r_discharge(s)),
-                                float(bat.r_charge(s)), q, lim) for s, q in zip(soc, p)]
+                                float(bat.r_charge(s)), q, lim)
+           for s, q in zip(soc, p, strict=True)]
     return np.array([o[0] for o in out]), np.array([o[1] for o in out])
 
 
@@ -151,7 +152,7 @@ def _advance_ref(bat, soc, p_apu, demand, dt, soc_min, soc_max):
                                           float(bat.r_charge(s)), pa, d, t, lim,
                                           bat.coulombic_efficiency, bat.capacity_ah, soc_min,
                                           soc_max)
-                     for s, pa, d, t in zip(soc, p_apu, demand, dt)], dtype=float)
+                     for s, pa, d, t in zip(soc, p_apu, demand, dt, strict=True)], dtype=float)
 
 
 def test_ems_advance_compiled_and_dp_consumers_agree():
@@ -166,7 +167,7 @@ def test_ems_advance_compiled_and_dp_consumers_agree():
     dt = RNG.choice([0.1, 1.0, 60.0, 600.0], n)
     ref = _advance_ref(bat, soc, p_apu, demand, dt, soc_min, soc_max)
     got = bat.advance(soc, p_apu, demand, dt, soc_min, soc_max)
-    for a, b in zip(got, ref.T):
+    for a, b in zip(got, ref.T, strict=True):
         np.testing.assert_array_equal(a, b)
     soc_next, _, ok, spill = got
     assert (spill > 0).sum() > 10 and ok[spill > 0].any()          # regeneration spilled
@@ -176,7 +177,7 @@ def test_ems_advance_compiled_and_dp_consumers_agree():
     b_soc, b_ocv, b_rdis, b_rchg, lim, eta_c, cap = _fast_loop.battery_arrays(bat)
     fast = np.array([_fast_loop._advance(s, pa, d, t, b_soc, b_ocv, b_rdis, b_rchg, lim, eta_c,
                                          cap, soc_min, soc_max)
-                     for s, pa, d, t in zip(soc, p_apu, demand, dt)], dtype=float)
+                     for s, pa, d, t in zip(soc, p_apu, demand, dt, strict=True)], dtype=float)
     np.testing.assert_allclose(fast[:, 0], ref[:, 0], rtol=1e-12, atol=0)
     np.testing.assert_array_equal(fast[:, 1], ref[:, 1])
     np.testing.assert_array_equal(fast[:, 2].astype(bool), ref[:, 2].astype(bool))
@@ -271,7 +272,7 @@ def test_apu_rules_one_implementation(bevx_udds):
     assert start.any() and (~start).any()
     compiled = _apu_compiled(index, command, shift, idle, n, apu.fuel_g_per_s, apu.power_w,
                              float(apu.crank_power_w))
-    for a, b in zip(compiled, (follow, nxt, fuel, power, start)):
+    for a, b in zip(compiled, (follow, nxt, fuel, power, start), strict=True):
         np.testing.assert_array_equal(a, b)
     shifts = np.array([-2, -1, 0, 1, 2])
     cand = apu.command_candidates(index[:, None], shifts[None, :])

@@ -15,7 +15,8 @@ Write ``sel(c, a, b)`` for ``np.where`` (a scalar ``a if c else b`` when compile
 
 from __future__ import annotations
 
-from typing import Any, Callable
+from collections.abc import Callable
+from typing import Any
 
 import numpy as np
 
