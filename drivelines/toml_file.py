@@ -29,9 +29,26 @@ from __future__ import annotations
 
 import tomllib
 from pathlib import Path
+from typing import Any
 
 from drivelines.errors import InputFileError, TopologyError
 from drivelines.topology import Topology, topology_from_mapping
+
+
+def read_toml(path: Path, what: str) -> dict[str, Any]:
+    """The parsed TOML of ``path``; a missing, unreadable or malformed file is one
+    :class:`InputFileError` naming ``what`` (``"topology file"``, ``"vehicle file"``) and the path
+    (with the line and column of a syntax error)."""
+    try:
+        text = path.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise InputFileError(f"{what} '{path}': not found") from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise InputFileError(f"{what} '{path}': cannot be read ({exc})") from None
+    try:
+        return tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise InputFileError(f"{what} '{path}': malformed TOML: {exc}") from None
 
 
 def load_topology(path: str | Path) -> Topology:
@@ -54,16 +71,7 @@ def load_topology(path: str | Path) -> Topology:
         The topology is invalid; every problem is listed, prefixed with the file name.
     """
     path = Path(path)
-    try:
-        text = path.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise InputFileError(f"topology file '{path}': not found") from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise InputFileError(f"topology file '{path}': cannot be read ({exc})") from None
-    try:
-        data = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
-        raise InputFileError(f"topology file '{path}': malformed TOML: {exc}") from None
+    data = read_toml(path, "topology file")
     try:
         return topology_from_mapping(data, name=path.stem)
     except TopologyError as exc:

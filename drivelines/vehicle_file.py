@@ -18,7 +18,6 @@ each one line naming the file and the key.
 from __future__ import annotations
 
 import math
-import tomllib
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -30,6 +29,7 @@ from drivelines.errors import (
     TopologyError,
     suggest,
 )
+from drivelines.toml_file import read_toml
 
 __all__ = ["ROLES", "VehicleSpec", "load_spec"]
 
@@ -130,16 +130,7 @@ def _unknown_key(file: str, table: str, key: str, valid) -> InputFileError:
 
 
 def _read_toml(path: Path, what: str = "vehicle file") -> dict:
-    try:
-        text = path.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise InputFileError(f"{what} '{path}': not found") from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise InputFileError(f"{what} '{path}': cannot be read ({exc})") from None
-    try:
-        return tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
-        raise InputFileError(f"{what} '{path}': malformed TOML: {exc}") from None
+    return read_toml(path, what)
 
 
 def _merge(base: dict, over: Mapping) -> dict:
