@@ -21,7 +21,7 @@ import argparse
 import json
 from pathlib import Path
 
-from bench_compile import timed
+from bench_compile import GOAL_MAX_STATES, GOALS_S, _goals_met, timed
 
 from drivelines import templates
 from drivelines.analysis import analyse, analyse_exact, analyse_symbolic
@@ -30,8 +30,6 @@ from drivelines.toml_file import load_topology
 from drivelines.topology import Topology
 
 ROOT = Path(__file__).resolve().parents[1]
-GOALS_S = {"numeric": 0.010, "exact": 1.0, "generic": 5.0}
-GOAL_MAX_STATES = 6
 
 
 def flexible_chain(n_flex: int) -> Topology:
@@ -76,14 +74,6 @@ def verdict_timings(repeat: int = 5) -> list[dict]:
     return rows
 
 
-def _goals_met(row: dict) -> bool:
-    if row["numeric_s"][1] >= GOALS_S["numeric"]:
-        return False
-    if row["states"] <= GOAL_MAX_STATES:
-        return row["exact_s"][0] < GOALS_S["exact"] and row["generic_s"][0] < GOALS_S["generic"]
-    return True
-
-
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeat", type=int, default=5)
@@ -104,7 +94,8 @@ def main(argv=None) -> int:
               f"{cells[2]:>16s}  {r['ranks'][0]},{r['ranks'][1]:<4d} "
               f"{'yes' if r['numeric_equals_exact'] else 'NO':7s}  "
               f"{'met' if _goals_met(r) else 'MISSED'}")
-    print(f"goals: numeric median < {1e3 * GOALS_S['numeric']:.0f} ms; for <= "
+    print(f"goals: numeric median < {1e3 * GOALS_S['numeric']:.0f} ms and equal to the exact "
+          f"ranks; for <= "
           f"{GOAL_MAX_STATES} states exact < {GOALS_S['exact']:g} s and generic < "
           f"{GOALS_S['generic']:g} s on the first run")
     return 0
