@@ -471,25 +471,32 @@ class Topology:
     def _named_mode_problems(self) -> list[str]:
         """One message per bad key of a named mode, naming the mode and the key."""
         problems = []
-        choices = self.mode_choices()
         for mname, mapping in self._modes.items():
             for key, value in mapping.items():
-                block = self._blocks.get(key)
                 where = f"mode '{mname}', key '{key}'"
-                if block is None and key in self._unbuilt:
+                if key not in self._blocks and key in self._unbuilt:
                     continue   # the block's own problem (bad kind, bad name) is the root cause
-                if block is None:
-                    problems.append(f"{where}: unknown block '{key}' "
-                                    f"({suggest(str(key), choices)})")
-                elif not block.modes():
-                    problems.append(f"{where}: {block.kind} '{key}' has no modes (blocks with "
-                                    f"modes: {', '.join(choices) or 'none'})")
-                else:
-                    try:
-                        block.parse_mode(value)
-                    except ValueError as exc:
-                        problems.append(f"{where}: {exc} ({suggest(str(value), block.modes())})")
+                _, problem = self._mode_entry(where, str(key), value, hint_value=True)
+                if problem:
+                    problems.append(problem)
         return problems
+
+    def _mode_entry(self, where: str, name: str, value: object,
+                    hint_value: bool = False) -> tuple[object, str | None]:
+        """``(parsed state, None)`` for a valid ``block = state`` entry, else
+        ``(None, problem)``."""
+        block = self._blocks.get(name)
+        choices = self.mode_choices()
+        if block is None:
+            return None, f"{where}: unknown block '{name}' ({suggest(name, choices)})"
+        if not block.modes():
+            return None, (f"{where}: {block.kind} '{name}' has no modes (blocks with modes: "
+                          f"{', '.join(choices) or 'none'})")
+        try:
+            return block.parse_mode(value), None
+        except ValueError as exc:
+            hint = f" ({suggest(str(value), block.modes())})" if hint_value else ""
+            return None, f"{where}: {exc}{hint}"
 
     def validate(self) -> Topology:
         """Raise :class:`TopologyError` listing every problem; return ``self`` when valid."""
@@ -503,18 +510,11 @@ class Topology:
         mode = dict(mode or {})
         problems, parsed = [], {}
         for name, value in mode.items():
-            block = self._blocks.get(name)
-            if block is None:
-                problems.append(f"mode '{name}={value}': unknown block '{name}' "
-                                f"({suggest(name, self.mode_choices())})")
-            elif not block.modes():
-                problems.append(f"mode '{name}={value}': {block.kind} '{name}' has no modes "
-                                f"(blocks with modes: {', '.join(self.mode_choices()) or 'none'})")
+            state, problem = self._mode_entry(f"mode '{name}={value}'", name, value)
+            if problem:
+                problems.append(problem)
             else:
-                try:
-                    parsed[name] = block.parse_mode(value)
-                except ValueError as exc:
-                    problems.append(f"mode '{name}={value}': {exc}")
+                parsed[name] = state
         if problems:
             raise TopologyError(problems)
         for name, block in self._blocks.items():
