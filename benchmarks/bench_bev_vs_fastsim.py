@@ -2,7 +2,7 @@
 
 For UDDS and HWFET this prints the median wall time of repeated runs of
 
-* ours: :func:`drivelines.simulate.backward` of the Spark EV (vectorised numpy, with the
+* ours: :func:`drivelines.sim.simulate.backward` of the Spark EV (vectorised numpy, with the
   electrical side, battery current and SOC);
 * FASTSim 3.x: ``SimDrive(vehicle, cycle).run()`` (construction not timed) of its bundled BEV
   resource "2020 Chevrolet Bolt EV thrml.yaml" (and every other BEV it ships, for reference),
@@ -71,9 +71,9 @@ def main(argv=None) -> int:
               "the 'bench' extra); nothing to compare against.")
         return 0
 
-    from drivelines.cycles import load_cycle
-    from drivelines.simulate import backward, forward
-    from drivelines.vehicle import get_vehicle
+    from drivelines.cycles.cycles import load_cycle
+    from drivelines.sim.simulate import backward, forward
+    from drivelines.vehicle.vehicle import get_vehicle
 
     vehicle = get_vehicle("spark_ev")
     bevs = _fastsim_bevs(fsim)

@@ -26,12 +26,12 @@ import tempfile
 import time
 from pathlib import Path
 
-from drivelines import templates
-from drivelines.analysis import analyse, analyse_exact, analyse_symbolic
-from drivelines.blocks import Gear, Mover, Shaft, Wheel
 from drivelines.errors import DrivelineError
-from drivelines.toml_file import load_topology
-from drivelines.topology import Topology
+from drivelines.model import templates
+from drivelines.model.analysis import analyse, analyse_exact, analyse_symbolic
+from drivelines.model.blocks import Gear, Mover, Shaft, Wheel
+from drivelines.model.toml_file import load_topology
+from drivelines.model.topology import Topology
 
 ROOT = Path(__file__).resolve().parents[1]
 GOAL_S = 1.0

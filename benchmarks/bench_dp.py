@@ -1,4 +1,4 @@
-"""Timing of the DP solver (:mod:`ems.dp`) on the thesis configuration (Table 5.5).
+"""Timing of the DP solver (:mod:`ems.dp.grid`) on the thesis configuration (Table 5.5).
 
 Problem: a series-hybrid BEVx over the UDDS, 1 s steps (1369 stages). States: battery SOC
 (2600 points over 0.050-0.065, interpolated) and engine speed (10 points, 0-4500 rpm, a
@@ -17,7 +17,7 @@ The energy model is synthetic but realistic and written here:
   model ``F = 104 + 3.9 v + 0.62 v^2 + m a`` [N] (v in m/s, m = 1500 kg),
   ``P_demand = F v / 0.85`` when positive, ``0.6 F v`` when negative, + 300 W auxiliaries.
 
-Printed: the wall time of :func:`ems.dp.solve` (median of 3 after one warm-up, which also
+Printed: the wall time of :func:`ems.dp.grid.solve` (median of 3 after one warm-up, which also
 absorbs the first touch of the 285 MB of stage tables) with the share of the stage model, its
 state-control evaluations per second, the peak memory (tracemalloc during one solve, and the
 process's maximum RSS), and, in the same run, a plain per-step numpy DP of the same problem
@@ -30,7 +30,7 @@ time in this process is printed, and for the full cycle also the compile time fr
 
 The same figures are then measured on the real problem that ``ems run bevx udds --strategy dp``
 solves: the BEVx energy problem built from the compiled driveline and the vehicle's components
-(:class:`ems.problem.EnergyProblem`, :func:`ems.dp_strategy.build_dp`), timed as the solve
+(:class:`ems.strategies.EnergyProblem`, :func:`ems.dp.build_dp`), timed as the solve
 (model construction + backward + forward pass) and as the whole run with the replay of the
 plan through the simulation loop; its plain per-step numpy DP (written here, from the vehicle's
 own numpy energy model ``EnergyProblem.advance``) runs in the same process for the ratio. The
@@ -56,7 +56,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ems import dp
+from ems.dp import grid as dp
 
 GOAL_S = 1.0
 REPO = Path(__file__).resolve().parents[1]
@@ -201,8 +201,8 @@ def plain_numpy_dp(cycle_steps: int | None = None, x0=X0) -> dict:
 
 def bevx_problem():
     """The BEVx charge-sustaining problem on the UDDS, as ``ems run bevx udds`` builds it."""
-    from drivelines.vehicle import get_vehicle
-    from ems.problem import EnergyProblem
+    from drivelines.vehicle.vehicle import get_vehicle
+    from ems.strategies.problem import EnergyProblem
 
     return EnergyProblem(get_vehicle("bevx"), "udds")
 
@@ -210,7 +210,7 @@ def bevx_problem():
 def plain_numpy_bevx_dp(problem, soc_points: int = 2600, final_tol: float = 1e-4) -> dict:
     """The baseline on the real problem: a straightforward per-step numpy DP.
 
-    Same grids, controls, start/stop rules and energy model as :func:`ems.dp_strategy.build_dp`
+    Same grids, controls, start/stop rules and energy model as :func:`ems.dp.strategy.build_dp`
     (``ApuTable.next_index``/``stage``, ``EnergyProblem.advance``); per step, the battery for
     every SOC node and APU power, then for every control and engine node ``np.interp`` of the
     next cost-to-go column (infinite where infeasible); ``np.min`` over controls. Forward pass:
@@ -259,7 +259,7 @@ def plain_numpy_bevx_dp(problem, soc_points: int = 2600, final_tol: float = 1e-4
 
 def real_problem(repeat: int) -> dict:
     """Timings of the real BEVx DP on the UDDS (see the module docstring)."""
-    from ems.dp_strategy import build_dp, run_dp
+    from ems.dp.strategy import build_dp, run_dp
 
     problem = bevx_problem()
     x0 = [problem.soc_initial, 0.0]
@@ -299,7 +299,7 @@ def jit_first_call(backend: str) -> dict:
     t0 = time.perf_counter()
     dp.solve(make_problem(20), X0, backend="numba")
     elapsed = time.perf_counter() - t0
-    from ems import _dp_kernels
+    from ems.dp import _kernels as _dp_kernels
     kernels = [_dp_kernels.backward_step, _dp_kernels.forward_candidates]
     hits = sum(sum(k.stats.cache_hits.values()) for k in kernels)
     misses = sum(sum(k.stats.cache_misses.values()) for k in kernels)
@@ -394,7 +394,7 @@ def main(argv=None) -> int:
               f"{problem.grid_shape} x {problem.n_controls} controls = {sol.evaluations:,} "
               f"state-control evaluations")
         verdict = ("ok" if t_ours < GOAL_S else "MISSED") if full else "n/a (short cycle)"
-        print(f"  ems.dp.solve ({backend}, kernels on {o['kernel_threads']} thread(s)): "
+        print(f"  ems.dp.grid.solve ({backend}, kernels on {o['kernel_threads']} thread(s)): "
               f"{t_ours:.3f} s median of {args.repeat}   goal < {GOAL_S:.0f} s: {verdict}")
         print(f"    of which the stage model (the numpy code in this script, called "
               f"{2 * n_steps} times): {t_model:.3f} s")
@@ -417,7 +417,7 @@ def main(argv=None) -> int:
             b = result["bevx"]
             print(f"DP on the real BEVx problem (ems run bevx udds --strategy dp): {b['steps']} "
                   f"steps, {b['evaluations']:,} evaluations")
-            print(f"  build_dp + ems.dp.solve: {b['solve_median_s']:.3f} s median of "
+            print(f"  build_dp + ems.dp.grid.solve: {b['solve_median_s']:.3f} s median of "
                   f"{args.repeat} ({b['evaluations_per_s'] / 1e6:.0f} M evaluations/s)   "
                   f"goal < {GOAL_S:.0f} s: {'ok' if b['solve_median_s'] < GOAL_S else 'MISSED'}")
             print(f"  whole run_dp (solve + replay through the simulation loop): "
@@ -443,7 +443,7 @@ def model_only(problem: dp.DPProblem) -> None:
 
 
 def _threads(backend: str, problem: dp.DPProblem) -> int:
-    """Threads the backward kernels run on (see ems.dp.PARALLEL_MIN_EVALUATIONS)."""
+    """Threads the backward kernels run on (see ems.dp.grid.PARALLEL_MIN_EVALUATIONS)."""
     if backend != "numba":
         return 1
     import numba

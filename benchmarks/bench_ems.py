@@ -1,7 +1,7 @@
 """Energy-management speed on the BEVx, measured in one process.
 
 * **R-ECMS** and **ECMS** on UDDS (1369 steps): median wall time of 5 runs of
-  :func:`ems.strategies.run_strategy` on a prebuilt :class:`~ems.problem.EnergyProblem`
+  :func:`ems.strategies.run_strategy` on a prebuilt :class:`~ems.strategies.EnergyProblem`
   (goal < 20 ms each), and the same R-ECMS loop written plainly in this script (per-step numpy
   over the candidate commands, same energy model, same regen table) as the baseline: the ratio
   baseline / library says what the library's loop costs or saves against the obvious code. The
@@ -46,7 +46,7 @@ def _median_ms(fn, repeat: int) -> tuple[float, object]:
 
 
 def plain_recms(problem, r_chg: float, r_dis: float, d_ex: float) -> tuple[float, float]:
-    """The R-ECMS loop of :mod:`ems.recms` and :func:`ems.simulate.simulate` written plainly.
+    """The R-ECMS loop of :mod:`ems.strategies.recms` and :func:`ems.strategies.simulate`, plainly.
 
     One step at a time over the candidate commands (±1000 rpm at 500 rpm, plus off), each
     evaluated at its steady running point with the battery model of the problem, cost
@@ -54,8 +54,8 @@ def plain_recms(problem, r_chg: float, r_dis: float, d_ex: float) -> tuple[float
     most-charging one when none is), then the APU start/stop rules and the actual step.
     Returns (fuel [g], final SOC).
     """
-    from ems.recms import _predictor, drive_off_acceleration
-    from ems.simulate import candidate_shifts
+    from ems.strategies.loop import candidate_shifts
+    from ems.strategies.recms import _predictor, drive_off_acceleration
 
     apu = problem.apu
     shifts = candidate_shifts(problem, 1000.0, 500.0)
@@ -98,9 +98,9 @@ def main(argv=None) -> int:
     if args.repeat < 1 or args.soc_points < 10:
         ap.error("--repeat must be >= 1 and --soc-points >= 10")
 
-    from drivelines.vehicle import get_vehicle
-    from ems.problem import EnergyProblem
-    from ems.strategies import THESIS_PARAMETERS, run_strategy
+    from drivelines.vehicle.vehicle import get_vehicle
+    from ems.strategies.problem import EnergyProblem
+    from ems.strategies.registry import THESIS_PARAMETERS, run_strategy
 
     bevx = get_vehicle("bevx")
     problem = EnergyProblem(bevx, "udds")

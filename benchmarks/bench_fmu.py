@@ -19,7 +19,7 @@ import tempfile
 import time
 from pathlib import Path
 
-from drivelines import templates
+from drivelines.model import templates
 
 CASES = (("bev", {}), ("generic_flexible", {}), ("hybrid_p0p4", {}),
          ("split", {"reduction": "beta"}))

@@ -1,6 +1,6 @@
 """Timing of the thesis-size R-ECMS tuning (issue goal: under 60 s on 2 cores).
 
-Runs :func:`ems.tuning.tune` for R-ECMS on the BEVx at the thesis size (NSGA-II, population
+Runs :func:`ems.tuning.nsga.tune` for R-ECMS on the BEVx at the thesis size (NSGA-II, population
 200, 15 generations, UDDS and HWFET each; 6000 simulations) and prints the wall time of the
 whole call (optimisation, selection and the re-runs of UDDS, HWFET and US06), the time of the
 GA generations alone and the evaluations per second.
@@ -39,9 +39,9 @@ def main(argv=None) -> int:
     ap.add_argument("--json", action="store_true")
     args = ap.parse_args(argv)
 
-    from drivelines.cycles import load_cycle
-    from drivelines.vehicle import get_vehicle
-    from ems.tuning import make_executor, tune
+    from drivelines.cycles.cycles import load_cycle
+    from drivelines.vehicle.vehicle import get_vehicle
+    from ems.tuning.nsga import make_executor, tune
 
     vehicle = get_vehicle("bevx")
     samples, result = [], None

@@ -3,10 +3,10 @@
 For every example topology (``examples/topologies/*.toml``) and every template, compiled in its
 default mode:
 
-* numeric verdict (:func:`drivelines.analysis.analyse`), goal < 10 ms;
-* exact verdict at the defaults (:func:`drivelines.analysis.analyse_exact`), goal < 1 s for
+* numeric verdict (:func:`drivelines.model.analysis.analyse`), goal < 10 ms;
+* exact verdict at the defaults (:func:`drivelines.model.analysis.analyse_exact`), goal < 1 s for
   <= 6 states;
-* generic symbolic verdict (:func:`drivelines.analysis.analyse_symbolic`), goal < 5 s for
+* generic symbolic verdict (:func:`drivelines.model.analysis.analyse_symbolic`), goal < 5 s for
   <= 6 states.
 
 Each is timed on a freshly compiled model (``first``: includes the one-off evaluator build) and
@@ -23,11 +23,11 @@ from pathlib import Path
 
 from bench_compile import GOAL_MAX_STATES, GOALS_S, _goals_met, timed
 
-from drivelines import templates
-from drivelines.analysis import analyse, analyse_exact, analyse_symbolic
-from drivelines.blocks import Gear, Mover, Shaft, Wheel
-from drivelines.toml_file import load_topology
-from drivelines.topology import Topology
+from drivelines.model import templates
+from drivelines.model.analysis import analyse, analyse_exact, analyse_symbolic
+from drivelines.model.blocks import Gear, Mover, Shaft, Wheel
+from drivelines.model.toml_file import load_topology
+from drivelines.model.topology import Topology
 
 ROOT = Path(__file__).resolve().parents[1]
 

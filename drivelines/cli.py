@@ -15,8 +15,8 @@ from drivelines.errors import ParameterError
 
 
 def _load_target(target: str):
-    from drivelines import templates
-    from drivelines.toml_file import load_topology
+    from drivelines.model import templates
+    from drivelines.model.toml_file import load_topology
 
     if target.endswith(".toml"):
         return load_topology(target)
@@ -24,7 +24,7 @@ def _load_target(target: str):
 
 
 def _model_report(model, params, symbolic: bool, exact: bool = False) -> dict:
-    from drivelines.analysis import analyse, analyse_exact, exact_summary
+    from drivelines.model.analysis import analyse, analyse_exact, exact_summary
 
     nm = model.numeric(params)
     verdict = analyse(model, params)
@@ -54,7 +54,7 @@ def _model_report(model, params, symbolic: bool, exact: bool = False) -> dict:
 def _print_text(model, report: dict, expanded: bool = False) -> None:
     import numpy as np
 
-    from drivelines.analysis import Verdict, exact_text
+    from drivelines.model.analysis import Verdict, exact_text
 
     mode = ", ".join(f"{k}={v}" for k, v in report["mode"].items()) or "none"
     print(f"model {report['name']}  (mode: {mode}"
@@ -78,7 +78,7 @@ def _print_text(model, report: dict, expanded: bool = False) -> None:
 
 
 def _cmd_show(args) -> int:
-    from drivelines.modes import mode_from_arguments
+    from drivelines.model.modes import mode_from_arguments
 
     topo = _load_target(args.target)
     mode = mode_from_arguments(topo, args.mode)
@@ -105,7 +105,7 @@ def _cmd_show(args) -> int:
 
 
 def _cmd_modes(args) -> int:
-    from drivelines.modes import (
+    from drivelines.model.modes import (
         check_limit,
         format_modes,
         mode_combinations,
@@ -122,8 +122,8 @@ def _cmd_modes(args) -> int:
 
 
 def _cmd_draw(args) -> int:
-    from drivelines.draw import check_format, draw_topology
-    from drivelines.modes import mode_from_arguments
+    from drivelines.model.draw import check_format, draw_topology
+    from drivelines.model.modes import mode_from_arguments
 
     check_format(args.output)
     topo = _load_target(args.target)
@@ -133,14 +133,14 @@ def _cmd_draw(args) -> int:
 
 
 def _cmd_reference(args) -> int:
-    from drivelines.reference import reference_markdown
+    from drivelines.model.reference import reference_markdown
 
     print(reference_markdown(), end="")
     return 0
 
 
 def _cmd_templates(args) -> int:
-    from drivelines.templates import TEMPLATES
+    from drivelines.model.templates import TEMPLATES
 
     if args.json:
         print(json.dumps([{"name": t.name, "summary": t.summary} for t in TEMPLATES.values()],
@@ -152,7 +152,7 @@ def _cmd_templates(args) -> int:
 
 
 def _cmd_cycles(args) -> int:
-    from drivelines.cycles import cycles_summary
+    from drivelines.cycles.cycles import cycles_summary
 
     rows = cycles_summary(args.cycle_dir)
     if args.json:
@@ -165,8 +165,8 @@ def _cmd_cycles(args) -> int:
 
 
 def _cmd_perf(args) -> int:
-    from drivelines.simulate import performance
-    from drivelines.vehicle import DRIVER_KG, get_vehicle
+    from drivelines.sim.simulate import performance
+    from drivelines.vehicle.vehicle import DRIVER_KG, get_vehicle
 
     vehicle = get_vehicle(args.vehicle, parse_pairs(args.param, "--param"))
     load = DRIVER_KG if args.load_kg is None else args.load_kg
@@ -191,7 +191,7 @@ def _cmd_perf(args) -> int:
 
 
 def _cmd_export(args) -> int:
-    from drivelines.fmu import check_output_path
+    from drivelines.model.fmu import check_output_path
 
     check_output_path(args.fmu)     # refuse a bad target before compiling anything
     topo = _load_target(args.target)

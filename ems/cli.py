@@ -5,7 +5,7 @@
     against the same schedule (``max_speed_error_mph``, EPA trace check).
 ``ems label VEHICLE``
     The EPA 2-cycle label: full-depletion UDDS and HWFET tests, MPGe unadjusted/adjusted,
-    combined, range (see :mod:`ems.procedures`).
+    combined, range (see :mod:`ems.procedures.bev`).
 ``ems vehicles``
     The bundled vehicles (name, file, summary). Every command that takes a vehicle takes a
     bundled name or a path to a ``.toml`` vehicle file (``docs/vehicles.md``).
@@ -50,15 +50,15 @@ def _clean(obj):
 
 
 def _vehicle(args):
-    from drivelines.vehicle import get_vehicle
+    from drivelines.vehicle.vehicle import get_vehicle
 
     return get_vehicle(args.vehicle, parse_pairs(args.param))
 
 
 # ---------------------------------------------------------------------------------------------
 def _cmd_run(args) -> int:
-    from drivelines.cycles import load_cycle
-    from drivelines.simulate import backward, forward
+    from drivelines.cycles.cycles import load_cycle
+    from drivelines.sim.simulate import backward, forward
 
     for flag, path in (("--csv", args.csv), ("--plot", args.plot)):
         if path is not None:
@@ -96,8 +96,8 @@ def _run_ems(args, vehicle, cycle) -> int:
     """``ems run bevx CYCLE --strategy ...``: energy management of a range extender."""
     import numpy as np
 
-    from ems.problem import EnergyProblem
-    from ems.strategies import run_strategy
+    from ems.strategies.problem import EnergyProblem
+    from ems.strategies.registry import run_strategy
 
     if getattr(vehicle, "apu", None) is None:
         raise ParameterError(f"--strategy needs a vehicle with an APU (bevx); "
@@ -189,7 +189,7 @@ def plot_run(res, fwd, path) -> None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from drivelines.cycles import MPS_PER_MPH
+    from drivelines.cycles.cycles import MPS_PER_MPH
     from drivelines.fileio import write_atomic
 
     fig, ax = plt.subplots(3, 1, figsize=(9, 8), sharex=True)
@@ -213,7 +213,7 @@ def plot_run(res, fwd, path) -> None:
 
 
 def _cmd_label(args) -> int:
-    from ems.procedures import label
+    from ems.procedures.bev import label
 
     out = label(_vehicle(args), soc_end=args.soc_end)
     if args.json:
@@ -237,7 +237,7 @@ def _cmd_label(args) -> int:
 
 
 def _cmd_vehicles(args) -> int:
-    from drivelines.vehicle import VEHICLES
+    from drivelines.vehicle.vehicle import VEHICLES
 
     rows = [{"name": s.name, "file": str(s.path), "description": s.description,
              "summary": s.summary()} for s in VEHICLES.values()]
@@ -252,10 +252,10 @@ def _cmd_vehicles(args) -> int:
 
 
 def _cmd_tune(args) -> int:
-    """``ems tune VEHICLE --strategy recms|ecms``: NSGA-II tuning (:mod:`ems.tuning`)."""
+    """``ems tune VEHICLE --strategy recms|ecms``: NSGA-II tuning (:mod:`ems.tuning.nsga`)."""
     import warnings
 
-    from ems import tuning
+    from ems.tuning import nsga as tuning
 
     tuning.check_request(args.strategy, args.pop, args.gens)
     names = [c.strip() for c in args.cycles.split(",") if c.strip()]
@@ -302,8 +302,8 @@ def _cmd_tune(args) -> int:
 
 
 def _cmd_cs(args) -> int:
-    """``ems cs VEHICLE``: charge-sustaining procedures (:mod:`ems.cs_procedures`)."""
-    from ems import cs_procedures as csp
+    """``ems cs VEHICLE``: charge-sustaining procedures (:mod:`ems.procedures.charge_sustaining`)."""
+    from ems.procedures import charge_sustaining as csp
 
     if args.plot is not None:
         _check_output("--plot", args.plot)
@@ -325,7 +325,7 @@ def _cmd_cs(args) -> int:
                              keep_results=keep, **common)
     elif args.procedure == "mdt":
         mdts = csp.THESIS_MDTS_S if args.mdt is None else (args.mdt,)
-        from ems import tuning
+        from ems.tuning import nsga as tuning
 
         with tuning.make_executor(args.workers, args.dask, args.scheduler) as executor:
             out = csp.mdt_sweep(vehicle, args.strategy, mdts=mdts, executor=executor, **common)
@@ -345,7 +345,7 @@ def _cmd_cs(args) -> int:
 
 
 def _add_executor_arguments(parser, what: str) -> None:
-    """``--workers``, ``--dask`` and ``--scheduler`` (:class:`ems.tuning.make_executor`)."""
+    """``--workers``, ``--dask`` and ``--scheduler`` (:class:`ems.tuning.nsga.make_executor`)."""
     parser.add_argument("--workers", type=int, default=None, metavar="N",
                         help=f"{what} on N local worker processes (default: in-process)")
     parser.add_argument("--dask", action="store_true",

@@ -11,10 +11,10 @@ from __future__ import annotations
 
 import argparse
 
-from drivelines.cycles import load_cycle
-from drivelines.simulate import backward, forward, performance
-from drivelines.vehicle import get_vehicle
-from ems.procedures import label
+from drivelines.cycles.cycles import load_cycle
+from drivelines.sim.simulate import backward, forward, performance
+from drivelines.vehicle.vehicle import get_vehicle
+from ems.procedures.bev import label
 
 
 def main(argv=None) -> int:

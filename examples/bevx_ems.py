@@ -14,10 +14,10 @@ from __future__ import annotations
 
 import argparse
 
-from drivelines.vehicle import get_vehicle
-from ems.cs_procedures import corrected_fuel_g, j1711, load_cs_cycle
-from ems.problem import EnergyProblem
-from ems.strategies import run_strategy
+from drivelines.vehicle.vehicle import get_vehicle
+from ems.procedures.charge_sustaining import corrected_fuel_g, j1711, load_cs_cycle
+from ems.strategies.problem import EnergyProblem
+from ems.strategies.registry import run_strategy
 
 STRATEGIES = ("dp", "recms", "ecms", "rule")
 

@@ -29,7 +29,7 @@ from drivelines.components import (
     load_vehicle_record,
     spark_ev_battery,
 )
-from drivelines.roadload import MPH_TO_MPS, CoastdownRoadLoad
+from drivelines.vehicle.roadload import MPH_TO_MPS, CoastdownRoadLoad
 
 RPM = 2.0 * np.pi / 60.0
 

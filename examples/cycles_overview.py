@@ -17,7 +17,7 @@ import os
 import sys
 from pathlib import Path
 
-from drivelines.cycles import BUNDLED_CYCLES, Cycle, load_cycle
+from drivelines.cycles.cycles import BUNDLED_CYCLES, Cycle, load_cycle
 
 REPO = Path(__file__).resolve().parents[1]
 

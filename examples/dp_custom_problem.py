@@ -1,6 +1,6 @@
-"""The DP solver (:mod:`ems.dp`) on a problem written here: a parallel hybrid's power split.
+"""The DP solver (:mod:`ems.dp.grid`) on a problem written here: a parallel hybrid's power split.
 
-``ems.dp`` is a general tool in the spirit of ETH's ``dpm``: you give it state grids, control
+``ems.dp.grid`` is a general tool in the spirit of ETH's ``dpm``: you give it state grids, control
 grids, a horizon and a vectorised stage model, and it returns the optimal trajectories. This
 example builds a problem that the library does not know about, to show the interface:
 
@@ -29,8 +29,8 @@ import time
 
 import numpy as np
 
-from drivelines.cycles import load_cycle
-from ems.dp import DPProblem, solve
+from drivelines.cycles.cycles import load_cycle
+from ems.dp.grid import DPProblem, solve
 
 MASS_KG, DT_S = 1500.0, 1.0
 Q_LHV_J_PER_G = 43.0e3

@@ -10,9 +10,9 @@ import argparse
 
 import numpy as np
 
-from drivelines.analysis import analyse
-from drivelines.blocks import Clutch, Gear, Mover, Shaft, Transmission, Wheel
-from drivelines.topology import Topology
+from drivelines.model.analysis import analyse
+from drivelines.model.blocks import Clutch, Gear, Mover, Shaft, Transmission, Wheel
+from drivelines.model.topology import Topology
 
 
 def p2_hybrid() -> Topology:

@@ -18,7 +18,7 @@ import math
 import numpy as np
 from scipy.signal import find_peaks
 
-from drivelines import templates
+from drivelines.model import templates
 
 TORQUE_NM = 150.0
 T_TIP_IN_S, T_TIP_OUT_S, T_END_S, DT_S = 0.5, 4.5, 7.0, 1e-3

@@ -17,9 +17,9 @@ from pathlib import Path
 
 import numpy as np
 
-from drivelines.analysis import analyse, analyse_exact
-from drivelines.modes import mode_combinations
-from drivelines.toml_file import load_topology
+from drivelines.model.analysis import analyse, analyse_exact
+from drivelines.model.modes import mode_combinations
+from drivelines.model.toml_file import load_topology
 
 HERE = Path(__file__).resolve().parent / "topologies"
 FILES = ("two_speed_ev", "p2_six_speed", "awd_dual_motor", "prius_two_planetary", "volt_like")

@@ -1,6 +1,6 @@
 """Tune the R-ECMS of the BEVx with NSGA-II and check the chosen set (thesis §5.3.5).
 
-:func:`ems.tuning.tune` runs pymoo's NSGA-II on UDDS and HWFET separately (objectives: fuel
+:func:`ems.tuning.nsga.tune` runs pymoo's NSGA-II on UDDS and HWFET separately (objectives: fuel
 and the absolute final SOC deviation), keeps the solutions within 0.01 % SOC and takes the
 per-parameter median (thesis Table 5.1); every generation is one vectorised batch run of the
 whole population. The script prints the chosen parameters, the re-run of each cycle with them
@@ -19,8 +19,8 @@ from __future__ import annotations
 
 import argparse
 
-from drivelines.vehicle import get_vehicle
-from ems.tuning import attach_dp, dp_reference, make_executor, plot_fronts, tune
+from drivelines.vehicle.vehicle import get_vehicle
+from ems.tuning.nsga import attach_dp, dp_reference, make_executor, plot_fronts, tune
 
 
 def main(argv=None) -> int:

@@ -5,7 +5,7 @@ The steps (battery, APU rules, strategy costs) are plain Python functions writte
 
 * called from Python on arrays they run as vectorised numpy (no numba import: ``drivelines``
   does not need numba and its commands do not pay for loading it);
-* referenced from numba-compiled code (``ems._fast_loop``, the DP stage model) they are compiled
+* referenced from numba-compiled code (``ems.strategies._fast_loop``, the DP stage model) they are compiled
   from the same source, scalar by scalar, after :func:`register` (``numba.extending
   .register_jitable``, inlined) — there is no hand-kept compiled twin.
 
@@ -47,7 +47,7 @@ def jitable(fn: Callable | None = None, *, inline: str = "always") -> Callable:
 def register() -> None:
     """Make :func:`sel` and every :func:`jitable` function callable from numba code (inlined).
 
-    Called by the modules that compile loops (``ems._fast_loop``) before defining them; needs
+    Called by the modules that compile loops (``ems.strategies._fast_loop``) before defining them; needs
     numba.
     """
     global _REGISTERED

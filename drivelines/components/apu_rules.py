@@ -1,7 +1,7 @@
 """The APU start/stop rules, written once (thesis §5.2.2; see :mod:`drivelines.components.apu`).
 
 Plain functions usable on numpy arrays (:class:`ApuTable`'s methods: the reference loop, the DP
-stage model) and compiled from the same source in numba loops (:mod:`ems._fast_loop`; see
+stage model) and compiled from the same source in numba loops (:mod:`ems.strategies._fast_loop`; see
 :mod:`drivelines.components._jit`). Indices are engine-speed grid indices, 0 = off.
 """
 

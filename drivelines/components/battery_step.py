@@ -2,14 +2,14 @@
 
 Every consumer goes through these functions: :meth:`Battery.current`, :meth:`Battery.step`,
 :meth:`Battery.advance` and, through them, the backward and forward simulation, the recharge
-energy, the energy-management problem (:meth:`ems.problem.EnergyProblem.advance`) and the
-regeneration spill of a run; compiled, the strategy loop (:mod:`ems._fast_loop`) and the DP
+energy, the energy-management problem (:meth:`ems.strategies.problem.EnergyProblem.advance`) and the
+regeneration spill of a run; compiled, the strategy loop (:mod:`ems.strategies._fast_loop`) and the DP
 stage model. One source serves both: called on arrays the functions are vectorised numpy,
 referenced from numba code they compile scalar by scalar (see :mod:`drivelines.components._jit`).
 
 Conventions (SI): terminal power ``p`` positive = discharge, current the same sign; the battery
 tables (OCV and the two resistances) are read by the caller at the SOC (``np.interp`` on the
-numpy side, ``ems._fast_loop._interp`` in compiled loops) so that a DP grid reads them once
+numpy side, ``ems.strategies._fast_loop._interp`` in compiled loops) so that a DP grid reads them once
 per SOC node.
 ``lim`` is :meth:`Battery.kernel_limits`: ``(i_dis, i_chg, p_dis, p_chg, v_min, v_max, tol)``.
 """

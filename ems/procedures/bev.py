@@ -1,0 +1,251 @@
+"""EPA test procedures for a battery electric vehicle: cycle consumption, the 2-cycle label.
+
+The label follows SAE J1634 / EPA practice in simplified form (one full depletion per cycle,
+the "multi-cycle test" idea):
+
+1. **Full-depletion test** (:func:`depletion_test`): starting from a full battery
+   (``battery.soc_max``), the cycle is repeated back to back (backward simulation, SOC carried
+   over) until the SOC reaches the end-of-test level (default 5 %, thesis §2.5.3) or the
+   vehicle can no longer follow the schedule (battery power at low SOC, the EPA end-of-test
+   criterion), whichever comes first. The test ends at that interval; the distance driven is
+   the unadjusted range.
+2. **Energy from the wall**: the AC energy to recharge from the end-of-test SOC back to full,
+   ``E_AC = E_recharge,DC / charger_eff``; ``E_recharge,DC`` integrates the terminal voltage at
+   the charging current over the charge pushed in, ``Q dSOC / eta_c`` (coulombic efficiency on
+   charge). The unadjusted consumption is ``E_AC / distance`` [Wh/mi].
+3. **MPGe** = 33 705 Wh/gal / consumption. **Adjusted** = 0.7 x unadjusted (the optional
+   derived 5-cycle adjustment factor EPA allows for BEVs); city = UDDS, highway = HWFET.
+   **Combined** 55 % city / 45 % highway, harmonic on MPGe (i.e. arithmetic on consumption).
+4. **Range** (adjusted): the usable battery energy divided by the adjusted consumption, on a DC
+   basis: for each cycle ``range_adj = 0.7 x distance of the full-depletion test``
+   (= ``E_usable,DC / (wh_per_mi_dc / 0.7)``); combined range
+   ``E_usable / (0.55 c_city + 0.45 c_hwy)`` i.e. ``1 / (0.55 / R_city + 0.45 / R_hwy)``.
+   The arithmetic 55/45 mean of the two ranges is reported as well.
+
+Charging losses are reported separately: charger (``E_AC - E_recharge,DC``), coulombic
+(``(1/eta_c - 1)`` of the stored charge) and resistive (charging current through ``R_charge``).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from drivelines.cycles.cycles import M_PER_MI, Cycle, load_cycle
+from drivelines.errors import ParameterError
+from drivelines.sim.simulate import SimResult, backward, recharge_energy_wh
+
+__all__ = [
+    "ADJUSTMENT_FACTOR",
+    "CITY_SHARE",
+    "WH_PER_GALLON",
+    "DepletionTest",
+    "cycle_consumption",
+    "depletion_test",
+    "label",
+    "mpge",
+]
+
+#: Energy content of one gallon of gasoline used by EPA for MPGe, W h.
+WH_PER_GALLON = 33705.0
+#: Derived 5-cycle adjustment factor applied to BEV 2-cycle results (EPA).
+ADJUSTMENT_FACTOR = 0.7
+#: City share of the combined figures (EPA 55/45).
+CITY_SHARE = 0.55
+#: End-of-test SOC of the full-depletion test (thesis §2.5.3: "until SOC reaches ... 5.0 %").
+END_OF_TEST_SOC = 0.05
+_MAX_REPEATS = 200
+
+
+def mpge(wh_per_mi: float) -> float:
+    """Miles per gallon equivalent for a consumption in Wh/mi (33 705 Wh per gallon)."""
+    if not (isinstance(wh_per_mi, (int, float)) and wh_per_mi > 0 and math.isfinite(wh_per_mi)):
+        raise ParameterError(f"mpge: consumption must be a finite number > 0, got {wh_per_mi!r}")
+    return WH_PER_GALLON / float(wh_per_mi)
+
+
+def cycle_consumption(vehicle, cycle: Cycle | str, soc_initial: float | None = None) -> dict:
+    """One backward run of a cycle: the summary of :func:`drivelines.sim.simulate.backward`.
+
+    ``wh_per_mi`` is battery DC (terminal) energy per mile, ``wh_per_mi_ac`` the energy from
+    the wall to restore the initial SOC.
+    """
+    cyc = load_cycle(cycle) if isinstance(cycle, str) else cycle
+    return backward(vehicle, cyc, soc_initial).summary()
+
+
+@dataclass(frozen=True)
+class DepletionTest:
+    """Result of :func:`depletion_test` (SI, with units in names where not SI)."""
+
+    cycle: str
+    repeats: int                 # complete repetitions driven
+    distance_mi: float           # unadjusted range
+    duration_s: float
+    soc_start: float
+    soc_end: float
+    end_reason: str              # "soc" or the shortfall that ended the test
+    end_time_s: float            # time into the last repetition
+    dc_energy_wh: float          # battery terminal energy delivered (net)
+    recharge_dc_wh: float        # energy into the battery terminals to recharge
+    wall_energy_wh: float        # from the wall (AC)
+    charger_loss_wh: float
+    coulombic_loss_wh: float
+    charge_resistive_loss_wh: float
+    soc_trace: np.ndarray = field(repr=False)
+    time_trace_s: np.ndarray = field(repr=False)
+
+    @property
+    def wh_per_mi_dc(self) -> float:
+        return self.dc_energy_wh / self.distance_mi
+
+    @property
+    def wh_per_mi_ac(self) -> float:
+        return self.wall_energy_wh / self.distance_mi
+
+    def to_dict(self) -> dict:
+        d = {k: getattr(self, k) for k in (
+            "cycle", "repeats", "distance_mi", "duration_s", "soc_start", "soc_end",
+            "end_reason", "end_time_s", "dc_energy_wh", "recharge_dc_wh", "wall_energy_wh",
+            "charger_loss_wh", "coulombic_loss_wh", "charge_resistive_loss_wh")}
+        d["wh_per_mi_dc"] = self.wh_per_mi_dc
+        d["wh_per_mi_ac"] = self.wh_per_mi_ac
+        return d
+
+
+def _truncate(res: SimResult, soc_end: float) -> tuple[int, str]:
+    """Index of the last interval of the test inside ``res`` and why it ends there."""
+    soc = res.series["soc"]
+    below = np.flatnonzero(soc <= soc_end)
+    end = int(below[0]) if below.size else None
+    reason = "soc"
+    for issue in res.issues:
+        # the interval before the first shortfall is the last one driven within the schedule
+        k = int(np.searchsorted(res.time_s, issue.first_time_s)) - 1
+        if end is None or k < end:
+            end, reason = max(k, 0), issue.kind
+    return (len(soc) - 1 if end is None else end), reason
+
+
+def depletion_test(vehicle, cycle: Cycle | str, *, soc_start: float | None = None,
+                   soc_end: float = END_OF_TEST_SOC) -> DepletionTest:
+    """Repeat a cycle from a full battery until the end-of-test SOC (or a shortfall).
+
+    Parameters
+    ----------
+    vehicle : Vehicle
+    cycle : Cycle or str
+        Cycle or cycle name (``"udds"``, ``"hwfet"``, ...).
+    soc_start : float, optional
+        Initial SOC (default ``battery.soc_max``, a full battery).
+    soc_end : float, optional
+        End-of-test SOC (default 0.05), at least the battery's ``soc_min``.
+
+    Returns
+    -------
+    DepletionTest
+    """
+    cyc = load_cycle(cycle) if isinstance(cycle, str) else cycle
+    bat = vehicle.battery
+    s0 = bat.soc_max if soc_start is None else float(soc_start)
+    if not (isinstance(soc_end, (int, float)) and bat.soc_min <= soc_end < s0):
+        raise ParameterError(f"depletion_test: soc_end must lie in [{bat.soc_min:g}, "
+                             f"{s0:g}), got {soc_end!r}")
+    if cyc.distance_m <= 0:
+        raise ParameterError(f"depletion_test: cycle '{cyc.name}' covers no distance")
+    soc = s0
+    dist_m = dc_j = 0.0
+    duration = 0.0
+    socs, times = [np.array([s0])], [np.array([0.0])]
+    repeats = 0
+    reason, end_time = "soc", 0.0
+    for _ in range(_MAX_REPEATS):
+        res = backward(vehicle, cyc, soc, strict=False)
+        end, reason = _truncate(res, soc_end)
+        finished = end < len(res.time_s) - 1 or reason != "soc" or res.soc[-1] <= soc_end
+        t = res.time_s[:end + 1]
+        v = res.series["speed_mps"][:end + 1]
+        p = res.series["battery_power_w"][:end + 1]
+        dist_m += float(np.sum(0.5 * (v[1:] + v[:-1]) * np.diff(t)))
+        dc_j += float(np.sum(p[1:] * np.diff(t)))
+        socs.append(res.soc[1:end + 1])
+        times.append(duration + t[1:] - t[0])
+        duration += float(t[-1] - t[0])
+        soc = float(res.soc[end])
+        if finished:
+            end_time = float(t[-1] - t[0])
+            break
+        repeats += 1
+    else:
+        raise ParameterError(f"depletion_test: SOC did not reach {soc_end:g} within "
+                             f"{_MAX_REPEATS} repetitions of '{cyc.name}'")
+    recharge = recharge_energy_wh(vehicle, soc, s0)
+    stored = bat.capacity_ah * float(np.trapezoid(bat.ocv(np.linspace(soc, s0, 401)),
+                                                  np.linspace(soc, s0, 401)))
+    coulombic = stored * (1.0 / bat.coulombic_efficiency - 1.0)
+    wall = recharge / vehicle.charger_eff
+    return DepletionTest(
+        cycle=cyc.name, repeats=repeats, distance_mi=dist_m / M_PER_MI, duration_s=duration,
+        soc_start=s0, soc_end=soc, end_reason=reason, end_time_s=end_time,
+        dc_energy_wh=dc_j / 3600.0, recharge_dc_wh=recharge, wall_energy_wh=wall,
+        charger_loss_wh=wall - recharge, coulombic_loss_wh=coulombic,
+        charge_resistive_loss_wh=recharge - stored - coulombic,
+        soc_trace=np.concatenate(socs), time_trace_s=np.concatenate(times))
+
+
+def label(vehicle, *, soc_end: float = END_OF_TEST_SOC) -> dict:
+    """EPA 2-cycle label of a BEV: consumption, MPGe (unadjusted and adjusted), range.
+
+    Returns
+    -------
+    dict
+        ``udds_wh_per_mi`` / ``hwfet_wh_per_mi`` (unadjusted, from the wall, the label basis),
+        ``*_wh_per_mi_dc`` (battery terminals), ``mpge_city_unadj``, ``mpge_highway_unadj``,
+        ``mpge_city_adj``, ``mpge_highway_adj``, ``mpge_combined_adj``, ``range_mi_adj``
+        (combined, DC usable energy / adjusted DC consumption), ``range_city_mi_adj``,
+        ``range_highway_mi_adj``, ``range_mi_adj_arith``, charging losses and both depletion
+        tests.
+    """
+    city = depletion_test(vehicle, "udds", soc_end=soc_end)
+    hwy = depletion_test(vehicle, "hwfet", soc_end=soc_end)
+    k = ADJUSTMENT_FACTOR
+    c_city, c_hwy = city.wh_per_mi_ac, hwy.wh_per_mi_ac
+    mpge_city_adj = k * mpge(c_city)
+    mpge_hwy_adj = k * mpge(c_hwy)
+    comb_adj = 1.0 / (CITY_SHARE / mpge_city_adj + (1 - CITY_SHARE) / mpge_hwy_adj)
+    r_city, r_hwy = k * city.distance_mi, k * hwy.distance_mi
+    r_comb = 1.0 / (CITY_SHARE / r_city + (1 - CITY_SHARE) / r_hwy)
+    comb_wall = CITY_SHARE * c_city + (1 - CITY_SHARE) * c_hwy
+    return {
+        "vehicle": vehicle.name,
+        "udds_wh_per_mi": c_city,
+        "hwfet_wh_per_mi": c_hwy,
+        "udds_wh_per_mi_dc": city.wh_per_mi_dc,
+        "hwfet_wh_per_mi_dc": hwy.wh_per_mi_dc,
+        "combined_wh_per_mi_adj": comb_wall / k,
+        "mpge_city_unadj": mpge(c_city),
+        "mpge_highway_unadj": mpge(c_hwy),
+        "mpge_city_adj": mpge_city_adj,
+        "mpge_highway_adj": mpge_hwy_adj,
+        "mpge_combined_adj": comb_adj,
+        "range_mi_adj": r_comb,
+        "range_mi_adj_arith": CITY_SHARE * r_city + (1 - CITY_SHARE) * r_hwy,
+        "range_city_mi_adj": r_city,
+        "range_highway_mi_adj": r_hwy,
+        "range_city_mi_unadj": city.distance_mi,
+        "range_highway_mi_unadj": hwy.distance_mi,
+        "usable_dc_energy_wh_udds": city.dc_energy_wh,
+        "usable_dc_energy_wh_hwfet": hwy.dc_energy_wh,
+        "charger_eff": vehicle.charger_eff,
+        "coulombic_eff": vehicle.battery.coulombic_efficiency,
+        "charging_loss_fraction_udds": 1.0 - city.dc_energy_wh / city.wall_energy_wh,
+        "charging_loss_fraction_hwfet": 1.0 - hwy.dc_energy_wh / hwy.wall_energy_wh,
+        "soc_start": city.soc_start,
+        "soc_end_of_test": soc_end,
+        "tests": {"udds": city.to_dict(), "hwfet": hwy.to_dict()},
+        "basis": ("consumption: AC energy to recharge after a full-depletion test divided by "
+                  "its distance; adjusted = 0.7 x unadjusted MPGe; combined 55/45 harmonic; "
+                  "range = DC usable energy / adjusted DC consumption"),
+    }

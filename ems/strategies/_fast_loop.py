@@ -1,0 +1,248 @@
+"""Compiled (numba) version of :func:`ems.strategies.loop.simulate` for the built-in strategies.
+
+The numpy loop in :mod:`ems.strategies.loop` is the reference; this kernel runs the same loop (candidates,
+steady-state prediction, MDT, fallback, plant start/stop, battery step, regeneration spill) for
+ECMS, R-ECMS, the thermostat and a DP plan, with the batch members in parallel. The physics is not
+written here: the battery step is :mod:`drivelines.components.battery_step`, the APU start/stop
+rules :mod:`drivelines.components.apu_rules`, the strategy costs :mod:`ems.strategies.costs`: plain
+functions that the numpy side calls on arrays and numba compiles (inlined) here from the same
+source (:mod:`drivelines.components._jit`). ``tests/ems/test_fast_loop.py`` checks
+that both loops give the same results, ``tests/ems/test_physics_once.py`` that every consumer gives
+the numbers of the one implementation. It exists because a single UDDS run through the numpy
+loop costs ~200 ms of per-call overhead on arrays of a handful of candidates; compiled, it takes
+about a millisecond.
+
+numba's on-disk cache does not track the modules a cached kernel inlines: after editing one of
+those three modules, delete the ``__pycache__/*.nbi``/``*.nbc`` files of ``ems`` or the cached
+kernels keep the old physics (a known numba limitation; installed releases are not affected).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from drivelines.components import _jit, apu_rules, battery_step
+from ems.strategies import costs
+
+try:
+    from numba import njit, prange
+    AVAILABLE = True
+except ImportError:  # pragma: no cover - exercised when numba is absent
+    AVAILABLE = False
+
+if AVAILABLE:
+    _jit.register()      # the shared step functions become callable (inlined) from numba code
+
+ECMS_KIND, RECMS_KIND, RULE_KIND, PLAN_KIND = 0, 1, 2, 3
+
+if AVAILABLE:
+    @njit(cache=True, inline="always")
+    def _interp(x, xp, fp):
+        """np.interp for one scalar (clamped ends), without array allocation (a table read,
+        not physics: the battery step itself is battery_step)."""
+        n = xp.size
+        if x <= xp[0]:
+            return fp[0]
+        if x >= xp[n - 1]:
+            return fp[n - 1]
+        lo, hi = 0, n - 1
+        while hi - lo > 1:
+            mid = (lo + hi) >> 1
+            if xp[mid] <= x:
+                lo = mid
+            else:
+                hi = mid
+        w = (x - xp[lo]) / (xp[hi] - xp[lo])
+        return fp[lo] + w * (fp[hi] - fp[lo])
+
+    @njit(cache=True, inline="always")
+    def _advance(soc, p_apu, demand, dt, b_soc, b_ocv, b_rdis, b_rchg, lim, eta_c, cap_ah,
+                 soc_min, soc_max):
+        """The battery step (:func:`battery_step.advance`) with the tables read at ``soc``."""
+        sn, pb, fe, _ = battery_step.advance(
+            soc, _interp(soc, b_soc, b_ocv), _interp(soc, b_soc, b_rdis),
+            _interp(soc, b_soc, b_rchg), p_apu, demand, dt, lim, eta_c, cap_ah, soc_min,
+            soc_max)
+        return sn, pb, fe
+
+    @njit(cache=True, parallel=True)
+    def run(kind, params, regen, demand, dt, fuel_rate, power, crank_w, idle, shifts,
+            b_soc, b_ocv, b_rdis, b_rchg, lim, eta_c, cap_ah, soc0, soc_min, soc_max,
+            soc_target, q_lhv, e_per_soc, mdt, best, keep):
+        """Advance every batch member over the cycle.
+
+        Returns fuel (B,), soc_final (B,), starts (B,), violations (B,) and, for member 0 when
+        ``keep``, the series soc (n+1), index (n+1), fuel (n), apu power (n), battery power (n).
+        """
+        n = demand.size
+        nb = params.shape[0]
+        m = fuel_rate.size
+        ns = shifts.size
+        nc = ns + 1
+        fuel_out = np.zeros(nb)
+        soc_out = np.zeros(nb)
+        starts_out = np.zeros(nb, dtype=np.int64)
+        viol_out = np.zeros(nb, dtype=np.int64)
+        ls = n + 1 if keep else 1
+        lk = n if keep else 1
+        s_soc = np.zeros(ls)
+        s_idx = np.zeros(ls, dtype=np.int64)
+        s_fuel = np.zeros(lk)
+        s_papu = np.zeros(lk)
+        s_pbat = np.zeros(lk)
+        half = 0.5 * (soc_max - soc_min)
+        for b in prange(nb):
+            soc = soc0
+            index = 0
+            command = 0
+            since = np.inf
+            on = False
+            fuel_tot = 0.0
+            starts = 0
+            viol = 0
+            cand = np.zeros(nc, dtype=np.int64)
+            c_soc = np.zeros(nc)
+            c_fuel = np.zeros(nc)
+            c_pbat = np.zeros(nc)
+            c_ok = np.zeros(nc, dtype=np.bool_)
+            if keep and b == 0:
+                s_soc[0] = soc0
+            for k in range(n):
+                # candidates around the previous command (ApuTable.command_candidates)
+                apu_rules.candidates(command, shifts, idle, m, cand)
+                # steady-state prediction of each command
+                any_ok = False
+                for j in range(nc):
+                    c = cand[j]
+                    rate, pa, _ = apu_rules.stage(c, c, fuel_rate, power, crank_w)
+                    sn, pb, fe = _advance(soc, pa, demand[k], dt[k], b_soc, b_ocv,
+                                          b_rdis, b_rchg, lim, eta_c, cap_ah, soc_min, soc_max)
+                    c_soc[j] = sn
+                    c_pbat[j] = pb
+                    c_fuel[j] = rate * dt[k]
+                    c_ok[j] = fe
+                    any_ok = any_ok or fe
+                if mdt > 0 and since < mdt:
+                    dwell_any = False
+                    for j in range(nc):
+                        if c_ok[j] and ((cand[j] > 0) == (index > 0)):
+                            dwell_any = True
+                    if dwell_any:
+                        for j in range(nc):
+                            if (cand[j] > 0) != (index > 0):
+                                c_ok[j] = False
+                # the strategy's choice
+                if kind == 2:
+                    on = costs.thermostat_on(on, soc, params[b, 0], params[b, 1])
+                best_cost = np.inf
+                col = 0
+                for j in range(nc):
+                    if not c_ok[j]:
+                        continue
+                    if kind == 0:
+                        cost = costs.ecms_cost(c_fuel[j], dt[k], c_pbat[j], soc, soc_target,
+                                               half, params[b, 0], params[b, 1], q_lhv,
+                                               index == 0 and cand[j] > 0, params[b, 2])
+                    elif kind == 1:
+                        cost = costs.recms_cost(c_fuel[j], dt[k], c_soc[j], regen[k, b],
+                                                soc_target, e_per_soc, params[b, 0],
+                                                params[b, 1], q_lhv)
+                    elif kind == 3:     # a plan: regen[k, b] holds the planned index
+                        cost = costs.plan_cost(cand[j], int(regen[k, b]))
+                    else:
+                        cost = costs.thermostat_cost(cand[j], on, soc, params[b, 2],
+                                                     int(params[b, 3]), best)
+                    if cost < best_cost:
+                        best_cost = cost
+                        col = j
+                if not c_ok[col]:      # nothing feasible: the command that charges most
+                    col = 0
+                    for j in range(1, nc):
+                        if c_soc[j] > c_soc[col]:
+                            col = j
+                command = cand[col]
+                # plant: ApuTable.follow, then the actual step
+                nxt = apu_rules.follow(index, command, idle)
+                rate, p_apu, start = apu_rules.stage(index, nxt, fuel_rate, power, crank_w)
+                f = rate * dt[k]
+                sn, pb, fe = _advance(soc, p_apu, demand[k], dt[k], b_soc, b_ocv, b_rdis,
+                                      b_rchg, lim, eta_c, cap_ah, soc_min, soc_max)
+                if not fe:
+                    viol += 1
+                fuel_tot += f
+                if start:
+                    starts += 1
+                if (nxt > 0) != (index > 0):
+                    since = 0.0
+                else:
+                    since += dt[k]
+                if keep and b == 0:
+                    s_fuel[k] = f
+                    s_papu[k] = p_apu
+                    s_pbat[k] = pb
+                    s_soc[k + 1] = sn
+                    s_idx[k + 1] = nxt
+                soc = sn
+                index = nxt
+            fuel_out[b] = fuel_tot
+            soc_out[b] = soc
+            starts_out[b] = starts
+            viol_out[b] = viol
+        return fuel_out, soc_out, starts_out, viol_out, s_soc, s_idx, s_fuel, s_papu, s_pbat
+
+
+if AVAILABLE:
+    @njit(cache=True)
+    def advance_grid(soc, ocv, r_dis, r_chg, p_apu, demand, dt, lim, eta_c, cap_ah, soc_min,
+                     soc_max):
+        """:meth:`EnergyProblem.advance` for every SOC node x APU power (DP stage model).
+
+        ``ocv``, ``r_dis``, ``r_chg`` are the battery tables read once at the SOC nodes.
+        """
+        ns, nu = soc.size, p_apu.size
+        soc_next = np.empty((ns, nu))
+        ok = np.empty((ns, nu), dtype=np.bool_)
+        for i in range(ns):
+            for j in range(nu):
+                soc_next[i, j], _, ok[i, j], _ = battery_step.advance(
+                    soc[i], ocv[i], r_dis[i], r_chg[i], p_apu[j], demand, dt, lim, eta_c,
+                    cap_ah, soc_min, soc_max)
+        return soc_next, ok
+
+
+if AVAILABLE:
+    @njit(cache=True, nogil=True, error_model="numpy")
+    def advance_transitions(soc, ocv, r_dis, r_chg, powers, which, demand, dt, lim, eta_c,
+                            cap_ah, soc_min, soc_max):
+        """The DP stage on the grid: next SOC of every control x engine node x SOC node.
+
+        ``which[c, e]`` is the index in ``powers`` of the APU power of control ``c`` from
+        engine node ``e``. Returns ``soc_next`` shaped (controls, engine nodes, SOC nodes), SOC
+        contiguous, NaN where the step is infeasible (the DP treats NaN as outside the grid),
+        so that the DP kernel sees a feasibility that is constant along its SOC lines. The
+        battery step is :func:`battery_step.advance`, evaluated once per distinct APU power.
+        """
+        nu = powers.size
+        ns = soc.size
+        lines = np.empty((nu, ns))
+        for u in range(nu):
+            pa = powers[u]
+            row = lines[u]
+            for i in range(ns):
+                sn, _, fe, _ = battery_step.advance(soc[i], ocv[i], r_dis[i], r_chg[i], pa,
+                                                    demand, dt, lim, eta_c, cap_ah, soc_min,
+                                                    soc_max)
+                row[i] = sn if fe else np.nan
+        nc, ne = which.shape
+        soc_next = np.empty((nc, ne, ns))
+        for c in range(nc):
+            for e in range(ne):
+                soc_next[c, e, :] = lines[which[c, e]]
+        return soc_next
+
+
+def battery_arrays(bat):
+    """The battery tables and limits in the kernel's layout."""
+    return (np.asarray(bat.soc_points, float), np.asarray(bat.ocv_table, float),
+            np.asarray(bat.r_dis_table, float), np.asarray(bat.r_chg_table, float),
+            bat.kernel_limits(), float(bat.coulombic_efficiency), float(bat.capacity_ah))

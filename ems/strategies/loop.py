@@ -1,0 +1,327 @@
+"""One simulation loop for every strategy, vectorised over a batch of parameter sets.
+
+Causal strategies (ECMS, R-ECMS, rule-based) implement :class:`Strategy`:
+``reset(problem, batch)`` then ``choose(k, soc, index, candidates, predicted, ok, starting)
+-> column`` picking, for each batch member, one of the candidate engine-speed commands. The loop
+has evaluated every candidate at its steady running point with :meth:`EnergyProblem.step` (the
+strategies' prediction model); the plant then follows the chosen command with the APU's start
+and stop rules (a start spends one step cranking to idle) and the actual step is accounted. Dynamic programming plans offline and is replayed
+through the same loop (:class:`PlannedStrategy`), so every strategy is accounted for identically:
+same energy model, same fuel, same SOC.
+
+Shared rules applied by the loop, not by the strategies:
+
+* candidates: engine-speed commands within ``window_rpm`` of the previous command at
+  ``resolution_rpm`` (thesis §5.3.2: 1000 / 500 rpm); from off: off or a start towards idle ...
+  idle + window (:meth:`ApuTable.command_candidates`);
+* mean dwell time (MDT, §5.4.4): after an engine start or stop the engine keeps that state for
+  at least ``mdt_s`` seconds;
+* the hard SOC window: infeasible candidates are never chosen while a feasible one exists; when
+  none is, the candidate giving the most charge is taken; every actual step that breaks the
+  window or the battery limits is counted in ``window_violations`` (tests assert it stays 0 on
+  the standard cycles).
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from typing import Protocol
+
+import numpy as np
+
+from ems.strategies.problem import EnergyProblem
+
+
+class Strategy(Protocol):
+    """A causal energy-management strategy over a batch of parameter sets."""
+
+    name: str
+
+    def reset(self, problem: EnergyProblem, batch: int) -> None: ...
+
+    def choose(self, k: int, soc: np.ndarray, index: np.ndarray, candidates: np.ndarray,
+               predicted, ok: np.ndarray, starting: np.ndarray) -> np.ndarray: ...
+
+
+@dataclass
+class EmsResult:
+    """Time series and summary of one strategy on one problem (one batch member).
+
+    Attributes
+    ----------
+    soc : ndarray (n_steps + 1,)
+    speed_rpm : ndarray (n_steps + 1,)
+        Engine speed at each sample.
+    fuel_g : ndarray (n_steps,)
+    apu_power_w, battery_power_w : ndarray (n_steps,)
+    summary : dict
+        ``fuel_g``, ``mpg``, ``soc_initial``, ``soc_final``, ``soc_deviation_pct``,
+        ``engine_starts``, ``runtime_s``, ``window_violations``, ...
+    """
+
+    strategy: str
+    cycle: str
+    time_s: np.ndarray
+    soc: np.ndarray
+    speed_rpm: np.ndarray
+    fuel_g: np.ndarray
+    apu_power_w: np.ndarray
+    battery_power_w: np.ndarray
+    engine_torque_nm: np.ndarray
+    summary: dict = field(default_factory=dict)
+
+
+@dataclass
+class BatchResult:
+    """Per-member summaries of a batch run (parameter sweeps, tuning populations)."""
+
+    fuel_g: np.ndarray
+    soc_final: np.ndarray
+    soc_deviation_pct: np.ndarray
+    engine_starts: np.ndarray
+    window_violations: np.ndarray
+    runtime_s: float
+
+
+def candidate_shifts(problem: EnergyProblem, window_rpm: float, resolution_rpm: float
+                     ) -> np.ndarray:
+    """Grid-index shifts for a speed window and resolution (e.g. 1000/500 -> -2..2)."""
+    grid = problem.speed_grid_rpm
+    step = float(np.min(np.diff(grid)))
+    if resolution_rpm < step - 1e-9 or abs(resolution_rpm / step - round(resolution_rpm / step)
+                                           ) > 1e-9:
+        from drivelines.errors import ParameterError
+        raise ParameterError(f"resolution_rpm must be a multiple of the speed-grid step "
+                             f"{step:g} rpm, got {resolution_rpm:g}")
+    n = int(round(window_rpm / resolution_rpm))
+    r = int(round(resolution_rpm / step))
+    return np.arange(-n, n + 1) * r
+
+
+def simulate(problem: EnergyProblem, strategy, *, batch: int = 1, mdt_s: float = 0.0,
+             window_rpm: float = 1000.0, resolution_rpm: float = 500.0,
+             keep_series: bool = True, progress: bool = False, backend: str = "auto"):
+    """Run a strategy over the problem's cycle.
+
+    Parameters
+    ----------
+    problem : EnergyProblem
+    strategy : Strategy
+    batch : int
+        Number of parameter sets the strategy carries (its parameters are arrays of this
+        length); the loop advances all of them together.
+    mdt_s : float
+        Mean (minimum) dwell time of engine on/off states [s].
+    window_rpm, resolution_rpm : float
+        Candidate engine-speed window and resolution [rpm].
+    keep_series : bool
+        Return an :class:`EmsResult` (batch must be 1) instead of a :class:`BatchResult`.
+    progress : bool
+        Show a progress bar (numpy backend).
+    backend : str
+        ``"numpy"`` (this module's reference loop), ``"numba"`` (the compiled kernel of
+        :mod:`ems.strategies._fast_loop`, for the built-in causal strategies) or ``"auto"`` (numba when
+        available and the strategy supports it).
+
+    Returns
+    -------
+    EmsResult or BatchResult
+    """
+    t0 = time.perf_counter()
+    n = problem.n_steps
+    shifts = candidate_shifts(problem, window_rpm, resolution_rpm)
+    strategy.reset(problem, batch)
+    if backend not in ("auto", "numpy", "numba"):
+        from drivelines.errors import ParameterError
+        raise ParameterError(f"backend must be auto, numpy or numba, got {backend!r}")
+    if backend != "numpy" and hasattr(strategy, "fast_spec"):
+        from ems.strategies import _fast_loop
+        if _fast_loop.AVAILABLE:
+            return _simulate_fast(problem, strategy, batch, mdt_s, shifts, keep_series, t0)
+        if backend == "numba":
+            from drivelines.errors import ParameterError
+            raise ParameterError("backend 'numba' needs numba (the 'ems' extra)")
+    soc = np.full(batch, problem.soc_initial)
+    index = np.zeros(batch, dtype=np.intp)
+    since_switch = np.full(batch, np.inf)
+    fuel_total = np.zeros(batch)
+    starts = np.zeros(batch, dtype=np.int64)
+    violations = np.zeros(batch, dtype=np.int64)
+    rows = np.arange(batch)
+    if keep_series:
+        soc_s, idx_s = np.empty(n + 1), np.empty(n + 1, dtype=np.intp)
+        fuel_s, papu_s, pbat_s = np.empty(n), np.empty(n), np.empty(n)
+        soc_s[0], idx_s[0] = soc[0], 0
+    steps = range(n)
+    if progress:
+        from tqdm import tqdm
+        steps = tqdm(steps, desc=f"{strategy.name} {problem.cycle.name}", unit="step")
+    dt = problem.dt_s
+    apu = problem.apu
+    command = np.zeros(batch, dtype=np.intp)
+    for k in steps:
+        cand = apu.command_candidates(command[:, None], shifts[None, :])    # (B, C)
+        # the strategies' view: each command at its steady running point
+        pred = problem.step(k, soc[:, None], cand, cand)
+        ok = pred.feasible
+        if mdt_s > 0:
+            locked = (since_switch < mdt_s)[:, None] & ((cand > 0) != (index > 0)[:, None])
+            ok_dwell = ok & ~locked
+            # the dwell rule yields to the SOC floor: released when it leaves nothing feasible
+            ok = np.where(ok_dwell.any(axis=1)[:, None], ok_dwell, ok)
+        starting = (index == 0)[:, None] & (cand > 0)
+        col = strategy.choose(k, soc, index, cand, pred, ok, starting)
+        none_ok = ~ok[rows, col]
+        if none_ok.any():    # nothing feasible: take the command that charges most
+            col = np.where(none_ok, np.argmax(pred.soc_next, axis=1), col)
+        command = cand[rows, col]
+        # the plant: start (rest -> idle in one step) and stop rules, actual energy
+        nxt = apu.follow(index, command)
+        out = problem.step(k, soc, index, nxt)
+        violations += ~out.feasible
+        soc_new = out.soc_next
+        fuel_total += out.fuel_g
+        starts += out.start
+        switched = (nxt > 0) != (index > 0)
+        since_switch = np.where(switched, 0.0, since_switch + dt[k])
+        if keep_series:
+            fuel_s[k] = out.fuel_g[0]
+            papu_s[k] = out.apu_power_w[0]
+            pbat_s[k] = np.broadcast_to(out.battery_power_w, soc_new.shape)[0]
+            soc_s[k + 1], idx_s[k + 1] = soc_new[0], nxt[0]
+        soc, index = soc_new, nxt
+    runtime = time.perf_counter() - t0
+    dev = (soc - problem.soc_initial) * 100.0
+    if not keep_series:
+        return BatchResult(fuel_total, soc, dev, starts, violations, runtime)
+    if batch != 1:
+        from drivelines.errors import ParameterError
+        raise ParameterError("keep_series needs batch == 1")
+    t = np.concatenate(([0.0], np.cumsum(dt)))
+    res = EmsResult(strategy.name, problem.cycle.name, t, soc_s,
+                    problem.speed_grid_rpm[idx_s], fuel_s, papu_s, pbat_s,
+                    problem.apu.engine_torque_nm[idx_s])
+    res.summary = summarize(problem, res, int(starts[0]), int(violations[0]), runtime,
+                            mdt_s)
+    return res
+
+
+def _simulate_fast(problem, strategy, batch, mdt_s, shifts, keep_series, t0):
+    """The same loop through the compiled kernel (see :mod:`ems.strategies._fast_loop`)."""
+    from ems.strategies import _fast_loop
+
+    kind, params, regen, best = strategy.fast_spec(batch)
+    apu = problem.apu
+    b_soc, b_ocv, b_rdis, b_rchg, lim, eta_c, cap = _fast_loop.battery_arrays(
+        problem.vehicle.battery)
+    out = _fast_loop.run(
+        kind, params, regen, np.ascontiguousarray(problem.demand_w, float),
+        np.ascontiguousarray(problem.dt_s, float), apu.fuel_g_per_s, apu.power_w,
+        float(apu.crank_power_w), int(apu.idle_index), shifts.astype(np.int64), b_soc, b_ocv,
+        b_rdis, b_rchg, lim, eta_c, cap, float(problem.soc_initial), float(problem.soc_min),
+        float(problem.soc_max), float(problem.soc_target), problem.q_lhv_j_per_g,
+        problem.battery_energy_per_soc_j, float(mdt_s), int(best), bool(keep_series))
+    fuel, soc, starts, viol, s_soc, s_idx, s_fuel, s_papu, s_pbat = out
+    runtime = time.perf_counter() - t0
+    if not keep_series:
+        return BatchResult(fuel, soc, (soc - problem.soc_initial) * 100.0, starts, viol,
+                           runtime)
+    if batch != 1:
+        from drivelines.errors import ParameterError
+        raise ParameterError("keep_series needs batch == 1")
+    t = np.concatenate(([0.0], np.cumsum(problem.dt_s)))
+    idx = s_idx.astype(np.intp)
+    res = EmsResult(strategy.name, problem.cycle.name, t, s_soc, problem.speed_grid_rpm[idx],
+                    s_fuel, s_papu, s_pbat, problem.apu.engine_torque_nm[idx])
+    res.summary = summarize(problem, res, int(starts[0]), int(viol[0]), runtime, mdt_s)
+    return res
+
+
+def summarize(problem: EnergyProblem, res: EmsResult, starts: int, violations: int,
+              runtime: float, mdt_s: float = 0.0) -> dict:
+    """The JSON-ready summary of one run."""
+    fuel = float(res.fuel_g.sum())
+    soc0, soc1 = float(res.soc[0]), float(res.soc[-1])
+    e_soc = problem.battery_energy_per_soc_j
+    fuel_energy = fuel * problem.q_lhv_j_per_g
+    nec = (soc1 - soc0) * e_soc
+    cranking_j = float(-np.sum(np.minimum(res.apu_power_w, 0.0) * problem.dt_s))
+    return {
+        "strategy": res.strategy,
+        "cycle": res.cycle,
+        "fuel_g": fuel,
+        "mpg": problem.mpg(fuel),
+        "distance_mi": problem.distance_m / 1609.344,
+        "soc_initial": soc0,
+        "soc_final": soc1,
+        "soc_target": float(problem.soc_target),
+        "soc_deviation_pct": (soc1 - soc0) * 100.0,
+        "soc_min_reached": float(res.soc.min()),
+        "soc_max_reached": float(res.soc.max()),
+        "engine_starts": starts,
+        "engine_on_s": float(np.sum((res.speed_rpm[1:] > 0) * problem.dt_s)),
+        "window_violations": violations,
+        "net_energy_change_wh": nec / 3600.0,
+        "nec_fraction_of_fuel_energy": (abs(nec) / fuel_energy) if fuel_energy > 0 else None,
+        "j1711_ok": bool(fuel_energy > 0 and abs(nec) / fuel_energy <= 0.01),
+        "cranking_energy_wh": cranking_j / 3600.0,
+        "spilled_regen_wh": spilled_regen_j(problem, res) / 3600.0,
+        "mdt_s": mdt_s,
+        "runtime_s": runtime,
+    }
+
+
+def spilled_regen_j(problem: EnergyProblem, res: EmsResult) -> float:
+    """Regeneration sent to the friction brakes because the SOC was at its ceiling [J].
+
+    The battery step of :meth:`EnergyProblem.advance` replayed along the run (all steps at
+    once): the charge that would have taken the SOC above ``soc_max``.
+    """
+    _, _, _, spilled = problem.vehicle.battery.advance(
+        res.soc[:-1], res.apu_power_w, problem.demand_w, problem.dt_s, problem.soc_min,
+        problem.soc_max)
+    return float(np.sum(spilled * problem.battery_energy_per_soc_j))
+
+
+class PlannedStrategy:
+    """Replays a precomputed sequence of engine-speed grid indices (a DP plan).
+
+    At each step the candidate equal to the planned index is taken, or, if it is not
+    feasible, the nearest feasible candidate (the loop's fallback applies when none is).
+    """
+
+    def __init__(self, name: str, plan_index: np.ndarray):
+        self.name = name
+        self.plan = np.asarray(plan_index, dtype=np.intp)
+
+    def reset(self, problem: EnergyProblem, batch: int) -> None:
+        if self.plan.size != problem.n_steps + 1:
+            from drivelines.errors import ParameterError
+            raise ParameterError(f"plan has {self.plan.size} samples, the problem needs "
+                                 f"{problem.n_steps + 1}")
+
+    def fast_spec(self, batch: int):
+        """Kernel kind and inputs for :mod:`ems.strategies._fast_loop` (the plan rides in ``regen``)."""
+        from ems.strategies._fast_loop import PLAN_KIND
+
+        planned = np.repeat(self.plan[1:, None].astype(float), batch, axis=1)
+        return PLAN_KIND, np.zeros((batch, 1)), planned, 0
+
+    def choose(self, k, soc, index, candidates, predicted, ok, starting):
+        from ems.strategies.costs import plan_cost
+
+        distance = plan_cost(candidates, self.plan[k + 1])
+        return np.argmin(np.where(ok, distance, np.inf), axis=1)
+
+
+__all__ = [
+    "Strategy",
+    "EmsResult",
+    "BatchResult",
+    "candidate_shifts",
+    "simulate",
+    "summarize",
+    "spilled_regen_j",
+    "PlannedStrategy",
+]

@@ -1,0 +1,120 @@
+"""The strategy registry and one entry point that runs any of them on a BEVx problem.
+
+``run_strategy(problem, "recms")`` returns an :class:`~ems.strategies.loop.EmsResult` for ``dp``,
+``ecms``, ``recms`` or ``rule``. Default parameters of the tunable strategies come from the
+tuning result shipped in ``ems/data/tuned_parameters.json`` (written by ``ems tune ... --save``);
+without it, the thesis values (Tables 5.1 and 5.3) are used.
+"""
+
+from __future__ import annotations
+
+import json
+from importlib import resources
+
+from drivelines.errors import ParameterError, suggest
+from ems.strategies.ecms import ECMS
+from ems.strategies.loop import EmsResult, simulate
+from ems.strategies.problem import EnergyProblem
+from ems.strategies.recms import RECMS
+from ems.strategies.rule_based import Thermostat
+
+#: Strategy names accepted by :func:`run_strategy` and the CLI.
+STRATEGIES = ("dp", "ecms", "recms", "rule")
+#: Thesis parameters (Table 5.1 R-ECMS, Table 5.3 ECMS medians).
+THESIS_PARAMETERS = {
+    "recms": {"r_chg": 1.5577, "r_dis": 5.9779, "d_ex": 0.4118},
+    "ecms": {"s_chg": 0.9368, "s_dis": 5.7046},
+    "rule": {},
+    "dp": {},
+}
+TUNED_FILE = "tuned_parameters.json"
+
+
+def default_parameters(name: str) -> dict[str, float]:
+    """Tuned parameters shipped with the package, else the thesis values."""
+    check_name(name)
+    try:
+        text = resources.files("ems").joinpath("data", TUNED_FILE).read_text()
+        tuned = json.loads(text)
+    except (FileNotFoundError, OSError, ValueError):
+        tuned = {}
+    params = dict(THESIS_PARAMETERS[name])
+    params.update(tuned.get(name, {}).get("parameters", {}))
+    return params
+
+
+def check_name(name: str) -> None:
+    if name not in STRATEGIES:
+        raise ParameterError(f"unknown strategy '{name}' ({suggest(name, STRATEGIES)})")
+
+
+def make_strategy(name: str, params: dict | None = None):
+    """A strategy object with default parameters overridden by ``params``."""
+    check_name(name)
+    merged = default_parameters(name)
+    for key, value in (params or {}).items():
+        if key not in merged and not (name == "rule" and key in ("soc_on", "soc_off", "soc_boost")) and not (
+                name == "ecms" and key == "start_penalty_g"):
+            raise ParameterError(f"strategy '{name}': unknown parameter '{key}' "
+                                 f"({suggest(key, merged)})")
+        try:
+            merged[key] = float(value)
+        except (TypeError, ValueError):
+            raise ParameterError(f"strategy '{name}': parameter '{key}' must be a number, "
+                                 f"got {value!r}") from None
+    if name == "recms":
+        return RECMS(**merged)
+    if name == "ecms":
+        return ECMS(**merged)
+    if name == "rule":
+        return Thermostat(**merged)
+    raise ParameterError("dp is not a causal strategy; use run_strategy(problem, 'dp')")
+
+
+def run_strategy(problem: EnergyProblem, name: str, params: dict | None = None, *,
+                 mdt_s: float = 0.0, soc_points: int | None = None,
+                 progress: bool = False) -> EmsResult:
+    """Run one strategy on a problem (DP solves and replays its plan).
+
+    Parameters
+    ----------
+    problem : EnergyProblem
+    name : str
+        ``dp``, ``ecms``, ``recms`` or ``rule``.
+    params : dict, optional
+        Strategy parameter overrides.
+    mdt_s : float
+        Minimum engine on/off dwell time [s] (causal strategies).
+    soc_points : int, optional
+        DP SOC grid size (default: the thesis' 2600).
+    progress : bool
+        Show progress bars.
+    """
+    check_name(name)
+    if mdt_s < 0:
+        raise ParameterError(f"mdt must be >= 0 s, got {mdt_s:g}")
+    if name == "dp":
+        from ems.dp.strategy import THESIS_SOC_POINTS, run_dp
+
+        if params:
+            raise ParameterError("strategy 'dp' takes no parameters")
+        points = THESIS_SOC_POINTS if soc_points is None else int(soc_points)
+        if points < 10:
+            raise ParameterError(f"soc grid must have at least 10 points, got {points}")
+        return run_dp(problem, points, progress=progress)
+    strategy = make_strategy(name, params)
+    res = simulate(problem, strategy, mdt_s=mdt_s, progress=progress)
+    res.summary["parameters"] = default_parameters(name) | {
+        k: float(v) for k, v in (params or {}).items()}
+    return res
+
+
+__all__ = [
+    "STRATEGIES",
+    "THESIS_PARAMETERS",
+    "TUNED_FILE",
+    "default_parameters",
+    "check_name",
+    "make_strategy",
+    "run_strategy",
+]

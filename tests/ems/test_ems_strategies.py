@@ -1,0 +1,327 @@
+"""The energy-management strategies on real cycles: SOC window, optimality against DP, DP grid
+convergence, infeasible problems, R-ECMS modes of operation (thesis §5.5.5) and the dwell rule.
+
+DP runs use 800 SOC points (the thesis' 2600 only in the slow tests): 600 points do not solve
+HWFET because of the level-set defect described in ``test_dp_level_set_keeps_interior_...``.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from _shared import SHARED_CYCLES
+from drivelines.cycles.cycles import Cycle, load_cycle, repeat
+from drivelines.errors import InfeasibleError, ParameterError
+from drivelines.vehicle.vehicle import get_vehicle
+from ems.procedures.charge_sustaining import (
+    CYCLE_AUX_W,
+    apu_best_efficiency,
+    corrected_fuel_g,
+    dwell_episodes,
+    short_dwells,
+)
+from ems.strategies.loop import candidate_shifts
+from ems.strategies.problem import EnergyProblem
+from ems.strategies.registry import THESIS_PARAMETERS, run_strategy
+
+SHARED = SHARED_CYCLES
+CAUSAL = ("ecms", "recms", "rule")
+DP_POINTS = 800
+CS_TOL_PCT = 0.01          # |final SOC deviation| of a charge-sustaining run, SOC points
+
+
+@pytest.fixture(scope="module")
+def bevx():
+    return get_vehicle("bevx")
+
+
+_problems: dict = {}
+
+
+def problem_for(vehicle, name: str) -> EnergyProblem:
+    """Cached CS problem of a standard cycle with its Table 5.18 auxiliary load."""
+    if name not in _problems:
+        if name == "sc03":
+            if not (SHARED / "sc03.csv").is_file():
+                pytest.skip(f"SC03 is not in the shared cycle folder {SHARED} (it is not "
+                            "bundled; set DRIVELINES_SHARED_CYCLES)")
+            cycle = load_cycle("sc03", SHARED)
+        else:
+            cycle = load_cycle(name)
+        _problems[name] = EnergyProblem(vehicle, cycle, aux_w=CYCLE_AUX_W[name])
+    return _problems[name]
+
+
+_runs: dict = {}
+
+
+def run_cached(vehicle, cycle: str, strategy: str, **kw):
+    key = (cycle, strategy, tuple(sorted(kw.items())))
+    if key not in _runs:
+        _runs[key] = run_strategy(problem_for(vehicle, cycle), strategy, **kw)
+    return _runs[key]
+
+
+# ---- SOC window, finite results -------------------------------------------------------------
+@pytest.mark.parametrize("strategy", CAUSAL)
+@pytest.mark.parametrize("cycle", ["udds", "hwfet", "us06", "sc03"])
+def test_causal_strategies_keep_the_soc_window(bevx, cycle, strategy):
+    problem = problem_for(bevx, cycle)
+    res = run_cached(bevx, cycle, strategy)
+    s = res.summary
+    for name in ("time_s", "soc", "speed_rpm", "fuel_g", "apu_power_w", "battery_power_w",
+                 "engine_torque_nm"):
+        arr = np.asarray(getattr(res, name), float)
+        assert np.all(np.isfinite(arr)), f"{name} has NaN/inf"
+    assert res.soc.size == problem.n_steps + 1 and res.fuel_g.size == problem.n_steps
+    for key in ("fuel_g", "soc_final", "soc_deviation_pct", "net_energy_change_wh",
+                "distance_mi", "engine_on_s"):
+        assert math.isfinite(s[key]), key
+    assert np.all(res.fuel_g >= 0) and s["fuel_g"] > 0
+    assert np.all(res.soc >= problem.soc_min - 1e-12), res.soc.min()
+    assert np.all(res.soc <= problem.soc_max + 1e-12), res.soc.max()
+    assert s["window_violations"] == 0
+
+
+# ---- DP is the optimum ----------------------------------------------------------------------
+@pytest.mark.parametrize("cycle", ["udds", "hwfet"])
+def test_dp_uses_least_fuel_after_soc_correction(bevx, cycle):
+    """DP fuel <= every causal strategy's fuel corrected to the DP's final SOC.
+
+    Correction (:func:`corrected_fuel_g`): a strategy that ends ΔSOC below the DP is charged
+    ``ΔSOC · Q · V_oc / (η_APU,best · Q_LHV)`` grams, the fuel the APU needs at its best
+    efficiency to replace that energy (battery losses ignored, so the correction is the least
+    it could be); one that ends above is credited the same. The DP itself is charge sustaining.
+    """
+    problem = problem_for(bevx, cycle)
+    dp = run_cached(bevx, cycle, "dp", soc_points=DP_POINTS)
+    assert dp.summary["window_violations"] == 0
+    assert abs(dp.summary["soc_deviation_pct"]) <= CS_TOL_PCT
+    assert dp.summary["fuel_g"] == pytest.approx(dp.summary["dp_cost_g"], rel=1e-6)
+    eta = apu_best_efficiency(problem)
+    assert 0.25 < eta < 0.40
+    for strategy in CAUSAL:
+        s = run_cached(bevx, cycle, strategy).summary
+        corrected = corrected_fuel_g(problem, s, dp.summary["soc_final"])
+        if abs(s["soc_final"] - dp.summary["soc_final"]) < 1e-12:
+            assert corrected == pytest.approx(s["fuel_g"])
+        assert dp.summary["fuel_g"] <= corrected, (strategy, s["fuel_g"], corrected)
+
+
+def test_soc_correction_sign_and_size(bevx):
+    problem = problem_for(bevx, "udds")
+    s = {"fuel_g": 100.0, "soc_final": 0.064}
+    up = corrected_fuel_g(problem, s, 0.065)       # ended 0.1 points low: pay for it
+    down = corrected_fuel_g(problem, s, 0.063)     # ended 0.1 points high: credited
+    grams = 0.001 * problem.battery_energy_per_soc_j / (
+        apu_best_efficiency(problem) * problem.q_lhv_j_per_g)
+    assert up == pytest.approx(100.0 + grams) and down == pytest.approx(100.0 - grams)
+    assert 5.0 < grams < 8.0       # 0.1 % of a 66 Ah pack at ~31 % APU efficiency
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("cycle", ["udds", "hwfet"])
+def test_dp_grid_refinement_converges(bevx, cycle):
+    problem = problem_for(bevx, cycle)
+    coarse = run_strategy(problem, "dp", soc_points=1300).summary["fuel_g"]
+    fine = run_strategy(problem, "dp", soc_points=2600).summary["fuel_g"]
+    assert abs(coarse - fine) / fine < 0.01, (coarse, fine)
+
+
+def test_dp_level_set_keeps_interior_with_a_degenerate_final_bound():
+    """A DP with a feasible final window must solve it whatever the other state's bound.
+
+    Regression test of a fixed bug (ems/dp/grid.py, ``solve``): the final level set was ``max`` over
+    the axes of the distance outside each bound, starting from -1. A degenerate bound
+    (``lo == hi``, here the engine speed ``[0, 0]`` of the BEVx DP) gives distance 0 on its
+    node, so ``L_N = 0`` everywhere in the feasible set instead of negative inside it.
+    Interpolating ``L`` between a feasible node (0) and an infeasible one (> 0) then gives a
+    positive value for next states that are truly inside the window, and the feasible set erodes
+    by up to one SOC cell per step. On the BEVx this makes
+    ``run_strategy(EnergyProblem(bevx, "hwfet"), "dp", soc_points=600)`` (and 500, 700; UDDS at
+    300-400) raise "final-state constraint ... is unreachable" although 800 points and every
+    causal strategy reach it.
+    """
+    from ems.dp.grid import DPProblem, solve
+
+    grid = np.linspace(0.0, 1.0, 11)
+
+    def model(x, u, k):
+        s, e = x
+        shape = np.broadcast_shapes(np.shape(s), np.shape(e), np.shape(u[0]))
+        return (s - 0.03 + 0 * u[0], e + 0 * u[0]), np.ones(shape), np.zeros(shape, bool)
+
+    problem = DPProblem([grid, np.array([0.0, 1.0])], [np.array([0.0])], 2, model,
+                        [(0.85, 1.0), (0.0, 0.0)], discrete=[False, True])
+    sol = solve(problem, [0.95, 0.0])       # 0.95 -> 0.92 -> 0.89, inside [0.85, 1]
+    assert sol.states[-1][0] == pytest.approx(0.89)
+
+
+
+def test_dp_solves_the_same_problem_with_a_finer_grid(bevx):
+    """The defect above is a grid artefact: HWFET at 800 points is solved and sustains."""
+    s = run_cached(bevx, "hwfet", "dp", soc_points=DP_POINTS).summary
+    assert abs(s["soc_deviation_pct"]) <= CS_TOL_PCT and s["engine_starts"] >= 1
+
+
+def test_dp_stage_model_compiled_and_numpy_agree(bevx):
+    """The BEVx DP stage model: the compiled battery pass (grid and forward pass, infeasible
+    steps as NaN next states) and the numpy energy model give the same DP solution."""
+    pytest.importorskip("numba")
+    from ems.dp.grid import solve
+    from ems.dp.strategy import build_dp
+
+    problem = problem_for(bevx, "hwfet")
+    sols = {b: solve(build_dp(problem, DP_POINTS, backend=b), [problem.soc_initial, 0.0],
+                     backend=b) for b in ("numpy", "auto")}
+    assert sols["auto"].total_cost == pytest.approx(sols["numpy"].total_cost, rel=1e-12)
+    np.testing.assert_array_equal(sols["auto"].controls, sols["numpy"].controls)
+    np.testing.assert_allclose(sols["auto"].states, sols["numpy"].states, rtol=0, atol=1e-12)
+    # the grid stage of the compiled model marks infeasible steps (here: charging at the
+    # ceiling) as NaN, and only those
+    dp = build_dp(problem, DP_POINTS)
+    mesh = (dp.state_grids[0].reshape(1, -1, 1), dp.state_grids[1].reshape(1, 1, -1))
+    (soc_next, _), _, bad = dp.model(mesh, (np.array([-1.0, 0.0, 1.0]).reshape(3, 1, 1),), 0)
+    assert not bad.any() and np.isnan(soc_next).any() and np.isfinite(soc_next).any()
+
+
+# ---- infeasible problems --------------------------------------------------------------------
+def _short_udds(seconds: int = 60) -> Cycle:
+    c = load_cycle("udds")
+    n = seconds + 1
+    return Cycle("udds_60s", c.time_s[:n], c.speed_mps[:n], c.grade[:n])
+
+
+def test_dp_unreachable_final_soc_says_where_and_why(bevx):
+    problem = EnergyProblem(bevx, _short_udds(), soc_initial=0.065, soc_target=0.5)
+    with pytest.raises(InfeasibleError, match=r"DP: final-state constraint \(soc in "
+                                              r"\[0\.4999, 0\.5\].*unreachable from x0 = "
+                                              r"\(0\.065, 0\): no step of the horizon"):
+        run_strategy(problem, "dp", soc_points=300)
+
+
+def test_cycle_beyond_the_powertrain_csv(bevx, tmp_path):
+    path = tmp_path / "launch.csv"
+    rows = ["time_s,speed_mph"] + [f"{t},{v}" for t, v in
+                                   [(0, 0), (1, 0), (3, 100), (4, 100), (6, 0), (7, 0)]]
+    path.write_text("\n".join(rows) + "\n")
+    with pytest.raises(InfeasibleError, match=r"cycle 'launch' is beyond the powertrain: .*"
+                                              r"short by .* at t=\d.*EPA tolerance"):
+        EnergyProblem(bevx, load_cycle(path))
+
+
+def test_cycle_beyond_the_powertrain_scaled_us06(bevx):
+    c = load_cycle("us06")
+    fast = Cycle("us06x1.5", c.time_s, 1.5 * c.speed_mps, c.grade)
+    with pytest.raises(InfeasibleError, match=r"'us06x1\.5' is beyond the powertrain: .*"
+                                              r"motor torque short by up to [\d.]+ N·m at t=\d+ s"
+                                              r".*leaves the EPA tolerance"):
+        EnergyProblem(bevx, fast)
+
+
+def test_bev_has_no_energy_problem():
+    with pytest.raises(ParameterError, match="has no APU; energy management needs a range "
+                                             "extender such as 'bevx'"):
+        EnergyProblem(get_vehicle("spark_ev"), "udds")
+
+
+# ---- R-ECMS modes of operation without extra rules (thesis §5.5.5) -------------------------
+RECMS = THESIS_PARAMETERS["recms"]
+
+
+def test_recms_cd_to_cs_transition(bevx):
+    """From 10 % on two UDDS: electric only down to the CS level, then charge sustaining."""
+    problem = EnergyProblem(bevx, repeat(load_cycle("udds"), 2), soc_initial=0.10)
+    assert problem.soc_target == 0.065
+    res = run_strategy(problem, "recms", RECMS)
+    first = int(np.flatnonzero(res.fuel_g > 0)[0])
+    reached = int(np.flatnonzero(res.soc <= problem.soc_target)[0])
+    assert res.fuel_g[:first].sum() == 0 and first >= reached - 1
+    assert res.soc[first] <= problem.soc_target + 5e-4     # engine on only at ~6.5 %
+    assert np.all(res.speed_rpm[:reached] == 0)            # requirement #02
+    after = res.soc[first:]
+    assert after.min() >= problem.soc_min and after.max() <= problem.soc_target + 0.002
+    assert abs(res.summary["soc_final"] - problem.soc_target) <= 5e-4
+    assert res.summary["window_violations"] == 0
+    assert res.summary["fuel_g"] > 200                      # it did sustain, with fuel
+
+
+def test_recms_hold_mode(bevx):
+    problem = EnergyProblem(bevx, "udds", soc_initial=0.2, soc_target=0.2)
+    res = run_strategy(problem, "recms", RECMS)
+    s = res.summary
+    assert abs(s["soc_final"] - 0.2) * 100 <= CS_TOL_PCT
+    assert res.soc.min() >= 0.2 - 0.01 and res.soc.max() <= 0.2 + 1e-12
+    assert s["fuel_g"] > 0 and s["window_violations"] == 0
+
+
+def test_recms_charge_mode(bevx):
+    """From 6.5 % towards 30 % on HWFET (twice: one HWFET at full APU power ends near 27 %):
+    the SOC rises to the target and, once there, stays within 1 % of it."""
+    problem = EnergyProblem(bevx, repeat(load_cycle("hwfet"), 2), soc_initial=0.065,
+                            soc_target=0.3)
+    res = run_strategy(problem, "recms", RECMS)
+    reached = np.flatnonzero(res.soc >= 0.3 * 0.99)
+    assert reached.size, res.soc.max()
+    after = res.soc[reached[0]:]
+    assert after.min() >= 0.3 * 0.99 and after.max() <= 0.3 + 1e-12
+    assert abs(res.summary["soc_final"] - 0.3) * 100 <= CS_TOL_PCT
+    assert res.summary["window_violations"] == 0
+
+
+# ---- mean dwell time -------------------------------------------------------------------------
+def _is_safety_release(problem, res, episode) -> bool:
+    """At the step that ends a short episode, keeping the engine state was infeasible."""
+    k = int(np.searchsorted(res.time_s, episode["start_s"] + episode["duration_s"]))
+    index = int(np.rint(res.speed_rpm[k] / np.min(np.diff(problem.speed_grid_rpm))))
+    soc = res.soc[k]
+    if episode["state"] == "off":          # started early: staying off breaks the window
+        return not bool(problem.step(k, np.array([soc]), np.array([0]), np.array([0]))
+                        .feasible[0])
+    shifts = candidate_shifts(problem, 1000.0, 500.0)
+    cand = problem.apu.command_candidates(np.array([[index]]), shifts[None, :])[0]
+    running = cand[cand > 0]
+    nxt = problem.apu.follow(np.full(running.size, index), running)
+    out = problem.step(k, np.full(running.size, soc), np.full(running.size, index), nxt)
+    return not bool(out.feasible.any())    # stopped early: no running speed was allowed
+
+
+@pytest.mark.parametrize("cycle, most", [("udds", 3), ("hwfet", 0)])
+def test_mdt_engine_states_last_at_least_the_dwell_time(bevx, cycle, most):
+    problem = problem_for(bevx, cycle)
+    free = run_cached(bevx, cycle, "recms")
+    res = run_cached(bevx, cycle, "recms", mdt_s=10.0)
+    episodes = dwell_episodes(res)
+    short = [e for e in episodes if e["complete"] and e["duration_s"] < 10.0]
+    assert len(short) == short_dwells(res, 10.0) <= most
+    assert all(_is_safety_release(problem, res, e) for e in short), short
+    # without the rule the engine does switch within 10 s, and the rule reduces the starts
+    assert short_dwells(free, 10.0) > 5
+    assert res.summary["engine_starts"] < free.summary["engine_starts"] / 2
+    assert res.summary["window_violations"] == 0
+    assert abs(res.summary["soc_deviation_pct"]) <= CS_TOL_PCT
+
+
+def test_summary_counts_spilled_regeneration_and_cranking(bevx):
+    """``spilled_regen_wh`` equals the step model's spill summed along the run, and
+    ``cranking_energy_wh`` is one crank per start (1-s steps)."""
+    problem = problem_for(bevx, "udds")
+    res = run_cached(bevx, "udds", "recms")
+    step = float(np.min(np.diff(problem.speed_grid_rpm)))
+    idx = np.rint(res.speed_rpm / step).astype(np.intp)
+    spilled = sum(float(np.ravel(problem.step(k, np.array([res.soc[k]]), idx[k:k + 1],
+                                              idx[k + 1:k + 2]).spilled_j)[0])
+                  for k in range(problem.n_steps))
+    s = res.summary
+    assert spilled > 0
+    assert s["spilled_regen_wh"] == pytest.approx(spilled / 3600.0, rel=1e-9)
+    assert s["cranking_energy_wh"] == pytest.approx(
+        s["engine_starts"] * problem.apu.crank_power_w / 3600.0, rel=1e-9)
+
+
+def test_dp_on_a_too_coarse_soc_grid_says_to_refine_it(bevx):
+    with pytest.raises(InfeasibleError, match=r"10 SOC points the grid step.*finer SOC grid"):
+        run_strategy(problem_for(bevx, "hwfet"), "dp", soc_points=10)
