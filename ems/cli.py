@@ -21,32 +21,16 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 import sys
 from collections.abc import Sequence
 
 from drivelines.cli_support import OneLineParser, parse_pairs, run_command
 from drivelines.errors import ParameterError
+from drivelines.results import jsonable
 
 _VEHICLE_HELP = "bundled vehicle name (see 'ems vehicles') or a .toml vehicle file"
 _UNIT_NOTE = ("wh_per_mi: battery DC (terminal) energy per mile; wh_per_mi_ac: energy from the "
               "wall to restore the initial SOC, per mile")
-
-
-def _clean(obj):
-    """JSON-safe copy (non-finite floats -> null, numpy scalars -> Python)."""
-    if isinstance(obj, dict):
-        return {k: _clean(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple)):
-        return [_clean(v) for v in obj]
-    if hasattr(obj, "item") and not isinstance(obj, (str, bytes)):
-        try:
-            obj = obj.item()
-        except (TypeError, ValueError):
-            pass
-    if isinstance(obj, float) and not math.isfinite(obj):
-        return None
-    return obj
 
 
 def _vehicle(args):
@@ -86,7 +70,7 @@ def _cmd_run(args) -> int:
     if args.csv:
         res.to_csv(args.csv)
     if args.json:
-        print(json.dumps(_clean(summary), indent=2))
+        print(json.dumps(jsonable(summary), indent=2))
     else:
         _print_run(summary)
     return 0
@@ -125,7 +109,7 @@ def _run_ems(args, vehicle, cycle) -> int:
         write_atomic(args.csv, lambda fh: (fh.write(header + "\n"),
                                            np.savetxt(fh, data, delimiter=",", fmt="%.9g")))
     if args.json:
-        print(json.dumps(_clean(summary), indent=2))
+        print(json.dumps(jsonable(summary), indent=2))
     else:
         print(f"{vehicle.name} on {summary['cycle']} with {name}: {summary['fuel_g']:.1f} g fuel"
               f" ({summary['mpg']:.1f} mpg over {summary['distance_mi']:.2f} mi)")
@@ -217,7 +201,7 @@ def _cmd_label(args) -> int:
 
     out = label(_vehicle(args), soc_end=args.soc_end)
     if args.json:
-        print(json.dumps(_clean(out), indent=2))
+        print(json.dumps(jsonable(out), indent=2))
     else:
         print(f"EPA 2-cycle label, {out['vehicle']} (full-depletion tests from SOC "
               f"{out['soc_start']:.2f} to {out['soc_end_of_test']:.2f})")
@@ -293,7 +277,7 @@ def _cmd_tune(args) -> int:
         res.save_parameters(args.save)
     out = res.to_dict(front_points=False)
     if args.json:
-        print(json.dumps(_clean(out), indent=2))
+        print(json.dumps(jsonable(out), indent=2))
     else:
         print(tuning.format_report(out))
     for note in out["notes"]:
@@ -338,7 +322,7 @@ def _cmd_cs(args) -> int:
     out.pop("results", None)
     out.pop("problem", None)
     if args.json:
-        print(json.dumps(_clean(out), indent=2))
+        print(json.dumps(jsonable(out), indent=2))
     else:
         print(csp.format_report(out))
     return 0

@@ -9,10 +9,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from drivelines.errors import ParameterError
-
-RPM_TO_RADPS = 2.0 * np.pi / 60.0
-RADPS_TO_RPM = 60.0 / (2.0 * np.pi)
-J_PER_KWH = 3.6e6
+from drivelines.units import J_PER_KWH, RADPS_TO_RPM, RPM_TO_RADPS  # noqa: F401  (re-exported)
 
 
 def as_float(where: str, name: str, value: object, *, positive: bool = False,

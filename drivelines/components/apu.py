@@ -26,8 +26,7 @@ from drivelines.components import apu_rules
 from drivelines.components.electric_machine import ElectricMachine
 from drivelines.components.engine import Engine
 from drivelines.errors import ParameterError
-
-RPM_TO_RADPS = np.pi / 30.0
+from drivelines.units import RPM_TO_RADPS
 
 
 @dataclass(frozen=True)

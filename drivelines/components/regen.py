@@ -19,10 +19,10 @@ from numpy.typing import ArrayLike, NDArray
 
 from drivelines.components._common import as_axis, as_float, as_table, interp1
 from drivelines.errors import ParameterError
+from drivelines.units import MPS_PER_MPH
 
 __all__ = ["AuxiliaryLoad", "BrakeBlending"]
 
-_MPH_TO_MPS = 0.44704
 
 
 class BrakeBlending:
@@ -109,7 +109,7 @@ class BrakeBlending:
         """
         v = np.linspace(0.0, as_float("BrakeBlending.fastsim", "v_max_mps", v_max_mps,
                                       positive=True), int(n_points))
-        f = max_regen / (1.0 + regen_a * np.exp(-regen_b * (v / _MPH_TO_MPS + 1.0)))
+        f = max_regen / (1.0 + regen_a * np.exp(-regen_b * (v / MPS_PER_MPH + 1.0)))
         f[0] = 0.0
         return cls(v, f)
 

@@ -36,6 +36,7 @@ import numpy as np
 import numpy.typing as npt
 
 from drivelines.errors import InputFileError, ParameterError, suggest
+from drivelines.units import M_PER_MI, MPS_PER_KPH, MPS_PER_MPH
 
 __all__ = [
     "BUNDLED_CYCLES",
@@ -53,11 +54,6 @@ __all__ = [
     "repeat",
     "stitch",
 ]
-
-# --- unit conversions (exact by definition) --------------------------------------------------
-MPS_PER_MPH = 0.44704
-MPS_PER_KPH = 1.0 / 3.6
-M_PER_MI = 1609.344
 
 #: Speeds at or below this value (m/s) count as standstill for ``stops`` and ``idle_fraction``.
 #: The smallest non-zero speed in the EPA schedules is 0.1 mph (0.0447 m/s).

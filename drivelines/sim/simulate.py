@@ -61,6 +61,8 @@ import numpy as np
 from drivelines.cycles.cycles import M_PER_MI, Cycle, check_trace
 from drivelines.errors import InfeasibleError, ParameterError
 from drivelines.fileio import write_atomic
+from drivelines.results import jsonable
+from drivelines.units import J_PER_WH
 from drivelines.vehicle.vehicle import DRIVER_KG, G_STANDARD, Vehicle
 
 __all__ = [
@@ -75,7 +77,6 @@ __all__ = [
     "write_atomic",
 ]
 
-J_PER_WH = 3600.0
 _EPS_V = 1e-6          # m/s: "standing"
 _SOC_PASSES = 3
 
@@ -253,21 +254,9 @@ class SimResult:
 
     def to_json(self, path: str | os.PathLike) -> Path:
         """Write ``{"summary": ..., "series": {...}}`` as JSON, atomically."""
-        doc = {"summary": _jsonable(self.summary()),
+        doc = {"summary": jsonable(self.summary()),
                "series": {k: [float(x) for x in v] for k, v in self.series.items()}}
         return write_atomic(path, lambda fh: json.dump(doc, fh))
-
-
-def _jsonable(obj):
-    if isinstance(obj, dict):
-        return {k: _jsonable(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple)):
-        return [_jsonable(v) for v in obj]
-    if isinstance(obj, float) and not math.isfinite(obj):
-        return None
-    if isinstance(obj, np.generic):
-        return _jsonable(obj.item())
-    return obj
 
 
 def _mean_speed(s: Mapping[str, np.ndarray]) -> np.ndarray:

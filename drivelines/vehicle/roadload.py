@@ -43,6 +43,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from drivelines.errors import ParameterError
+from drivelines.units import G_STANDARD, LBF_TO_N, MPS_PER_MPH
 
 __all__ = [
     "G_STANDARD",
@@ -58,14 +59,9 @@ __all__ = [
     "fit_coastdown",
 ]
 
-#: Standard gravity, m/s^2 (CGPM 1901).
-G_STANDARD = 9.80665
 #: Density of dry air at 20 degC and 101.325 kPa, kg/m^3.
 RHO_AIR_STANDARD = 1.2041
-#: One pound-force in newtons (exact by definition: 0.45359237 kg x 9.80665 m/s^2).
-LBF_TO_N = 4.4482216152605
-#: One mile per hour in m/s (exact: 1609.344 m / 3600 s).
-MPH_TO_MPS = 0.44704
+MPH_TO_MPS = MPS_PER_MPH  # the name this module has always exported
 
 
 def _check_finite(where: str, name: str, value: float, *, positive: bool = False,

@@ -42,6 +42,7 @@ from typing import Any
 import numpy as np
 
 from drivelines.errors import InputFileError, ParameterError, finite_number, suggest
+from drivelines.units import G_STANDARD
 from drivelines.vehicle.spec import VehicleSpec, load_spec
 
 __all__ = [
@@ -56,8 +57,6 @@ __all__ = [
     "vehicle_spec",
 ]
 
-#: Standard gravity, m/s^2.
-G_STANDARD = 9.80665
 #: 300 lb in kg (EPA test load on top of the curb weight, 40 CFR 86.129-00).
 EPA_TEST_LOAD_KG = 300 * 0.45359237
 #: One driver, kg (ISO 2416 / EU "mass in running order" convention).

@@ -36,6 +36,7 @@ import numpy as np
 from drivelines.cycles.cycles import M_PER_MI, Cycle, load_cycle
 from drivelines.errors import ParameterError
 from drivelines.sim.simulate import SimResult, backward, recharge_energy_wh
+from drivelines.units import WH_PER_GALLON
 
 __all__ = [
     "ADJUSTMENT_FACTOR",
@@ -48,8 +49,6 @@ __all__ = [
     "mpge",
 ]
 
-#: Energy content of one gallon of gasoline used by EPA for MPGe, W h.
-WH_PER_GALLON = 33705.0
 #: Derived 5-cycle adjustment factor applied to BEV 2-cycle results (EPA).
 ADJUSTMENT_FACTOR = 0.7
 #: City share of the combined figures (EPA 55/45).

@@ -25,12 +25,11 @@ import numpy as np
 from drivelines.components.apu import ApuTable
 from drivelines.cycles.cycles import Cycle, load_cycle
 from drivelines.errors import InfeasibleError, ParameterError
+from drivelines.units import LITRES_PER_GALLON, M_PER_MI
 
 #: Engine-speed grid of the thesis configuration (Table 5.5): 10 points over 0-4500 rpm.
 THESIS_SPEED_GRID_RPM = np.linspace(0.0, 4500.0, 10)
-#: Grams of gasoline per US gallon at the given density.
-LITRES_PER_GALLON = 3.785411784
-METRES_PER_MILE = 1609.344
+METRES_PER_MILE = M_PER_MI  # the name this module has always exported
 
 
 @dataclass(frozen=True)

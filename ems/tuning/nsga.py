@@ -43,6 +43,7 @@ import numpy as np
 from pymoo.core.problem import Problem
 
 from drivelines.errors import ParameterError, suggest
+from drivelines.results import jsonable
 
 #: Strategies that can be tuned and their parameter names, in the order of the GA variables.
 TUNABLE = {"recms": ("r_chg", "r_dis", "d_ex"), "ecms": ("s_chg", "s_dis")}
@@ -528,23 +529,9 @@ class TuningResult:
         if extra:
             entry.update(extra)
         data[self.strategy] = entry
-        text = json.dumps(_jsonable(data), indent=2, sort_keys=False) + "\n"
+        text = json.dumps(jsonable(data), indent=2, sort_keys=False) + "\n"
         _write_atomic(path, text.encode())
         return path
-
-
-def _jsonable(obj):
-    if isinstance(obj, dict):
-        return {str(k): _jsonable(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple)):
-        return [_jsonable(v) for v in obj]
-    if isinstance(obj, np.ndarray):
-        return _jsonable(obj.tolist())
-    if isinstance(obj, np.generic):
-        obj = obj.item()
-    if isinstance(obj, float) and not math.isfinite(obj):
-        return None
-    return obj
 
 
 def _write_atomic(path: Path, data: bytes) -> None:

@@ -28,11 +28,6 @@ pytestmark = pytest.mark.skipif(not (SHARED / "sc03.csv").is_file(),
 
 
 @pytest.fixture(scope="module")
-def bevx():
-    return get_vehicle("bevx")
-
-
-@pytest.fixture(scope="module")
 def five(bevx):
     return csp.five_cycle(bevx, "recms", SHARED, dp_reference=False, keep_results=True)
 

@@ -33,11 +33,6 @@ DP_POINTS = 800
 CS_TOL_PCT = 0.01          # |final SOC deviation| of a charge-sustaining run, SOC points
 
 
-@pytest.fixture(scope="module")
-def bevx():
-    return get_vehicle("bevx")
-
-
 _problems: dict = {}
 
 

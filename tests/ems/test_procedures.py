@@ -17,7 +17,6 @@ import pytest
 from drivelines.cycles.cycles import M_PER_MI, load_cycle
 from drivelines.errors import ParameterError
 from drivelines.sim.simulate import backward
-from drivelines.vehicle.vehicle import get_vehicle
 from ems.procedures.bev import (
     ADJUSTMENT_FACTOR,
     WH_PER_GALLON,
@@ -26,11 +25,6 @@ from ems.procedures.bev import (
     label,
     mpge,
 )
-
-
-@pytest.fixture(scope="module")
-def spark():
-    return get_vehicle("spark_ev")
 
 
 @pytest.fixture(scope="module")

@@ -31,21 +31,6 @@ from drivelines.vehicle.vehicle import get_vehicle
 
 
 @pytest.fixture(scope="module")
-def spark():
-    return get_vehicle("spark_ev")
-
-
-@pytest.fixture(scope="module")
-def udds():
-    return load_cycle("udds")
-
-
-@pytest.fixture(scope="module")
-def hwfet():
-    return load_cycle("hwfet")
-
-
-@pytest.fixture(scope="module")
 def sc03():
     path = SHARED_CYCLES / "sc03.csv"
     if not path.is_file():

@@ -23,11 +23,6 @@ from drivelines.vehicle.vehicle import (
 LBF, MPH = 4.4482216152605, 0.44704
 
 
-@pytest.fixture(scope="module")
-def spark():
-    return get_vehicle("spark_ev")
-
-
 def test_registry_lists_spark_ev():
     assert "spark_ev" in available_vehicles()
 

@@ -1,0 +1,36 @@
+"""Fixtures shared by the test packages (one vehicle or cycle object per test session).
+
+Vehicles and cycles are immutable (``with_params`` / ``segment`` return new objects), so one
+instance per session is safe to share; the compiled drivelines are cached behind them anyway.
+"""
+
+from __future__ import annotations
+
+import pytest
+
+from drivelines.cycles import load_cycle
+from drivelines.vehicle import get_vehicle
+
+
+@pytest.fixture(scope="session")
+def spark():
+    """The bundled 2015 Chevrolet Spark EV (``drivelines/data/vehicles/spark_ev.toml``)."""
+    return get_vehicle("spark_ev")
+
+
+@pytest.fixture(scope="session")
+def bevx():
+    """The bundled BEVx: the Spark EV with the range-extending APU."""
+    return get_vehicle("bevx")
+
+
+@pytest.fixture(scope="session")
+def udds():
+    """The bundled UDDS schedule (1 Hz, 1369 s)."""
+    return load_cycle("udds")
+
+
+@pytest.fixture(scope="session")
+def hwfet():
+    """The bundled HWFET schedule (1 Hz, 765 s)."""
+    return load_cycle("hwfet")
