@@ -67,8 +67,10 @@ def main(argv=None) -> int:
     try:
         import fastsim as fsim
     except ImportError:
-        print("bench_bev_vs_fastsim: fastsim is not installed (pip install 'fastsim>=3', "
-              "the 'bench' extra); nothing to compare against.")
+        print(
+            "bench_bev_vs_fastsim: fastsim is not installed (pip install 'fastsim>=3', "
+            "the 'bench' extra); nothing to compare against."
+        )
         return 0
 
     from drivelines.cycles.cycles import load_cycle
@@ -78,8 +80,10 @@ def main(argv=None) -> int:
     vehicle = get_vehicle("spark_ev")
     bevs = _fastsim_bevs(fsim)
     if not bevs:
-        print("bench_bev_vs_fastsim: this fastsim ships no BEV vehicle resource; nothing to "
-              "compare against.")
+        print(
+            "bench_bev_vs_fastsim: this fastsim ships no BEV vehicle resource; nothing to "
+            "compare against."
+        )
         return 0
     rows = []
     for cycle_name in ("udds", "hwfet"):
@@ -89,30 +93,51 @@ def main(argv=None) -> int:
         for bev in bevs:
             veh = fsim.Vehicle.from_resource(bev)
 
-            theirs = _median_s(lambda sd: sd.run(), max(5, args.repeat // 2),
-                               setup=lambda veh=veh, fs_cyc=fs_cyc: fsim.SimDrive(veh, fs_cyc))
-            rows.append({"cycle": cycle_name, "fastsim_vehicle": bev, "ours_ms": ours * 1e3,
-                         "fastsim_ms": theirs * 1e3, "ratio": theirs / ours})
+            theirs = _median_s(
+                lambda sd: sd.run(),
+                max(5, args.repeat // 2),
+                setup=lambda veh=veh, fs_cyc=fs_cyc: fsim.SimDrive(veh, fs_cyc),
+            )
+            rows.append(
+                {
+                    "cycle": cycle_name,
+                    "fastsim_vehicle": bev,
+                    "ours_ms": ours * 1e3,
+                    "fastsim_ms": theirs * 1e3,
+                    "ratio": theirs / ours,
+                }
+            )
     udds = load_cycle("udds")
     t_fwd = _median_s(lambda _: forward(vehicle, udds, dt_s=0.1), max(3, args.repeat // 5))
     fwd_rate = udds.duration_s / t_fwd
     primary = [r for r in rows if r["fastsim_vehicle"] == bevs[0]]
     ok = all(r["ratio"] >= GOAL_RATIO for r in primary)
-    result = {"fastsim_version": getattr(fsim, "__version__", "3.x"), "rows": rows,
-              "forward_udds_s": t_fwd, "forward_sim_s_per_wall_s": fwd_rate,
-              "goal_ratio": GOAL_RATIO, "goal_met": ok}
+    result = {
+        "fastsim_version": getattr(fsim, "__version__", "3.x"),
+        "rows": rows,
+        "forward_udds_s": t_fwd,
+        "forward_sim_s_per_wall_s": fwd_rate,
+        "goal_ratio": GOAL_RATIO,
+        "goal_met": ok,
+    }
     if args.json:
         print(json.dumps(result, indent=2))
         return 0
     print(f"backward simulation, median of repeats (fastsim {result['fastsim_version']})")
     print(f"{'cycle':6s} {'FASTSim vehicle':36s} {'ours':>9s} {'FASTSim':>9s} {'ratio':>7s}")
     for r in rows:
-        print(f"{r['cycle']:6s} {r['fastsim_vehicle']:36s} {r['ours_ms']:7.2f}ms "
-              f"{r['fastsim_ms']:7.2f}ms {r['ratio']:6.1f}x")
-    print(f"goal: ours >= {GOAL_RATIO:g}x faster than FASTSim ({bevs[0]}): "
-          f"{'met' if ok else 'NOT met'}")
-    print(f"forward simulation (PI driver, dt 0.1 s, UDDS {udds.duration_s:g} s): "
-          f"{t_fwd * 1e3:.0f} ms = {fwd_rate:,.0f} simulated s per wall s")
+        print(
+            f"{r['cycle']:6s} {r['fastsim_vehicle']:36s} {r['ours_ms']:7.2f}ms "
+            f"{r['fastsim_ms']:7.2f}ms {r['ratio']:6.1f}x"
+        )
+    print(
+        f"goal: ours >= {GOAL_RATIO:g}x faster than FASTSim ({bevs[0]}): "
+        f"{'met' if ok else 'NOT met'}"
+    )
+    print(
+        f"forward simulation (PI driver, dt 0.1 s, UDDS {udds.duration_s:g} s): "
+        f"{t_fwd * 1e3:.0f} ms = {fwd_rate:,.0f} simulated s per wall s"
+    )
     return 0
 
 

@@ -38,8 +38,7 @@ GOAL_S = 1.0
 GOALS_S = {"numeric": 0.010, "exact": 1.0, "generic": 5.0}
 GOAL_MAX_STATES = 6
 #: The five topologies of issue 8, written as examples.
-EXAMPLES = ("two_speed_ev", "p2_six_speed", "awd_dual_motor", "prius_two_planetary",
-            "volt_like")
+EXAMPLES = ("two_speed_ev", "p2_six_speed", "awd_dual_motor", "prius_two_planetary", "volt_like")
 
 
 def chain30() -> Topology:
@@ -69,7 +68,7 @@ def timed(fn, repeat: int) -> tuple[float, float]:
 def _fmu_export(model, folder: Path, repeat: int) -> tuple[float, float] | str:
     try:
         return timed(lambda: model.to_fmu(folder / f"{model.name}.fmu"), max(1, repeat // 2))
-    except DrivelineError as exc:        # no C compiler or no FMI headers here: say so
+    except DrivelineError as exc:  # no C compiler or no FMI headers here: say so
         return f"skipped: {exc}"
 
 
@@ -85,15 +84,16 @@ def example_rows(repeat: int, fmu: bool) -> list[dict]:
             numeric = analyse(model)
             exact = analyse_exact(model)
             row = {
-                "model": name, "states": len(model.states),
+                "model": name,
+                "states": len(model.states),
                 "compile_s": compile_s,
                 "numeric_s": timed(lambda model=model: analyse(model), repeat),
                 "exact_s": timed(lambda model=model: analyse_exact(model), repeat),
-                "generic_s": timed(lambda model=model: analyse_symbolic(model),
-                                   max(1, repeat // 2)),
+                "generic_s": timed(
+                    lambda model=model: analyse_symbolic(model), max(1, repeat // 2)
+                ),
                 "ranks": [exact.controllability_rank, exact.observability_rank],
-                "numeric_equals_exact": (numeric.controllability_rank,
-                                         numeric.observability_rank)
+                "numeric_equals_exact": (numeric.controllability_rank, numeric.observability_rank)
                 == (exact.controllability_rank, exact.observability_rank),
             }
             if fmu:
@@ -120,8 +120,9 @@ def main(argv=None) -> int:
     rows = {
         "compile hybrid_p0p4 (symbolic)": timed(lambda: templates.get("hybrid_p0p4").compile(), r),
         "compile 30-block chain (symbolic)": timed(lambda: chain30().compile(), r),
-        "generic_flexible compile + generic verdict":
-            timed(lambda: analyse_symbolic(templates.get("generic_flexible").compile()), r),
+        "generic_flexible compile + generic verdict": timed(
+            lambda: analyse_symbolic(templates.get("generic_flexible").compile()), r
+        ),
         "split (planetary) compile": timed(lambda: templates.get("split").compile(), r),
     }
     model = templates.get("generic_flexible").compile()
@@ -132,10 +133,18 @@ def main(argv=None) -> int:
     }
     examples = example_rows(r, fmu=not args.no_fmu)
     if args.json:
-        print(json.dumps({"goal_s": GOAL_S, "goals_s": GOALS_S,
-                          "first_run_s": {k: v[0] for k, v in rows.items()},
-                          "median_s": {k: v[1] for k, v in {**rows, **extra}.items()},
-                          "examples": examples}, indent=2))
+        print(
+            json.dumps(
+                {
+                    "goal_s": GOAL_S,
+                    "goals_s": GOALS_S,
+                    "first_run_s": {k: v[0] for k, v in rows.items()},
+                    "median_s": {k: v[1] for k, v in {**rows, **extra}.items()},
+                    "examples": examples,
+                },
+                indent=2,
+            )
+        )
         return 0
     print(f"{'benchmark':56s} {'first':>9s} {'median':>9s}  goal (first run)")
     for name, (first, med) in rows.items():
@@ -145,22 +154,31 @@ def main(argv=None) -> int:
         print(f"{name:56s} {first * 1e3:6.2f} ms {med * 1e3:6.3f} ms")
     print()
     print("example topologies (default mode), first / median in ms")
-    print(f"{'model':20s} {'n':>2s} {'compile':>15s} {'numeric':>13s} {'exact':>13s} "
-          f"{'generic':>13s} {'FMU export':>15s}  ranks ==exact goals")
+    print(
+        f"{'model':20s} {'n':>2s} {'compile':>15s} {'numeric':>13s} {'exact':>13s} "
+        f"{'generic':>13s} {'FMU export':>15s}  ranks ==exact goals"
+    )
     for e in examples:
         cells = [f"{1e3 * a:6.0f} /{1e3 * b:6.0f}" for a, b in (e["compile_s"],)]
-        cells += [f"{1e3 * a:5.1f} /{1e3 * b:5.2f}" for a, b in
-                  (e["numeric_s"], e["exact_s"], e["generic_s"])]
+        cells += [
+            f"{1e3 * a:5.1f} /{1e3 * b:5.2f}"
+            for a, b in (e["numeric_s"], e["exact_s"], e["generic_s"])
+        ]
         fmu = e.get("fmu_export_s", "-")
-        fmu_cell = (f"{1e3 * fmu[0]:6.0f} /{1e3 * fmu[1]:6.0f}" if isinstance(fmu, tuple)
-                    else str(fmu)[:15])
-        print(f"{e['model']:20s} {e['states']:2d} {cells[0]:>15s} {cells[1]:>13s} "
-              f"{cells[2]:>13s} {cells[3]:>13s} {fmu_cell:>15s}  {e['ranks'][0]},"
-              f"{e['ranks'][1]:<4d} {'yes' if e['numeric_equals_exact'] else 'NO':6s} "
-              f"{'met' if _goals_met(e) else 'MISSED'}")
-    print(f"goals: numeric median < {1e3 * GOALS_S['numeric']:.0f} ms and equal to the exact "
-          f"ranks; for <= {GOAL_MAX_STATES} states exact < {GOALS_S['exact']:g} s and generic "
-          f"< {GOALS_S['generic']:g} s on the first run")
+        fmu_cell = (
+            f"{1e3 * fmu[0]:6.0f} /{1e3 * fmu[1]:6.0f}" if isinstance(fmu, tuple) else str(fmu)[:15]
+        )
+        print(
+            f"{e['model']:20s} {e['states']:2d} {cells[0]:>15s} {cells[1]:>13s} "
+            f"{cells[2]:>13s} {cells[3]:>13s} {fmu_cell:>15s}  {e['ranks'][0]},"
+            f"{e['ranks'][1]:<4d} {'yes' if e['numeric_equals_exact'] else 'NO':6s} "
+            f"{'met' if _goals_met(e) else 'MISSED'}"
+        )
+    print(
+        f"goals: numeric median < {1e3 * GOALS_S['numeric']:.0f} ms and equal to the exact "
+        f"ranks; for <= {GOAL_MAX_STATES} states exact < {GOALS_S['exact']:g} s and generic "
+        f"< {GOALS_S['generic']:g} s on the first run"
+    )
     return 0
 
 

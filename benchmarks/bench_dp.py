@@ -62,23 +62,24 @@ GOAL_S = 1.0
 REPO = Path(__file__).resolve().parents[1]
 UDDS = REPO / "drivelines" / "data" / "cycles" / "udds.csv"
 
-DT = 1.0                                  # s
+DT = 1.0  # s
 SOC_GRID = np.linspace(0.050, 0.065, 2600)
-SPEEDS = np.arange(10) * 500.0            # rpm
-SHIFTS = np.array([-500.0, 0.0, 500.0])   # rpm per step
+SPEEDS = np.arange(10) * 500.0  # rpm
+SHIFTS = np.array([-500.0, 0.0, 500.0])  # rpm per step
 SOC_FINAL = (0.0649, 0.0651)
 X0 = (0.065, 0.0)
 
-V_OC = 96 * 3.55                          # V
-R_BATT = 0.1                              # ohm
-Q_AH = 66.0                               # Ah
-I_MAX = 250.0                             # A
+V_OC = 96 * 3.55  # V
+R_BATT = 0.1  # ohm
+Q_AH = 66.0  # Ah
+I_MAX = 250.0  # A
 #: APU electrical power [W] and fuel rate [g/s] at each engine speed of SPEEDS
 P_APU = np.array([0, 0, 0, 5, 10, 15, 20, 25, 30, 35], float) * 1e3
 ETA_APU = np.array([1, 1, 1, 0.26, 0.29, 0.31, 0.32, 0.32, 0.31, 0.30])
-LHV = 42.6e6                              # J/kg
+LHV = 42.6e6  # J/kg
 FUEL_RATE = np.where(P_APU > 0, P_APU / (ETA_APU * LHV) * 1e3, 0.0) + np.where(
-    SPEEDS >= 1000, 0.10, 0.0)
+    SPEEDS >= 1000, 0.10, 0.0
+)
 
 
 #: A shortened cycle ends like the UDDS does: braking at this rate [m/s^2], then standing still
@@ -99,9 +100,10 @@ def cycle_speed(n_steps: int | None = None, path: Path = UDDS) -> np.ndarray:
     v = data[:, 1]
     if n_steps is None or n_steps >= v.size - 1:
         return v
-    v = v[:n_steps + 1]
-    brake = np.maximum(v[-1] - SHORT_BRAKE * np.arange(1, int(np.ceil(v[-1] / SHORT_BRAKE)) + 1),
-                       0.0)
+    v = v[: n_steps + 1]
+    brake = np.maximum(
+        v[-1] - SHORT_BRAKE * np.arange(1, int(np.ceil(v[-1] / SHORT_BRAKE)) + 1), 0.0
+    )
     return np.concatenate([v, brake, np.zeros(SHORT_STAND_S)])
 
 
@@ -132,15 +134,23 @@ def make_model(p_demand: np.ndarray):
         bad = bad | (w_next < 0) | (w_next > SPEEDS[-1])
         # only this line is full-size (controls x SOC x speed); the rest stays broadcast
         return (soc + dsoc, w_next), FUEL_RATE[i] * DT, bad
+
     return model
 
 
 def make_problem(cycle_steps: int | None = None) -> dp.DPProblem:
     """The thesis-configuration problem over the UDDS or a shortened one (see cycle_speed)."""
     p_demand = power_demand(cycle_steps)
-    return dp.DPProblem([SOC_GRID, SPEEDS], [SHIFTS], p_demand.size, make_model(p_demand),
-                        [SOC_FINAL, (0.0, 0.0)], discrete=[False, True],
-                        state_names=["soc", "engine_speed"], control_names=["shift"])
+    return dp.DPProblem(
+        [SOC_GRID, SPEEDS],
+        [SHIFTS],
+        p_demand.size,
+        make_model(p_demand),
+        [SOC_FINAL, (0.0, 0.0)],
+        discrete=[False, True],
+        state_names=["soc", "engine_speed"],
+        control_names=["shift"],
+    )
 
 
 def plain_numpy_dp(cycle_steps: int | None = None, x0=X0) -> dict:
@@ -170,8 +180,9 @@ def plain_numpy_dp(cycle_steps: int | None = None, x0=X0) -> dict:
                 dsoc, bad = battery_step(p_demand[k] - P_APU[iw_next])
                 if bad:
                     continue
-                j_next = np.interp(SOC_GRID + dsoc, SOC_GRID, J[:, iw_next],
-                                   left=np.inf, right=np.inf)
+                j_next = np.interp(
+                    SOC_GRID + dsoc, SOC_GRID, J[:, iw_next], left=np.inf, right=np.inf
+                )
                 candidates[j, :, iw] = FUEL_RATE[iw_next] * DT + j_next
         J = np.min(candidates, axis=0)
         tables[k] = J
@@ -188,8 +199,12 @@ def plain_numpy_dp(cycle_steps: int | None = None, x0=X0) -> dict:
             if bad:
                 continue
             total = FUEL_RATE[iw_next] * DT + np.interp(
-                soc + dsoc, SOC_GRID, tables[k + 1][:, iw_next].astype(float),
-                left=np.inf, right=np.inf)
+                soc + dsoc,
+                SOC_GRID,
+                tables[k + 1][:, iw_next].astype(float),
+                left=np.inf,
+                right=np.inf,
+            )
             if total < best[0]:
                 best = (total, (soc + dsoc, iw_next))
         if best[1] is None:
@@ -220,7 +235,7 @@ def plain_numpy_bevx_dp(problem, soc_points: int = 2600, final_tol: float = 1e-4
     n_speed = problem.speed_grid_rpm.size
     soc_grid = np.linspace(problem.soc_min, problem.soc_max, soc_points)
     shifts = np.array([-1, 0, 1])
-    nxt = apu.next_index(np.arange(n_speed)[None, :], shifts[:, None])        # (shift, node)
+    nxt = apu.next_index(np.arange(n_speed)[None, :], shifts[:, None])  # (shift, node)
     fuel_rate, power, _ = apu.stage(np.arange(n_speed)[None, :], nxt)
     lo, hi = problem.soc_target - final_tol, problem.soc_target + final_tol
     J = np.full((soc_points, n_speed), np.inf)
@@ -236,19 +251,28 @@ def plain_numpy_bevx_dp(problem, soc_points: int = 2600, final_tol: float = 1e-4
         ok = ok.reshape(soc_points, shifts.size, n_speed)
         for j in range(shifts.size):
             for e in range(n_speed):
-                j_next = np.interp(soc_next[:, j, e], soc_grid, J[:, nxt[j, e]],
-                                   left=np.inf, right=np.inf)
-                candidates[j, :, e] = np.where(ok[:, j, e], fuel_rate[j, e] * dt + j_next,
-                                               np.inf)
+                j_next = np.interp(
+                    soc_next[:, j, e], soc_grid, J[:, nxt[j, e]], left=np.inf, right=np.inf
+                )
+                candidates[j, :, e] = np.where(ok[:, j, e], fuel_rate[j, e] * dt + j_next, np.inf)
         J = np.min(candidates, axis=0)
         tables[k] = J
     soc, e = float(problem.soc_initial), 0
     fuel = 0.0
     for k in range(n):
         out = problem.step(k, np.full(shifts.size, soc), np.full(shifts.size, e), nxt[:, e])
-        total = np.where(out.feasible, out.fuel_g, np.inf) + np.array([
-            np.interp(out.soc_next[j], soc_grid, tables[k + 1][:, nxt[j, e]].astype(float),
-                      left=np.inf, right=np.inf) for j in range(shifts.size)])
+        total = np.where(out.feasible, out.fuel_g, np.inf) + np.array(
+            [
+                np.interp(
+                    out.soc_next[j],
+                    soc_grid,
+                    tables[k + 1][:, nxt[j, e]].astype(float),
+                    left=np.inf,
+                    right=np.inf,
+                )
+                for j in range(shifts.size)
+            ]
+        )
         j = int(np.argmin(total))
         if not np.isfinite(total[j]):
             raise RuntimeError(f"plain numpy BEVx DP: infeasible at step {k}")
@@ -267,18 +291,24 @@ def real_problem(repeat: int) -> dict:
     def solve_real():
         return dp.solve(build_dp(problem), x0)
 
-    solve_real()                                                  # warm-up
+    solve_real()  # warm-up
     sol, t_solve = timed(solve_real, repeat)
     run, t_run = timed(lambda: run_dp(problem), repeat)
-    plain_numpy_bevx_dp(problem)                                  # warm-up
+    plain_numpy_bevx_dp(problem)  # warm-up
     ref, t_plain = timed(lambda: plain_numpy_bevx_dp(problem), repeat)
-    return {"steps": problem.n_steps, "evaluations": sol.evaluations,
-            "solve_median_s": t_solve, "run_median_s": t_run,
-            "evaluations_per_s": sol.evaluations / t_solve,
-            "fuel_g": run.summary["fuel_g"], "soc_final": run.summary["soc_final"],
-            "plain_numpy_median_s": t_plain, "plain_numpy_fuel_g": ref["fuel_g"],
-            "ratio_plain_over_ours": t_plain / t_solve,
-            "fuel_agrees_0.5pct": bool(run.summary["fuel_g"] <= ref["fuel_g"] * 1.005)}
+    return {
+        "steps": problem.n_steps,
+        "evaluations": sol.evaluations,
+        "solve_median_s": t_solve,
+        "run_median_s": t_run,
+        "evaluations_per_s": sol.evaluations / t_solve,
+        "fuel_g": run.summary["fuel_g"],
+        "soc_final": run.summary["soc_final"],
+        "plain_numpy_median_s": t_plain,
+        "plain_numpy_fuel_g": ref["fuel_g"],
+        "ratio_plain_over_ours": t_plain / t_solve,
+        "fuel_agrees_0.5pct": bool(run.summary["fuel_g"] <= ref["fuel_g"] * 1.005),
+    }
 
 
 def timed(fn, repeat: int = 3):
@@ -300,11 +330,11 @@ def jit_first_call(backend: str) -> dict:
     dp.solve(make_problem(20), X0, backend="numba")
     elapsed = time.perf_counter() - t0
     from ems.dp import _kernels as _dp_kernels
+
     kernels = [_dp_kernels.backward_step, _dp_kernels.forward_candidates]
     hits = sum(sum(k.stats.cache_hits.values()) for k in kernels)
     misses = sum(sum(k.stats.cache_misses.values()) for k in kernels)
-    return {"backend": "numba", "first_call_s": elapsed, "cache_hits": hits,
-            "cache_misses": misses}
+    return {"backend": "numba", "first_call_s": elapsed, "cache_hits": hits, "cache_misses": misses}
 
 
 def cold_jit_s() -> float:
@@ -312,26 +342,41 @@ def cold_jit_s() -> float:
     with tempfile.TemporaryDirectory() as cache:
         env = dict(os.environ, NUMBA_CACHE_DIR=cache)
         here = str(Path(__file__).parent)
-        code = (f"import time, sys; sys.path.insert(0, {here!r}); import bench_dp as b; "
-                "t = time.perf_counter(); b.dp.solve(b.make_problem(20), b.X0, "
-                "backend='numba'); print(time.perf_counter() - t)")
-        out = subprocess.run([sys.executable, "-c", code], env=env, check=True,
-                             capture_output=True, text=True)
+        code = (
+            f"import time, sys; sys.path.insert(0, {here!r}); import bench_dp as b; "
+            "t = time.perf_counter(); b.dp.solve(b.make_problem(20), b.X0, "
+            "backend='numba'); print(time.perf_counter() - t)"
+        )
+        out = subprocess.run(
+            [sys.executable, "-c", code], env=env, check=True, capture_output=True, text=True
+        )
         return float(out.stdout.strip().splitlines()[-1])
 
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--cycle-steps", type=int, default=None,
-                    help="solve only the first N steps of the UDDS (default: all 1369)")
+    ap.add_argument(
+        "--cycle-steps",
+        type=int,
+        default=None,
+        help="solve only the first N steps of the UDDS (default: all 1369)",
+    )
     ap.add_argument("--backend", default="auto", choices=dp.BACKENDS)
     ap.add_argument("--repeat", type=int, default=3, help="timed runs after the warm-up")
-    ap.add_argument("--cold-jit", action=argparse.BooleanOptionalAction, default=None,
-                    help="measure the numba compile time with an empty cache, in a subprocess "
-                         "(default: on for the full cycle, off for --cycle-steps)")
-    ap.add_argument("--real", action=argparse.BooleanOptionalAction, default=None,
-                    help="also time the real BEVx problem of 'ems run bevx udds --strategy dp' "
-                         "(default: on for the full cycle)")
+    ap.add_argument(
+        "--cold-jit",
+        action=argparse.BooleanOptionalAction,
+        default=None,
+        help="measure the numba compile time with an empty cache, in a subprocess "
+        "(default: on for the full cycle, off for --cycle-steps)",
+    )
+    ap.add_argument(
+        "--real",
+        action=argparse.BooleanOptionalAction,
+        default=None,
+        help="also time the real BEVx problem of 'ems run bevx udds --strategy dp' "
+        "(default: on for the full cycle)",
+    )
     ap.add_argument("--json", action="store_true")
     args = ap.parse_args(argv)
     if args.cycle_steps is not None and args.cycle_steps < 1:
@@ -348,7 +393,7 @@ def main(argv=None) -> int:
     problem = make_problem(cycle_steps)
     n_steps = problem.n_steps
     full = cycle_steps is None or n_steps == power_demand().size
-    dp.solve(problem, x0, backend=backend)                       # warm-up
+    dp.solve(problem, x0, backend=backend)  # warm-up
     sol, t_ours = timed(lambda: dp.solve(problem, x0, backend=backend), args.repeat)
     tracemalloc.start()
     dp.solve(problem, x0, backend=backend)
@@ -357,24 +402,38 @@ def main(argv=None) -> int:
     rss_after_ours = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024
     _, t_model = timed(lambda: model_only(problem), args.repeat)
 
-    plain_numpy_dp(cycle_steps, x0)                               # warm-up
+    plain_numpy_dp(cycle_steps, x0)  # warm-up
     ref, t_plain = timed(lambda: plain_numpy_dp(cycle_steps, x0), args.repeat)
 
     fuel_diff = abs(sol.total_cost - ref["fuel_g"]) / ref["fuel_g"]
     result = {
-        "problem": {"cycle": "udds" if full else f"udds first {cycle_steps} s + stop",
-                    "steps": n_steps, "grid": list(problem.grid_shape),
-                    "controls": problem.n_controls, "x0": list(x0),
-                    "evaluations": sol.evaluations},
-        "ours": {"backend": backend, "median_s": t_ours, "repeat": args.repeat,
-                 "model_s": t_model, "kernel_threads": _threads(backend, problem),
-                 "evaluations_per_s": sol.evaluations / t_ours,
-                 "peak_traced_bytes": peak_traced, "maxrss_bytes": rss_after_ours,
-                 "fuel_g": sol.total_cost, "final_soc": float(sol.states[-1, 0]),
-                 "final_speed_rpm": float(sol.states[-1, 1])},
-        "plain_numpy": {"median_s": t_plain, "fuel_g": ref["fuel_g"],
-                        "final_soc": ref["final_soc"],
-                        "final_speed_rpm": float(ref["final_speed_rpm"])},
+        "problem": {
+            "cycle": "udds" if full else f"udds first {cycle_steps} s + stop",
+            "steps": n_steps,
+            "grid": list(problem.grid_shape),
+            "controls": problem.n_controls,
+            "x0": list(x0),
+            "evaluations": sol.evaluations,
+        },
+        "ours": {
+            "backend": backend,
+            "median_s": t_ours,
+            "repeat": args.repeat,
+            "model_s": t_model,
+            "kernel_threads": _threads(backend, problem),
+            "evaluations_per_s": sol.evaluations / t_ours,
+            "peak_traced_bytes": peak_traced,
+            "maxrss_bytes": rss_after_ours,
+            "fuel_g": sol.total_cost,
+            "final_soc": float(sol.states[-1, 0]),
+            "final_speed_rpm": float(sol.states[-1, 1]),
+        },
+        "plain_numpy": {
+            "median_s": t_plain,
+            "fuel_g": ref["fuel_g"],
+            "final_soc": ref["final_soc"],
+            "final_speed_rpm": float(ref["final_speed_rpm"]),
+        },
         "ratio_plain_over_ours": t_plain / t_ours,
         "fuel_rel_diff": fuel_diff,
         # both plans end inside the final window; ours may end elsewhere in it (the level set
@@ -390,43 +449,67 @@ def main(argv=None) -> int:
         print(json.dumps(result, indent=2))
     else:
         o, p = result["ours"], result["plain_numpy"]
-        print(f"DP, thesis configuration: {result['problem']['cycle']}, {n_steps} steps, grid "
-              f"{problem.grid_shape} x {problem.n_controls} controls = {sol.evaluations:,} "
-              f"state-control evaluations")
+        print(
+            f"DP, thesis configuration: {result['problem']['cycle']}, {n_steps} steps, grid "
+            f"{problem.grid_shape} x {problem.n_controls} controls = {sol.evaluations:,} "
+            f"state-control evaluations"
+        )
         verdict = ("ok" if t_ours < GOAL_S else "MISSED") if full else "n/a (short cycle)"
-        print(f"  ems.dp.grid.solve ({backend}, kernels on {o['kernel_threads']} thread(s)): "
-              f"{t_ours:.3f} s median of {args.repeat}   goal < {GOAL_S:.0f} s: {verdict}")
-        print(f"    of which the stage model (the numpy code in this script, called "
-              f"{2 * n_steps} times): {t_model:.3f} s")
-        print(f"    {o['evaluations_per_s'] / 1e6:.0f} M evaluations/s, peak traced memory "
-              f"{peak_traced / 2**20:.0f} MiB, process max RSS {rss_after_ours / 2**20:.0f} MiB")
-        print(f"    fuel {o['fuel_g']:.3f} g, final SOC {o['final_soc']:.5f}, "
-              f"final speed {o['final_speed_rpm']:.0f} rpm")
-        print(f"  plain per-step numpy DP: {t_plain:.3f} s median of {args.repeat}   "
-              f"ratio {result['ratio_plain_over_ours']:.1f}x")
-        print(f"    fuel {p['fuel_g']:.3f} g, final SOC {p['final_soc']:.5f}; fuel difference "
-              f"{100 * fuel_diff:.3f} % ({'ok' if result['fuel_agrees_0.5pct'] else 'OVER'} "
-              f"0.5 %)")
+        print(
+            f"  ems.dp.grid.solve ({backend}, kernels on {o['kernel_threads']} thread(s)): "
+            f"{t_ours:.3f} s median of {args.repeat}   goal < {GOAL_S:.0f} s: {verdict}"
+        )
+        print(
+            f"    of which the stage model (the numpy code in this script, called "
+            f"{2 * n_steps} times): {t_model:.3f} s"
+        )
+        print(
+            f"    {o['evaluations_per_s'] / 1e6:.0f} M evaluations/s, peak traced memory "
+            f"{peak_traced / 2**20:.0f} MiB, process max RSS {rss_after_ours / 2**20:.0f} MiB"
+        )
+        print(
+            f"    fuel {o['fuel_g']:.3f} g, final SOC {o['final_soc']:.5f}, "
+            f"final speed {o['final_speed_rpm']:.0f} rpm"
+        )
+        print(
+            f"  plain per-step numpy DP: {t_plain:.3f} s median of {args.repeat}   "
+            f"ratio {result['ratio_plain_over_ours']:.1f}x"
+        )
+        print(
+            f"    fuel {p['fuel_g']:.3f} g, final SOC {p['final_soc']:.5f}; fuel difference "
+            f"{100 * fuel_diff:.3f} % ({'ok' if result['fuel_agrees_0.5pct'] else 'OVER'} "
+            f"0.5 %)"
+        )
         if backend == "numba":
-            line = (f"  numba JIT, first call in this process: {jit['first_call_s']:.2f} s "
-                    f"(kernel cache hits {jit['cache_hits']}, misses {jit['cache_misses']})")
+            line = (
+                f"  numba JIT, first call in this process: {jit['first_call_s']:.2f} s "
+                f"(kernel cache hits {jit['cache_hits']}, misses {jit['cache_misses']})"
+            )
             if "cold_compile_s" in jit:
                 line += f"; compile from an empty cache: {jit['cold_compile_s']:.2f} s"
             print(line)
         if real:
             b = result["bevx"]
-            print(f"DP on the real BEVx problem (ems run bevx udds --strategy dp): {b['steps']} "
-                  f"steps, {b['evaluations']:,} evaluations")
-            print(f"  build_dp + ems.dp.grid.solve: {b['solve_median_s']:.3f} s median of "
-                  f"{args.repeat} ({b['evaluations_per_s'] / 1e6:.0f} M evaluations/s)   "
-                  f"goal < {GOAL_S:.0f} s: {'ok' if b['solve_median_s'] < GOAL_S else 'MISSED'}")
-            print(f"  whole run_dp (solve + replay through the simulation loop): "
-                  f"{b['run_median_s']:.3f} s; fuel {b['fuel_g']:.3f} g, final SOC "
-                  f"{b['soc_final']:.5f}")
-            print(f"  plain per-step numpy DP of the same problem: "
-                  f"{b['plain_numpy_median_s']:.3f} s   ratio "
-                  f"{b['ratio_plain_over_ours']:.1f}x; fuel {b['plain_numpy_fuel_g']:.3f} g "
-                  f"({'ok' if b['fuel_agrees_0.5pct'] else 'OVER'} 0.5 %)")
+            print(
+                f"DP on the real BEVx problem (ems run bevx udds --strategy dp): {b['steps']} "
+                f"steps, {b['evaluations']:,} evaluations"
+            )
+            print(
+                f"  build_dp + ems.dp.grid.solve: {b['solve_median_s']:.3f} s median of "
+                f"{args.repeat} ({b['evaluations_per_s'] / 1e6:.0f} M evaluations/s)   "
+                f"goal < {GOAL_S:.0f} s: {'ok' if b['solve_median_s'] < GOAL_S else 'MISSED'}"
+            )
+            print(
+                f"  whole run_dp (solve + replay through the simulation loop): "
+                f"{b['run_median_s']:.3f} s; fuel {b['fuel_g']:.3f} g, final SOC "
+                f"{b['soc_final']:.5f}"
+            )
+            print(
+                f"  plain per-step numpy DP of the same problem: "
+                f"{b['plain_numpy_median_s']:.3f} s   ratio "
+                f"{b['ratio_plain_over_ours']:.1f}x; fuel {b['plain_numpy_fuel_g']:.3f} g "
+                f"({'ok' if b['fuel_agrees_0.5pct'] else 'OVER'} 0.5 %)"
+            )
     ok = result["fuel_agrees_0.5pct"] and (not real or result["bevx"]["fuel_agrees_0.5pct"])
     return 0 if ok else 1
 
@@ -447,6 +530,7 @@ def _threads(backend: str, problem: dp.DPProblem) -> int:
     if backend != "numba":
         return 1
     import numba
+
     if int(np.prod(problem.grid_shape)) * problem.n_controls < dp.PARALLEL_MIN_EVALUATIONS:
         return 1
     return numba.get_num_threads()

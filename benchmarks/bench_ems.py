@@ -36,7 +36,7 @@ GOAL_DP_MB = 1024.0
 
 
 def _median_ms(fn, repeat: int) -> tuple[float, object]:
-    out = fn()                        # warm-up: imports, regen table, numba caches
+    out = fn()  # warm-up: imports, regen table, numba caches
     times = []
     for _ in range(repeat):
         t0 = time.perf_counter()
@@ -91,8 +91,9 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeat", type=int, default=5, help="timed runs per causal strategy")
     ap.add_argument("--soc-points", type=int, default=2600, help="DP SOC grid (thesis 2600)")
-    ap.add_argument("--no-tracemalloc", action="store_true",
-                    help="skip the second DP run under tracemalloc")
+    ap.add_argument(
+        "--no-tracemalloc", action="store_true", help="skip the second DP run under tracemalloc"
+    )
     ap.add_argument("--json", action="store_true", help="print one JSON object")
     args = ap.parse_args(argv)
     if args.repeat < 1 or args.soc_points < 10:
@@ -107,13 +108,19 @@ def main(argv=None) -> int:
     rows = {}
     for name in ("recms", "ecms"):
         params = THESIS_PARAMETERS[name]
-        ms, res = _median_ms(lambda name=name, params=params: run_strategy(problem, name, params),
-                             args.repeat)
-        rows[name] = {"median_ms": ms, "fuel_g": res.summary["fuel_g"],
-                      "goal_ms": GOAL_CAUSAL_MS, "goal_met": ms < GOAL_CAUSAL_MS}
+        ms, res = _median_ms(
+            lambda name=name, params=params: run_strategy(problem, name, params), args.repeat
+        )
+        rows[name] = {
+            "median_ms": ms,
+            "fuel_g": res.summary["fuel_g"],
+            "goal_ms": GOAL_CAUSAL_MS,
+            "goal_met": ms < GOAL_CAUSAL_MS,
+        }
     p = THESIS_PARAMETERS["recms"]
     base_ms, (base_fuel, base_soc) = _median_ms(
-        lambda: plain_recms(problem, p["r_chg"], p["r_dis"], p["d_ex"]), args.repeat)
+        lambda: plain_recms(problem, p["r_chg"], p["r_dis"], p["d_ex"]), args.repeat
+    )
     rows["recms"]["baseline_ms"] = base_ms
     rows["recms"]["baseline_fuel_g"] = base_fuel
     rows["recms"]["baseline_ratio"] = base_ms / rows["recms"]["median_ms"]
@@ -139,12 +146,17 @@ def main(argv=None) -> int:
     rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
     rss_mb = rss / 2**20 if sys.platform == "darwin" else rss / 1024.0
     rows["dp"] = {
-        "soc_points": args.soc_points, "wall_s": wall, "first_run_s": first,
+        "soc_points": args.soc_points,
+        "wall_s": wall,
+        "first_run_s": first,
         "solve_s": s["dp_solve_s"],
         "evaluations": s["dp_evaluations"],
         "evaluations_per_s": s["dp_evaluations"] / s["dp_solve_s"],
-        "fuel_g": s["fuel_g"], "tracemalloc_peak_mb": peak_mb, "max_rss_mb": rss_mb,
-        "goal_s": GOAL_DP_S, "goal_mb": GOAL_DP_MB,
+        "fuel_g": s["fuel_g"],
+        "tracemalloc_peak_mb": peak_mb,
+        "max_rss_mb": rss_mb,
+        "goal_s": GOAL_DP_S,
+        "goal_mb": GOAL_DP_MB,
         "goal_met": bool(wall < GOAL_DP_S and (peak_mb or rss_mb) < GOAL_DP_MB),
     }
     report = {"cycle": "udds", "steps": problem.n_steps, "parameters": "thesis", **rows}
@@ -152,23 +164,35 @@ def main(argv=None) -> int:
         print(json.dumps(report, indent=2))
         return 0
     r, e, d = rows["recms"], rows["ecms"], rows["dp"]
-    print(f"BEVx on UDDS ({problem.n_steps} steps), thesis parameters, median of "
-          f"{args.repeat}")
+    print(f"BEVx on UDDS ({problem.n_steps} steps), thesis parameters, median of {args.repeat}")
     print(f"  {'run':34s} {'time':>12s} {'goal':>10s}  fuel g")
-    print(f"  {'R-ECMS (run_strategy)':34s} {r['median_ms']:9.1f} ms {'< 20 ms':>10s}  "
-          f"{r['fuel_g']:.2f}  {'met' if r['goal_met'] else 'NOT met'}")
-    print(f"  {'ECMS (run_strategy)':34s} {e['median_ms']:9.1f} ms {'< 20 ms':>10s}  "
-          f"{e['fuel_g']:.2f}  {'met' if e['goal_met'] else 'NOT met'}")
-    print(f"  {'R-ECMS plain per-step numpy':34s} {r['baseline_ms']:9.1f} ms {'':>10s}  "
-          f"{r['baseline_fuel_g']:.2f}  (baseline / library = {r['baseline_ratio']:.2f}x; "
-          f"same fuel: {r['baseline_agrees']})")
-    mem = (f"tracemalloc peak {d['tracemalloc_peak_mb']:.0f} MB, " if d["tracemalloc_peak_mb"]
-           is not None else "")
-    print(f"  {'DP ' + str(d['soc_points']) + ' SOC x 10 speeds x 3':34s} {d['wall_s']:10.2f} s "
-          f"{'< 1 s':>10s}  {d['fuel_g']:.2f}  {'met' if d['goal_met'] else 'NOT met'}"
-          f"  (median of 3; first run in the process {d['first_run_s']:.2f} s)")
-    print(f"      {d['evaluations']:.3g} state-control evaluations, "
-          f"{d['evaluations_per_s']:.3g} /s; {mem}max RSS {d['max_rss_mb']:.0f} MB (< 1 GB)")
+    print(
+        f"  {'R-ECMS (run_strategy)':34s} {r['median_ms']:9.1f} ms {'< 20 ms':>10s}  "
+        f"{r['fuel_g']:.2f}  {'met' if r['goal_met'] else 'NOT met'}"
+    )
+    print(
+        f"  {'ECMS (run_strategy)':34s} {e['median_ms']:9.1f} ms {'< 20 ms':>10s}  "
+        f"{e['fuel_g']:.2f}  {'met' if e['goal_met'] else 'NOT met'}"
+    )
+    print(
+        f"  {'R-ECMS plain per-step numpy':34s} {r['baseline_ms']:9.1f} ms {'':>10s}  "
+        f"{r['baseline_fuel_g']:.2f}  (baseline / library = {r['baseline_ratio']:.2f}x; "
+        f"same fuel: {r['baseline_agrees']})"
+    )
+    mem = (
+        f"tracemalloc peak {d['tracemalloc_peak_mb']:.0f} MB, "
+        if d["tracemalloc_peak_mb"] is not None
+        else ""
+    )
+    print(
+        f"  {'DP ' + str(d['soc_points']) + ' SOC x 10 speeds x 3':34s} {d['wall_s']:10.2f} s "
+        f"{'< 1 s':>10s}  {d['fuel_g']:.2f}  {'met' if d['goal_met'] else 'NOT met'}"
+        f"  (median of 3; first run in the process {d['first_run_s']:.2f} s)"
+    )
+    print(
+        f"      {d['evaluations']:.3g} state-control evaluations, "
+        f"{d['evaluations_per_s']:.3g} /s; {mem}max RSS {d['max_rss_mb']:.0f} MB (< 1 GB)"
+    )
     return 0
 
 

@@ -50,8 +50,10 @@ def flexible_chain(n_flex: int) -> Topology:
 
 def topologies() -> dict:
     """Label -> topology: the example TOML files, the templates, two larger flexible chains."""
-    out = {f"{p.stem}.toml": load_topology(str(p))
-           for p in sorted((ROOT / "examples/topologies").glob("*.toml"))}
+    out = {
+        f"{p.stem}.toml": load_topology(str(p))
+        for p in sorted((ROOT / "examples/topologies").glob("*.toml"))
+    }
     out.update({name: templates.get(name) for name in templates.TEMPLATES})
     out.update({f"flex_chain_{n}": flexible_chain(n) for n in (3, 5)})
     return out
@@ -66,11 +68,18 @@ def verdict_timings(repeat: int = 5) -> list[dict]:
         exact = timed(lambda model=model: analyse_exact(model), repeat)
         generic = timed(lambda model=model: analyse_symbolic(model), max(1, repeat // 2))
         v, e = analyse(model), analyse_exact(model)
-        rows.append({"model": label, "states": len(model.states),
-                     "numeric_s": numeric, "exact_s": exact, "generic_s": generic,
-                     "ranks": [v.controllability_rank, v.observability_rank],
-                     "numeric_equals_exact": (v.controllability_rank, v.observability_rank)
-                     == (e.controllability_rank, e.observability_rank)})
+        rows.append(
+            {
+                "model": label,
+                "states": len(model.states),
+                "numeric_s": numeric,
+                "exact_s": exact,
+                "generic_s": generic,
+                "ranks": [v.controllability_rank, v.observability_rank],
+                "numeric_equals_exact": (v.controllability_rank, v.observability_rank)
+                == (e.controllability_rank, e.observability_rank),
+            }
+        )
     return rows
 
 
@@ -83,21 +92,30 @@ def main(argv=None) -> int:
     if args.json:
         print(json.dumps({"goals_s": GOALS_S, "rows": rows}, indent=2))
         return 0
-    print(f"{'model':26s} {'n':>2s} {'numeric ms':>16s} {'exact ms':>16s} {'generic ms':>16s}"
-          "  ranks  ==exact  goals")
-    print(f"{'':26s} {'':>2s} {'first / median':>16s} {'first / median':>16s} "
-          f"{'first / median':>16s}")
+    print(
+        f"{'model':26s} {'n':>2s} {'numeric ms':>16s} {'exact ms':>16s} {'generic ms':>16s}"
+        "  ranks  ==exact  goals"
+    )
+    print(
+        f"{'':26s} {'':>2s} {'first / median':>16s} {'first / median':>16s} {'first / median':>16s}"
+    )
     for r in rows:
-        cells = [f"{1e3 * a:7.1f} /{1e3 * b:7.2f}" for a, b in
-                 (r["numeric_s"], r["exact_s"], r["generic_s"])]
-        print(f"{r['model']:26s} {r['states']:2d} {cells[0]:>16s} {cells[1]:>16s} "
-              f"{cells[2]:>16s}  {r['ranks'][0]},{r['ranks'][1]:<4d} "
-              f"{'yes' if r['numeric_equals_exact'] else 'NO':7s}  "
-              f"{'met' if _goals_met(r) else 'MISSED'}")
-    print(f"goals: numeric median < {1e3 * GOALS_S['numeric']:.0f} ms and equal to the exact "
-          f"ranks; for <= "
-          f"{GOAL_MAX_STATES} states exact < {GOALS_S['exact']:g} s and generic < "
-          f"{GOALS_S['generic']:g} s on the first run")
+        cells = [
+            f"{1e3 * a:7.1f} /{1e3 * b:7.2f}"
+            for a, b in (r["numeric_s"], r["exact_s"], r["generic_s"])
+        ]
+        print(
+            f"{r['model']:26s} {r['states']:2d} {cells[0]:>16s} {cells[1]:>16s} "
+            f"{cells[2]:>16s}  {r['ranks'][0]},{r['ranks'][1]:<4d} "
+            f"{'yes' if r['numeric_equals_exact'] else 'NO':7s}  "
+            f"{'met' if _goals_met(r) else 'MISSED'}"
+        )
+    print(
+        f"goals: numeric median < {1e3 * GOALS_S['numeric']:.0f} ms and equal to the exact "
+        f"ranks; for <= "
+        f"{GOAL_MAX_STATES} states exact < {GOALS_S['exact']:g} s and generic < "
+        f"{GOALS_S['generic']:g} s on the first run"
+    )
     return 0
 
 

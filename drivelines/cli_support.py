@@ -28,8 +28,11 @@ def parse_pairs(items: Sequence[str], flag: str = "--param") -> dict[str, str]:
     return out
 
 
-def run_command(prog: str, build_parser: Callable[[], argparse.ArgumentParser],
-                argv: Sequence[str] | None = None) -> int:
+def run_command(
+    prog: str,
+    build_parser: Callable[[], argparse.ArgumentParser],
+    argv: Sequence[str] | None = None,
+) -> int:
     """Parse ``argv`` and run the chosen sub-command's ``func``; 0 ok, 2 bad input."""
     args = build_parser().parse_args(argv)
     try:

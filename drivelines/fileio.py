@@ -15,8 +15,9 @@ from typing import IO, Any
 from drivelines.errors import InputFileError
 
 
-def write_atomic(path: str | os.PathLike, writer: Callable[[IO[Any]], object], *,
-                 binary: bool = False) -> Path:
+def write_atomic(
+    path: str | os.PathLike, writer: Callable[[IO[Any]], object], *, binary: bool = False
+) -> Path:
     """Write a file atomically: ``writer(fh)`` fills a temporary file that is then renamed.
 
     The new file keeps the mode of the file it replaces (or the umask default) and is flushed
@@ -54,10 +55,11 @@ def write_atomic(path: str | os.PathLike, writer: Callable[[IO[Any]], object], *
     try:
         fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".tmp", dir=folder)
     except OSError as exc:
-        raise InputFileError(f"output '{target}': cannot write in '{folder}' "
-                             f"({exc.strerror})") from None
+        raise InputFileError(
+            f"output '{target}': cannot write in '{folder}' ({exc.strerror})"
+        ) from None
     try:
-        os.chmod(tmp, mode)          # mkstemp makes it 0600
+        os.chmod(tmp, mode)  # mkstemp makes it 0600
         fh: IO[Any]
         if binary:
             fh = os.fdopen(fd, "wb")

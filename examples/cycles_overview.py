@@ -66,23 +66,31 @@ def main(argv: list[str] | None = None) -> int:
     if sc03 is not None:
         cycles.append(load_cycle(sc03))
     else:
-        print("note: sc03.csv not found (use --cycle-dir); showing bundled cycles only",
-              file=sys.stderr)
+        print(
+            "note: sc03.csv not found (use --cycle-dir); showing bundled cycles only",
+            file=sys.stderr,
+        )
 
     if args.json:
         print(json.dumps([c.stats() for c in cycles], indent=2))
     else:
-        head = (f"{'cycle':<7} {'duration':>9} {'distance':>9} {'max':>7} {'mean':>7} "
-                f"{'moving':>7} {'idle':>6} {'stops':>5}")
+        head = (
+            f"{'cycle':<7} {'duration':>9} {'distance':>9} {'max':>7} {'mean':>7} "
+            f"{'moving':>7} {'idle':>6} {'stops':>5}"
+        )
         print(head)
-        print(f"{'':<7} {'[s]':>9} {'[mi]':>9} {'[mph]':>7} {'[mph]':>7} {'[mph]':>7} "
-              f"{'[%]':>6} {'':>5}")
+        print(
+            f"{'':<7} {'[s]':>9} {'[mi]':>9} {'[mph]':>7} {'[mph]':>7} {'[mph]':>7} "
+            f"{'[%]':>6} {'':>5}"
+        )
         for c in cycles:
             s = c.stats()
-            print(f"{c.name:<7} {s['duration_s']:>9.0f} {s['distance_mi']:>9.2f} "
-                  f"{s['max_speed_mph']:>7.1f} {s['mean_speed_mph']:>7.2f} "
-                  f"{s['mean_driving_speed_mph']:>7.2f} {100 * s['idle_fraction']:>6.1f} "
-                  f"{s['stops']:>5d}")
+            print(
+                f"{c.name:<7} {s['duration_s']:>9.0f} {s['distance_mi']:>9.2f} "
+                f"{s['max_speed_mph']:>7.1f} {s['mean_speed_mph']:>7.2f} "
+                f"{s['mean_driving_speed_mph']:>7.2f} {100 * s['idle_fraction']:>6.1f} "
+                f"{s['stops']:>5d}"
+            )
     if args.plot:
         plot(cycles, args.plot)
         print(f"speed traces saved to {args.plot}")

@@ -34,7 +34,7 @@ from ems.dp.grid import DPProblem, solve
 
 MASS_KG, DT_S = 1500.0, 1.0
 Q_LHV_J_PER_G = 43.0e3
-CAPACITY_J = 1.5 * 3.6e6                 # a 1.5 kWh hybrid battery
+CAPACITY_J = 1.5 * 3.6e6  # a 1.5 kWh hybrid battery
 P_BATT_MAX_W = 30.0e3
 ENGINE_POWERS_W = np.arange(0.0, 40.1e3, 5.0e3)
 START_FUEL_G = 1.0
@@ -60,8 +60,8 @@ def make_problem(soc_points: int) -> DPProblem:
     demand = traction_power_w()
 
     def model(x, u, k):
-        soc, engine_on = x                 # (1, n_soc, 1) and (1, 1, 2) on the grid
-        (p_engine,) = u                    # (n_controls, 1, 1)
+        soc, engine_on = x  # (1, n_soc, 1) and (1, 1, 2) on the grid
+        (p_engine,) = u  # (n_controls, 1, 1)
         on_next = (p_engine > 0).astype(float) + 0 * engine_on
         p_batt = demand[k] - p_engine
         soc_next = soc - p_batt * DT_S / CAPACITY_J
@@ -69,10 +69,16 @@ def make_problem(soc_points: int) -> DPProblem:
         infeasible = np.abs(p_batt) > P_BATT_MAX_W
         return (soc_next, on_next), cost, infeasible
 
-    return DPProblem([np.linspace(0.40, 0.60, soc_points), np.array([0.0, 1.0])],
-                     [ENGINE_POWERS_W], demand.size, model,
-                     final_bounds=[(0.498, 0.502), (0.0, 0.0)], discrete=[False, True],
-                     state_names=["soc", "engine_on"], control_names=["engine_power_w"])
+    return DPProblem(
+        [np.linspace(0.40, 0.60, soc_points), np.array([0.0, 1.0])],
+        [ENGINE_POWERS_W],
+        demand.size,
+        model,
+        final_bounds=[(0.498, 0.502), (0.0, 0.0)],
+        discrete=[False, True],
+        state_names=["soc", "engine_on"],
+        control_names=["engine_power_w"],
+    )
 
 
 def thermostat(problem: DPProblem, soc_on: float = 0.48, soc_off: float = 0.52) -> dict:
@@ -85,7 +91,8 @@ def thermostat(problem: DPProblem, soc_on: float = 0.48, soc_off: float = 0.52) 
         p_engine = 25.0e3 if want else 0.0
         p_engine = min(ENGINE_POWERS_W[-1], max(p_engine, demand[k] - P_BATT_MAX_W))
         (s_next, on_next), cost, _ = problem.model(
-            (np.array([[[soc]]]), np.array([[[on]]])), (np.array([[[p_engine]]]),), k)
+            (np.array([[[soc]]]), np.array([[[on]]])), (np.array([[[p_engine]]]),), k
+        )
         soc, on = float(np.ravel(s_next)[0]), float(np.ravel(on_next)[0])
         fuel += float(np.ravel(cost)[0])
     return {"fuel_g": fuel, "soc_final": soc}
@@ -94,22 +101,31 @@ def thermostat(problem: DPProblem, soc_on: float = 0.48, soc_off: float = 0.52) 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--soc-points", type=int, default=301)
-    ap.add_argument("--plot", default=None, metavar="PATH", help="save the SOC and engine "
-                    "power trajectories as a PNG")
+    ap.add_argument(
+        "--plot",
+        default=None,
+        metavar="PATH",
+        help="save the SOC and engine power trajectories as a PNG",
+    )
     args = ap.parse_args(argv)
 
     problem = make_problem(args.soc_points)
-    print(f"parallel hybrid on UDDS: {problem.n_steps} steps, grid {problem.grid_shape} x "
-          f"{problem.n_controls} controls")
+    print(
+        f"parallel hybrid on UDDS: {problem.n_steps} steps, grid {problem.grid_shape} x "
+        f"{problem.n_controls} controls"
+    )
     solutions = {}
     for backend in ("numba", "numpy"):
         try:
             t0 = time.perf_counter()
             solutions[backend] = solve(problem, [0.5, 0.0], backend=backend)
-            note = (" (the first numba call loads or compiles its kernels)"
-                    if backend == "numba" else "")
+            note = (
+                " (the first numba call loads or compiles its kernels)"
+                if backend == "numba"
+                else ""
+            )
             print(f"  {backend:5s} backend: {time.perf_counter() - t0:.2f} s{note}")
-        except Exception as exc:     # noqa: BLE001 - numba not installed: say so, go on
+        except Exception as exc:  # noqa: BLE001 - numba not installed: say so, go on
             print(f"  {backend:5s} backend: not available ({exc})")
     sol = solutions.get("numba", solutions["numpy"])
     if len(solutions) == 2:
@@ -117,12 +133,16 @@ def main(argv=None) -> int:
         print(f"  both backends choose the same controls: {same}")
     power = sol.controls[:, 0]
     starts = int(np.sum((sol.states[1:, 1] > 0) & (sol.states[:-1, 1] == 0)))
-    print(f"DP optimum: fuel {sol.total_cost:.1f} g, final SOC {100 * sol.states[-1, 0]:.2f} %, "
-          f"engine on {int(np.sum(power > 0))} s, {starts} starts, "
-          f"mean engine power when on {power[power > 0].mean() / 1e3:.1f} kW")
+    print(
+        f"DP optimum: fuel {sol.total_cost:.1f} g, final SOC {100 * sol.states[-1, 0]:.2f} %, "
+        f"engine on {int(np.sum(power > 0))} s, {starts} starts, "
+        f"mean engine power when on {power[power > 0].mean() / 1e3:.1f} kW"
+    )
     rule = thermostat(problem)
-    print(f"thermostat (25 kW between 48 and 52 %): fuel {rule['fuel_g']:.1f} g, final SOC "
-          f"{100 * rule['soc_final']:.2f} %")
+    print(
+        f"thermostat (25 kW between 48 and 52 %): fuel {rule['fuel_g']:.1f} g, final SOC "
+        f"{100 * rule['soc_final']:.2f} %"
+    )
     if args.plot:
         import matplotlib
 

@@ -35,26 +35,34 @@ def tip_in(params=None) -> dict:
     r_wh = nm.parameters["r_wh"]
     d = nm.mass_matrix.shape[0]
     wheel = nm.speed_map["wh"]
-    accel = r_wh * res.acceleration("wh")                       # m/s²
+    accel = r_wh * res.acceleration("wh")  # m/s²
     # exact one-sided jerk: d/dt (w_wh') = wheel . (A x' + B u') with u' = 0 between samples
-    jerk = r_wh * (res.xdot @ nm.A.T)[:, :d] @ wheel            # m/s³
+    jerk = r_wh * (res.xdot @ nm.A.T)[:, :d] @ wheel  # m/s³
     twist = res["dtheta_ds"]
     hold = (t >= T_TIP_IN_S) & (t < T_TIP_OUT_S)
     # quasi-static twist: the mean over the last two damped periods of the hold
     window = hold & (t >= T_TIP_OUT_S - 2.0 / shuffle.damped_frequency_hz)
     twist_qs = float(np.mean(twist[window]))
-    peaks, _ = find_peaks(twist[hold])          # interior maxima of the hold only
+    peaks, _ = find_peaks(twist[hold])  # interior maxima of the hold only
     t_hold = t[hold]
     f_seen = (len(peaks) - 1) / (t_hold[peaks[-1]] - t_hold[peaks[0]])
     zeta = shuffle.damping_ratio
     return {
-        "model": model, "shuffle": shuffle, "response": res, "accel": accel, "jerk": jerk,
-        "twist": twist, "f_seen_hz": f_seen, "n_peaks": len(peaks),
-        "peak_accel": float(np.max(accel)), "accel_qs": float(np.mean(accel[window])),
+        "model": model,
+        "shuffle": shuffle,
+        "response": res,
+        "accel": accel,
+        "jerk": jerk,
+        "twist": twist,
+        "f_seen_hz": f_seen,
+        "n_peaks": len(peaks),
+        "peak_accel": float(np.max(accel)),
+        "accel_qs": float(np.mean(accel[window])),
         "peak_jerk": float(np.max(np.abs(jerk))),
-        "twist_peak": float(np.max(twist[hold])), "twist_qs": twist_qs,
+        "twist_peak": float(np.max(twist[hold])),
+        "twist_qs": twist_qs,
         "overshoot_pct": 100.0 * (float(np.max(twist[hold])) - twist_qs) / twist_qs,
-        "overshoot_2nd_order_pct": 100.0 * math.exp(-math.pi * zeta / math.sqrt(1 - zeta ** 2)),
+        "overshoot_2nd_order_pct": 100.0 * math.exp(-math.pi * zeta / math.sqrt(1 - zeta**2)),
         "twist_min_after": float(np.min(twist[t >= T_TIP_OUT_S])),
     }
 
@@ -80,9 +88,11 @@ def plot(out: dict, path: str) -> None:
     axes[2].set_ylabel("shaft twist [mrad]")
     axes[2].set_xlabel("time [s]")
     s = out["shuffle"]
-    axes[0].set_title(f"generic_flexible, 1st gear: tip-in 0 -> {TORQUE_NM:g} N·m and tip-out; "
-                      f"shuffle {s.frequency_hz:.2f} Hz, zeta {s.damping_ratio:.3f}",
-                      fontsize=9)
+    axes[0].set_title(
+        f"generic_flexible, 1st gear: tip-in 0 -> {TORQUE_NM:g} N·m and tip-out; "
+        f"shuffle {s.frequency_hz:.2f} Hz, zeta {s.damping_ratio:.3f}",
+        fontsize=9,
+    )
     for ax in axes:
         ax.grid(alpha=0.3)
     fig.tight_layout()
@@ -97,18 +107,27 @@ def main(argv=None) -> int:
     out = tip_in()
     m, s = out["model"], out["shuffle"]
     print(f"model {m.name} (gear 1): states {', '.join(m.states)}")
-    print(f"shuffle mode: f_n = {s.frequency_hz:.6f} Hz (w_n = {s.omega_n_rad_s:.6f} rad/s), "
-          f"zeta = {s.damping_ratio:.6f}, f_d = {s.damped_frequency_hz:.6f} Hz  [{s.name}]")
-    print(f"tip-in 0 -> {TORQUE_NM:g} N·m at t = {T_TIP_IN_S:g} s, tip-out at "
-          f"t = {T_TIP_OUT_S:g} s (exact zero-order hold, dt = {DT_S * 1e3:g} ms, no road load)")
-    print(f"shuffle frequency seen in the twist: {out['f_seen_hz']:.4f} Hz "
-          f"({out['n_peaks']} peaks)")
-    print(f"peak vehicle acceleration: {out['peak_accel']:.4f} m/s^2 "
-          f"(quasi-static {out['accel_qs']:.4f} m/s^2)")
+    print(
+        f"shuffle mode: f_n = {s.frequency_hz:.6f} Hz (w_n = {s.omega_n_rad_s:.6f} rad/s), "
+        f"zeta = {s.damping_ratio:.6f}, f_d = {s.damped_frequency_hz:.6f} Hz  [{s.name}]"
+    )
+    print(
+        f"tip-in 0 -> {TORQUE_NM:g} N·m at t = {T_TIP_IN_S:g} s, tip-out at "
+        f"t = {T_TIP_OUT_S:g} s (exact zero-order hold, dt = {DT_S * 1e3:g} ms, no road load)"
+    )
+    print(
+        f"shuffle frequency seen in the twist: {out['f_seen_hz']:.4f} Hz ({out['n_peaks']} peaks)"
+    )
+    print(
+        f"peak vehicle acceleration: {out['peak_accel']:.4f} m/s^2 "
+        f"(quasi-static {out['accel_qs']:.4f} m/s^2)"
+    )
     print(f"peak jerk: {out['peak_jerk']:.4f} m/s^3")
-    print(f"shaft twist: peak {out['twist_peak']:.6f} rad, quasi-static {out['twist_qs']:.6f} rad, "
-          f"overshoot {out['overshoot_pct']:.2f} % (second-order estimate "
-          f"{out['overshoot_2nd_order_pct']:.2f} %)")
+    print(
+        f"shaft twist: peak {out['twist_peak']:.6f} rad, quasi-static {out['twist_qs']:.6f} rad, "
+        f"overshoot {out['overshoot_pct']:.2f} % (second-order estimate "
+        f"{out['overshoot_2nd_order_pct']:.2f} %)"
+    )
     print(f"after tip-out: twist reaches {out['twist_min_after']:.6f} rad")
     if args.plot:
         plot(out, args.plot)

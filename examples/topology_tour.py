@@ -27,25 +27,39 @@ FILES = ("two_speed_ev", "p2_six_speed", "awd_dual_motor", "prius_two_planetary"
 
 def verdict_text(verdict) -> str:
     """``C 5/5, O 3/5`` with the lost directions, and the weak flags."""
-    text = (f"C {verdict.controllability_rank}/{verdict.order}, "
-            f"O {verdict.observability_rank}/{verdict.order}")
+    text = (
+        f"C {verdict.controllability_rank}/{verdict.order}, "
+        f"O {verdict.observability_rank}/{verdict.order}"
+    )
     if verdict.unobservable:
         text += f" (unobservable: {', '.join(verdict.unobservable)})"
     if verdict.uncontrollable:
         text += f" (uncontrollable: {', '.join(verdict.uncontrollable)})"
-    weak = [w for w, flag in (("weakly controllable", verdict.weakly_controllable),
-                              ("weakly observable", verdict.weakly_observable)) if flag]
+    weak = [
+        w
+        for w, flag in (
+            ("weakly controllable", verdict.weakly_controllable),
+            ("weakly observable", verdict.weakly_observable),
+        )
+        if flag
+    ]
     return text + (f" [{', '.join(weak)}]" if weak else "")
 
 
 def same_model(a, b) -> bool:
     """Two compiled models equal in names and in their matrices at the defaults."""
-    if (a.states, a.inputs, a.outputs, a.parameters) != (b.states, b.inputs, b.outputs,
-                                                         b.parameters):
+    if (a.states, a.inputs, a.outputs, a.parameters) != (
+        b.states,
+        b.inputs,
+        b.outputs,
+        b.parameters,
+    ):
         return False
     na, nb = a.numeric(), b.numeric()
-    return all(np.allclose(getattr(na, k), getattr(nb, k), rtol=1e-12, atol=0)
-               for k in ("A", "B", "H", "C"))
+    return all(
+        np.allclose(getattr(na, k), getattr(nb, k), rtol=1e-12, atol=0)
+        for k in ("A", "B", "H", "C")
+    )
 
 
 def tour(name: str, draw_dir: Path | None) -> None:
@@ -53,26 +67,34 @@ def tour(name: str, draw_dir: Path | None) -> None:
     combos = mode_combinations(topo)
     ok = sum(c.ok for c in combos)
     print(f"== {name}: {topo.description}")
-    print(f"   {ok} of {len(combos)} mode combinations compile; named modes: "
-          f"{', '.join(topo.modes) or 'none'}")
+    print(
+        f"   {ok} of {len(combos)} mode combinations compile; named modes: "
+        f"{', '.join(topo.modes) or 'none'}"
+    )
     for mode in list(topo.modes) or [None]:
         model = topo.compile(mode)
         numeric, exact = analyse(model), analyse_exact(model)
         agree = (numeric.controllability_rank, numeric.observability_rank) == (
-            exact.controllability_rank, exact.observability_rank)
+            exact.controllability_rank,
+            exact.observability_rank,
+        )
         shuffle = next(iter(model.modal()), None)
         label = mode or "default"
         print(f"   [{label}] {len(model.states)} states {list(model.states)}")
         print(f"      numeric {verdict_text(numeric)}; exact agrees: {'yes' if agree else 'NO'}")
         if shuffle is not None:
-            print(f"      lowest oscillatory mode {shuffle.frequency_hz:.2f} Hz, "
-                  f"zeta {shuffle.damping_ratio:.3f}: {shuffle.name}")
+            print(
+                f"      lowest oscillatory mode {shuffle.frequency_hz:.2f} Hz, "
+                f"zeta {shuffle.damping_ratio:.3f}: {shuffle.name}"
+            )
     with tempfile.TemporaryDirectory() as tmp:
         again = Path(tmp) / f"{name}.toml"
         again.write_text(topo.to_toml(), encoding="utf-8")
         back = load_topology(again)
-        print(f"   to_toml round trip gives the same model: "
-              f"{'yes' if same_model(topo.compile(), back.compile()) else 'NO'}")
+        print(
+            f"   to_toml round trip gives the same model: "
+            f"{'yes' if same_model(topo.compile(), back.compile()) else 'NO'}"
+        )
     if draw_dir is not None:
         out = draw_dir / f"{name}.svg"
         topo.draw(str(out))
@@ -81,8 +103,13 @@ def tour(name: str, draw_dir: Path | None) -> None:
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--draw", type=Path, default=None, metavar="DIR",
-                    help="also draw each topology to DIR/<name>.svg")
+    ap.add_argument(
+        "--draw",
+        type=Path,
+        default=None,
+        metavar="DIR",
+        help="also draw each topology to DIR/<name>.svg",
+    )
     args = ap.parse_args(argv)
     if args.draw is not None:
         args.draw.mkdir(parents=True, exist_ok=True)

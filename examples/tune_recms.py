@@ -31,31 +31,48 @@ def main(argv=None) -> int:
     ap.add_argument("--dp", action="store_true", help="also solve the DP of each cycle")
     ap.add_argument("--dask", action="store_true", help="evaluate on a local dask cluster")
     ap.add_argument("--checkpoint", default=None, metavar="PATH")
-    ap.add_argument("--plot-prefix", default=None, metavar="PREFIX",
-                    help="save PREFIX_<cycle>_pareto.png")
+    ap.add_argument(
+        "--plot-prefix", default=None, metavar="PREFIX", help="save PREFIX_<cycle>_pareto.png"
+    )
     args = ap.parse_args(argv)
 
     bevx = get_vehicle("bevx")
     with make_executor(2 if args.dask else None, dask=args.dask) as executor:
-        result = tune("recms", bevx, pop=args.pop, gens=args.gens, seed=args.seed,
-                      executor=executor, checkpoint=args.checkpoint, progress=False)
+        result = tune(
+            "recms",
+            bevx,
+            pop=args.pop,
+            gens=args.gens,
+            seed=args.seed,
+            executor=executor,
+            checkpoint=args.checkpoint,
+            progress=False,
+        )
     if args.dp:
         attach_dp(result, dp_reference(bevx))
     d = result.to_dict(front_points=False)
-    print(f"R-ECMS tuning: population {args.pop} x {args.gens} generations on "
-          f"{', '.join(d['settings']['cycles'])}, {d['evaluations']} simulations in "
-          f"{d['runtime_s']:.1f} s")
-    print("chosen (median of the kept solutions): " + ", ".join(
-        f"{k} = {v:.4f}" for k, v in d["parameters"].items()))
+    print(
+        f"R-ECMS tuning: population {args.pop} x {args.gens} generations on "
+        f"{', '.join(d['settings']['cycles'])}, {d['evaluations']} simulations in "
+        f"{d['runtime_s']:.1f} s"
+    )
+    print(
+        "chosen (median of the kept solutions): "
+        + ", ".join(f"{k} = {v:.4f}" for k, v in d["parameters"].items())
+    )
     print(f"kept solutions per cycle: {d['selection']['kept_counts']}")
-    print(f"{'cycle':6s} {'tuned':>5s} {'fuel g':>8s} {'ΔSOC %':>8s} {'starts':>6s} "
-          f"{'best g':>8s} {'/ DP':>6s}")
+    print(
+        f"{'cycle':6s} {'tuned':>5s} {'fuel g':>8s} {'ΔSOC %':>8s} {'starts':>6s} "
+        f"{'best g':>8s} {'/ DP':>6s}"
+    )
     for cycle, r in d["results"].items():
         best = "" if r.get("best_fuel_g") is None else f"{r['best_fuel_g']:.1f}"
         ratio = "" if r.get("fuel_ratio_to_dp") is None else f"{r['fuel_ratio_to_dp']:.3f}"
-        print(f"{cycle:6s} {'yes' if r['tuned'] else 'no':>5s} {r['fuel_g']:8.1f} "
-              f"{r['soc_deviation_pct']:+8.4f} {r['engine_starts']:6d} {best:>8s} "
-              f"{ratio:>6s}")
+        print(
+            f"{cycle:6s} {'yes' if r['tuned'] else 'no':>5s} {r['fuel_g']:8.1f} "
+            f"{r['soc_deviation_pct']:+8.4f} {r['engine_starts']:6d} {best:>8s} "
+            f"{ratio:>6s}"
+        )
     print("best g: the least fuel among the kept solutions of that cycle (its own tuning)")
     for note in d["notes"]:
         print(f"note: {note}")

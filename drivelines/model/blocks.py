@@ -87,7 +87,8 @@ def _check_arguments(cls: type[Block], args: tuple, kwargs: dict) -> None:
         extra = ", ".join(repr(a) for a in args[1:])
         raise BlockArgumentError(
             f"{where}: only the name is positional, got {len(args) - 1} more ({extra}); "
-            f"give the others as keywords: {', '.join(vocabulary) or 'none accepted'}")
+            f"give the others as keywords: {', '.join(vocabulary) or 'none accepted'}"
+        )
     if args and "name" in kwargs:
         raise BlockArgumentError(f"{where}: name given twice (positionally and as name=)")
     if "name" not in kwargs and not args:
@@ -99,9 +100,11 @@ def _check_arguments(cls: type[Block], args: tuple, kwargs: dict) -> None:
         if key in defaults and value is defaults[key]:
             continue  # an inherited field left at its default (dataclasses.replace)
         hint = cls.keyword_hints.get(key, "")
-        raise BlockArgumentError(f"{where}: unknown keyword '{key}' ("
-                                 + (f"{hint}; " if hint else "")
-                                 + f"{suggest(key, vocabulary)})")
+        raise BlockArgumentError(
+            f"{where}: unknown keyword '{key}' ("
+            + (f"{hint}; " if hint else "")
+            + f"{suggest(key, vocabulary)})"
+        )
 
 
 class _BlockMeta(type):
@@ -176,8 +179,9 @@ class Block(metaclass=_BlockMeta):
     def _where(self) -> str:
         return f"{self.kind} '{self.name}'"
 
-    def _check_number(self, label: str, value: object, *, positive: bool = False,
-                      optional: bool = True) -> list[str]:
+    def _check_number(
+        self, label: str, value: object, *, positive: bool = False, optional: bool = True
+    ) -> list[str]:
         if value is None:
             return [] if optional else [f"{self._where()}: {label} is required"]
         if isinstance(value, bool) or not isinstance(value, (int, float)):
@@ -190,8 +194,9 @@ class Block(metaclass=_BlockMeta):
             return [f"{self._where()}: {label} must be >= 0, got {value:g}"]
         return []
 
-    def _inertia_loads(self, var: str, J: float | None, b: float | None,
-                       suffix: str = "") -> list[Load]:
+    def _inertia_loads(
+        self, var: str, J: float | None, b: float | None, suffix: str = ""
+    ) -> list[Load]:
         out = []
         if J is not None:
             out.append(Load("inertia", self.name, var, f"J{suffix}_{self.name}"))
@@ -245,7 +250,8 @@ class Mover(Block):
 
     def loads(self, mode=None):
         return self._inertia_loads(self.name, self.J, self.b) + [
-            Load("torque", self.name, self.name, self.input_name)]
+            Load("torque", self.name, self.name, self.input_name)
+        ]
 
     def parameters(self, mode=None):
         return self._inertia_params(self.J, self.b)
@@ -253,8 +259,9 @@ class Mover(Block):
     def problems(self):
         out = self._check_number("J", self.J) + self._check_number("b", self.b)
         if self.role not in MOVER_ROLES:
-            out.append(f"{self._where()}: role must be one of {', '.join(MOVER_ROLES)}, "
-                       f"got {self.role!r}")
+            out.append(
+                f"{self._where()}: role must be one of {', '.join(MOVER_ROLES)}, got {self.role!r}"
+            )
         if not isinstance(self.decoupled, bool):
             out.append(f"{self._where()}: decoupled must be true or false, got {self.decoupled!r}")
         return out
@@ -290,8 +297,12 @@ class Gear(Block):
         return self.ratio
 
     def relations(self, mode=None):
-        return [Relation(self.name, ((f"{self.name}.in", 1.0, None, 0),
-                                     (self.name, -1.0, f"i_{self.name}", 1)))]
+        return [
+            Relation(
+                self.name,
+                ((f"{self.name}.in", 1.0, None, 0), (self.name, -1.0, f"i_{self.name}", 1)),
+            )
+        ]
 
     def loads(self, mode=None):
         return self._inertia_loads(self.name, self.J, self.b)
@@ -303,8 +314,11 @@ class Gear(Block):
         return out
 
     def problems(self):
-        return (self._check_number("ratio", self.ratio, positive=True, optional=False)
-                + self._check_number("J", self.J) + self._check_number("b", self.b))
+        return (
+            self._check_number("ratio", self.ratio, positive=True, optional=False)
+            + self._check_number("J", self.J)
+            + self._check_number("b", self.b)
+        )
 
 
 @dataclass(frozen=True)
@@ -332,7 +346,8 @@ class Transmission(Gear):
     fields: ClassVar[tuple[str, ...]] = ("ratios", "gear", "J", "b")
     keyword_hints: ClassVar[dict[str, str]] = {
         "ratio": "a transmission takes ratios = [...], one per gear; for one speed give "
-                 "ratios = [3.0] or use a gear block"}
+        "ratios = [3.0] or use a gear block"
+    }
 
     def modes(self):
         # ratios may still be invalid here (problems() reports it): no gears then, no crash
@@ -362,18 +377,25 @@ class Transmission(Gear):
     def problems(self):
         out = []
         if self.ratio is not None:  # reached only by bypassing the constructor check
-            out.append(f"{self._where()}: ratio is not a transmission key; "
-                       "use ratios = [...], one per gear")
+            out.append(
+                f"{self._where()}: ratio is not a transmission key; "
+                "use ratios = [...], one per gear"
+            )
         if not isinstance(self.ratios, (list, tuple)) or len(self.ratios) == 0:
             got = list(self.ratios) if isinstance(self.ratios, tuple) else self.ratios
             out.append(f"{self._where()}: ratios must be a non-empty list, got {got!r}")
         else:
             for k, r in enumerate(self.ratios, start=1):
                 out += self._check_number(f"ratio of gear {k}", r, positive=True, optional=False)
-            if isinstance(self.gear, bool) or not isinstance(self.gear, int) or not (
-                    1 <= self.gear <= len(self.ratios)):
-                out.append(f"{self._where()}: gear must be an integer 1..{len(self.ratios)}, "
-                           f"got {self.gear!r}")
+            if (
+                isinstance(self.gear, bool)
+                or not isinstance(self.gear, int)
+                or not (1 <= self.gear <= len(self.ratios))
+            ):
+                out.append(
+                    f"{self._where()}: gear must be an integer 1..{len(self.ratios)}, "
+                    f"got {self.gear!r}"
+                )
         return out + self._check_number("J", self.J) + self._check_number("b", self.b)
 
 
@@ -405,8 +427,16 @@ class Clutch(Block):
 
     def parse_mode(self, value):
         text = str(value).strip().lower()
-        aliases = {"engaged": "engaged", "closed": "engaged", "true": "engaged", "1": "engaged",
-                   "open": "open", "disengaged": "open", "false": "open", "0": "open"}
+        aliases = {
+            "engaged": "engaged",
+            "closed": "engaged",
+            "true": "engaged",
+            "1": "engaged",
+            "open": "open",
+            "disengaged": "open",
+            "false": "open",
+            "0": "open",
+        }
         if text not in aliases:
             raise ValueError(f"{self._where()}: mode must be engaged or open, got {value!r}")
         return aliases[text]
@@ -477,8 +507,16 @@ class Shaft(Block):
     def loads(self, mode=None):
         out = self._inertia_loads(self.name, self.J, self.b)
         if self.is_flexible:
-            out.append(Load("spring", self.name, f"{self.name}.in", f"k_{self.name}",
-                            f"c_{self.name}" if self.c is not None else None, self.name))
+            out.append(
+                Load(
+                    "spring",
+                    self.name,
+                    f"{self.name}.in",
+                    f"k_{self.name}",
+                    f"c_{self.name}" if self.c is not None else None,
+                    self.name,
+                )
+            )
         return out
 
     def parameters(self, mode=None):
@@ -492,17 +530,20 @@ class Shaft(Block):
     def problems(self):
         out = self._check_number("J", self.J) + self._check_number("b", self.b)
         if self.flexible is not None and not isinstance(self.flexible, bool):
-            return out + [f"{self._where()}: flexible must be true or false, "
-                          f"got {self.flexible!r}"]
+            return out + [f"{self._where()}: flexible must be true or false, got {self.flexible!r}"]
         if self.flexible is False and self.k is not None:
-            out.append(f"{self._where()}: flexible = false contradicts k = {self.k!r}; "
-                       "drop k for a rigid shaft")
+            out.append(
+                f"{self._where()}: flexible = false contradicts k = {self.k!r}; "
+                "drop k for a rigid shaft"
+            )
         if self.is_flexible:
             out += self._check_number("k", self.k, positive=True, optional=False)
             out += self._check_number("c", self.c)
         elif self.c is not None:
-            out.append(f"{self._where()}: damping c given without stiffness k "
-                       "(a flexible shaft needs k > 0)")
+            out.append(
+                f"{self._where()}: damping c given without stiffness k "
+                "(a flexible shaft needs k > 0)"
+            )
         return out
 
 
@@ -545,21 +586,32 @@ class Planetary(Block):
 
     def relations(self, mode=None):
         g = f"gamma_{self.name}"
-        return [Relation(self.name, ((f"{self.name}.sun", 1.0, None, 0),
-                                     (f"{self.name}.ring", 1.0, g, 1),
-                                     (f"{self.name}.carrier", -1.0, None, 0),
-                                     (f"{self.name}.carrier", -1.0, g, 1)))]
+        return [
+            Relation(
+                self.name,
+                (
+                    (f"{self.name}.sun", 1.0, None, 0),
+                    (f"{self.name}.ring", 1.0, g, 1),
+                    (f"{self.name}.carrier", -1.0, None, 0),
+                    (f"{self.name}.carrier", -1.0, g, 1),
+                ),
+            )
+        ]
 
     def _member_inertias(self):
         return {"sun": self.J_sun, "carrier": self.J_carrier, "ring": self.J_ring}
 
     def loads(self, mode=None):
-        return [Load("inertia", self.name, f"{self.name}.{m}", f"J_{m}_{self.name}")
-                for m, J in self._member_inertias().items() if J is not None]
+        return [
+            Load("inertia", self.name, f"{self.name}.{m}", f"J_{m}_{self.name}")
+            for m, J in self._member_inertias().items()
+            if J is not None
+        ]
 
     def parameters(self, mode=None):
-        out = {f"gamma_{self.name}": float(self.gamma)
-               if isinstance(self.gamma, (int, float)) else 1.0}
+        out = {
+            f"gamma_{self.name}": float(self.gamma) if isinstance(self.gamma, (int, float)) else 1.0
+        }
         for m, J in self._member_inertias().items():
             if J is not None:
                 out[f"J_{m}_{self.name}"] = float(J)
@@ -616,29 +668,36 @@ class Wheel(Block):
     def loads(self, mode=None, *, several: bool = False, road: bool = True):
         """Loads of the wheel; ``road=False`` for every wheel but the one carrying ``F_road``."""
         out = self._inertia_loads(self.name, self.J, self.b) + [
-            Load("mass", self.name, self.name, self.mass_param(several), self.radius_param)]
+            Load("mass", self.name, self.name, self.mass_param(several), self.radius_param)
+        ]
         if road:
             out.append(Load("road", self.name, self.name, self.radius_param))
         return out
 
     def parameters(self, mode=None, *, several: bool = False):
-        out = {self.radius_param: float(self.radius)
-               if isinstance(self.radius, (int, float)) else 1.0,
-               self.mass_param(several): float(self.mass)
-               if isinstance(self.mass, (int, float)) else 1.0}
+        out = {
+            self.radius_param: float(self.radius) if isinstance(self.radius, (int, float)) else 1.0,
+            self.mass_param(several): float(self.mass)
+            if isinstance(self.mass, (int, float))
+            else 1.0,
+        }
         out.update(self._inertia_params(self.J, self.b))
         return out
 
     def rolling_relation(self, other: Wheel) -> Relation:
         """Rolling without slip on one body: ``r_self * w_self - r_other * w_other = 0``."""
-        return Relation(f"{self.name}+{other.name}",
-                        ((self.name, 1.0, self.radius_param, 1),
-                         (other.name, -1.0, other.radius_param, 1)))
+        return Relation(
+            f"{self.name}+{other.name}",
+            ((self.name, 1.0, self.radius_param, 1), (other.name, -1.0, other.radius_param, 1)),
+        )
 
     def problems(self):
-        return (self._check_number("radius", self.radius, positive=True, optional=False)
-                + self._check_number("mass", self.mass, positive=True, optional=False)
-                + self._check_number("J", self.J) + self._check_number("b", self.b))
+        return (
+            self._check_number("radius", self.radius, positive=True, optional=False)
+            + self._check_number("mass", self.mass, positive=True, optional=False)
+            + self._check_number("J", self.J)
+            + self._check_number("b", self.b)
+        )
 
 
 @dataclass(frozen=True)
@@ -667,7 +726,21 @@ def block_field_names(cls: type[Block]) -> tuple[str, ...]:
 
 
 __all__ = [
-    "Block", "Mover", "Clutch", "Gear", "Transmission", "Shaft", "Planetary", "Wheel", "Ground",
-    "Relation", "Load", "BLOCK_KINDS", "CLUTCH_STATES", "MOVER_ROLES", "PLANETARY_PORTS",
-    "GROUND_VARIABLE", "block_field_names",
+    "Block",
+    "Mover",
+    "Clutch",
+    "Gear",
+    "Transmission",
+    "Shaft",
+    "Planetary",
+    "Wheel",
+    "Ground",
+    "Relation",
+    "Load",
+    "BLOCK_KINDS",
+    "CLUTCH_STATES",
+    "MOVER_ROLES",
+    "PLANETARY_PORTS",
+    "GROUND_VARIABLE",
+    "block_field_names",
 ]

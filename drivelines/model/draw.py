@@ -31,10 +31,14 @@ from drivelines.model.blocks import (
 
 #: Picture formats :func:`draw_topology` writes (by file suffix).
 FORMATS = (".svg", ".png", ".pdf")
-_DX, _DY = 2.4, 1.5          # column and row pitch [drawing units]
-_W, _H = 1.5, 0.8            # box size
-_ROLE_COLOURS = {"engine": "#f4a261", "motor": "#8ecae6", "generator": "#95d5b2",
-                 "generic": "#d9d9d9"}
+_DX, _DY = 2.4, 1.5  # column and row pitch [drawing units]
+_W, _H = 1.5, 0.8  # box size
+_ROLE_COLOURS = {
+    "engine": "#f4a261",
+    "motor": "#8ecae6",
+    "generator": "#95d5b2",
+    "generic": "#d9d9d9",
+}
 #: Where each planetary port sits on the box, as a fraction of the half height.
 _PLANET_PORT_Y = {"ring": 0.6, "carrier": 0.0, "sun": -0.6}
 
@@ -43,8 +47,10 @@ def check_format(path: str | Path) -> str:
     """The matplotlib format of ``path`` from its suffix; anything but .svg/.png/.pdf raises."""
     suffix = Path(path).suffix.lower()
     if suffix not in FORMATS:
-        raise ParameterError(f"output '{path}': unknown picture format "
-                             f"'{suffix or '(no suffix)'}' ({suggest(suffix, FORMATS)})")
+        raise ParameterError(
+            f"output '{path}': unknown picture format "
+            f"'{suffix or '(no suffix)'}' ({suggest(suffix, FORMATS)})"
+        )
     return suffix[1:]
 
 
@@ -103,9 +109,11 @@ def layout(topo) -> dict[str, tuple[int, float]]:
     for sweep in range(6):
         order = layers if sweep % 2 == 0 else layers[::-1]
         for layer in order:
+
             def key(n, layer=layer):
                 near = [pos[m] for m in neighbours[n] if column[m] != column[n]]
                 return (sum(near) / len(near)) if near else pos[n]
+
             layer.sort(key=key)
             for k, n in enumerate(layer):
                 pos[n] = float(k)
@@ -120,8 +128,13 @@ def _fmt(x: object) -> str:
     return f"{x:g}" if isinstance(x, (int, float)) else str(x)
 
 
-def draw_topology(topo, path: str | Path, mode: str | Mapping[str, object] | None = None, *,
-                  title: str | None = None) -> Path:
+def draw_topology(
+    topo,
+    path: str | Path,
+    mode: str | Mapping[str, object] | None = None,
+    *,
+    title: str | None = None,
+) -> Path:
     """Draw ``topo`` (in ``mode``) to ``path`` (.svg, .png or .pdf), written atomically.
 
     Parameters
@@ -157,10 +170,12 @@ def draw_topology(topo, path: str | Path, mode: str | Mapping[str, object] | Non
     rows = max(abs(r) for _, r in places.values())
     height = max(2 * rows + 1, 1)
     dy = _row_pitch(topo.blocks, places)
-    with matplotlib.rc_context({"svg.fonttype": "none", "font.size": 8,
-                                "svg.hashsalt": "drivelines"}):
-        fig, ax = plt.subplots(figsize=(max(6.0, 1.85 * n_cols),
-                                        max(2.0, 0.85 * (height - 1) * dy + 2.0)))
+    with matplotlib.rc_context(
+        {"svg.fonttype": "none", "font.size": 8, "svg.hashsalt": "drivelines"}
+    ):
+        fig, ax = plt.subplots(
+            figsize=(max(6.0, 1.85 * n_cols), max(2.0, 0.85 * (height - 1) * dy + 2.0))
+        )
         ax.set_aspect("equal")
         ax.axis("off")
         xy = {n: (c * _DX, -r * dy) for n, (c, r) in places.items()}
@@ -170,15 +185,20 @@ def draw_topology(topo, path: str | Path, mode: str | Mapping[str, object] | Non
         for c in topo.resolved_connections([]):
             _draw_edge(ax, blocks, xy, c)
         wheels = [n for n, b in blocks.items() if isinstance(b, Wheel)]
-        if len(wheels) > 1:      # several wheel blocks roll on one body: tie them visibly
+        if len(wheels) > 1:  # several wheel blocks roll on one body: tie them visibly
             xw = max(xy[n][0] for n in wheels) + 0.95
             ys = [xy[n][1] for n in wheels]
             ax.plot([xw, xw], [min(ys), max(ys)], color="#555555", lw=1.2, ls="--", zorder=1)
             for n in wheels:
-                ax.plot([xy[n][0] + 0.45, xw], [xy[n][1]] * 2, color="#555555", lw=1.2,
-                        ls="--", zorder=1)
-            _label(ax, xw + 0.22, sum(ys) / len(ys), "one body\n(no slip)", fontsize=7,
-                   rotation=90)
+                ax.plot(
+                    [xy[n][0] + 0.45, xw],
+                    [xy[n][1]] * 2,
+                    color="#555555",
+                    lw=1.2,
+                    ls="--",
+                    zorder=1,
+                )
+            _label(ax, xw + 0.22, sum(ys) / len(ys), "one body\n(no slip)", fontsize=7, rotation=90)
         ax.set_xlim(-_DX * 0.5, (n_cols - 0.5) * _DX + (0.9 if len(wheels) > 1 else 0.0))
         top = max(y + _height(blocks[n]) / 2 for n, (_, y) in xy.items()) + 0.15
         bottom = min(y - _height(blocks[n]) / 2 for n, (_, y) in xy.items()) - 0.15
@@ -189,14 +209,19 @@ def draw_topology(topo, path: str | Path, mode: str | Mapping[str, object] | Non
                 from drivelines.model.modes import named_matches
 
                 named = named_matches(topo, states)
-                title += "\nmode: " + ", ".join(f"{k}={v}" for k, v in states.items()) + (
-                    f"  (named: {', '.join(named)})" if named else "")
+                title += (
+                    "\nmode: "
+                    + ", ".join(f"{k}={v}" for k, v in states.items())
+                    + (f"  (named: {', '.join(named)})" if named else "")
+                )
         ax.set_title(title, fontsize=9)
         meta = {"Date": None} if fmt in ("svg", "pdf") else {}
         try:
-            return write_atomic(path, lambda fh: fig.savefig(fh, format=fmt, dpi=150,
-                                                             bbox_inches="tight",
-                                                             metadata=meta), binary=True)
+            return write_atomic(
+                path,
+                lambda fh: fig.savefig(fh, format=fmt, dpi=150, bbox_inches="tight", metadata=meta),
+                binary=True,
+            )
         finally:
             plt.close(fig)
 
@@ -229,11 +254,20 @@ def _box(ax, x, y, w, h, face, *, rounded=False, hatch=None, edge="#333333"):
     from matplotlib.patches import FancyBboxPatch, Rectangle
 
     if rounded:
-        patch = FancyBboxPatch((x - w / 2, y - h / 2), w, h, boxstyle="round,pad=0.02,"
-                               "rounding_size=0.18", fc=face, ec=edge, lw=1.0, zorder=2)
+        patch = FancyBboxPatch(
+            (x - w / 2, y - h / 2),
+            w,
+            h,
+            boxstyle="round,pad=0.02,rounding_size=0.18",
+            fc=face,
+            ec=edge,
+            lw=1.0,
+            zorder=2,
+        )
     else:
-        patch = Rectangle((x - w / 2, y - h / 2), w, h, fc=face, ec=edge, lw=1.0, zorder=2,
-                          hatch=hatch)
+        patch = Rectangle(
+            (x - w / 2, y - h / 2), w, h, fc=face, ec=edge, lw=1.0, zorder=2, hatch=hatch
+        )
     ax.add_patch(patch)
 
 
@@ -251,15 +285,20 @@ def _draw_block(ax, block, at, state) -> None:
         _label(ax, x, y + 0.13, name, weight="bold")
         _label(ax, x, y - 0.18, block.role, fontsize=7)
         if block.decoupled:
-            _label(ax, x, y - _H / 2 - 0.15, "decoupled",
-                   fontsize=6.5, style="italic")
+            _label(ax, x, y - _H / 2 - 0.15, "decoupled", fontsize=6.5, style="italic")
     elif isinstance(block, Clutch):
         _box(ax, x, y, _W * 0.8, _H, "white")
         gap = 0.03 if state == "engaged" else 0.16
         colour = "#2a9d8f" if state == "engaged" else "#e76f51"
         for sx in (-1, 1):
-            ax.plot([x + sx * gap] * 2, [y - 0.25, y + 0.25], color=colour, lw=3,
-                    solid_capstyle="butt", zorder=3)
+            ax.plot(
+                [x + sx * gap] * 2,
+                [y - 0.25, y + 0.25],
+                color=colour,
+                lw=3,
+                solid_capstyle="butt",
+                zorder=3,
+            )
         ax.plot([x - _W * 0.4, x - gap], [y, y], color="#333333", lw=1, zorder=3)
         ax.plot([x + gap, x + _W * 0.4], [y, y], color="#333333", lw=1, zorder=3)
         _label(ax, x, y + _H / 2 + 0.16, f"{name}: {state}", color=colour)
@@ -288,8 +327,14 @@ def _draw_block(ax, block, at, state) -> None:
                 text += f", c = {_fmt(block.c)}"
             _label(ax, x, y + 0.42, text, fontsize=7)
         else:
-            ax.plot([x - _W / 2, x + _W / 2], [y, y], color="#555555", lw=4,
-                    solid_capstyle="butt", zorder=3)
+            ax.plot(
+                [x - _W / 2, x + _W / 2],
+                [y, y],
+                color="#555555",
+                lw=4,
+                solid_capstyle="butt",
+                zorder=3,
+            )
             _label(ax, x, y + 0.25, f"{name} (rigid)", fontsize=7)
     elif isinstance(block, Planetary):
         h = _H * 2.1
@@ -304,8 +349,9 @@ def _draw_block(ax, block, at, state) -> None:
         ax.add_patch(Circle((x, y), 0.45, fc="#adb5bd", ec="#333333", lw=1.5, zorder=2))
         ax.add_patch(Circle((x, y), 0.12, fc="#333333", zorder=3))
         _label(ax, x, y + 0.62, name, weight="bold")
-        _label(ax, x, y - 0.72, f"r = {_fmt(block.radius)} m\nm = {_fmt(block.mass)} kg",
-               fontsize=7)
+        _label(
+            ax, x, y - 0.72, f"r = {_fmt(block.radius)} m\nm = {_fmt(block.mass)} kg", fontsize=7
+        )
     elif isinstance(block, Ground):
         _box(ax, x, y, _W * 0.7, _H * 0.6, "white", hatch="////")
         _label(ax, x, y + _H * 0.3 + 0.15, f"{name} (ground)", fontsize=7)
@@ -336,7 +382,7 @@ def _draw_edge(ax, blocks, xy, c) -> None:
     x2, y2 = _anchor(blocks, xy, c.target, c.target_port, xa)
     if abs(y1 - y2) < 1e-9:
         xs, ys = [x1, x2], [y1, y2]
-    else:          # an elbow in the gap just before the target, clear of other columns' boxes
+    else:  # an elbow in the gap just before the target, clear of other columns' boxes
         gap = (_DX - _W) / 2
         xm = x2 - gap if x2 > x1 else x2 + gap if x2 < x1 else x1 + 0.3
         xs, ys = [x1, xm, xm, x2], [y1, y1, y2, y2]

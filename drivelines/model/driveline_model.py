@@ -72,8 +72,11 @@ class NumericModel:
 
     def derivative(self, x, u, road_force_n: float) -> np.ndarray:
         """``x' = A x + B u + H l`` for one state vector (units as the states)."""
-        return self.A @ np.asarray(x, float) + self.B @ np.asarray(u, float) + self.H[:, 0] * float(
-            road_force_n)
+        return (
+            self.A @ np.asarray(x, float)
+            + self.B @ np.asarray(u, float)
+            + self.H[:, 0] * float(road_force_n)
+        )
 
 
 @dataclass(frozen=True)
@@ -118,7 +121,7 @@ class DrivelineModel:
     reduction_maps: dict | None = field(default=None, repr=False)
 
     def __post_init__(self):
-        if not self.wheels:   # built by hand with only ``wheel``: the one wheel
+        if not self.wheels:  # built by hand with only ``wheel``: the one wheel
             object.__setattr__(self, "wheels", (self.wheel,))
 
     # -- parameters --------------------------------------------------------------------------
@@ -132,8 +135,9 @@ class DrivelineModel:
         out = dict(self.parameters)
         for name, value in (params or {}).items():
             if name not in out:
-                raise ParameterError(f"unknown parameter '{name}' for model '{self.name}' "
-                                     f"({suggest(name, out)})")
+                raise ParameterError(
+                    f"unknown parameter '{name}' for model '{self.name}' ({suggest(name, out)})"
+                )
             out[name] = _check_value(name, value)
         if params and self.loop_constraints:
             subs = {self.symbols[k]: v for k, v in out.items()}
@@ -143,7 +147,8 @@ class DrivelineModel:
                     raise ParameterError(
                         f"parameters break a kinematic loop: the speed ratio of '{var}' would "
                         f"be {sp.sstr(lhs)} = {a:g} along one path and {sp.sstr(rhs)} = {b:g} "
-                        "along the other; change both ratios together")
+                        "along the other; change both ratios together"
+                    )
         return out
 
     # -- numeric -----------------------------------------------------------------------------
@@ -151,10 +156,23 @@ class DrivelineModel:
     def _lambdified(self):
         syms = list(self.symbols.values())
         n_speed = self.mass_matrix.shape[0]
-        speed = sp.Matrix.vstack(*[self.speed_rows[b] for b in self.speed_rows]) \
-            if self.speed_rows else sp.zeros(0, n_speed)
-        mats = [self.A, self.B, self.H, self.C, self.D, self.mass_matrix, self.damping_matrix,
-                self.input_matrix, self.road_vector, speed]
+        speed = (
+            sp.Matrix.vstack(*[self.speed_rows[b] for b in self.speed_rows])
+            if self.speed_rows
+            else sp.zeros(0, n_speed)
+        )
+        mats = [
+            self.A,
+            self.B,
+            self.H,
+            self.C,
+            self.D,
+            self.mass_matrix,
+            self.damping_matrix,
+            self.input_matrix,
+            self.road_vector,
+            speed,
+        ]
         return sp.lambdify(syms, mats, modules="numpy", cse=True)
 
     def numeric(self, params: Mapping[str, object] | None = None) -> NumericModel:
@@ -174,23 +192,53 @@ class DrivelineModel:
             with np.errstate(divide="raise", invalid="raise"):
                 arrays = self._lambdified(*values.values())
         except (ZeroDivisionError, FloatingPointError):
-            raise ParameterError(f"model '{self.name}': these parameters leave a degree of "
-                                 "freedom without inertia (the reduced inertia matrix is "
-                                 "singular); give its blocks an inertia J > 0") from None
+            raise ParameterError(
+                f"model '{self.name}': these parameters leave a degree of "
+                "freedom without inertia (the reduced inertia matrix is "
+                "singular); give its blocks an inertia J > 0"
+            ) from None
         if not all(np.all(np.isfinite(np.asarray(a, dtype=float))) for a in arrays):
-            raise ParameterError(f"model '{self.name}': these parameters give non-finite "
-                                 "matrices (a degree of freedom without inertia?)")
-        shapes = [m.shape for m in (self.A, self.B, self.H, self.C, self.D, self.mass_matrix,
-                                    self.damping_matrix, self.input_matrix, self.road_vector)]
-        mats = [np.array(a, dtype=float).reshape(s)
-                for a, s in zip(arrays[:9], shapes, strict=True)]
+            raise ParameterError(
+                f"model '{self.name}': these parameters give non-finite "
+                "matrices (a degree of freedom without inertia?)"
+            )
+        shapes = [
+            m.shape
+            for m in (
+                self.A,
+                self.B,
+                self.H,
+                self.C,
+                self.D,
+                self.mass_matrix,
+                self.damping_matrix,
+                self.input_matrix,
+                self.road_vector,
+            )
+        ]
+        mats = [
+            np.array(a, dtype=float).reshape(s) for a, s in zip(arrays[:9], shapes, strict=True)
+        ]
         n_speed = self.mass_matrix.shape[0]
         speed = np.array(arrays[9], dtype=float).reshape(len(self.speed_rows), n_speed)
         speed_map = {b: speed[k] for k, b in enumerate(self.speed_rows)}
         A, B, H, C, D = mats[:5]
-        return NumericModel(self.states, self.inputs, self.outputs, A, B, H, C, D,
-                            parameters=values, speed_map=speed_map, mass_matrix=mats[5],
-                            damping_matrix=mats[6], input_matrix=mats[7], road_vector=mats[8])
+        return NumericModel(
+            self.states,
+            self.inputs,
+            self.outputs,
+            A,
+            B,
+            H,
+            C,
+            D,
+            parameters=values,
+            speed_map=speed_map,
+            mass_matrix=mats[5],
+            damping_matrix=mats[6],
+            input_matrix=mats[7],
+            road_vector=mats[8],
+        )
 
     # -- CasADi ------------------------------------------------------------------------------
     def casadi_functions(self):
@@ -224,10 +272,12 @@ class DrivelineModel:
         xdot = ca.mtimes(A, x) + ca.mtimes(B, u) + ca.mtimes(H, l_)
         y = ca.mtimes(C, x) + ca.mtimes(D, u)
         return {
-            "matrices": ca.Function("matrices", [p], [A, B, H, C, D], ["p"],
-                                    ["A", "B", "H", "C", "D"]),
-            "dynamics": ca.Function("dynamics", [x, u, l_, p], [xdot, y],
-                                    ["x", "u", "l", "p"], ["xdot", "y"]),
+            "matrices": ca.Function(
+                "matrices", [p], [A, B, H, C, D], ["p"], ["A", "B", "H", "C", "D"]
+            ),
+            "dynamics": ca.Function(
+                "dynamics", [x, u, l_, p], [xdot, y], ["x", "u", "l", "p"], ["xdot", "y"]
+            ),
         }
 
     def to_fmu(self, path, params: Mapping[str, object] | None = None, **options):
@@ -264,9 +314,16 @@ class DrivelineModel:
         nm = self.numeric(params)
         B = np.hstack([nm.B, nm.H])
         D = np.hstack([nm.D, np.zeros((nm.C.shape[0], 1))])
-        return control.ss(nm.A, B, nm.C, D, states=list(self.states),
-                          inputs=list(self.inputs) + ["F_road"], outputs=list(self.outputs),
-                          name=self.name)
+        return control.ss(
+            nm.A,
+            B,
+            nm.C,
+            D,
+            states=list(self.states),
+            inputs=list(self.inputs) + ["F_road"],
+            outputs=list(self.outputs),
+            name=self.name,
+        )
 
     def discretize(self, dt_s: float, params: Mapping[str, object] | None = None):
         """Zero-order-hold discretisation at step ``dt_s`` [s] (discrete ``control.StateSpace``)."""
@@ -286,8 +343,18 @@ class DrivelineModel:
 
         return modal_analysis(self, params)
 
-    def simulate(self, t, u=None, l=None, x0=None, params: Mapping[str, object] | None = None,
-                 *, method: str = "zoh", rtol: float = 1e-10, atol: float = 1e-12):
+    def simulate(
+        self,
+        t,
+        u=None,
+        l=None,
+        x0=None,
+        params: Mapping[str, object] | None = None,
+        *,
+        method: str = "zoh",
+        rtol: float = 1e-10,
+        atol: float = 1e-12,
+    ):
         """Time response to mover torques ``u`` [N·m] and road force ``l`` [N] over ``t`` [s].
 
         See :func:`drivelines.model.response.simulate` (exact zero-order hold by default, or
@@ -300,8 +367,10 @@ class DrivelineModel:
     # -- reports -----------------------------------------------------------------------------
     def symbolic_strings(self) -> dict[str, list[list[str]]]:
         """A, B, H, C as nested lists of SymPy-parsable strings in the parameter names."""
-        return {k: [[sp.sstr(e) for e in M.row(i)] for i in range(M.shape[0])]
-                for k, M in (("A", self.A), ("B", self.B), ("H", self.H), ("C", self.C))}
+        return {
+            k: [[sp.sstr(e) for e in M.row(i)] for i in range(M.shape[0])]
+            for k, M in (("A", self.A), ("B", self.B), ("H", self.H), ("C", self.C))
+        }
 
     def equations(self, expanded: bool = False) -> list[str]:
         """Readable equations, one per line.
@@ -319,8 +388,13 @@ class DrivelineModel:
         lines = []
         x = [sp.Symbol(s) for s in self.states]
         u = [sp.Symbol(s) for s in self.inputs]
-        rhs = self.A * sp.Matrix(x) + self.B * sp.Matrix(u) + self.H * sp.Matrix(
-            [sp.Symbol("F_road")]) if x else sp.zeros(0, 1)
+        rhs = (
+            self.A * sp.Matrix(x)
+            + self.B * sp.Matrix(u)
+            + self.H * sp.Matrix([sp.Symbol("F_road")])
+            if x
+            else sp.zeros(0, 1)
+        )
         for k, s in enumerate(self.states):
             lines.append(f"d/dt {s} = {sp.sstr(sp.collect(sp.expand(rhs[k]), x + u))}")
         y = self.C * sp.Matrix(x) if x else sp.zeros(0, 1)
@@ -347,8 +421,7 @@ class DrivelineModel:
         if block not in self.speed_rows:
             raise ParameterError(f"unknown block '{block}' ({suggest(block, self.speed_rows)})")
         row = self.speed_rows[block]
-        return sum((row[k] * sp.Symbol(self.states[k]) for k in range(row.shape[1])),
-                   sp.Integer(0))
+        return sum((row[k] * sp.Symbol(self.states[k]) for k in range(row.shape[1])), sp.Integer(0))
 
 
 __all__ = [

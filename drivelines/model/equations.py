@@ -102,14 +102,19 @@ class StructuredEquations:
         """
         missing = [k for k in self.parameters if k not in params]
         if missing:
-            raise ParameterError(f"model '{self.name}': no value for parameter '{missing[0]}' "
-                                 "(use model.resolve_parameters(...) for the defaults)")
-        env: dict[sp.Symbol, sp.Expr] = {sp.Symbol(k, positive=True): sp.Float(v)
-                                         for k, v in params.items()}
+            raise ParameterError(
+                f"model '{self.name}': no value for parameter '{missing[0]}' "
+                "(use model.resolve_parameters(...) for the defaults)"
+            )
+        env: dict[sp.Symbol, sp.Expr] = {
+            sp.Symbol(k, positive=True): sp.Float(v) for k, v in params.items()
+        }
         for name, expr in self.quantities.items():
             env[sp.Symbol(name, real=True)] = sp.Float(expr.xreplace(env))
-        out = {k: np.array(getattr(self, k).xreplace(env), dtype=float).reshape(
-            getattr(self, k).shape) for k in "M D K G h E C".split()}
+        out = {
+            k: np.array(getattr(self, k).xreplace(env), dtype=float).reshape(getattr(self, k).shape)
+            for k in "M D K G h E C".split()
+        }
         d, nf = len(self.speed_states), len(self.twist_states)
         Mi = np.linalg.inv(out["M"])
         A = np.zeros((d + nf, d + nf))
@@ -130,16 +135,24 @@ class StructuredEquations:
         dyn = []
         for i in range(len(q)):
             lhs = _join([(self.M[i, j], dot(q[j])) for j in range(len(q))], printer, sep)
-            rhs = _join([(-self.D[i, j], var(q[j])) for j in range(len(q))]
-                        + [(-self.K[i, j], var(th[j])) for j in range(len(th))]
-                        + [(self.G[i, k], var(u)) for k, u in enumerate(self.inputs)]
-                        + [(self.h[i, 0], var("F_road"))], printer, sep)
+            rhs = _join(
+                [(-self.D[i, j], var(q[j])) for j in range(len(q))]
+                + [(-self.K[i, j], var(th[j])) for j in range(len(th))]
+                + [(self.G[i, k], var(u)) for k, u in enumerate(self.inputs)]
+                + [(self.h[i, 0], var("F_road"))],
+                printer,
+                sep,
+            )
             dyn.append((lhs, rhs))
-        twist = [(dot(t), _join([(self.E[j, k], var(q[k])) for k in range(len(q))], printer, sep))
-                 for j, t in enumerate(th)]
+        twist = [
+            (dot(t), _join([(self.E[j, k], var(q[k])) for k in range(len(q))], printer, sep))
+            for j, t in enumerate(th)
+        ]
         x = list(q) + list(th)
-        out = [(var(o), _join([(self.C[k, j], var(x[j])) for j in range(len(x))], printer, sep))
-               for k, o in enumerate(self.outputs)]
+        out = [
+            (var(o), _join([(self.C[k, j], var(x[j])) for j in range(len(x))], printer, sep))
+            for k, o in enumerate(self.outputs)
+        ]
         return dyn, twist, out
 
     def lines(self) -> list[str]:
@@ -160,8 +173,9 @@ class StructuredEquations:
         return (self.reduction_note or f"reduction '{self.reduction}'").splitlines()
 
     def _legend(self) -> str:
-        kinds = {m.group() for m in (re.match(r"[a-z]+|[A-Z]+_[a-z]+", k)
-                                     for k in self.quantities) if m}
+        kinds = {
+            m.group() for m in (re.match(r"[a-z]+|[A-Z]+_[a-z]+", k) for k in self.quantities) if m
+        }
         out = []
         if "n" in kinds:
             out.append("n_X_Y: speed of X per unit speed state w_Y")
@@ -181,30 +195,45 @@ class StructuredEquations:
         def printer(e):
             return sp.latex(e, symbol_names=names)
 
-        dyn, twist, out = self._rows(printer, latex_name,
-                                     lambda s: _latex_dot(latex_name(s)), r"\,")
+        dyn, twist, out = self._rows(
+            printer, latex_name, lambda s: _latex_dot(latex_name(s)), r"\,"
+        )
         body = [f"{lhs} &= {rhs}" for lhs, rhs in dyn + twist + out]
-        text = [f"% Structured equations of the driveline model '{self.name}' (drivelines)",
-                "% " + FORM]
+        text = [
+            f"% Structured equations of the driveline model '{self.name}' (drivelines)",
+            "% " + FORM,
+        ]
         text += ["% " + part for part in self._note()]
         text += [r"\begin{align}", " \\\\\n".join(body), r"\end{align}"]
         if self.quantities:
-            text += ["where", r"\begin{align*}",
-                     " \\\\\n".join(f"{latex_name(k)} &= {printer(v)}"
-                                    for k, v in self.quantities.items()),
-                     r"\end{align*}"]
+            text += [
+                "where",
+                r"\begin{align*}",
+                " \\\\\n".join(
+                    f"{latex_name(k)} &= {printer(v)}" for k, v in self.quantities.items()
+                ),
+                r"\end{align*}",
+            ]
         return "\n".join(text) + "\n"
 
     def to_dict(self) -> dict:
         """JSON-ready strings (SymPy syntax): quantities in order, then every matrix."""
+
         def rows(M):
             return [[sp.sstr(M[i, j]) for j in range(M.shape[1])] for i in range(M.shape[0])]
 
-        return {"form": FORM, "q": list(self.speed_states), "theta": list(self.twist_states),
-                "u": list(self.inputs), "l": ["F_road"], "y": list(self.outputs),
-                "reduction": self.reduction, "reduction_note": self.reduction_note,
-                "quantities": {k: sp.sstr(v) for k, v in self.quantities.items()},
-                **{k: rows(getattr(self, k)) for k in "M D K G h E C".split()}}
+        return {
+            "form": FORM,
+            "q": list(self.speed_states),
+            "theta": list(self.twist_states),
+            "u": list(self.inputs),
+            "l": ["F_road"],
+            "y": list(self.outputs),
+            "reduction": self.reduction,
+            "reduction_note": self.reduction_note,
+            "quantities": {k: sp.sstr(v) for k, v in self.quantities.items()},
+            **{k: rows(getattr(self, k)) for k in "M D K G h E C".split()},
+        }
 
 
 def latex_name(name: str) -> str:
@@ -284,13 +313,20 @@ def structured_equations(model) -> StructuredEquations:
     d = model.mass_matrix.shape[0]
     q = model.states[:d]
     th = model.states[d:]
-    names = _Names(list(model.parameters) + list(model.states) + list(model.inputs)
-                   + list(model.outputs) + ["F_road"])
+    names = _Names(
+        list(model.parameters)
+        + list(model.states)
+        + list(model.inputs)
+        + list(model.outputs)
+        + ["F_road"]
+    )
     short = [s[2:] if s.startswith("w_") else s for s in q]
-    E_model = model.twist_matrix if model.twist_matrix is not None \
-        else model.A[d:, :d]
-    K_model = model.stiffness_matrix if model.stiffness_matrix is not None \
+    E_model = model.twist_matrix if model.twist_matrix is not None else model.A[d:, :d]
+    K_model = (
+        model.stiffness_matrix
+        if model.stiffness_matrix is not None
         else (-(model.mass_matrix * model.A[:d, d:])).applyfunc(sp.cancel)
+    )
     if model.reduction is None and model.loads:
         quantities, M, D, K, G, h, E = _from_loads(model, model.port_rows, short, names)
         note = ""
@@ -300,10 +336,23 @@ def structured_equations(model) -> StructuredEquations:
         quantities, M, D, K, G, h, E = _from_matrices(model, K_model, E_model, short, names)
         note = ""
     return StructuredEquations(
-        name=model.name, speed_states=tuple(q), twist_states=tuple(th), inputs=model.inputs,
-        outputs=model.outputs, parameters=tuple(model.parameters), quantities=quantities,
-        M=M, D=D, K=K, G=G, h=h, E=E, C=model.C, reduction=model.reduction,
-        reduction_note=note)
+        name=model.name,
+        speed_states=tuple(q),
+        twist_states=tuple(th),
+        inputs=model.inputs,
+        outputs=model.outputs,
+        parameters=tuple(model.parameters),
+        quantities=quantities,
+        M=M,
+        D=D,
+        K=K,
+        G=G,
+        h=h,
+        E=E,
+        C=model.C,
+        reduction=model.reduction,
+        reduction_note=note,
+    )
 
 
 def _from_loads(model, rows, short, names, name_entries=True):
@@ -360,16 +409,19 @@ def _reduced(model, short, names):
     full_short = [s[2:] if s.startswith("w_") else s for s in full_q]
     quantities, M, D, K, G, h, E = _from_loads(model, maps["rows"], full_short, names)
     P, V = maps["P"].copy(), maps["V"].copy()
-    kept = [full_q.index(s) for s in model.states[:len(short)]]
+    kept = [full_q.index(s) for s in model.states[: len(short)]]
     gone = [k for k in range(len(full_q)) if k not in kept]
-    for i in range(V.shape[0]):          # V: q_full = V q (the constraint on the dropped state)
+    for i in range(V.shape[0]):  # V: q_full = V q (the constraint on the dropped state)
         for j in range(V.shape[1]):
             if not V[i, j].is_Number:
                 name = names.fresh(f"v_{full_short[i]}_{short[j]}")
                 quantities[name], V[i, j] = V[i, j], _symbol(name)
     # P keeps every full row but the reacting one (jr) and adds a multiple of it to each
-    jr = next(c for c in range(P.shape[1])
-              if P[:, [k for k in range(P.shape[1]) if k != c]] == sp.eye(P.shape[0]))
+    jr = next(
+        c
+        for c in range(P.shape[1])
+        if P[:, [k for k in range(P.shape[1]) if k != c]] == sp.eye(P.shape[0])
+    )
     own = [k for k in range(P.shape[1]) if k != jr]
     dropped = [c for c, u in enumerate(maps["inputs"]) if u not in model.inputs]
     full = _substitution(quantities)
@@ -377,8 +429,7 @@ def _reduced(model, short, names):
         if not P[i, jr].is_Number:
             # written in the named ratios when it is -G[k, reaction] / G[jr, reaction]
             named = [-G[own[i], c] / G[jr, c] for c in dropped if G[jr, c] != 0]
-            expr = next((e for e in named if sp.cancel(e.xreplace(full) - P[i, jr]) == 0),
-                        P[i, jr])
+            expr = next((e for e in named if sp.cancel(e.xreplace(full) - P[i, jr]) == 0), P[i, jr])
             name = names.fresh(f"p_{full_short[own[i]]}_{full_short[jr]}")
             quantities[name], P[i, jr] = expr, _symbol(name)
     keep_u = [maps["inputs"].index(u) for u in model.inputs]
@@ -387,13 +438,23 @@ def _reduced(model, short, names):
     for X, letter in ((Mr, "J_red"), (Dr, "b_red")):
         _name_entries(X, letter, short, names, quantities, diag=letter + "_{}", symmetric=False)
     Gr = (P * G[:, keep_u]) if keep_u else sp.zeros(len(short), 0)
-    note = (f"reduction '{model.reduction}': [{', '.join(full_q)}] = V q "
-            f"({', '.join(full_q[k] for k in gone)} follows; v_ entries), the full rows "
-            f"combined by P (p_ entries) to drop {', '.join(dropped_u) or 'no input'}:\n"
-            "  M = P M_full V, D = P D_full V, K = P K_full, G = P G_full, h = P h_full, "
-            "E = E_full V  (J_eq, b_eq: the full model's)")
-    return (quantities, Mr, Dr, (P * K).applyfunc(sp.expand), Gr.applyfunc(sp.expand),
-            (P * h).applyfunc(sp.expand), (E * V).applyfunc(sp.expand), note)
+    note = (
+        f"reduction '{model.reduction}': [{', '.join(full_q)}] = V q "
+        f"({', '.join(full_q[k] for k in gone)} follows; v_ entries), the full rows "
+        f"combined by P (p_ entries) to drop {', '.join(dropped_u) or 'no input'}:\n"
+        "  M = P M_full V, D = P D_full V, K = P K_full, G = P G_full, h = P h_full, "
+        "E = E_full V  (J_eq, b_eq: the full model's)"
+    )
+    return (
+        quantities,
+        Mr,
+        Dr,
+        (P * K).applyfunc(sp.expand),
+        Gr.applyfunc(sp.expand),
+        (P * h).applyfunc(sp.expand),
+        (E * V).applyfunc(sp.expand),
+        note,
+    )
 
 
 def _factor_ratios(ratio_defs, names) -> dict[str, sp.Expr]:
@@ -435,8 +496,11 @@ def _name_entries(X, letter, short, names, quantities, diag=None, symmetric=True
             e = X[i, j]
             if e.is_Number or isinstance(e, sp.Symbol):
                 continue
-            base = (diag or f"{letter}_eq_{{}}").format(short[i]) if i == j \
+            base = (
+                (diag or f"{letter}_eq_{{}}").format(short[i])
+                if i == j
                 else f"{letter}_{short[i]}_{short[j]}"
+            )
             name = names.fresh(base)
             quantities[name] = e
             X[i, j] = _symbol(name)
@@ -467,4 +531,3 @@ def _from_matrices(model, K, E, short, names):
     for X, letter in ((M, "J"), (D, "b")):
         _name_entries(X, letter, short, names, quantities, symmetric=False)
     return quantities, M, D, K, G, h, E
-

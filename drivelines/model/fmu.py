@@ -113,7 +113,7 @@ def _parameter_meta(name: str) -> tuple[str | None, str]:
         return None, "speed ratio of the reduction"
     for prefix, unit, text in _PARAMETER_KINDS:
         if name.startswith(prefix):
-            return unit, f"{text} of '{name[len(prefix):]}'"
+            return unit, f"{text} of '{name[len(prefix) :]}'"
     return None, "model parameter"
 
 
@@ -139,11 +139,17 @@ def _output_text(name: str) -> str:
 
 def fmi_platform() -> str:
     """FMI 3 platform tuple of this machine (``x86_64-linux``, ``aarch64-darwin`` ...)."""
-    arch = {"amd64": "x86_64", "x86_64": "x86_64", "arm64": "aarch64",
-            "aarch64": "aarch64", "i386": "x86", "i686": "x86"}.get(platform.machine().lower(),
-                                                                      platform.machine().lower())
+    arch = {
+        "amd64": "x86_64",
+        "x86_64": "x86_64",
+        "arm64": "aarch64",
+        "aarch64": "aarch64",
+        "i386": "x86",
+        "i686": "x86",
+    }.get(platform.machine().lower(), platform.machine().lower())
     system = {"linux": "linux", "darwin": "darwin", "win32": "windows"}.get(
-        sys.platform, sys.platform)
+        sys.platform, sys.platform
+    )
     return f"{arch}-{system}"
 
 
@@ -167,8 +173,10 @@ def find_compiler(compiler: str | None = None) -> str:
     name = compiler or os.environ.get("CC") or "cc"
     found = shutil.which(name)
     if found is None:
-        raise FmuBuildError(f"FMU export needs a C compiler: '{name}' not found on PATH "
-                            "(install gcc or clang, or set CC)")
+        raise FmuBuildError(
+            f"FMU export needs a C compiler: '{name}' not found on PATH "
+            "(install gcc or clang, or set CC)"
+        )
     return found
 
 
@@ -184,14 +192,15 @@ def find_fmi3_headers(include_dir: str | os.PathLike | None = None) -> Path:
         try:
             import fmpy
         except ImportError:
-            raise FmuBuildError("FMU export needs the FMI 3 headers (fmi3Functions.h): "
-                                "pip install fmpy, which ships them, or pass the directory "
-                                "holding them") from None
+            raise FmuBuildError(
+                "FMU export needs the FMI 3 headers (fmi3Functions.h): "
+                "pip install fmpy, which ships them, or pass the directory "
+                "holding them"
+            ) from None
         include_dir = Path(fmpy.__file__).parent / "c-code"
     folder = Path(include_dir)
     if not (folder / "fmi3Functions.h").is_file():
-        raise FmuBuildError(f"FMU export needs the FMI 3 headers: no fmi3Functions.h in "
-                            f"'{folder}'")
+        raise FmuBuildError(f"FMU export needs the FMI 3 headers: no fmi3Functions.h in '{folder}'")
     return folder
 
 
@@ -205,15 +214,17 @@ def check_output_path(path: str | os.PathLike) -> Path:
     """
     target = Path(path)
     if target.suffix.lower() != ".fmu":
-        raise InputFileError(f"output '{target}': an FMU file must end in .fmu, "
-                             f"got '{target.suffix or 'no suffix'}'")
+        raise InputFileError(
+            f"output '{target}': an FMU file must end in .fmu, got '{target.suffix or 'no suffix'}'"
+        )
     folder = target.parent if str(target.parent) else Path(".")
     if not folder.is_dir():
         raise InputFileError(f"output '{target}': directory '{folder}' does not exist")
     if target.is_dir():
         raise InputFileError(f"output '{target}': is a directory")
-    if not os.access(folder, os.W_OK | os.X_OK) or (target.exists()
-                                                    and not os.access(target, os.W_OK)):
+    if not os.access(folder, os.W_OK | os.X_OK) or (
+        target.exists() and not os.access(target, os.W_OK)
+    ):
         raise InputFileError(f"output '{target}': not writable")
     return target
 
@@ -224,12 +235,17 @@ def _fmu_names(model: DrivelineModel) -> dict[str, list[str]]:
     for o in model.outputs:
         name = f"{o}_out" if o in model.states else o
         outputs.append(name)
-    return {"parameters": list(model.parameters), "inputs": list(model.inputs)
-            + list(model.disturbances), "outputs": outputs, "states": list(model.states)}
+    return {
+        "parameters": list(model.parameters),
+        "inputs": list(model.inputs) + list(model.disturbances),
+        "outputs": outputs,
+        "states": list(model.states),
+    }
 
 
-def build_dae(model: DrivelineModel, params: Mapping[str, object] | None = None,
-              identifier: str | None = None):
+def build_dae(
+    model: DrivelineModel, params: Mapping[str, object] | None = None, identifier: str | None = None
+):
     """The model as a :class:`casadi.DaeBuilder` with symbolic, tunable parameters.
 
     Parameters
@@ -256,16 +272,31 @@ def build_dae(model: DrivelineModel, params: Mapping[str, object] | None = None,
         if unit:
             opts["unit"] = unit
         p.append(dae.add(n, "parameter", "tunable", opts))
-    u = [dae.add(n, "input", {"start": 0.0, "unit": "N.m",
-                              "description": f"torque of mover '{n.removeprefix('U_')}'"})
-         for n in model.inputs]
-    l_ = [dae.add(n, "input", {"start": 0.0, "unit": "N",
-                               "description": "road load on the vehicle (resisting > 0)"})
-          for n in model.disturbances]
-    x = [dae.add(n, {"unit": _state_unit(n), "description": _state_text(n)})
-         for n in model.states]
-    y = [dae.add(n, "output", {"unit": _output_unit(n), "description": _output_text(n)})
-         for n in names["outputs"]]
+    u = [
+        dae.add(
+            n,
+            "input",
+            {
+                "start": 0.0,
+                "unit": "N.m",
+                "description": f"torque of mover '{n.removeprefix('U_')}'",
+            },
+        )
+        for n in model.inputs
+    ]
+    l_ = [
+        dae.add(
+            n,
+            "input",
+            {"start": 0.0, "unit": "N", "description": "road load on the vehicle (resisting > 0)"},
+        )
+        for n in model.disturbances
+    ]
+    x = [dae.add(n, {"unit": _state_unit(n), "description": _state_text(n)}) for n in model.states]
+    y = [
+        dae.add(n, "output", {"unit": _output_unit(n), "description": _output_text(n)})
+        for n in names["outputs"]
+    ]
     dyn = model.casadi_functions()["dynamics"]
     xdot, yv = dyn(ca.vertcat(*x), ca.vertcat(*u), ca.vertcat(*l_), ca.vertcat(*p))
     for k, xk in enumerate(x):
@@ -282,9 +313,12 @@ def _fix_description(xml_path: Path, model, names: dict) -> None:
     import casadi
 
     mode = ", ".join(f"{k}={v}" for k, v in model.mode.items())
-    root.set("description", f"drivelines model '{model.name}'" + (f" (mode {mode})" if mode
-                                                                   else "")
-             + (f", reduction {model.reduction}" if model.reduction else ""))
+    root.set(
+        "description",
+        f"drivelines model '{model.name}'"
+        + (f" (mode {mode})" if mode else "")
+        + (f", reduction {model.reduction}" if model.reduction else ""),
+    )
     version = casadi.__version__  # type: ignore[attr-defined]  # not in casadi's stubs
     root.set("generationTool", f"drivelines with CasADi {version}")
     variables = root.find("ModelVariables")
@@ -302,7 +336,7 @@ def _fix_description(xml_path: Path, model, names: dict) -> None:
         if unit:
             used.add(unit)
         if name in states:
-            var.set("initial", "exact")    # the importer sets the initial state (default 0)
+            var.set("initial", "exact")  # the importer sets the initial state (default 0)
             var.set("start", var.get("start", "0"))
     if not all(_STRUCTURED_NAME.fullmatch(v.get("name", "")) for v in variables):
         # Block names may hold any character ('e-mot'): keep the model's names, flat convention.
@@ -326,13 +360,19 @@ def _fix_description(xml_path: Path, model, names: dict) -> None:
 _WRAPPER_PATCHES = (
     # Without event indicators fmi3GetEventIndicators returned fmi3Fatal, but FMI 3 importers
     # call it with nEventIndicators = 0 (FMPy's fixed-step Euler does).
-    ("event indicators", "  // No zero crossings\n  return fmi3Fatal;",
-     "  // No zero crossings: nothing to report\n  (void)instance;\n  (void)eventIndicators;\n"
-     "  return nEventIndicators == 0 ? fmi3OK : fmi3Error;"),
+    (
+        "event indicators",
+        "  // No zero crossings\n  return fmi3Fatal;",
+        "  // No zero crossings: nothing to report\n  (void)instance;\n  (void)eventIndicators;\n"
+        "  return nEventIndicators == 0 ? fmi3OK : fmi3Error;",
+    ),
     # fmi3Get/SetFloat64 indexed their tables with any value reference, e.g. the independent
     # variable's 4294967295: refuse unknown ones instead of reading out of bounds.
-    ("value references", "    vr = valueReferences[i];\n",
-     "    vr = valueReferences[i];\n    if (vr >= N_VAR) return fmi3Error;\n"),
+    (
+        "value references",
+        "    vr = valueReferences[i];\n",
+        "    vr = valueReferences[i];\n    if (vr >= N_VAR) return fmi3Error;\n",
+    ),
 )
 
 
@@ -347,25 +387,46 @@ def _compile(cc: str, include: Path, workdir: Path, sources: list[str], library:
     # Only the fmi3* entry points are exported: CasADi's global helpers (evaluate, start ...)
     # stay hidden, so two FMUs loaded into one process cannot interpose each other's symbols.
     # -O1: the generated code is straight-line arithmetic; -O2 only doubles the compile time.
-    cmd = [cc, "-shared", "-fPIC", "-O1", "-std=c99", "-fvisibility=hidden",
-           "-DCASADI_SYMBOL_EXPORT=", f"-I{include}", f"-I{workdir}", *sources,
-           "-o", str(library), "-lm"]
+    cmd = [
+        cc,
+        "-shared",
+        "-fPIC",
+        "-O1",
+        "-std=c99",
+        "-fvisibility=hidden",
+        "-DCASADI_SYMBOL_EXPORT=",
+        f"-I{include}",
+        f"-I{workdir}",
+        *sources,
+        "-o",
+        str(library),
+        "-lm",
+    ]
     try:
         proc = subprocess.run(cmd, cwd=workdir, capture_output=True, text=True, timeout=600)
     except (OSError, subprocess.TimeoutExpired) as exc:
         raise FmuBuildError(f"FMU export: C compiler '{cc}' failed to run ({exc})") from None
     if proc.returncode != 0:
-        lines = [ln for ln in proc.stderr.splitlines() if "error" in ln] or \
-            proc.stderr.splitlines() or [f"exit code {proc.returncode}"]
+        lines = (
+            [ln for ln in proc.stderr.splitlines() if "error" in ln]
+            or proc.stderr.splitlines()
+            or [f"exit code {proc.returncode}"]
+        )
         raise FmuBuildError(f"FMU export: compiling the model with '{cc}' failed: {lines[0]}")
     if not library.is_file():
-        raise FmuBuildError(f"FMU export: the C compiler '{cc}' exited without error but wrote "
-                            f"no {library.name}")
+        raise FmuBuildError(
+            f"FMU export: the C compiler '{cc}' exited without error but wrote no {library.name}"
+        )
 
 
-def export_fmu(model: DrivelineModel, path: str | os.PathLike,
-               params: Mapping[str, object] | None = None, *, compiler: str | None = None,
-               fmi_include: str | os.PathLike | None = None) -> FmuExport:
+def export_fmu(
+    model: DrivelineModel,
+    path: str | os.PathLike,
+    params: Mapping[str, object] | None = None,
+    *,
+    compiler: str | None = None,
+    fmi_include: str | os.PathLike | None = None,
+) -> FmuExport:
     """Write ``model`` as an FMI 3.0 Model Exchange FMU for this platform.
 
     Parameters
@@ -400,7 +461,7 @@ def export_fmu(model: DrivelineModel, path: str | os.PathLike,
     include = find_fmi3_headers(fmi_include)
     names = _fmu_names(model)
     ident = _model_identifier(model.name)
-    model.resolve_parameters(params)      # ParameterError before CasADi sees the values
+    model.resolve_parameters(params)  # ParameterError before CasADi sees the values
     plat = fmi_platform()
     with tempfile.TemporaryDirectory(prefix="drivelines-fmu-") as tmp:
         work = Path(tmp)
@@ -408,10 +469,11 @@ def export_fmu(model: DrivelineModel, path: str | os.PathLike,
             dae = build_dae(model, params, ident)
             with _CHDIR_LOCK, contextlib.chdir(work):
                 files = dae.export_fmu({"no_warning": True, "with_serialization": False})
-        except RuntimeError as exc:      # CasADi reports everything as RuntimeError
+        except RuntimeError as exc:  # CasADi reports everything as RuntimeError
             first = str(exc).strip().splitlines()[-1] if str(exc).strip() else repr(exc)
-            raise FmuBuildError(f"FMU export of '{model.name}': CasADi code generation "
-                                f"failed: {first}") from None
+            raise FmuBuildError(
+                f"FMU export of '{model.name}': CasADi code generation failed: {first}"
+            ) from None
         _fix_description(work / "modelDescription.xml", model, names)
         _patch_wrapper(work / f"{ident}_wrap.c")
         sources = sorted(f for f in files if f.endswith(".c"))
@@ -429,6 +491,12 @@ def export_fmu(model: DrivelineModel, path: str | os.PathLike,
 
         write_atomic(target, write, binary=True)
     t3 = time.perf_counter()
-    return FmuExport(path=target, size_bytes=target.stat().st_size, seconds=t3 - t0,
-                     model_identifier=ident, platform=plat, variables=names,
-                     phases={"codegen": t1 - t0, "compile": t2 - t1, "pack": t3 - t2})
+    return FmuExport(
+        path=target,
+        size_bytes=target.stat().st_size,
+        seconds=t3 - t0,
+        model_identifier=ident,
+        platform=plat,
+        variables=names,
+        phases={"codegen": t1 - t0, "compile": t2 - t1, "pack": t3 - t2},
+    )

@@ -120,9 +120,12 @@ class Mode:
     def to_dict(self) -> dict:
         """JSON-ready: complex numbers as ``[re, im]``, NaN/inf as ``None``."""
         return {
-            "kind": self.kind, "label": self.label, "name": self.name,
+            "kind": self.kind,
+            "label": self.label,
+            "name": self.name,
             "eigenvalue": _plain(self.eigenvalue),
-            "frequency_hz": self.frequency_hz, "omega_n_rad_s": self.omega_n_rad_s,
+            "frequency_hz": self.frequency_hz,
+            "omega_n_rad_s": self.omega_n_rad_s,
             "damped_frequency_hz": self.damped_frequency_hz,
             "omega_d_rad_s": self.omega_d_rad_s,
             "damping_ratio": _finite_or_none(self.damping_ratio),
@@ -165,23 +168,32 @@ class ModalAnalysis:
 
     def to_dict(self) -> dict:
         """``{"modes": [...], "real_modes": [...]}`` (see :meth:`Mode.to_dict`)."""
-        return {"modes": [m.to_dict() for m in self.modes],
-                "real_modes": [m.to_dict() for m in self.real_modes]}
+        return {
+            "modes": [m.to_dict() for m in self.modes],
+            "real_modes": [m.to_dict() for m in self.real_modes],
+        }
 
     def table(self) -> list[str]:
         """The modes as printable lines (frequencies, damping, eigenvalue, name, shape)."""
         lines = [f"oscillatory modes ({len(self.modes)}):"]
         if self.modes:
-            lines.append(f"  {'#':>2} {'f_n [Hz]':>9} {'w_n [rad/s]':>11} {'zeta':>8} "
-                         f"{'f_d [Hz]':>9}  mode")
+            lines.append(
+                f"  {'#':>2} {'f_n [Hz]':>9} {'w_n [rad/s]':>11} {'zeta':>8} {'f_d [Hz]':>9}  mode"
+            )
         for k, m in enumerate(self.modes, 1):
-            lines.append(f"  {k:>2} {m.frequency_hz:9.4f} {m.omega_n_rad_s:11.4f} "
-                         f"{m.damping_ratio:8.5f} {m.damped_frequency_hz:9.4f}  {m.name}")
+            lines.append(
+                f"  {k:>2} {m.frequency_hz:9.4f} {m.omega_n_rad_s:11.4f} "
+                f"{m.damping_ratio:8.5f} {m.damped_frequency_hz:9.4f}  {m.name}"
+            )
             lines.append(f"     speeds: {m.shape_text()}")
             if m.twist:
-                lines.append("     twists [rad per rad/s, phase]: " + ", ".join(
-                    f"{s} {abs(z):.3e} at {math.degrees(np.angle(z)):+.0f} deg"
-                    for s, z in m.twist.items()))
+                lines.append(
+                    "     twists [rad per rad/s, phase]: "
+                    + ", ".join(
+                        f"{s} {abs(z):.3e} at {math.degrees(np.angle(z)):+.0f} deg"
+                        for s, z in m.twist.items()
+                    )
+                )
         lines.append(f"real modes ({len(self.real_modes)}):")
         for m in self.real_modes:
             tau = "inf" if not math.isfinite(m.time_constant_s) else f"{m.time_constant_s:.4g}"
@@ -217,8 +229,9 @@ def _sides(v: np.ndarray, weights: np.ndarray, names) -> tuple[list[str], list[s
     return same, other
 
 
-def modal_analysis(model: DrivelineModel,
-                   params: Mapping[str, object] | None = None) -> ModalAnalysis:
+def modal_analysis(
+    model: DrivelineModel, params: Mapping[str, object] | None = None
+) -> ModalAnalysis:
     """Modes of ``model`` at a parameter set.
 
     Parameters
@@ -256,7 +269,7 @@ def modal_analysis(model: DrivelineModel,
         z = complex(lam[j])
         is_real = abs(z.imag) <= REAL_RTOL * max(rho, 1e-300)
         if not is_real and z.imag < 0:
-            continue                       # keep one of each conjugate pair
+            continue  # keep one of each conjugate pair
         v = V[:, j].astype(complex)
         if is_real:
             z, v = complex(z.real, 0.0), v.real.astype(complex)
@@ -264,15 +277,21 @@ def modal_analysis(model: DrivelineModel,
             z = complex(0.0, z.imag)
         speeds = {b: complex(row @ v[:d]) for b, row in nm.speed_map.items()}
         ref = max(speeds, key=lambda b: abs(speeds[b]), default=None)
-        scale = speeds[ref] if ref is not None and abs(speeds[ref]) > 0 else complex(
-            v[np.argmax(np.abs(v))])
+        scale = (
+            speeds[ref]
+            if ref is not None and abs(speeds[ref]) > 0
+            else complex(v[np.argmax(np.abs(v))])
+        )
         v = v / scale
         shape = {b: w / scale for b, w in speeds.items()}
         twist = {s: complex(v[d + k]) for k, s in enumerate(shafts)}
         potential = k_shaft * np.abs(v[d:]) ** 2
         kinetic = float(np.real(np.conj(v[:d]) @ nm.mass_matrix @ v[:d]))
-        order = [shafts[k] for k in np.argsort(-potential, kind="stable")
-                 if potential[k] > TWIST_SHARE * kinetic]
+        order = [
+            shafts[k]
+            for k in np.argsort(-potential, kind="stable")
+            if potential[k] > TWIST_SHARE * kinetic
+        ]
         omega_n = abs(z)
         zero = omega_n == 0.0
         zeta = float("nan") if zero else -z.real / omega_n + 0.0
@@ -280,30 +299,44 @@ def modal_analysis(model: DrivelineModel,
         same, other = _sides(v[:d], weights, speed_states)
         where = f" (shaft {order[0]})" if order else ""
         together = ", ".join(same + other) + (" together" if len(same + other) > 1 else "")
-        if not order:          # nothing twists: a rigid-body motion (kinematic signs only)
+        if not order:  # nothing twists: a rigid-body motion (kinematic signs only)
             relation = together
         elif other:
             relation = f"{', '.join(same)} against {', '.join(other)}{where}"
-        else:   # the other end barely moves (a heavy body) or is grounded: name what it is
+        else:  # the other end barely moves (a heavy body) or is grounded: name what it is
             still = [s for s in speed_states if s in wheel_states and s not in same]
             anchor = f"the nearly still {', '.join(still)}" if still else "the ground"
             relation = f"{', '.join(same)} against {anchor}{where}"
         # the Mode fields shared by every kind (heterogeneous values: Any)
         record: dict[str, Any] = dict(
-            eigenvalue=z, omega_n_rad_s=omega_n, frequency_hz=omega_n / (2 * math.pi),
-            omega_d_rad_s=abs(z.imag), damping_ratio=zeta, time_constant_s=tau,
-            shape=shape, twist=twist, states=dict(zip(model.states, v, strict=True)),
-            shafts=tuple(order))
+            eigenvalue=z,
+            omega_n_rad_s=omega_n,
+            frequency_hz=omega_n / (2 * math.pi),
+            omega_d_rad_s=abs(z.imag),
+            damping_ratio=zeta,
+            time_constant_s=tau,
+            shape=shape,
+            twist=twist,
+            states=dict(zip(model.states, v, strict=True)),
+            shafts=tuple(order),
+        )
         if not is_real:
             oscillatory.append((relation, same + other, record))
         elif zero:
-            real.append(Mode("integrator", "integrator",
-                             f"integrator: {relation} (no friction to ground)", **record))
+            real.append(
+                Mode(
+                    "integrator",
+                    "integrator",
+                    f"integrator: {relation} (no friction to ground)",
+                    **record,
+                )
+            )
         elif order:
             real.append(Mode("real", "overdamped", f"overdamped: {relation}", **record))
         else:
-            real.append(Mode("real", "rigid-body",
-                             f"rigid-body: {relation}, tau = {tau:.4g} s", **record))
+            real.append(
+                Mode("real", "rigid-body", f"rigid-body: {relation}, tau = {tau:.4g} s", **record)
+            )
 
     oscillatory.sort(key=lambda item: item[2]["omega_n_rad_s"])
     modes, shuffle_named = [], False

@@ -53,10 +53,16 @@ class ModeCombination:
         return self.error is None
 
     def to_dict(self) -> dict:
-        return {"mode": {k: v for k, v in self.mode.items()}, "ok": self.ok,
-                "n_states": len(self.states), "states": list(self.states),
-                "inputs": list(self.inputs), "acting_inputs": list(self.acting_inputs),
-                "named": list(self.named), "error": self.error}
+        return {
+            "mode": {k: v for k, v in self.mode.items()},
+            "ok": self.ok,
+            "n_states": len(self.states),
+            "states": list(self.states),
+            "inputs": list(self.inputs),
+            "acting_inputs": list(self.acting_inputs),
+            "named": list(self.named),
+            "error": self.error,
+        }
 
 
 def mode_from_arguments(topo: Topology, items: Sequence[str]) -> dict[str, object]:
@@ -76,10 +82,14 @@ def mode_from_arguments(topo: Topology, items: Sequence[str]) -> dict[str, objec
     if names and names[0] not in topo.modes:
         name, blocks = names[0], topo.blocks
         if name in blocks and blocks[name].modes():
-            raise ParameterError(f"--mode '{name}': expected BLOCK=STATE or a named mode; "
-                                 f"'{name}' is a block ({name}={'|'.join(blocks[name].modes())})")
-        raise ParameterError(f"--mode '{name}': unknown named mode of topology '{topo.name}' "
-                             f"({suggest(name, topo.modes)}); or give BLOCK=STATE pairs")
+            raise ParameterError(
+                f"--mode '{name}': expected BLOCK=STATE or a named mode; "
+                f"'{name}' is a block ({name}={'|'.join(blocks[name].modes())})"
+            )
+        raise ParameterError(
+            f"--mode '{name}': unknown named mode of topology '{topo.name}' "
+            f"({suggest(name, topo.modes)}); or give BLOCK=STATE pairs"
+        )
     return topo.mode_mapping(names[0] if names else None, pairs)
 
 
@@ -93,8 +103,9 @@ def named_matches(topo: Topology, combo: Mapping[str, object]) -> tuple[str, ...
     return tuple(out)
 
 
-def mode_combinations(topo: Topology, fixed: Mapping[str, object] | None = None, *,
-                      limit: int = MAX_COMBINATIONS) -> list[ModeCombination]:
+def mode_combinations(
+    topo: Topology, fixed: Mapping[str, object] | None = None, *, limit: int = MAX_COMBINATIONS
+) -> list[ModeCombination]:
     """Every combination of the topology's block modes, each checked once by the compiler.
 
     Parameters
@@ -117,23 +128,25 @@ def mode_combinations(topo: Topology, fixed: Mapping[str, object] | None = None,
     pinned = topo.parse_mode(fixed) if fixed else {}
     pinned = {k: v for k, v in pinned.items() if k in (fixed or {})}
     blocks = topo.blocks
-    choices = {name: ([pinned[name]] if name in pinned else
-                      [blocks[name].parse_mode(v) for v in values])
-               for name, values in topo.mode_choices().items()}
+    choices = {
+        name: ([pinned[name]] if name in pinned else [blocks[name].parse_mode(v) for v in values])
+        for name, values in topo.mode_choices().items()
+    }
     count = math.prod(len(v) for v in choices.values())
     if count > limit:
         sizes = " x ".join(f"{n} ({len(v)})" for n, v in choices.items())
-        raise TopologyError(f"topology '{topo.name}': {count} mode combinations ({sizes}) exceed "
-                            f"the limit of {limit}; pin some blocks with --mode BLOCK=STATE or "
-                            "raise --limit")
+        raise TopologyError(
+            f"topology '{topo.name}': {count} mode combinations ({sizes}) exceed "
+            f"the limit of {limit}; pin some blocks with --mode BLOCK=STATE or "
+            "raise --limit"
+        )
     names = list(choices)
     out = []
     for values in itertools.product(*choices.values()):
         combo = dict(zip(names, values, strict=True))
         named = named_matches(topo, combo)
         try:
-            s = compile_topology(topo, combo, (), None, topo.state_preference,
-                                 structure_only=True)
+            s = compile_topology(topo, combo, (), None, topo.state_preference, structure_only=True)
         except DrivelineError as exc:
             out.append(ModeCombination(combo, error=str(exc), named=named))
             continue
@@ -162,19 +175,27 @@ def modes_report(topo: Topology, combos: list[ModeCombination]) -> dict:
 def format_modes(report: dict) -> str:
     """The text printed by ``drivelines modes``."""
     n = report["n_combinations"]
-    lines = [f"{report['name']}: {n} mode combination{'s' if n != 1 else ''} "
-             f"({report['n_compile']} compile, {report['n_fail']} fail)"]
+    lines = [
+        f"{report['name']}: {n} mode combination{'s' if n != 1 else ''} "
+        f"({report['n_compile']} compile, {report['n_fail']} fail)"
+    ]
     if not report["blocks_with_modes"]:
         lines.append("  no block has modes (clutches and transmissions have)")
     else:
-        lines.append("  blocks with modes: " + "; ".join(
-            f"{k} = {' | '.join(v)}" for k, v in report["blocks_with_modes"].items()))
+        lines.append(
+            "  blocks with modes: "
+            + "; ".join(f"{k} = {' | '.join(v)}" for k, v in report["blocks_with_modes"].items())
+        )
     for name, mapping in report["named_modes"].items():
-        lines.append(f"  named mode {name}: "
-                     + (", ".join(f"{k}={v}" for k, v in mapping.items()) or "(defaults)"))
+        lines.append(
+            f"  named mode {name}: "
+            + (", ".join(f"{k}={v}" for k, v in mapping.items()) or "(defaults)")
+        )
     if report["by_n_states"]:
-        lines.append("  states per combination: " + ", ".join(
-            f"{n} states x {c}" for n, c in report["by_n_states"].items()))
+        lines.append(
+            "  states per combination: "
+            + ", ".join(f"{n} states x {c}" for n, c in report["by_n_states"].items())
+        )
     width = max((len(_mode_text(c["mode"])) for c in report["combinations"]), default=4)
     for c in report["combinations"]:
         head = f"  {_mode_text(c['mode']):{width}s}"
@@ -183,10 +204,13 @@ def format_modes(report: dict) -> str:
             lines.append(f"{head}  FAILS: {c['error']}{tag}")
             continue
         held = [u for u in c["inputs"] if u not in c["acting_inputs"]]
-        inputs = ", ".join(c["acting_inputs"]) + (f" (no effect: {', '.join(held)})"
-                                                    if held else "")
-        lines.append(f"{head}  {c['n_states']} states [{', '.join(c['states'])}]  "
-                     f"inputs {inputs or 'none'}{tag}")
+        inputs = ", ".join(c["acting_inputs"]) + (
+            f" (no effect: {', '.join(held)})" if held else ""
+        )
+        lines.append(
+            f"{head}  {c['n_states']} states [{', '.join(c['states'])}]  "
+            f"inputs {inputs or 'none'}{tag}"
+        )
     return "\n".join(lines)
 
 
@@ -201,5 +225,11 @@ def check_limit(value: int) -> int:
     return value
 
 
-__all__ = ["ModeCombination", "mode_combinations", "mode_from_arguments", "modes_report",
-           "format_modes", "MAX_COMBINATIONS"]
+__all__ = [
+    "ModeCombination",
+    "mode_combinations",
+    "mode_from_arguments",
+    "modes_report",
+    "format_modes",
+    "MAX_COMBINATIONS",
+]

@@ -85,15 +85,19 @@ _WRAPPERS: dict[str, tuple[str, list[tuple[str, str]]]] = {
     "gear": (_SOURCE + _VEHICLE, [("src", "fd"), ("fd", "veh")]),
     "transmission": (_SOURCE + _VEHICLE, [("src", "tr"), ("tr", "veh")]),
     "shaft": (_SOURCE + _VEHICLE, [("src", "ds"), ("ds", "veh")]),
-    "planetary": (_SOURCE + _VEHICLE + '[blocks.gen]\nkind = "mover"\nJ = 0.05\n',
-                  [("src", "pg.carrier"), ("gen", "pg.sun"), ("pg.ring", "veh")]),
+    "planetary": (
+        _SOURCE + _VEHICLE + '[blocks.gen]\nkind = "mover"\nJ = 0.05\n',
+        [("src", "pg.carrier"), ("gen", "pg.sun"), ("pg.ring", "veh")],
+    ),
     "wheel": (_SOURCE, [("src", "wh")]),
-    "ground": (_SOURCE + _VEHICLE + _PLANETARY,
-               [("src", "pg.sun"), ("pg.ring", "frame"), ("pg.carrier", "veh")]),
+    "ground": (
+        _SOURCE + _VEHICLE + _PLANETARY,
+        [("src", "pg.sun"), ("pg.ring", "frame"), ("pg.carrier", "veh")],
+    ),
 }
 
 #: A complete file using every top-level key.
-COMPLETE_EXAMPLE = '''name = "split_demo"
+COMPLETE_EXAMPLE = """name = "split_demo"
 description = "power split with a lock-up clutch: every top-level key once"
 prefer = ["mot"]
 
@@ -167,7 +171,7 @@ to = "fd"
 [[connect]]
 from = "fd"
 to = "wh"
-'''
+"""
 
 
 @dataclass(frozen=True)
@@ -188,8 +192,11 @@ def parse_parameters(doc: str | None) -> dict[str, tuple[str, str]]:
     lines = text.splitlines()
     out: dict[str, tuple[str, str]] = {}
     try:
-        start = next(k for k in range(len(lines) - 1)
-                     if lines[k].strip() == "Parameters" and set(lines[k + 1].strip()) == {"-"})
+        start = next(
+            k
+            for k in range(len(lines) - 1)
+            if lines[k].strip() == "Parameters" and set(lines[k + 1].strip()) == {"-"}
+        )
     except StopIteration:
         return out
     current: list[str] = []
@@ -203,7 +210,7 @@ def parse_parameters(doc: str | None) -> dict[str, tuple[str, str]]:
     for k in range(start + 2, len(lines)):
         line = lines[k]
         if k + 1 < len(lines) and line.strip() and set(lines[k + 1].strip()) == {"-"}:
-            break                                     # the next section
+            break  # the next section
         if line and not line.startswith(" "):
             flush()
             names, _, kind = line.partition(" : ")
@@ -239,8 +246,9 @@ def _generic(symbol: str, name: str) -> str:
 def key_docs(cls: type[Block]) -> list[KeyDoc]:
     """Documented keys of a block kind, in the order of ``cls.fields`` (then any others)."""
     documented = parse_parameters(cls.__doc__)
-    defaults = {f.name: f.default for f in dataclasses.fields(cls)
-                if f.default is not dataclasses.MISSING}
+    defaults = {
+        f.name: f.default for f in dataclasses.fields(cls) if f.default is not dataclasses.MISSING
+    }
     order = list(cls.fields) + [k for k in documented if k not in cls.fields and k != "name"]
     out = []
     for key in order:
@@ -250,7 +258,7 @@ def key_docs(cls: type[Block]) -> list[KeyDoc]:
         m = re.search(r"\s*\[([^\]]+)\]", meaning)
         unit = m.group(1) if m else ""
         if m:
-            meaning = (meaning[: m.start()] + meaning[m.end():]).strip()
+            meaning = (meaning[: m.start()] + meaning[m.end() :]).strip()
         default = defaults.get(key)
         if default is None or default == ():
             shown = "—" if "optional" in type_text else "required"
@@ -273,39 +281,51 @@ def _kind_section(kind: str, cls: type[Block]) -> list[str]:
     example = _example_block(kind)
     doc = inspect.cleandoc(cls.__doc__ or "")
     summary = doc.split("\n\n")[0].replace("\n", " ")
-    body = [p.replace("\n", " ") for p in doc.split("\n\n")[1:]
-            if not p.startswith("Parameters")]
+    body = [p.replace("\n", " ") for p in doc.split("\n\n")[1:] if not p.startswith("Parameters")]
     ports = ", ".join(f"`{p}`" for p in cls.port_names)
     if issubclass(cls, Planetary):
         ports += " (a connection always names the port: `<name>.sun` ...)"
     elif issubclass(cls, Wheel):
         ports += " (the wheel is only ever the target of a connection)"
     elif len(cls.port_names) > 1:
-        ports += (f" (default: `{cls.port_names[0]}` when it is the target of a connection, "
-                  f"`{cls.port_names[-1]}` when it is the source)")
+        ports += (
+            f" (default: `{cls.port_names[0]}` when it is the target of a connection, "
+            f"`{cls.port_names[-1]}` when it is the source)"
+        )
     lines = [f"### `{kind}` — {cls.__name__}", "", summary, ""]
     lines += [p + "\n" for p in body if p.strip()]
     args = ", ".join(f"{k.key}=…" for k in key_docs(cls))
-    lines += [f"DSL: `{cls.__name__}(\"{example.name}\"{', ' + args if args else ''})`", ""]
+    lines += [f'DSL: `{cls.__name__}("{example.name}"{", " + args if args else ""})`', ""]
     docs = key_docs(cls)
     if docs:
         lines += ["| key | type | unit | default | meaning |", "|---|---|---|---|---|"]
-        lines += [f"| `{d.key}` | {d.type} | {d.unit or '—'} | {d.default} | "
-                  f"{d.meaning.replace('|', '/')} |" for d in docs]
+        lines += [
+            f"| `{d.key}` | {d.type} | {d.unit or '—'} | {d.default} | "
+            f"{d.meaning.replace('|', '/')} |"
+            for d in docs
+        ]
     else:
         lines.append("Keys: none besides `kind`.")
     lines += ["", f"Ports: {ports}."]
     modes = example.modes()
     if modes:
-        lines.append(f"Modes (of the example below): {', '.join(f'`{m}`' for m in modes)}; "
-                     f"default here `{example.default_mode()}`.")
+        lines.append(
+            f"Modes (of the example below): {', '.join(f'`{m}`' for m in modes)}; "
+            f"default here `{example.default_mode()}`."
+        )
     else:
         lines.append("Modes: none.")
     params = [f"`{_generic(p, example.name)}`" for p in example.parameters()]
-    inputs = [f"`{_generic(ld.param, example.name)}`" for ld in example.loads()
-              if ld.kind == "torque" and ld.param is not None]
-    lines.append("Parameters (symbols, with every key of the example given): "
-                 + (", ".join(params) or "none") + ".")
+    inputs = [
+        f"`{_generic(ld.param, example.name)}`"
+        for ld in example.loads()
+        if ld.kind == "torque" and ld.param is not None
+    ]
+    lines.append(
+        "Parameters (symbols, with every key of the example given): "
+        + (", ".join(params) or "none")
+        + "."
+    )
     if inputs:
         lines.append(f"Inputs: {', '.join(inputs)} [N·m].")
     lines += ["", "```toml", KIND_EXAMPLES[kind].rstrip(), "```", ""]
@@ -337,32 +357,56 @@ def reference_markdown() -> str:
         "|---|---|",
     ]
     lines += [f"| `{k}` | {v.replace('|', '/')} |" for k, v in TOML_TOP_LEVEL_KEYS.items()]
-    lines += ["", "### `[[connect]]`", "",
-              "| key | meaning |", "|---|---|",
-              "| `from` | `block` or `block.port`, nearer the mover (a source's default port is "
-              "its last) |",
-              "| `to` | `block` or `block.port`, nearer the wheel (a target's default port is its "
-              "first) |",
-              "", "Several connections into one port form a torque junction (parallel hybrids). "
-              "A planetary always needs the port (`pg.sun`, `pg.carrier`, `pg.ring`).",
-              "", "### `[reductions.<name>]`", "",
-              "| key | required | meaning |", "|---|---|---|"]
-    lines += [f"| `{k}` | {'yes' if req else 'no'} | {text} |"
-              for k, (req, text) in REDUCTION_KEYS.items()]
-    lines += ["", "### `[modes.<name>]`", "",
-              "A named operating mode: `block = state` for blocks that have modes (below). "
-              "Blocks left out keep their defaults. Select it with `Topology.compile(\"ev\")`, "
-              "`drivelines show FILE --mode ev` (add `--mode BLOCK=STATE` pairs to override), "
-              "list every combination with `drivelines modes FILE`.",
-              "", "### A complete file", "", "```toml", COMPLETE_EXAMPLE.rstrip(), "```", "",
-              "## Block kinds", "",
-              "| kind | class | ports | modes | keys |", "|---|---|---|---|---|"]
+    lines += [
+        "",
+        "### `[[connect]]`",
+        "",
+        "| key | meaning |",
+        "|---|---|",
+        "| `from` | `block` or `block.port`, nearer the mover (a source's default port is "
+        "its last) |",
+        "| `to` | `block` or `block.port`, nearer the wheel (a target's default port is its "
+        "first) |",
+        "",
+        "Several connections into one port form a torque junction (parallel hybrids). "
+        "A planetary always needs the port (`pg.sun`, `pg.carrier`, `pg.ring`).",
+        "",
+        "### `[reductions.<name>]`",
+        "",
+        "| key | required | meaning |",
+        "|---|---|---|",
+    ]
+    lines += [
+        f"| `{k}` | {'yes' if req else 'no'} | {text} |"
+        for k, (req, text) in REDUCTION_KEYS.items()
+    ]
+    lines += [
+        "",
+        "### `[modes.<name>]`",
+        "",
+        "A named operating mode: `block = state` for blocks that have modes (below). "
+        'Blocks left out keep their defaults. Select it with `Topology.compile("ev")`, '
+        "`drivelines show FILE --mode ev` (add `--mode BLOCK=STATE` pairs to override), "
+        "list every combination with `drivelines modes FILE`.",
+        "",
+        "### A complete file",
+        "",
+        "```toml",
+        COMPLETE_EXAMPLE.rstrip(),
+        "```",
+        "",
+        "## Block kinds",
+        "",
+        "| kind | class | ports | modes | keys |",
+        "|---|---|---|---|---|",
+    ]
     for kind, cls in BLOCK_KINDS.items():
         example = _example_block(kind)
-        modes = "gear number" if kind == "transmission" else (
-            " / ".join(example.modes()) or "—")
-        lines.append(f"| `{kind}` | `{cls.__name__}` | {', '.join(cls.port_names)} | {modes} | "
-                     f"{', '.join(cls.fields) or '—'} |")
+        modes = "gear number" if kind == "transmission" else (" / ".join(example.modes()) or "—")
+        lines.append(
+            f"| `{kind}` | `{cls.__name__}` | {', '.join(cls.port_names)} | {modes} | "
+            f"{', '.join(cls.fields) or '—'} |"
+        )
     lines.append("")
     for kind, cls in BLOCK_KINDS.items():
         lines += _kind_section(kind, cls)
@@ -375,8 +419,10 @@ def main(argv: list[str] | None = None) -> int:
 
     from drivelines.fileio import write_atomic
 
-    p = argparse.ArgumentParser(prog="python -m drivelines.model.reference",
-                                description="print the vocabulary reference (markdown)")
+    p = argparse.ArgumentParser(
+        prog="python -m drivelines.model.reference",
+        description="print the vocabulary reference (markdown)",
+    )
     p.add_argument("-o", "--output", default=None, help="write to this file instead")
     args = p.parse_args(argv)
     text = reference_markdown()

@@ -70,7 +70,7 @@ class Response:
         out.update({s: self.x[:, k] for k, s in enumerate(self.states)})
         out.update({f"d/dt {s}": self.xdot[:, k] for k, s in enumerate(self.states)})
         for k, o in enumerate(self.outputs):
-            out.setdefault(o, self.y[:, k])     # an output that is a state is the same column
+            out.setdefault(o, self.y[:, k])  # an output that is a state is the same column
         out.update({s: self.u[:, k] for k, s in enumerate(self.inputs)})
         out["F_road"] = self.l
         return out
@@ -84,26 +84,33 @@ class Response:
     def speed(self, block: str) -> np.ndarray:
         """Speed of ``block`` [rad/s] through the model's speed map."""
         if block not in self.speed_map:
-            raise ParameterError(f"response: unknown block '{block}' "
-                                 f"({suggest(block, self.speed_map)})")
+            raise ParameterError(
+                f"response: unknown block '{block}' ({suggest(block, self.speed_map)})"
+            )
         row = self.speed_map[block]
-        return self.x[:, :row.size] @ row
+        return self.x[:, : row.size] @ row
 
     def acceleration(self, block: str) -> np.ndarray:
         """Angular acceleration of ``block`` [rad/s²] (exact, from ``x'``)."""
         if block not in self.speed_map:
-            raise ParameterError(f"response: unknown block '{block}' "
-                                 f"({suggest(block, self.speed_map)})")
+            raise ParameterError(
+                f"response: unknown block '{block}' ({suggest(block, self.speed_map)})"
+            )
         row = self.speed_map[block]
-        return self.xdot[:, :row.size] @ row
+        return self.xdot[:, : row.size] @ row
 
     def to_dict(self) -> dict:
         """JSON-ready: ``method``, ``names`` and every column as a list."""
-        return {"method": self.method,
-                "names": {"states": list(self.states), "inputs": list(self.inputs),
-                          "outputs": list(self.outputs)},
-                "parameters": dict(self.parameters),
-                "columns": {k: np.asarray(v, float).tolist() for k, v in self.columns.items()}}
+        return {
+            "method": self.method,
+            "names": {
+                "states": list(self.states),
+                "inputs": list(self.inputs),
+                "outputs": list(self.outputs),
+            },
+            "parameters": dict(self.parameters),
+            "columns": {k: np.asarray(v, float).tolist() for k, v in self.columns.items()},
+        }
 
     def to_json(self, path=None, indent: int | None = None) -> str:
         """The :meth:`to_dict` as JSON text; written atomically to ``path`` when given."""
@@ -122,16 +129,19 @@ def _time_vector(t) -> np.ndarray:
     except (TypeError, ValueError):
         raise ParameterError("simulate: t must be a 1-D array of times in s") from None
     if t.ndim != 1 or t.size < 2:
-        raise ParameterError(f"simulate: t must be a 1-D array of at least 2 times in s, got "
-                             f"shape {t.shape}")
+        raise ParameterError(
+            f"simulate: t must be a 1-D array of at least 2 times in s, got shape {t.shape}"
+        )
     bad = np.flatnonzero(~np.isfinite(t))
     if bad.size:
         raise ParameterError(f"simulate: t[{bad[0]}] is {t[bad[0]]}; times must be finite")
     step = np.flatnonzero(np.diff(t) <= 0)
     if step.size:
         k = int(step[0])
-        raise ParameterError(f"simulate: t must be strictly increasing; t[{k + 1}] = "
-                             f"{t[k + 1]:g} s follows t[{k}] = {t[k]:g} s")
+        raise ParameterError(
+            f"simulate: t must be strictly increasing; t[{k + 1}] = "
+            f"{t[k + 1]:g} s follows t[{k}] = {t[k]:g} s"
+        )
     return t
 
 
@@ -140,8 +150,10 @@ def _finite(name: str, a: np.ndarray, t: np.ndarray, columns) -> None:
     if bad.size:
         k, j = bad[0]
         col = f" ({columns[j]})" if columns else ""
-        raise ParameterError(f"simulate: {name}[{k}]{col} is {a.reshape(a.shape[0], -1)[k, j]} "
-                             f"at t = {t[k]:g} s; values must be finite")
+        raise ParameterError(
+            f"simulate: {name}[{k}]{col} is {a.reshape(a.shape[0], -1)[k, j]} "
+            f"at t = {t[k]:g} s; values must be finite"
+        )
 
 
 def _signal(name: str, value, t: np.ndarray, columns: tuple[str, ...], what: str) -> np.ndarray:
@@ -153,26 +165,31 @@ def _signal(name: str, value, t: np.ndarray, columns: tuple[str, ...], what: str
         try:
             rows = [np.asarray(value(float(tk)), dtype=float) for tk in t]
         except (TypeError, ValueError) as exc:
-            raise ParameterError(f"simulate: {name}(t) must return {m} number(s) ({what}): "
-                                 f"{exc}") from None
+            raise ParameterError(
+                f"simulate: {name}(t) must return {m} number(s) ({what}): {exc}"
+            ) from None
         bad = next((k for k, r in enumerate(rows) if r.size != m), None)
         if bad is not None:
-            raise ParameterError(f"simulate: {name}(t) returned {rows[bad].size} value(s) at "
-                                 f"t = {t[bad]:g} s; expected {m} ({what})")
+            raise ParameterError(
+                f"simulate: {name}(t) returned {rows[bad].size} value(s) at "
+                f"t = {t[bad]:g} s; expected {m} ({what})"
+            )
         arr = np.array([r.reshape(m) for r in rows]).reshape(n_t, m)
     else:
         try:
             arr = np.asarray(value, dtype=float)
         except (TypeError, ValueError):
-            raise ParameterError(f"simulate: {name} must be numbers ({what}), got "
-                                 f"{type(value).__name__}") from None
+            raise ParameterError(
+                f"simulate: {name} must be numbers ({what}), got {type(value).__name__}"
+            ) from None
         if arr.ndim == 0:
             arr = np.full((n_t, m), float(arr))
         elif arr.ndim == 1 and m == 1 and arr.size == n_t:
             arr = arr.reshape(n_t, 1)
         elif arr.shape != (n_t, m):
-            raise ParameterError(f"simulate: {name} has shape {arr.shape}; expected "
-                                 f"({n_t}, {m}) = (len(t), {what})")
+            raise ParameterError(
+                f"simulate: {name} has shape {arr.shape}; expected ({n_t}, {m}) = (len(t), {what})"
+            )
     _finite(name, arr, t, columns)
     return arr
 
@@ -185,8 +202,9 @@ def _initial_state(model: DrivelineModel, x0) -> np.ndarray:
         out = np.zeros(n)
         for key, value in x0.items():
             if key not in model.states:
-                raise ParameterError(f"simulate: x0 names unknown state '{key}' "
-                                     f"({suggest(key, model.states)})")
+                raise ParameterError(
+                    f"simulate: x0 names unknown state '{key}' ({suggest(key, model.states)})"
+                )
             out[model.states.index(key)] = value
         x0 = out
     try:
@@ -194,12 +212,15 @@ def _initial_state(model: DrivelineModel, x0) -> np.ndarray:
     except (TypeError, ValueError):
         raise ParameterError("simulate: x0 must be numbers (one per state)") from None
     if x0.shape != (n,):
-        raise ParameterError(f"simulate: x0 has shape {x0.shape}; expected ({n},) for states "
-                             f"{', '.join(model.states)}")
+        raise ParameterError(
+            f"simulate: x0 has shape {x0.shape}; expected ({n},) for states "
+            f"{', '.join(model.states)}"
+        )
     bad = np.flatnonzero(~np.isfinite(x0))
     if bad.size:
-        raise ParameterError(f"simulate: x0 ({model.states[bad[0]]}) is {x0[bad[0]]}; "
-                             "values must be finite")
+        raise ParameterError(
+            f"simulate: x0 ({model.states[bad[0]]}) is {x0[bad[0]]}; values must be finite"
+        )
     return x0
 
 
@@ -243,9 +264,17 @@ def _simulate_ode(A, BH, t, w, x0, w_of_t, rtol, atol) -> np.ndarray:
     x[0] = x0
 
     def run(t0, t1, t_eval, x_start, rhs):
-        sol = solve_ivp(rhs, (t0, t1), x_start, method="LSODA", jac=lambda *_: A,
-                        t_eval=t_eval, rtol=rtol, atol=atol)
-        if not sol.success:   # pragma: no cover - a linear system with a Jacobian converges
+        sol = solve_ivp(
+            rhs,
+            (t0, t1),
+            x_start,
+            method="LSODA",
+            jac=lambda *_: A,
+            t_eval=t_eval,
+            rtol=rtol,
+            atol=atol,
+        )
+        if not sol.success:  # pragma: no cover - a linear system with a Jacobian converges
             raise ParameterError(f"simulate: the ODE solver failed: {sol.message}")
         return sol.y.T
 
@@ -260,14 +289,24 @@ def _simulate_ode(A, BH, t, w, x0, w_of_t, rtol, atol) -> np.ndarray:
         if e <= s:
             continue
         wk = w[s]
-        x[s + 1:e + 1] = run(t[s], t[e], t[s + 1:e + 1], x[s],
-                             lambda tt, xx, wk=wk: A @ xx + BH @ wk)
+        x[s + 1 : e + 1] = run(
+            t[s], t[e], t[s + 1 : e + 1], x[s], lambda tt, xx, wk=wk: A @ xx + BH @ wk
+        )
     return x
 
 
-def simulate(model: DrivelineModel, t, u=None, l=None, x0=None,
-             params: Mapping[str, object] | None = None, *, method: str = "zoh",
-             rtol: float = 1e-10, atol: float = 1e-12) -> Response:
+def simulate(
+    model: DrivelineModel,
+    t,
+    u=None,
+    l=None,
+    x0=None,
+    params: Mapping[str, object] | None = None,
+    *,
+    method: str = "zoh",
+    rtol: float = 1e-10,
+    atol: float = 1e-12,
+) -> Response:
     """Simulate ``x' = A x + B u + H l`` of a compiled model.
 
     Parameters
@@ -325,11 +364,24 @@ def simulate(model: DrivelineModel, t, u=None, l=None, x0=None,
                 uk = np.asarray(u(tt), float).reshape(m) if callable(u) else uu[k]
                 lk = float(np.asarray(l(tt), float).reshape(1)[0]) if callable(l) else ll[k]
                 return np.append(uk, lk)
+
         x = _simulate_ode(nm.A, BH, t, w, x_init, w_of_t, rtol, atol)
     xdot = x @ nm.A.T + w @ BH.T
     y = x @ nm.C.T + uu @ nm.D.T
-    return Response(t, x, xdot, y, uu, ll, model.states, model.inputs, model.outputs, method,
-                    dict(nm.parameters), dict(nm.speed_map))
+    return Response(
+        t,
+        x,
+        xdot,
+        y,
+        uu,
+        ll,
+        model.states,
+        model.inputs,
+        model.outputs,
+        method,
+        dict(nm.parameters),
+        dict(nm.speed_map),
+    )
 
 
 def _held_index(t: np.ndarray, tt: float) -> int:

@@ -20,10 +20,10 @@ SPARK_WHEEL = dict(radius=0.297, mass=1300.0, J=0.6)
 FINAL_DRIVE = 3.87
 J_FD = 0.2
 J_MOT = 0.2
-B_SMALL = 0.001          # viscous friction, assumed [N·m·s/rad]
-FIVE_SPEED = (3.50, 2.10, 1.40, 1.00, 0.80)   # assumed generic manual gearbox
+B_SMALL = 0.001  # viscous friction, assumed [N·m·s/rad]
+FIVE_SPEED = (3.50, 2.10, 1.40, 1.00, 0.80)  # assumed generic manual gearbox
 K_DS, C_DS = 6000.0, 30.0  # assumed lumped driveshaft stiffness / damping
-GAMMA_PRIUS = 78 / 30      # Toyota Prius THS ring/sun teeth
+GAMMA_PRIUS = 78 / 30  # Toyota Prius THS ring/sun teeth
 
 
 def _wheel(t: Topology) -> None:
@@ -32,9 +32,11 @@ def _wheel(t: Topology) -> None:
 
 def generic(flexible: bool = False) -> Topology:
     """Generic driveline gm → cl → tr → ps → fd → ds → wh (Eq. 4.13-4.14, 4.25-4.26)."""
-    t = Topology("generic_flexible" if flexible else "generic",
-                 "generic mover, clutch, 5-speed gearbox, final drive"
-                 + (", flexible driveshaft" if flexible else ""))
+    t = Topology(
+        "generic_flexible" if flexible else "generic",
+        "generic mover, clutch, 5-speed gearbox, final drive"
+        + (", flexible driveshaft" if flexible else ""),
+    )
     t.add(Mover("gm", J=0.15, b=B_SMALL))
     t.add(Clutch("cl", engaged=True))
     t.add(Transmission("tr", ratios=FIVE_SPEED, gear=1, J=0.05, b=B_SMALL))
@@ -81,8 +83,9 @@ def hybrid_p0p4() -> Topology:
     em0 -bl-> cs, ice -> cs, em1 -> cs (crankshaft), cs -> cl -> em2 -> tr -> em3 -> ps -> fd
     -> em4 -> ds -> wh.
     """
-    t = Topology("hybrid_p0p4", "parallel hybrid with machines at P0 (belt), P1 (crankshaft), "
-                                "P2, P3 and P4")
+    t = Topology(
+        "hybrid_p0p4", "parallel hybrid with machines at P0 (belt), P1 (crankshaft), P2, P3 and P4"
+    )
     t.add(Mover("ice", J=0.15, b=B_SMALL, role="engine"))
     t.add(Mover("em0", J=0.01, b=B_SMALL, role="motor"))
     t.add(Gear("bl", ratio=2.5))
@@ -138,16 +141,25 @@ class Template:
 
 
 TEMPLATES: dict[str, Template] = {
-    t.name: t for t in (
+    t.name: t
+    for t in (
         Template("generic", generic, "gm -> cl -> tr -> ps -> fd -> ds -> wh (Eq. 4.13-4.14)"),
-        Template("generic_flexible", generic_flexible,
-                 "the generic driveline with a flexible driveshaft, 3 states (Eq. 4.27)"),
+        Template(
+            "generic_flexible",
+            generic_flexible,
+            "the generic driveline with a flexible driveshaft, 3 states (Eq. 4.27)",
+        ),
         Template("bev", bev, "mot -> tr -> ps -> fd -> ds -> wh (Eq. 4.37), Spark EV"),
-        Template("bevx", bevx, "the BEV plus an APU ice -> gen, not linked to the wheels "
-                               "(Eq. 4.38)"),
+        Template(
+            "bevx", bevx, "the BEV plus an APU ice -> gen, not linked to the wheels (Eq. 4.38)"
+        ),
         Template("hybrid_p0p4", hybrid_p0p4, "parallel hybrid P0..P4 (Eq. 4.39)"),
-        Template("split", split, "power split with a planetary (Eq. 4.40-4.46); reduction "
-                                 "'beta' gives the one-state model"),
+        Template(
+            "split",
+            split,
+            "power split with a planetary (Eq. 4.40-4.46); reduction "
+            "'beta' gives the one-state model",
+        ),
     )
 }
 

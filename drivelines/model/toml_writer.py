@@ -64,8 +64,9 @@ def toml_value(value: object, where: str = "value") -> str:
 
 def _given_keys(block) -> dict[str, object]:
     """The block's TOML keys whose values differ from the dataclass defaults."""
-    defaults = {f.name: f.default for f in dataclasses.fields(block)
-                if f.default is not dataclasses.MISSING}
+    defaults = {
+        f.name: f.default for f in dataclasses.fields(block) if f.default is not dataclasses.MISSING
+    }
     out = {}
     for key in type(block).fields:
         value = getattr(block, key)
@@ -91,8 +92,10 @@ def topology_to_toml(topo) -> str:
     """
     from drivelines.model.topology import Reduction
 
-    lines = [f"# topology '{topo.name}' written by drivelines (Topology.to_toml)",
-             f"name = {toml_string(topo.name)}"]
+    lines = [
+        f"# topology '{topo.name}' written by drivelines (Topology.to_toml)",
+        f"name = {toml_string(topo.name)}",
+    ]
     if topo.description:
         lines.append(f"description = {toml_string(topo.description)}")
     if topo.state_preference:
@@ -101,8 +104,11 @@ def topology_to_toml(topo) -> str:
         lines += ["", f"[blocks.{toml_key(name)}]", f"kind = {toml_string(block.kind)}"]
         for key, value in _given_keys(block).items():
             lines.append(f"{toml_key(key)} = {toml_value(value, f'{block.kind} {name!r}.{key}')}")
-    red_defaults = {f.name: f.default for f in dataclasses.fields(Reduction)
-                    if f.default is not dataclasses.MISSING}
+    red_defaults = {
+        f.name: f.default
+        for f in dataclasses.fields(Reduction)
+        if f.default is not dataclasses.MISSING
+    }
     for name, red in topo.reductions.items():
         lines += ["", f"[reductions.{toml_key(name)}]"]
         for key in ("fast", "slow", "reaction", "parameter", "default"):
@@ -112,9 +118,15 @@ def topology_to_toml(topo) -> str:
             lines.append(f"{key} = {toml_value(value, f'reduction {name!r}.{key}')}")
     for name, mapping in topo.modes.items():
         lines += ["", f"[modes.{toml_key(name)}]"]
-        lines += [f"{toml_key(str(k))} = {toml_value(v, f'mode {name!r}.{k}')}"
-                  for k, v in mapping.items()]
+        lines += [
+            f"{toml_key(str(k))} = {toml_value(v, f'mode {name!r}.{k}')}"
+            for k, v in mapping.items()
+        ]
     for c in topo.connections:
-        lines += ["", "[[connect]]", f"from = {toml_string(c.source)}",
-                  f"to = {toml_string(c.target)}"]
+        lines += [
+            "",
+            "[[connect]]",
+            f"from = {toml_string(c.source)}",
+            f"to = {toml_string(c.target)}",
+        ]
     return "\n".join(lines) + "\n"
