@@ -111,11 +111,17 @@ def _commands() -> dict[str, list[str]]:
     for s, pin in THESIS.items():
         c[f"cs.{s}.thesis"] = f"{cs} --strategy {s} {pin}"
     five = f"{cs} --procedure five-cycle"
-    for s, pin in THESIS.items():
-        c[f"five_cycle.{s}.tuned"] = f"{five} --strategy {s}"
-        c[f"five_cycle.{s}.thesis"] = f"{five} --strategy {s} {pin}"
-    c["five_cycle.rule"] = f"{five} --strategy rule"
-    c["five_cycle.recms.thesis.mdt10"] = f"{five} --strategy recms {THESIS['recms']} --mdt 10"
+    # The DP of the stitched sequence (2600 points, ~17 s) is the same problem for every
+    # strategy: solved with the two R-ECMS runs only (the goal ratios); the others' ratio to
+    # it is DP fuel / their total fuel (docs/ems.md).
+    c["five_cycle.recms.tuned"] = f"{five} --strategy recms"
+    c["five_cycle.recms.thesis"] = f"{five} --strategy recms {THESIS['recms']}"
+    c["five_cycle.ecms.tuned"] = f"{five} --strategy ecms --no-dp"
+    c["five_cycle.ecms.thesis"] = f"{five} --strategy ecms {THESIS['ecms']} --no-dp"
+    c["five_cycle.rule"] = f"{five} --strategy rule --no-dp"
+    c["five_cycle.recms.thesis.mdt10"] = (
+        f"{five} --strategy recms {THESIS['recms']} --mdt 10 --no-dp"
+    )
     for s, pin in THESIS.items():
         c[f"mdt.{s}.thesis"] = f"{cs} --procedure mdt --strategy {s} {pin}"
         c[f"mdt.{s}.tuned"] = f"{cs} --procedure mdt --strategy {s}"
@@ -280,9 +286,12 @@ def write(args: argparse.Namespace, cycle_dir: str | None) -> int:
             "command": command_text(COMMANDS[n]),
             "wall_s": round(results[n]["wall_s"], 2),
         }
+        whole = rx is None or rx.search(n)
+        if whole:  # the command's figures are replaced, not merged
+            figures = {f: e for f, e in figures.items() if e["command"] != n}
         for key, val in results[n]["figures"].items():
             fname = f"{n}:{key}"
-            if rx is None or rx.search(fname) or rx.search(n):
+            if whole or rx.search(fname):
                 figures[fname] = {"value": val, "command": n}
     git = subprocess.run(
         ["git", "-C", str(ROOT), "rev-parse", "HEAD"], capture_output=True, text=True
