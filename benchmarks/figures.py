@@ -304,6 +304,7 @@ def write(args: argparse.Namespace, cycle_dir: str | None) -> int:
             "rel_tol": REL_TOL,
             "abs_tol": ABS_TOL,
             "cycle_dir_placeholder": CYCLE_DIR,
+            "only": args.only,  # None: every command was run by this write
             "wall_s": round(time.perf_counter() - t0, 1),
             "figures": len(figures),
             "commands": len(commands),
