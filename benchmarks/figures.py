@@ -267,7 +267,8 @@ def select(names: list[str], pattern: str | None, ref: dict[str, Any] | None) ->
 
 
 def write(args: argparse.Namespace, cycle_dir: str | None) -> int:
-    old = json.loads(REFERENCE.read_text()) if REFERENCE.is_file() else None
+    path = Path(args.reference)
+    old = json.loads(path.read_text()) if path.is_file() else None
     names = select(list(COMMANDS), args.only, old)
     est = {n: c.get("wall_s", 5.0) for n, c in (old or {}).get("commands", {}).items()}
     t0 = time.perf_counter()
@@ -312,19 +313,20 @@ def write(args: argparse.Namespace, cycle_dir: str | None) -> int:
         "commands": dict(sorted(commands.items())),
         "figures": dict(sorted(figures.items())),
     }
-    REFERENCE.write_text(json.dumps(doc, indent=1) + "\n")
+    path.write_text(json.dumps(doc, indent=1) + "\n")
     print(
-        f"wrote {len(figures)} figures of {len(commands)} commands to {REFERENCE} "
+        f"wrote {len(figures)} figures of {len(commands)} commands to {path} "
         f"in {doc['meta']['wall_s']} s"
     )
     return 0
 
 
 def check(args: argparse.Namespace, cycle_dir: str | None) -> int:
-    if not REFERENCE.is_file():
-        print(f"figures: no reference {REFERENCE} (run --write first)", file=sys.stderr)
+    path = Path(args.reference)
+    if not path.is_file():
+        print(f"figures: no reference {path} (run --write first)", file=sys.stderr)
         return 2
-    ref = json.loads(REFERENCE.read_text())
+    ref = json.loads(path.read_text())
     rx = re.compile(args.only) if args.only else None
     names = [n for n in select(list(ref["commands"]), args.only, ref) if n in COMMANDS]
     unknown = [n for n in select(list(ref["commands"]), args.only, ref) if n not in COMMANDS]
@@ -371,7 +373,7 @@ def check(args: argparse.Namespace, cycle_dir: str | None) -> int:
     if args.json:
         print(json.dumps({"summary": summary, "rows": rows}, indent=1))
     else:
-        print_table(rows, summary, args.all)
+        print_table(rows, summary, args.all or bool(args.only))
     return 1 if counts["MISS"] or summary["failed_commands"] else 0
 
 
@@ -423,6 +425,7 @@ def main(argv: list[str] | None = None) -> int:
         choices=range(1, MAX_JOBS + 1),
         help=f"commands run at once (default and maximum {MAX_JOBS})",
     )
+    p.add_argument("--reference", default=str(REFERENCE), help=f"default: {REFERENCE.name}")
     p.add_argument("--cycle-dir", help="directory with sc03.csv (default: see module doc)")
     args = p.parse_args(argv)
     cycle_dir = args.cycle_dir or find_cycle_dir()
