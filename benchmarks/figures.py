@@ -26,9 +26,10 @@ output, or a command that fails, is a miss; a figure that is new is listed but i
 The table shows the headline figures (``HEADLINES``) and every figure that is not exactly
 equal; ``--all`` (or ``--only``) shows all. Commands run two at a time (``--jobs``), the
 longest first (by the run times stored with the reference). On the 2-core development machine
-the whole ``--check`` (57 commands, about 4 CPU-minutes) took 265 s at a load average of 2-4
-and 549 s at 4-8 (other jobs running); a checkout whose numba cache is empty compiles the
-kernels in its first commands (about 40 s more, once).
+the whole ``--check`` (57 commands, 4.0 CPU-minutes) took 549 s of wall time at a load average
+of 4-8 (other jobs running; a first ``--write`` with two more five-cycle DPs took 265 s at 2-4).
+A checkout whose numba cache is empty compiles the kernels in its first commands (about 40 s
+more, once).
 
 SC03 is not bundled: its directory comes from ``--cycle-dir``, ``$DRIVELINES_CYCLE_DIR`` or the
 first ``shared/data/cycles`` found beside the repository or one level above it.
