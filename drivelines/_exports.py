@@ -9,6 +9,7 @@ module split behind it does not change what callers import.
 from __future__ import annotations
 
 import importlib
+import importlib.util
 from collections.abc import Callable, Sequence
 from typing import Any
 
@@ -30,6 +31,9 @@ def lazy_exports(
     def __getattr__(name: str) -> Any:
         if name.startswith("__"):
             raise AttributeError(name)
+        if importlib.util.find_spec(f"{package}.{name}") is not None:
+            # a submodule (``from drivelines.model import templates``): import only it
+            return importlib.import_module(f"{package}.{name}")
         for mod in modules:
             module = importlib.import_module(f"{package}.{mod}")
             if name in getattr(module, "__all__", ()):

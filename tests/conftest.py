@@ -6,10 +6,17 @@ instance per session is safe to share; the compiled drivelines are cached behind
 
 from __future__ import annotations
 
+import os
+import tempfile
+
 import pytest
 
 from drivelines.cycles import load_cycle
 from drivelines.vehicle import get_vehicle
+
+# Compiled models are cached on disk (drivelines.model.compile_cache); the tests use a cache of
+# their own (also inherited by the CLI subprocesses) unless one is given.
+os.environ.setdefault("DRIVELINES_CACHE_DIR", tempfile.mkdtemp(prefix="drivelines-test-cache-"))
 
 
 @pytest.fixture(scope="session")

@@ -15,68 +15,9 @@ from functools import cached_property
 import numpy as np
 import sympy as sp
 
-from drivelines.errors import ParameterError, finite_number, suggest
+from drivelines.errors import ParameterError, suggest
+from drivelines.model.numeric_form import NumericForm, NumericModel, resolve_parameters
 from drivelines.model.symbols import parameter_symbol
-
-#: Parameters that must be strictly positive (by name prefix); all others must be >= 0.
-_POSITIVE_PREFIXES = ("i_", "r_", "gamma_", "k_", "beta", "m_")
-
-
-def _check_value(name: str, value: object) -> float:
-    x = finite_number(name, value)
-    positive = name == "m" or name.startswith(_POSITIVE_PREFIXES)
-    if positive and x <= 0:
-        raise ParameterError(f"parameter '{name}': must be > 0, got {x:g}")
-    if x < 0:
-        raise ParameterError(f"parameter '{name}': must be >= 0, got {x:g}")
-    return x
-
-
-@dataclass(frozen=True)
-class NumericModel:
-    """The model evaluated at one parameter set (numpy arrays, SI units).
-
-    Attributes
-    ----------
-    A, B, H, C, D : ndarray
-        State-space matrices.
-    parameters : dict
-        Parameter name -> value used.
-    speed_map : dict
-        Block name -> row ``K`` with the block's speed ``w = K @ x[:n_speed]`` [rad/s].
-    mass_matrix, damping_matrix, input_matrix, road_vector : ndarray
-        Reduced inertia [kg·m²], damping [N·m·s/rad], input map and road map on the rigid
-        degrees of freedom (before inverting the inertia).
-    """
-
-    states: tuple[str, ...]
-    inputs: tuple[str, ...]
-    outputs: tuple[str, ...]
-    A: np.ndarray
-    B: np.ndarray
-    H: np.ndarray
-    C: np.ndarray
-    D: np.ndarray
-    parameters: dict[str, float]
-    speed_map: dict[str, np.ndarray]
-    mass_matrix: np.ndarray
-    damping_matrix: np.ndarray
-    input_matrix: np.ndarray
-    road_vector: np.ndarray
-
-    def speed_ratio(self, block: str, wheel_state: int = 0) -> float:
-        """Speed of ``block`` per unit wheel speed in a one-degree-of-freedom model [-]."""
-        if block not in self.speed_map:
-            raise ParameterError(f"unknown block '{block}' ({suggest(block, self.speed_map)})")
-        return float(self.speed_map[block][wheel_state])
-
-    def derivative(self, x, u, road_force_n: float) -> np.ndarray:
-        """``x' = A x + B u + H l`` for one state vector (units as the states)."""
-        return (
-            self.A @ np.asarray(x, float)
-            + self.B @ np.asarray(u, float)
-            + self.H[:, 0] * float(road_force_n)
-        )
 
 
 @dataclass(frozen=True)
@@ -132,13 +73,7 @@ class DrivelineModel:
 
     def resolve_parameters(self, params: Mapping[str, object] | None = None) -> dict[str, float]:
         """Defaults overridden by ``params``; unknown names and bad values raise ParameterError."""
-        out = dict(self.parameters)
-        for name, value in (params or {}).items():
-            if name not in out:
-                raise ParameterError(
-                    f"unknown parameter '{name}' for model '{self.name}' ({suggest(name, out)})"
-                )
-            out[name] = _check_value(name, value)
+        out = resolve_parameters(self.name, self.parameters, params)
         if params and self.loop_constraints:
             subs = {self.symbols[k]: v for k, v in out.items()}
             for lhs, rhs, var in self.loop_constraints:
@@ -153,7 +88,14 @@ class DrivelineModel:
 
     # -- numeric -----------------------------------------------------------------------------
     @cached_property
-    def _lambdified(self):
+    def numeric_form(self) -> NumericForm:
+        """The generated numpy code of every matrix (what :meth:`numeric` evaluates).
+
+        It holds no SymPy object, so it can be stored and evaluated without SymPy
+        (:mod:`drivelines.model.compile_cache`).
+        """
+        import inspect
+
         syms = list(self.symbols.values())
         n_speed = self.mass_matrix.shape[0]
         speed = (
@@ -173,7 +115,18 @@ class DrivelineModel:
             self.road_vector,
             speed,
         ]
-        return sp.lambdify(syms, mats, modules="numpy", cse=True)
+        function = sp.lambdify(syms, mats, modules="numpy", cse=True)
+        return NumericForm(
+            name=self.name,
+            states=self.states,
+            inputs=self.inputs,
+            outputs=self.outputs,
+            parameter_names=tuple(self.parameters),
+            shapes=tuple(tuple(m.shape) for m in mats[:9]),
+            speed_blocks=tuple(self.speed_rows),
+            n_speed=n_speed,
+            source=inspect.getsource(function),
+        )
 
     def numeric(self, params: Mapping[str, object] | None = None) -> NumericModel:
         """Evaluate the model at a parameter set (defaults for anything not given).
@@ -187,58 +140,7 @@ class DrivelineModel:
         -------
         NumericModel
         """
-        values = self.resolve_parameters(params)
-        try:
-            with np.errstate(divide="raise", invalid="raise"):
-                arrays = self._lambdified(*values.values())
-        except (ZeroDivisionError, FloatingPointError):
-            raise ParameterError(
-                f"model '{self.name}': these parameters leave a degree of "
-                "freedom without inertia (the reduced inertia matrix is "
-                "singular); give its blocks an inertia J > 0"
-            ) from None
-        if not all(np.all(np.isfinite(np.asarray(a, dtype=float))) for a in arrays):
-            raise ParameterError(
-                f"model '{self.name}': these parameters give non-finite "
-                "matrices (a degree of freedom without inertia?)"
-            )
-        shapes = [
-            m.shape
-            for m in (
-                self.A,
-                self.B,
-                self.H,
-                self.C,
-                self.D,
-                self.mass_matrix,
-                self.damping_matrix,
-                self.input_matrix,
-                self.road_vector,
-            )
-        ]
-        mats = [
-            np.array(a, dtype=float).reshape(s) for a, s in zip(arrays[:9], shapes, strict=True)
-        ]
-        n_speed = self.mass_matrix.shape[0]
-        speed = np.array(arrays[9], dtype=float).reshape(len(self.speed_rows), n_speed)
-        speed_map = {b: speed[k] for k, b in enumerate(self.speed_rows)}
-        A, B, H, C, D = mats[:5]
-        return NumericModel(
-            self.states,
-            self.inputs,
-            self.outputs,
-            A,
-            B,
-            H,
-            C,
-            D,
-            parameters=values,
-            speed_map=speed_map,
-            mass_matrix=mats[5],
-            damping_matrix=mats[6],
-            input_matrix=mats[7],
-            road_vector=mats[8],
-        )
+        return self.numeric_form.evaluate(self.resolve_parameters(params))
 
     # -- CasADi ------------------------------------------------------------------------------
     def casadi_functions(self):

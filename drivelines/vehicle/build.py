@@ -110,11 +110,14 @@ def _traction_inputs(model) -> dict[str, str]:
     out = {}
     wheel_state = f"w_{model.wheel}"
     j = model.states.index(wheel_state) if wheel_state in model.states else None
+    # numeric at the defaults (positive ratios: a structural zero is the only zero), so a
+    # model read from the compile cache needs no SymPy
+    input_matrix = model.numeric().input_matrix
     for k, name in enumerate(model.inputs):
         if not name.startswith("U_"):
             raise TopologyError(f"driveline '{model.name}': input '{name}' is not named "
                                 f"U_<block>")
-        if j is None or model.input_matrix[j, k] != 0:
+        if j is None or input_matrix[j, k] != 0:
             out[name] = name[2:]
     return out
 

@@ -260,7 +260,10 @@ _COMPILED: dict = {}
 def _compile(topology_key: tuple):
     model = _COMPILED.get(topology_key)
     if model is None:
-        model = _COMPILED[topology_key] = topology_of(topology_key).compile()
+        # the numeric form from the disk cache when it has it: no SymPy in this process
+        from drivelines.model.compile_cache import compile_cached
+
+        model = _COMPILED[topology_key] = compile_cached(topology_of(topology_key))
     return model
 
 
