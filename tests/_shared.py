@@ -1,8 +1,8 @@
 """Helpers shared by the tests.
 
-* Where the tests find the workspace's shared drive cycles (SC03 is not bundled):
-  ``$DRIVELINES_SHARED_CYCLES`` when set (``.ci/run`` sets it), else
-  ``<repo>/../shared/data/cycles``.
+* Where the tests find ``sc03.csv`` and other cycle files: ``$DRIVELINES_SHARED_CYCLES`` when
+  set (an override, e.g. another copy of the shared data), else the package's bundled cycles
+  ``drivelines/data/cycles`` (SC03 is bundled, so the SC03 tests run on a fresh clone).
 * :func:`run_cli`: a command-line ``main`` run in-process, with its exit code and output.
 * :func:`loopback_dask_client`: a dask ``Client`` on an in-process ``LocalCluster`` over TCP on
   127.0.0.1 (two threads), or a skip where dask or sockets are unavailable.
@@ -17,8 +17,8 @@ from pathlib import Path
 import pytest
 
 REPO = Path(__file__).resolve().parents[1]
-SHARED_CYCLES = Path(os.environ.get("DRIVELINES_SHARED_CYCLES")
-                     or REPO.parent / "shared" / "data" / "cycles")
+BUNDLED_CYCLES = REPO / "drivelines" / "data" / "cycles"
+SHARED_CYCLES = Path(os.environ.get("DRIVELINES_SHARED_CYCLES") or BUNDLED_CYCLES)
 HAVE_SC03 = (SHARED_CYCLES / "sc03.csv").is_file()
 
 

@@ -1,4 +1,4 @@
-"""Tests of drivelines.cycles.cycles on the real EPA schedules."""
+"""Tests of drivelines.cycles on the real EPA schedules (bundled UDDS, HWFET, US06, SC03)."""
 
 from __future__ import annotations
 
@@ -14,8 +14,7 @@ import numpy as np
 import pytest
 
 from _shared import SHARED_CYCLES
-from drivelines.cycles import cycles as cy
-from drivelines.cycles.cycles import (
+from drivelines.cycles import (
     Cycle,
     add_soak,
     available_cycles,
@@ -27,6 +26,7 @@ from drivelines.cycles.cycles import (
     repeat,
     stitch,
 )
+from drivelines.cycles import library as cy
 from drivelines.errors import InputFileError, ParameterError
 
 REPO = Path(__file__).resolve().parents[2]
@@ -60,6 +60,7 @@ def _no_user_env(monkeypatch):
         ("udds", 1370, 1369.0, 7.45, 56.7),
         ("hwfet", 766, 765.0, 10.26, 59.9),
         ("us06", 601, 600.0, 8.01, 80.3),
+        ("sc03", 601, 600.0, 3.58, 54.8),
     ],
 )
 def test_bundled_cycles_match_epa_figures(name, rows, duration_s, distance_mi, max_mph):
@@ -76,19 +77,33 @@ def test_bundled_cycles_match_epa_figures(name, rows, duration_s, distance_mi, m
 
 def test_bundled_names_case_insensitive_and_listed():
     assert load_cycle("UDDS").distance_m == load_cycle("udds").distance_m
-    assert available_cycles() == ["ftp75", "hwfet", "udds", "us06"]
+    assert available_cycles() == ["ftp75", "hwfet", "sc03", "udds", "us06"]
 
 
 def test_provenance_sha256_and_row_counts_match_files():
     text = (DATA / "PROVENANCE.md").read_text()
-    for name, rows in (("udds", 1370), ("hwfet", 766), ("us06", 601)):
+    for name, rows in (("udds", 1370), ("hwfet", 766), ("us06", 601), ("sc03", 601)):
         path = DATA / f"{name}.csv"
         digest = hashlib.sha256(path.read_bytes()).hexdigest()
         assert digest in text, f"{name}.csv sha256 not recorded in PROVENANCE.md"
         lines = path.read_text().splitlines()
         assert lines[0] == "time_s,speed_mps,grade"
         assert len(lines) - 1 == rows
-    assert not (DATA / "sc03.csv").exists(), "SC03 must not be bundled"
+
+
+def test_bundled_sc03_is_the_shared_schedule_renamed_header():
+    """The bundled SC03 holds the shared file's rows unchanged; only the header was renamed."""
+    # the workspace's shared copy ($DRIVELINES_SHARED_CYCLES when it points elsewhere)
+    folder = SHARED_CYCLES if SHARED_CYCLES != DATA else REPO.parent / "shared" / "data" / "cycles"
+    shared = folder / "sc03.csv"
+    if not shared.is_file():
+        pytest.skip(f"no shared copy of sc03.csv at {shared} to compare with")
+    ours = (DATA / "sc03.csv").read_text().splitlines()
+    theirs = shared.read_text().splitlines()
+    assert theirs[0] == "time_seconds,speed_meters_per_second,grade"
+    assert ours[1:] == theirs[1:]
+    text = (DATA / "PROVENANCE.md").read_text()
+    assert hashlib.sha256(shared.read_bytes()).hexdigest() in text
 
 
 def test_distance_is_trapezoidal():
@@ -169,22 +184,27 @@ def test_to_csv_round_trip(tmp_path):
 
 
 # --------------------------------------------------------------------------- SC03 (shared)
-def test_sc03_from_shared_dir(shared_dir):
+def test_sc03_bundled_and_from_a_file(shared_dir):
     c = load_cycle(shared_dir / "sc03.csv")
     assert len(c) == 601
     assert c.duration_s == 600.0
     assert c.distance_mi == pytest.approx(3.58, abs=0.005)
     assert c.max_speed_mps / MPH == pytest.approx(54.8, abs=0.01)
+    bundled = load_cycle("SC03")
+    assert bundled.name == "sc03" and "drivelines/data/cycles/sc03.csv" in bundled.source
+    np.testing.assert_array_equal(bundled.speed_mps, c.speed_mps)
+    np.testing.assert_array_equal(bundled.time_s, c.time_s)
+    # the bundled name wins over a user file of the same name
     by_name = load_cycle("sc03", cycle_dir=shared_dir)
-    np.testing.assert_array_equal(by_name.speed_mps, c.speed_mps)
-    assert "sc03" in available_cycles(shared_dir)
+    assert by_name is bundled
 
 
-def test_cycle_dir_from_env(shared_dir, monkeypatch):
-    monkeypatch.setenv(cy.CYCLE_DIR_ENV, str(shared_dir))
-    assert load_cycle("SC03").duration_s == 600.0
+def test_cycle_dir_from_env(tmp_path, monkeypatch):
+    load_cycle("hwfet").to_csv(tmp_path / "route.csv")
+    monkeypatch.setenv(cy.CYCLE_DIR_ENV, str(tmp_path))
+    assert load_cycle("ROUTE").duration_s == 765.0
     names = [d["name"] for d in cycles_summary()]
-    assert names == ["udds", "hwfet", "us06", "ftp75", "sc03"]
+    assert names == ["udds", "hwfet", "us06", "ftp75", "sc03", "route"]
 
 
 # --------------------------------------------------------------------------- FTP-75
@@ -333,7 +353,7 @@ def test_csv_errors(tmp_path, text, units, pattern):
 def test_unknown_name_lists_valid_with_suggestion():
     with pytest.raises(InputFileError,
                        match=r"cycle 'udsd': unknown cycle name.*did you mean 'udds'\? "
-                             r"valid: ftp75, hwfet, udds, us06"):
+                             r"valid: ftp75, hwfet, sc03, udds, us06"):
         load_cycle("udsd")
 
 
@@ -341,7 +361,7 @@ def test_missing_file_and_dir(tmp_path):
     with pytest.raises(InputFileError, match=r"cycle file '.*nope\.csv': file not found"):
         load_cycle(tmp_path / "nope.csv")
     with pytest.raises(InputFileError, match=r"cycle directory '.*absent': not found"):
-        load_cycle("sc03", cycle_dir=tmp_path / "absent")
+        load_cycle("myroute", cycle_dir=tmp_path / "absent")
 
 
 def test_user_dir_name_lookup(tmp_path):
@@ -435,7 +455,8 @@ def test_cycles_summary():
     rows = cycles_summary()
     json.dumps(rows)
     by = {r["name"]: r for r in rows}
-    assert list(by) == ["udds", "hwfet", "us06", "ftp75"]
+    assert list(by) == ["udds", "hwfet", "us06", "ftp75", "sc03"]
+    assert by["sc03"]["distance_mi"] == pytest.approx(3.58, abs=0.005)
     assert by["udds"]["duration_s"] == 1369.0
     assert by["ftp75"]["distance_mi"] == pytest.approx(11.04, abs=0.005)
     assert by["us06"]["max_speed_mph"] == pytest.approx(80.3)
@@ -458,3 +479,15 @@ def test_example_script_runs(tmp_path):
     assert "7.45" in proc.stdout and "11.04" in proc.stdout
     assert out.stat().st_size > 10_000
     assert out.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+# --------------------------------------------------------------------------- layout
+def test_old_module_path_re_exports_the_package_names():
+    import drivelines.cycles as pkg
+    from drivelines.cycles import cycles as old
+
+    for name in old.__all__:
+        if not name.startswith(("M_", "MPS_")):  # unit constants: drivelines.units
+            assert getattr(old, name) is getattr(pkg, name), name
+    assert old.M_PER_MI == 1609.344
+    assert set(pkg.__dir__()) >= {"Cycle", "load_cycle", "check_trace", "ftp75", "bundled_cycle"}
