@@ -24,8 +24,9 @@ __all__ = ["STANDSTILL_MPS", "Cycle"]
 #: The smallest non-zero speed in the EPA schedules is 0.1 mph (0.0447 m/s).
 STANDSTILL_MPS = 0.01
 
-# numpy >= 2.0 has trapezoid; 1.26 (allowed by pyproject) only trapz
-_trapezoid = getattr(np, "trapezoid", None) or np.trapz
+# numpy >= 2.0 has trapezoid; 1.26 (allowed by pyproject) only trapz (gone from numpy 2.4)
+_TRAPEZOID_NAMES = ("trapezoid", "trapz")
+_trapezoid = next(getattr(np, n) for n in _TRAPEZOID_NAMES if hasattr(np, n))
 
 
 @dataclass(frozen=True, eq=False)
@@ -61,7 +62,8 @@ class Cycle:
     name: str
     time_s: np.ndarray
     speed_mps: np.ndarray
-    grade: np.ndarray | None = None
+    # None (zero grade) is turned into an array by __post_init__: after construction it is one
+    grade: np.ndarray = None  # type: ignore[assignment]
     source: str = ""
 
     def __post_init__(self) -> None:

@@ -8,7 +8,7 @@ from typing import TYPE_CHECKING
 
 from drivelines._exports import lazy_exports
 
-_MODULES = ("blocks", "topology", "toml_file", "compiler", "driveline_model", "analysis")
+_MODULES = ("blocks", "topology", "toml_file", "kinematics", "compiler", "driveline_model", "analysis")
 __getattr__, __dir__ = lazy_exports(__name__, _MODULES)
 
 if TYPE_CHECKING:
@@ -16,5 +16,6 @@ if TYPE_CHECKING:
     from drivelines.model.blocks import *  # noqa: F403
     from drivelines.model.compiler import *  # noqa: F403
     from drivelines.model.driveline_model import *  # noqa: F403
+    from drivelines.model.kinematics import *  # noqa: F403
     from drivelines.model.toml_file import *  # noqa: F403
     from drivelines.model.topology import *  # noqa: F403
