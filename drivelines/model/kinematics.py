@@ -61,7 +61,7 @@ class _WeightedUnionFind:
             va, vb = self.numeric_value(lhs), self.numeric_value(rhs)
             if not np.isclose(va, vb, rtol=1e-9, atol=0.0):
                 return lhs, rhs
-            if sp.simplify(lhs - rhs) != 0:   # consistent at the defaults only: keep checking
+            if sp.simplify(lhs - rhs) != 0:  # consistent at the defaults only: keep checking
                 self.loops.append((lhs, rhs, a))
             return None
         # keep the ground as a root so that "stands still" propagates
@@ -78,10 +78,10 @@ class _WeightedUnionFind:
 class Kinematics:
     """Result of the kinematic step: each speed variable as a row over the free speeds."""
 
-    dof_vars: list[str]                  # representative speed variable of each rigid DOF
-    rows: dict[str, sp.Matrix]           # speed variable -> 1 x d row
-    groups: dict[str, list[str]]         # representative -> blocks in that rigid group
-    loops: list | None = None            # (lhs, rhs, variable): ratios that must stay equal
+    dof_vars: list[str]  # representative speed variable of each rigid DOF
+    rows: dict[str, sp.Matrix]  # speed variable -> 1 x d row
+    groups: dict[str, list[str]]  # representative -> blocks in that rigid group
+    loops: list | None = None  # (lhs, rhs, variable): ratios that must stay equal
 
 
 def _coefficient(term, symbols) -> sp.Expr:
@@ -192,13 +192,13 @@ class _Groups:
 
     blocks: dict
     mode: dict
-    owner: dict[str, str]               # speed variable -> block
+    owner: dict[str, str]  # speed variable -> block
     roots: dict[str, tuple[str, sp.Expr]]  # speed variable -> (root, w_v / w_root)
-    members: dict[str, list[str]]       # root (not the ground) -> its speed variables
+    members: dict[str, list[str]]  # root (not the ground) -> its speed variables
     wheel: str
     movers: list[str]
     preference: tuple
-    order: dict[str, int]               # block -> position in the topology
+    order: dict[str, int]  # block -> position in the topology
 
     @classmethod
     def build(cls, topo, mode, uf, owner, preference) -> _Groups:
@@ -238,12 +238,11 @@ class _Groups:
     def representative(self, r) -> str:
         """The speed variable that names free group ``r``'s state."""
         names = self.block_names(r)
-        if self.wheel in names:
-            choice = self.wheel
-        else:
+        choice: str | None = self.wheel if self.wheel in names else None
+        if choice is None:
             choice = next((p for p in self.preference if p in names), None)
-            if choice is None:
-                choice = next((m for m in self.movers if m in names), names[0])
+        if choice is None:
+            choice = next((m for m in self.movers if m in names), names[0])
         block = self.blocks[choice]
         var = block.speed_variable(self.mode.get(choice))
         if var not in self.members[r]:
@@ -269,17 +268,23 @@ def _eliminate(groups: _Groups, columns, multi, connections):
         P = sp.Matrix([row for _, row in rows])
         R, pivots = P.rref(simplify=True)
         for i, pc in enumerate(pivots):
-            combo = {columns[j]: sp.cancel(-R[i, j]) for j in range(len(columns))
-                     if j not in pivots and R[i, j] != 0}
+            combo = {
+                columns[j]: sp.cancel(-R[i, j])
+                for j in range(len(columns))
+                if j not in pivots and R[i, j] != 0
+            }
             if not combo:
                 names = ", ".join(groups.block_names(columns[pc]))
                 culprits = ", ".join(sorted({n for n, _ in rows}))
-                held = _ground_connections_near(groups.blocks, groups.mode, connections,
-                                                {n for n, _ in rows})
+                held = _ground_connections_near(
+                    groups.blocks, groups.mode, connections, {n for n, _ in rows}
+                )
                 raise TopologyError(
                     f"over-constrained kinematics: {culprits} force blocks {names} to stand "
-                    "still" + (f" (through the ground connections {held})" if held else "")
-                    + "; free a member or remove a connection")
+                    "still"
+                    + (f" (through the ground connections {held})" if held else "")
+                    + "; free a member or remove a connection"
+                )
             dependent[columns[pc]] = combo
         free = [c for j, c in enumerate(columns) if j not in pivots]
     return free, dependent
@@ -303,10 +308,12 @@ def _speed_rows(groups: _Groups, free, dependent, loops) -> Kinematics:
         root_rows[r] = row.applyfunc(sp.cancel)
     var_rows = {GROUND_VARIABLE: sp.zeros(1, d)}
     for v, (r, f) in groups.roots.items():
-        var_rows[v] = sp.zeros(1, d) if r == GROUND_VARIABLE else (f * root_rows[r]).applyfunc(
-            sp.cancel)
-    return Kinematics([reps[r] for r in free], var_rows,
-                      {reps[r]: groups.block_names(r) for r in free}, loops)
+        var_rows[v] = (
+            sp.zeros(1, d) if r == GROUND_VARIABLE else (f * root_rows[r]).applyfunc(sp.cancel)
+        )
+    return Kinematics(
+        [reps[r] for r in free], var_rows, {reps[r]: groups.block_names(r) for r in free}, loops
+    )
 
 
 def _rolling_constraints(topo, uf, symbols) -> list[str]:
@@ -323,9 +330,15 @@ def _rolling_constraints(topo, uf, symbols) -> list[str]:
         (va, ca), (vb, cb) = ((t[0], _coefficient(t, symbols)) for t in rel.terms)
         bad = uf.union(va, vb, -cb / ca)
         if bad:
-            problems.append(_loop_message(
-                f"the rolling constraint of wheels '{va}' and '{vb}' (r_{va} w_{va} = "
-                f"r_{vb} w_{vb})", va, vb, bad))
+            problems.append(
+                _loop_message(
+                    f"the rolling constraint of wheels '{va}' and '{vb}' (r_{va} w_{va} = "
+                    f"r_{vb} w_{vb})",
+                    va,
+                    vb,
+                    bad,
+                )
+            )
     return problems
 
 
@@ -349,8 +362,9 @@ def _rigid_groups(blocks, mode, connections) -> dict[str, str]:
 
     for c in connections:
         if not isinstance(blocks[c.source], Ground) and not isinstance(blocks[c.target], Ground):
-            parent[find(port_var(c.source, c.source_port))] = find(port_var(c.target,
-                                                                           c.target_port))
+            parent[find(port_var(c.source, c.source_port))] = find(
+                port_var(c.target, c.target_port)
+            )
     for name, block in blocks.items():
         if isinstance(block, Ground):
             continue
@@ -367,8 +381,10 @@ def _ground_links(blocks, mode, connections):
     """``(connection, ground block, speed variable it holds)`` for every connection to a ground."""
     out = []
     for c in connections:
-        for g, (other, port) in ((c.target, (c.source, c.source_port)),
-                                 (c.source, (c.target, c.target_port))):
+        for g, (other, port) in (
+            (c.target, (c.source, c.source_port)),
+            (c.source, (c.target, c.target_port)),
+        ):
             if isinstance(blocks[g], Ground) and not isinstance(blocks[other], Ground):
                 out.append((c, g, blocks[other].port_variable(port, mode.get(other))))
     return out
@@ -377,31 +393,44 @@ def _ground_links(blocks, mode, connections):
 def _grounded_wheel_problems(blocks, mode, connections, uf) -> list[str]:
     """A wheel rigidly tied to a ground stands still: name the connections that tie it."""
     wheels = [n for n, b in blocks.items() if isinstance(b, Wheel)]
-    grounded = [w for w in wheels
-                if uf.find(blocks[w].speed_variable(mode.get(w)))[0] == GROUND_VARIABLE]
+    grounded = [
+        w for w in wheels if uf.find(blocks[w].speed_variable(mode.get(w)))[0] == GROUND_VARIABLE
+    ]
     if not grounded:
         return []
     group = _rigid_groups(blocks, mode, connections)
-    owner = {v: n for n, b in blocks.items() if not isinstance(b, Ground)
-             for v in b.variables(mode.get(n))}
+    owner = {
+        v: n
+        for n, b in blocks.items()
+        if not isinstance(b, Ground)
+        for v in b.variables(mode.get(n))
+    }
     problems = []
     for w in grounded:
         root = group[blocks[w].speed_variable(mode.get(w))]
-        links = [(c, g) for c, g, v in _ground_links(blocks, mode, connections)
-                 if group.get(v) == root]
+        links = [
+            (c, g) for c, g, v in _ground_links(blocks, mode, connections) if group.get(v) == root
+        ]
         if not links:
-            continue   # held through another wheel (one body): that wheel's message names it
+            continue  # held through another wheel (one body): that wheel's message names it
         held = {owner[v] for v in group if group[v] == root}
         path = ", ".join(n for n in blocks if n in held)
         which = ", ".join(f"'{c.text}' (ground '{g}')" for c, g in links)
         clutches = [n for n in blocks if n in held and blocks[n].kind == "clutch"]
-        fix = (f"open clutch '{clutches[0]}' (mode {clutches[0]}=open)" if clutches
-               else "put a clutch between and open it")
-        problems.append(f"wheel '{w}' is held still by the ground: connection {which} ties "
-                        f"the rigidly linked blocks {path} to the frame; remove it, or {fix}")
-    if not problems:   # not reached by the rigid links alone (defensive)
-        problems.append(f"wheel '{grounded[0]}' is held still by the ground; free a member or "
-                        "remove a connection to a ground")
+        fix = (
+            f"open clutch '{clutches[0]}' (mode {clutches[0]}=open)"
+            if clutches
+            else "put a clutch between and open it"
+        )
+        problems.append(
+            f"wheel '{w}' is held still by the ground: connection {which} ties "
+            f"the rigidly linked blocks {path} to the frame; remove it, or {fix}"
+        )
+    if not problems:  # not reached by the rigid links alone (defensive)
+        problems.append(
+            f"wheel '{grounded[0]}' is held still by the ground; free a member or "
+            "remove a connection to a ground"
+        )
     return problems
 
 
@@ -409,12 +438,17 @@ def _ground_connections_near(blocks, mode, connections, names) -> str:
     """The connections to a ground that hold a member of one of the named blocks."""
     group = _rigid_groups(blocks, mode, connections)
     roots = {group[v] for n in names for v in blocks[n].variables(mode.get(n)) if v in group}
-    return ", ".join(f"'{c.text}'" for c, _, v in _ground_links(blocks, mode, connections)
-                     if group.get(v) in roots)
+    return ", ".join(
+        f"'{c.text}'"
+        for c, _, v in _ground_links(blocks, mode, connections)
+        if group.get(v) in roots
+    )
 
 
 def _loop_message(where, a, b, bad) -> str:
     lhs, rhs = bad
-    return (f"over-constrained kinematics at {where}: two kinematic paths give the speed ratio "
-            f"of '{a}' as {sp.sstr(lhs)} and as {sp.sstr(rhs)}, which differ; "
-            "make the ratios consistent or open a clutch")
+    return (
+        f"over-constrained kinematics at {where}: two kinematic paths give the speed ratio "
+        f"of '{a}' as {sp.sstr(lhs)} and as {sp.sstr(rhs)}, which differ; "
+        "make the ratios consistent or open a clutch"
+    )
