@@ -326,7 +326,8 @@ class Battery:
                                    self.coulombic_efficiency, self.capacity_ah,
                                    float(soc_min), float(soc_max))
         shape = np.broadcast_shapes(*(np.shape(a) for a in (soc, p_apu_w, demand_w, dt_s)))
-        return tuple(np.broadcast_to(a, shape).copy() for a in out)
+        soc_next, p_batt, feasible, spilled = (np.broadcast_to(a, shape).copy() for a in out)
+        return soc_next, p_batt, feasible, spilled
 
     def step(self, soc: ArrayLike, power_w: ArrayLike, dt_s: ArrayLike,
              ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.bool_]]:
