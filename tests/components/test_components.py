@@ -493,3 +493,10 @@ def test_component_errors():
         AuxiliaryLoad(-5)
     with pytest.raises(ParameterError, match="motor_limit must be a TorqueLimit"):
         ElectricMachine("m", 300.0, LossModel(0, 0, 0, 0))
+
+
+def test_fastsim_motor_names_importable_from_electric_machine():
+    from drivelines.components import electric_machine, fastsim_motor
+
+    for name in fastsim_motor.__all__:
+        assert getattr(electric_machine, name) is getattr(fastsim_motor, name), name
