@@ -88,7 +88,7 @@ def load_cycle(
     InputFileError
         Unknown name, missing or unreadable file, missing time or speed column, non-numeric
         cell, NaN/negative speed, non-increasing time, fewer than 2 rows, unknown or
-        conflicting unit, missing ``cycle_dir``.
+        conflicting unit, ``cycle_dir`` given but not a directory (also for a bundled name).
     """
     unit = normalise_unit(units, "load_cycle")
     if isinstance(name_or_path, os.PathLike) or _looks_like_path(str(name_or_path)):
@@ -98,6 +98,8 @@ def load_cycle(
             f"load_cycle: expected a cycle name or a CSV path, got {type(name_or_path).__name__}"
         )
     key = name_or_path.strip().lower()
+    # a cycle_dir that does not exist is an error even when the name is bundled
+    dirs = _search_dirs(cycle_dir)
     if key in BUNDLED_CYCLES:
         if unit not in (None, "mps"):
             raise InputFileError(
@@ -105,7 +107,6 @@ def load_cycle(
                 f"(units= only describes a CSV file's bare 'speed' column)"
             )
         return ftp75() if key == "ftp75" else bundled_cycle(key)
-    dirs = _search_dirs(cycle_dir)
     for directory in dirs:
         found = _find_in_dir(directory, key)
         if found is not None:

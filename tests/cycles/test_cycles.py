@@ -362,6 +362,8 @@ def test_missing_file_and_dir(tmp_path):
         load_cycle(tmp_path / "nope.csv")
     with pytest.raises(InputFileError, match=r"cycle directory '.*absent': not found"):
         load_cycle("myroute", cycle_dir=tmp_path / "absent")
+    with pytest.raises(InputFileError, match=r"cycle directory '.*absent': not found"):
+        load_cycle("sc03", cycle_dir=tmp_path / "absent")  # even for a bundled name
 
 
 def test_user_dir_name_lookup(tmp_path):
