@@ -70,6 +70,16 @@ class NumericModel:
             raise ParameterError(f"unknown block '{block}' ({suggest(block, self.speed_map)})")
         return float(self.speed_map[block][wheel_state])
 
+    def discretize(self, dt_s: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Exact zero-order hold at step ``dt_s`` [s]: ``(Ad, Bd, Hd)`` with
+        ``x[k+1] = Ad x[k] + Bd u[k] + Hd l[k]`` (numpy; :meth:`DrivelineModel.discretize`
+        gives the same as a ``control.StateSpace``)."""
+        from drivelines.model.response import _zoh_step
+
+        nu = self.B.shape[1]
+        Ad, BHd = _zoh_step(self.A, np.hstack([self.B, self.H]), float(dt_s))
+        return Ad, BHd[:, :nu], BHd[:, nu:]
+
     def derivative(self, x, u, road_force_n: float) -> np.ndarray:
         """``x' = A x + B u + H l`` for one state vector (units as the states)."""
         return self.A @ np.asarray(x, float) + self.B @ np.asarray(u, float) + self.H[:, 0] * float(
