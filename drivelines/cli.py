@@ -165,14 +165,13 @@ def _cmd_cycles(args) -> int:
 
 
 def _cmd_perf(args) -> int:
-    from drivelines.sim.simulate import performance
-    from drivelines.vehicle.vehicle import DRIVER_KG, get_vehicle
+    from drivelines.sim import performance
+    from drivelines.vehicle import get_vehicle
 
     vehicle = get_vehicle(args.vehicle, parse_pairs(args.param, "--param"))
-    load = DRIVER_KG if args.load_kg is None else args.load_kg
-    if not load >= 0:
-        raise ParameterError(f"--load-kg: must be >= 0, got {load:g}")
-    out = performance(vehicle, load_kg=load, dt_s=args.dt, duration_s=args.duration)
+    if not args.load_kg >= 0:
+        raise ParameterError(f"--load-kg: must be >= 0, got {args.load_kg:g}")
+    out = performance(vehicle, load_kg=args.load_kg, dt_s=args.dt, duration_s=args.duration)
     if args.json:
         print(json.dumps(out, indent=2))
     else:
@@ -262,10 +261,15 @@ def build_parser() -> argparse.ArgumentParser:
     pf.add_argument("vehicle", help="bundled vehicle name (spark_ev, bevx) or a .toml vehicle file")
     pf.add_argument("--param", action="append", default=[], metavar="NAME=VALUE",
                     help="vehicle parameter override, e.g. m=1500 (repeatable)")
-    pf.add_argument("--load-kg", type=float, default=None,
-                    help="load on top of the curb mass, kg (default 75: one driver)")
-    pf.add_argument("--dt", type=float, default=0.01, help="step, s (default 0.01)")
-    pf.add_argument("--duration", type=float, default=120.0, help="run length, s")
+    from drivelines.sim.settings import PerfSettings as Perf
+
+    pf.add_argument("--load-kg", type=float, default=Perf.load_kg,
+                    help=f"load on top of the curb mass, kg (default {Perf.help('load_kg')}: "
+                         f"one driver; ignored when m or load_kg is given with --param)")
+    pf.add_argument("--dt", type=float, default=Perf.dt_s,
+                    help=f"step, s (default {Perf.help('dt_s')})")
+    pf.add_argument("--duration", type=float, default=Perf.duration_s,
+                    help=f"run length, s (default {Perf.help('duration_s')})")
     pf.add_argument("--json", action="store_true", help="print one JSON object")
     pf.set_defaults(func=_cmd_perf)
     ex = sub.add_parser("export", help="export a compiled model as an FMI 3.0 FMU")

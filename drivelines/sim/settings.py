@@ -7,7 +7,7 @@ import math
 from dataclasses import dataclass, fields
 
 from drivelines.errors import ParameterError
-from drivelines.vehicle.vehicle import DRIVER_KG
+from drivelines.vehicle.loads import DRIVER_KG
 
 __all__ = ["PerfSettings", "SimSettings"]
 

@@ -14,7 +14,13 @@ from pathlib import Path
 import numpy as np
 
 from drivelines.errors import TopologyError
-from drivelines.vehicle.spec import VehicleSpec, check_value, driveline_parameter_check
+from drivelines.vehicle.spec import (
+    ROAD_LOADS,
+    VehicleSpec,
+    check_value,
+    derived_mass_kg,
+    driveline_parameter_check,
+)
 
 __all__ = ["build_vehicle"]
 
@@ -164,7 +170,7 @@ def build_vehicle(spec: VehicleSpec, values: Mapping[str, float], overridden: fr
 
     from drivelines.components import AuxiliaryLoad, BrakeBlending, apu_engine
     from drivelines.components.apu import Apu
-    from drivelines.vehicle.roadload import CoastdownRoadLoad, PhysicalRoadLoad
+    from drivelines.vehicle.roadload import RoadLoadLaw
     from drivelines.vehicle.vehicle import AxleGeometry, Vehicle
 
     model = spec.compiled()
@@ -175,23 +181,20 @@ def build_vehicle(spec: VehicleSpec, values: Mapping[str, float], overridden: fr
     checks = spec.checks
     driveline = dict(spec.driveline_defaults)
     driveline.update({k: v for k, v in values.items() if k in model.parameters})
+    _p(p, checks, "curb_kg"), _p(p, checks, "load_kg")   # checked even when m is given
     if "m" not in driveline:
-        driveline["m"] = _p(p, checks, "curb_kg") + _p(p, checks, "load_kg")
+        driveline["m"] = derived_mass_kg(p)
+    # from here on the mass exists once: the driveline's m at this parameter set (nm)
     nm = model.numeric(driveline)
-    mass = float(nm.parameters["m"])
     blocks = _check_roles(spec, model, topology)
 
     kinds = {c["kind"]: name for name, c in spec.components.items()}
     motors = {u: (b, _machine(spec, spec.movers[b]["machine"], p, checks))
               for u, b in blocks.items()}
     battery = _battery(spec, kinds["battery"], p, checks)
-    if spec.road_load_kind == "epa_coastdown":
-        road = CoastdownRoadLoad.from_epa(_p(p, checks, "road_a_lbf"),
-                                          _p(p, checks, "road_b_lbf_per_mph"),
-                                          _p(p, checks, "road_c_lbf_per_mph2"), mass)
-    else:
-        road = PhysicalRoadLoad(mass, _p(p, checks, "road_f0"), _p(p, checks, "road_fs_s_per_m"),
-                                _p(p, checks, "road_cd"), _p(p, checks, "road_frontal_area_m2"))
+    keys = ROAD_LOADS[spec.road_load_kind]
+    road = RoadLoadLaw(spec.road_load_kind, tuple(_p(p, checks, k) for k in keys))
+    road.at(float(nm.parameters["m"]))   # check the coefficients now, not at the first use
     if spec.components[kinds["brake_blending"]]["family"] == "fastsim":
         blending = BrakeBlending.fastsim(max_regen=_p(p, checks, "max_regen"))
     else:
@@ -201,12 +204,10 @@ def build_vehicle(spec: VehicleSpec, values: Mapping[str, float], overridden: fr
     aux = AuxiliaryLoad(_p(p, checks, "aux_w"))
     axle = AxleGeometry(p["wheelbase_m"], p["cg_to_front_m"], p["cg_height_m"],
                         spec.driven_axle, _p(p, checks, "mu"))
-    params = dict(p)
-    params.update(nm.parameters)
     source = spec.name if _is_bundled(spec) else str(spec.path.resolve())
     vehicle = Vehicle(spec.name, spec.description, model, nm, motors, battery, road, blending,
                       aux, _p(p, checks, "charger_eff"), _p(p, checks, "charge_power_w"), axle,
-                      params, overridden, dict(spec.sources), source=source)
+                      p, overridden, dict(spec.sources), source=source)
     roles = {m["role"]: b for b, m in spec.movers.items()}
     if "apu_engine" not in roles:
         return vehicle

@@ -37,6 +37,7 @@ least-squares estimator of thesis §5.4.2 (Eq. 5.14-5.17, Fig. 5.16).
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from typing import Protocol, runtime_checkable
 
 import numpy as np
@@ -54,6 +55,7 @@ __all__ = [
     "PhysicalRoadLoad",
     "RecursiveLeastSquares",
     "RoadLoad",
+    "RoadLoadLaw",
     "RoadLoadRLS",
     "coastdown_force",
     "fit_coastdown",
@@ -558,3 +560,36 @@ class RoadLoadRLS:
     def to_roadload(self) -> CoastdownRoadLoad:
         """The current estimate as a :class:`CoastdownRoadLoad`."""
         return CoastdownRoadLoad(*self.coefficients, self.mass_kg, g=self.g)
+
+
+@dataclass(frozen=True)
+class RoadLoadLaw:
+    """A vehicle's road-load law without its mass: the kind and the coefficients.
+
+    A :class:`~drivelines.vehicle.Vehicle` keeps this and binds it to its one mass on use
+    (``vehicle.road_load`` is ``law.at(vehicle.mass_kg)``), so the rolling and grade terms can
+    never read another mass than the driveline's ``m``.
+
+    Attributes
+    ----------
+    kind : {"epa_coastdown", "physical"}
+    coefficients : tuple of float
+        ``epa_coastdown``: ``(A lbf, B lbf/mph, C lbf/mph^2)`` (:meth:`CoastdownRoadLoad.from_epa`);
+        ``physical``: ``(f0, fs s/m, Cd, frontal area m^2)`` (:class:`PhysicalRoadLoad`).
+    """
+
+    kind: str
+    coefficients: tuple[float, ...]
+
+    def __post_init__(self) -> None:
+        if self.kind not in ("epa_coastdown", "physical"):
+            raise ParameterError(f"RoadLoadLaw: kind must be 'epa_coastdown' or 'physical', "
+                                 f"got {self.kind!r}")
+
+    def at(self, mass_kg: float) -> CoastdownRoadLoad | PhysicalRoadLoad:
+        """The road-load model of a vehicle of mass ``mass_kg`` (kg)."""
+        if self.kind == "epa_coastdown":
+            a, b, c = self.coefficients
+            return CoastdownRoadLoad.from_epa(a, b, c, mass_kg)
+        f0, fs, cd, area = self.coefficients
+        return PhysicalRoadLoad(mass_kg, f0, fs, cd, area)

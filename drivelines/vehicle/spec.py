@@ -31,7 +31,7 @@ from drivelines.errors import (
 )
 from drivelines.model.toml_file import read_toml
 
-__all__ = ["ROLES", "VehicleSpec", "load_spec"]
+__all__ = ["ROLES", "VehicleSpec", "derived_mass_kg", "load_spec"]
 
 #: Control roles of a mover: what the energy management does with it.
 ROLES = {
@@ -98,6 +98,15 @@ TOP_KEYS = {"name", "description", "based_on", "topology", "driveline", "mass", 
             "axle", "components", "movers", "control", "sources"}
 DERIVED_MASS = ("the driveline mass m is derived from [mass] (curb_kg + load_kg); set it with "
                 "--param m=... instead")
+
+
+def derived_mass_kg(values: Mapping[str, float]) -> float:
+    """The vehicle's mass ``m`` when the caller does not give it: ``curb_kg + load_kg``, kg.
+
+    The one place the rule is written; the vehicle then holds the result only as the compiled
+    driveline's ``m`` (``Vehicle.mass_kg`` reads it there).
+    """
+    return float(values["curb_kg"]) + float(values["load_kg"])
 
 
 def check_value(name: str, value: float, check: str, where: str) -> float:
@@ -236,7 +245,7 @@ class VehicleSpec:
         """One line: topology, movers and their roles, battery, test mass."""
         topo = f"template '{self.template}'" if self.template else f"topology {self.topology[0]}"
         roles = ", ".join(f"{b}: {m['role']}" for b, m in self.movers.items())
-        mass = self.defaults["curb_kg"] + self.defaults["load_kg"]
+        mass = derived_mass_kg(self.defaults)
         cap = self.defaults.get("battery_capacity_ah")
         battery = f", {cap:g} Ah" if cap is not None else ""
         return f"{topo}; {roles}{battery}; test mass {mass:.0f} kg"
@@ -429,8 +438,7 @@ def load_spec(path: str | Path) -> VehicleSpec:
 
     r.numbers(r.table(data, "mass"), "mass", GROUPS["mass"])
     topo_table = r.table(data, "topology")
-    topology_key, template = _topology_key(r, topo_table,
-                                           r.values["curb_kg"] + r.values["load_kg"])
+    topology_key, template = _topology_key(r, topo_table, derived_mass_kg(r.values))
     road = r.table(data, "road_load")
     road_kind = r.text(road, "road_load", "kind", choices=sorted(ROAD_LOADS))
     r.numbers(road, "road_load", ROAD_LOADS[road_kind], {"kind"})
@@ -553,7 +561,8 @@ def _topology_key(r: _Reader, table: Mapping, mass_kg: float) -> tuple[tuple, st
             if isinstance(block, Mapping) and block.get("kind") == "wheel":
                 if "mass" in block:
                     raise r.fail(f"topology.blocks.{bname}.mass", DERIVED_MASS)
-                # the wheel block needs a mass; the numeric model sets m at every build
+                # the block needs a mass to compile; it is only the compiled model's default,
+                # every vehicle build sets m (derived_mass_kg or the caller's m)
                 blocks[bname] = {**block, "mass": mass_kg}
     name = table.get("name", r.path.stem)
     return ("inline", str(name), _freeze({**table, "blocks": blocks}), str(r.path)), None

@@ -25,9 +25,13 @@ path (:func:`get_vehicle`); every parameter of the vehicle can be overridden by 
     (1500.0, 500.0)
 
 Mass: ``m`` (the driveline parameter, kg) is ``curb_kg + load_kg`` unless it is given
-explicitly. ``load_kg`` defaults to the EPA test load (300 lb, 40 CFR 86.129: test weight = curb
-weight + 300 lb); the performance procedure (:func:`drivelines.sim.simulate.performance`) uses one
-driver (75 kg) instead unless ``m`` or ``load_kg`` was set by the caller.
+explicitly (:func:`drivelines.vehicle.spec.derived_mass_kg`), and it is held in one place, the
+compiled driveline's parameters at the vehicle (``vehicle.numeric.parameters["m"]``):
+:attr:`Vehicle.mass_kg`, :attr:`Vehicle.road_load` (rolling and grade terms) and the simulations
+read it there. The bundled files' ``load_kg`` is the EPA test load (300 lb, 40 CFR 86.129: test
+weight = curb weight + 300 lb); the performance procedure (:func:`drivelines.sim.performance`)
+rebuilds the vehicle with one driver (75 kg) instead unless ``m`` or ``load_kg`` was set by the
+caller.
 """
 
 from __future__ import annotations
@@ -43,9 +47,12 @@ import numpy as np
 
 from drivelines.errors import InputFileError, ParameterError, finite_number, suggest
 from drivelines.units import G_STANDARD
+from drivelines.vehicle.loads import DRIVER_KG, EPA_TEST_LOAD_KG
 from drivelines.vehicle.spec import VehicleSpec, load_spec
 
 __all__ = [
+    "DRIVER_KG",
+    "EPA_TEST_LOAD_KG",
     "G_STANDARD",
     "VEHICLES",
     "AxleGeometry",
@@ -57,10 +64,6 @@ __all__ = [
     "vehicle_spec",
 ]
 
-#: 300 lb in kg (EPA test load on top of the curb weight, 40 CFR 86.129-00).
-EPA_TEST_LOAD_KG = 300 * 0.45359237
-#: One driver, kg (ISO 2416 / EU "mass in running order" convention).
-DRIVER_KG = 75.0
 
 
 # =============================================================================================
@@ -162,7 +165,9 @@ class Vehicle:
     motors : dict
         Mover input name (``"U_mot"``) -> ``(block name, ElectricMachine)``.
     battery : Battery
-    road_load : object with ``force(v_mps, grade)`` (N)
+    road : RoadLoadLaw
+        The road-load law without the mass (any object with ``at(mass_kg)`` returning an object
+        with ``force(v_mps, grade)`` in N); :attr:`road_load` binds it to :attr:`mass_kg`.
     blending : BrakeBlending
     aux : AuxiliaryLoad
     charger_eff : float
@@ -170,8 +175,9 @@ class Vehicle:
     charge_power_w : float
         AC charging power used for the recharge losses (Level 2, on-board charger), W.
     axle : AxleGeometry
-    parameters : dict
-        Every overridable parameter name -> value (driveline and component parameters).
+    values : dict
+        The vehicle file's parameters (``curb_kg``, ``aux_w``, ...) at this vehicle; the
+        driveline's are in ``numeric.parameters``, both together in :attr:`parameters`.
     overridden : frozenset
         Names the caller set explicitly.
     sources : dict
@@ -189,13 +195,13 @@ class Vehicle:
     numeric: Any
     motors: dict
     battery: Any
-    road_load: Any
+    road: Any
     blending: Any
     aux: Any
     charger_eff: float
     charge_power_w: float
     axle: AxleGeometry
-    parameters: dict
+    values: dict
     overridden: frozenset = frozenset()
     sources: dict = field(default_factory=dict, repr=False)
     apu: Any = None
@@ -203,13 +209,25 @@ class Vehicle:
 
     @property
     def mass_kg(self) -> float:
-        """Vehicle mass used by the driveline model (parameter ``m``), kg."""
+        """The vehicle's (test) mass, kg: the compiled driveline's ``m`` at this vehicle, the
+        only place it is held (``curb_kg + load_kg`` unless ``m`` was given)."""
         return float(self.numeric.parameters["m"])
 
     @property
     def curb_mass_kg(self) -> float:
         """Curb mass (parameter ``curb_kg``), kg."""
-        return float(self.parameters["curb_kg"])
+        return float(self.values["curb_kg"])
+
+    @property
+    def parameters(self) -> dict[str, float]:
+        """Every overridable parameter name -> value: the file's, then the driveline's (``m``
+        included), read from where each is held."""
+        return {**self.values, **self.numeric.parameters}
+
+    @property
+    def road_load(self) -> Any:
+        """The road-load model at :attr:`mass_kg` (``force(v_mps, grade)`` in N)."""
+        return self.road.at(self.mass_kg)
 
     @property
     def motor(self):
