@@ -40,14 +40,14 @@ __all__ = ["backward"]
 class _Demand:
     """What the cycle asks of the wheel, per interval (index 0: the initial state)."""
 
-    t: np.ndarray        # s
-    v: np.ndarray        # m/s, end of interval
-    a: np.ndarray        # m/s^2
-    vbar: np.ndarray     # m/s, interval mean
-    grade: np.ndarray    # -, interval mean
-    f_road: np.ndarray   # N
-    q: np.ndarray        # N m, wheel-state torque
-    w_mot: np.ndarray    # rad/s
+    t: np.ndarray  # s
+    v: np.ndarray  # m/s, end of interval
+    a: np.ndarray  # m/s^2
+    vbar: np.ndarray  # m/s, interval mean
+    grade: np.ndarray  # -, interval mean
+    f_road: np.ndarray  # N
+    q: np.ndarray  # N m, wheel-state torque
+    w_mot: np.ndarray  # rad/s
 
 
 def _demand(vehicle: Vehicle, cycle: Cycle, rig: Rigid) -> _Demand:
@@ -108,8 +108,9 @@ def _electrical(vehicle: Vehicle, motor, d: _Demand, u_free: np.ndarray, soc0: f
     return run, last["u"], last["p_elec"]
 
 
-def _checks(vehicle: Vehicle, motor, d: _Demand, u, traction_force, traction_limit,
-            run: BatteryRun):
+def _checks(
+    vehicle: Vehicle, motor, d: _Demand, u, traction_force, traction_limit, run: BatteryRun
+):
     bat = vehicle.battery
     propel = d.q > 0
     t_max = motor.max_torque(d.w_mot)
@@ -120,17 +121,26 @@ def _checks(vehicle: Vehicle, motor, d: _Demand, u, traction_force, traction_lim
     return [
         ("motor_speed", d.w_mot > w_lim * (1 + 1e-9), (d.w_mot - w_lim) * 60 / (2 * np.pi), "rpm"),
         ("motor_torque", propel & (u > t_max * (1 + 1e-9) + 1e-9), u - t_max, "N·m"),
-        ("traction", propel & (traction_force > traction_limit + 1e-6),
-         traction_force - traction_limit, "N"),
+        (
+            "traction",
+            propel & (traction_force > traction_limit + 1e-6),
+            traction_force - traction_limit,
+            "N",
+        ),
         ("battery_power", p_batt > p_dis_max * (1 + 1e-9) + 1e-6, p_batt - p_dis_max, "W"),
         ("battery_charge", -p_batt > p_chg_lim * 1.01 + 1.0, -p_batt - p_chg_lim, "W"),
-        ("soc_window", (soc < bat.soc_min - 1e-12) | (soc > bat.soc_max + 1e-12),
-         np.maximum(bat.soc_min - soc, soc - bat.soc_max), "-"),
+        (
+            "soc_window",
+            (soc < bat.soc_min - 1e-12) | (soc > bat.soc_max + 1e-12),
+            np.maximum(bat.soc_min - soc, soc - bat.soc_max),
+            "-",
+        ),
     ]
 
 
-def backward(vehicle: Vehicle, cycle: Cycle, soc_initial: float | None = None, *,
-             strict: bool = True) -> SimResult:
+def backward(
+    vehicle: Vehicle, cycle: Cycle, soc_initial: float | None = None, *, strict: bool = True
+) -> SimResult:
     """Cycle-driven (backward) simulation, vectorised over the cycle.
 
     Parameters
@@ -174,17 +184,30 @@ def backward(vehicle: Vehicle, cycle: Cycle, soc_initial: float | None = None, *
 
     issues = find_issues(_checks(vehicle, motor, d, u, traction_force, traction_limit, run), d.t)
     if issues and strict:
-        raise InfeasibleError(f"vehicle '{vehicle.name}' cannot follow cycle '{cycle.name}': "
-                              + "; ".join(i.describe() for i in issues))
+        raise InfeasibleError(
+            f"vehicle '{vehicle.name}' cannot follow cycle '{cycle.name}': "
+            + "; ".join(i.describe() for i in issues)
+        )
     u_out = u.copy()
     series = {
-        "time_s": d.t, "speed_mps": d.v.copy(), "speed_ref_mps": d.v.copy(),
-        "accel_mps2": d.a, "grade": d.grade, "road_force_n": d.f_road, "wheel_torque_nm": d.q,
-        "motor_speed_radps": d.w_mot, "motor_torque_nm": u_out,
+        "time_s": d.t,
+        "speed_mps": d.v.copy(),
+        "speed_ref_mps": d.v.copy(),
+        "accel_mps2": d.a,
+        "grade": d.grade,
+        "road_force_n": d.f_road,
+        "wheel_torque_nm": d.q,
+        "motor_speed_radps": d.w_mot,
+        "motor_torque_nm": u_out,
         "friction_brake_force_n": friction_q / rig.R,  # >= 0
         "traction_force_n": np.where(propel, traction_force, 0.0),
-        "traction_limit_n": traction_limit, "motor_mech_power_w": u_out * d.w_mot,
-        "motor_elec_power_w": p_elec, "aux_power_w": run.aux_w, "battery_power_w": run.power_w,
-        "battery_current_a": run.current_a, "battery_voltage_v": run.voltage_v, "soc": run.soc,
+        "traction_limit_n": traction_limit,
+        "motor_mech_power_w": u_out * d.w_mot,
+        "motor_elec_power_w": p_elec,
+        "aux_power_w": run.aux_w,
+        "battery_power_w": run.power_w,
+        "battery_current_a": run.current_a,
+        "battery_voltage_v": run.voltage_v,
+        "soc": run.soc,
     }
     return sim_result(vehicle, cycle.name, "backward", series, issues, soc0)

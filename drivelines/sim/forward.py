@@ -51,10 +51,10 @@ _ATTEMPTS = 3
 class _Schedule:
     """Time grid and what the driver follows on it."""
 
-    t: np.ndarray             # s
-    v_ref: np.ndarray         # m/s at t
-    v_ref_next: np.ndarray    # m/s at t + dt
-    grade: np.ndarray         # - at t
+    t: np.ndarray  # s
+    v_ref: np.ndarray  # m/s at t
+    v_ref_next: np.ndarray  # m/s at t + dt
+    grade: np.ndarray  # - at t
     pedal: np.ndarray | None  # pedal runs: the command at t
     name: str
 
@@ -66,11 +66,18 @@ def _schedule(cycle, pedal, duration_s, dt_s: float, name: str | None) -> _Sched
         t0, t_end = float(cycle.time_s[0]), float(cycle.time_s[-1])
         n_steps = int(math.floor((t_end - t0) / dt_s + 1e-9))
         t = t0 + dt_s * np.arange(n_steps + 1)
-        return _Schedule(t, np.interp(t, cycle.time_s, cycle.speed_mps),
-                         np.interp(t + dt_s, cycle.time_s, cycle.speed_mps),
-                         np.interp(t, cycle.time_s, cycle.grade), None, name or cycle.name)
-    if duration_s is None or not (isinstance(duration_s, (int, float))
-                                  and math.isfinite(duration_s) and duration_s > 0):
+        grade = np.asarray(cycle.grade, dtype=float)  # a Cycle always has one (zeros if flat)
+        return _Schedule(
+            t,
+            np.interp(t, cycle.time_s, cycle.speed_mps),
+            np.interp(t + dt_s, cycle.time_s, cycle.speed_mps),
+            np.interp(t, cycle.time_s, grade),
+            None,
+            name or cycle.name,
+        )
+    if duration_s is None or not (
+        isinstance(duration_s, (int, float)) and math.isfinite(duration_s) and duration_s > 0
+    ):
         raise ParameterError(f"forward: a pedal run needs duration_s > 0, got {duration_s!r}")
     n_steps = int(math.ceil(duration_s / dt_s - 1e-9))
     t = dt_s * np.arange(n_steps + 1)
@@ -78,8 +85,10 @@ def _schedule(cycle, pedal, duration_s, dt_s: float, name: str | None) -> _Sched
     try:
         pedal_arr = np.array([float(p_fun(tk)) for tk in t])
     except (TypeError, ValueError):
-        raise ParameterError(f"forward: pedal must be a number in [-1, 1] or a function of "
-                             f"time returning one, got {pedal!r}") from None
+        raise ParameterError(
+            f"forward: pedal must be a number in [-1, 1] or a function of "
+            f"time returning one, got {pedal!r}"
+        ) from None
     if not np.all(np.isfinite(pedal_arr)) or np.any(np.abs(pedal_arr) > 1):
         raise ParameterError("forward: pedal must lie in [-1, 1]")
     zeros = np.zeros_like(t)
@@ -150,21 +159,30 @@ class _Dynamics:
     """The discretised driveline seen through the vehicle speed and the motor torque."""
 
     Ad: np.ndarray
-    b: np.ndarray      # state change per N m of motor torque over a step
-    h: np.ndarray      # state change per N of resisting force over a step
-    c_v: np.ndarray    # vehicle speed row
+    b: np.ndarray  # state change per N m of motor torque over a step
+    h: np.ndarray  # state change per N of resisting force over a step
+    c_v: np.ndarray  # vehicle speed row
     c_free: np.ndarray  # vehicle speed after a step with no input, per state
     w_row: np.ndarray  # motor speed row
-    vb: float          # dv per N m of motor torque over a step
-    vh: float          # dv per N of resisting force over a step (< 0)
-    n_speed: int       # speed states (the first ones; twist states follow)
+    vb: float  # dv per N m of motor torque over a step
+    vh: float  # dv per N of resisting force over a step (< 0)
+    n_speed: int  # speed states (the first ones; twist states follow)
 
     @classmethod
     def of(cls, traction: Traction, dt_s: float) -> _Dynamics:
         Ad, Bd, Hd = traction.nm.discretize(dt_s)
         c_v, b, h = traction.c_v, Bd[:, traction.k], Hd[:, 0]
-        return cls(Ad, b, h, c_v, c_v @ Ad, traction.speed_row_full, float(c_v @ b),
-                   float(c_v @ h), traction.n_speed)
+        return cls(
+            Ad,
+            b,
+            h,
+            c_v,
+            c_v @ Ad,
+            traction.speed_row_full,
+            float(c_v @ b),
+            float(c_v @ h),
+            traction.n_speed,
+        )
 
     @property
     def k_f(self) -> float:
@@ -181,15 +199,16 @@ class _Dynamics:
 class _Trace:
     """The step loop's record (index 0 the initial state)."""
 
-    X: np.ndarray   # states
-    U: np.ndarray   # motor torque, N m
+    X: np.ndarray  # states
+    U: np.ndarray  # motor torque, N m
     FB: np.ndarray  # friction brake force, N
     FR: np.ndarray  # road load, N
-    last: int       # last index reached
+    last: int  # last index reached
 
 
-def _braking(act: _Actuators, u_eq: float, v: float, lowest: float,
-             dyn: _Dynamics) -> tuple[float, float]:
+def _braking(
+    act: _Actuators, u_eq: float, v: float, lowest: float, dyn: _Dynamics
+) -> tuple[float, float]:
     """Blend a braking torque demand ``u_eq`` (< 0, N m) into regeneration, no lower than
     ``lowest`` (N m: envelope, adhesion, charge floor), and friction brakes; returns
     ``(u N m, friction brake force N)``."""
@@ -197,8 +216,15 @@ def _braking(act: _Actuators, u_eq: float, v: float, lowest: float,
     return u_cmd, (u_eq - u_cmd) * dyn.vb / dyn.vh
 
 
-def _steps(act: _Actuators, dyn: _Dynamics, sched: _Schedule, driver: PIDriver, dt_s: float,
-           floor: np.ndarray, stop_speed_mps: float | None) -> _Trace:
+def _steps(
+    act: _Actuators,
+    dyn: _Dynamics,
+    sched: _Schedule,
+    driver: PIDriver,
+    dt_s: float,
+    floor: np.ndarray,
+    stop_speed_mps: float | None,
+) -> _Trace:
     """The fixed-step loop: driver (PI or pedal), actuator limits, one exact ZOH step."""
     floor_l = floor.tolist()
     v_ref, v_ref_next = sched.v_ref.tolist(), sched.v_ref_next.tolist()
@@ -233,8 +259,9 @@ def _steps(act: _Actuators, dyn: _Dynamics, sched: _Schedule, driver: PIDriver, 
                 u_cmd, fb = _braking(act, u_des, v, lowest, dyn)
                 saturated = fb > act.f_fric_max
                 fb = min(fb, act.f_fric_max)
-            integ = driver.integrate(integ, v_ref[k], v, dt_s, standing=standing,
-                                     saturated=saturated)
+            integ = driver.integrate(
+                integ, v_ref[k], v, dt_s, standing=standing, saturated=saturated
+            )
         elif pedal[k] >= 0:
             u_cmd = min(pedal[k] * t_hi, u_adh)
         else:
@@ -259,19 +286,20 @@ def _steps(act: _Actuators, dyn: _Dynamics, sched: _Schedule, driver: PIDriver, 
 class _Run:
     """One pass of the loop with its electrical side."""
 
-    n: int                 # samples reached
+    n: int  # samples reached
     tr: _Trace
-    v: np.ndarray          # m/s
-    w_mot: np.ndarray      # rad/s, interval mean
-    a: np.ndarray          # m/s^2
-    p_elec: np.ndarray     # W
+    v: np.ndarray  # m/s
+    w_mot: np.ndarray  # rad/s, interval mean
+    a: np.ndarray  # m/s^2
+    p_elec: np.ndarray  # W
     bat: BatteryRun
     p_dis_max: np.ndarray  # W
     p_chg_max: np.ndarray  # W
 
 
-def _electrical(vehicle: Vehicle, traction: Traction, sched: _Schedule, tr: _Trace,
-                soc0: float) -> _Run:
+def _electrical(
+    vehicle: Vehicle, traction: Traction, sched: _Schedule, tr: _Trace, soc0: float
+) -> _Run:
     n = tr.last + 1
     t, X, U = sched.t[:n], tr.X[:n], tr.U[:n]
     dt = np.diff(t)
@@ -285,8 +313,17 @@ def _electrical(vehicle: Vehicle, traction: Traction, sched: _Schedule, tr: _Tra
     p_elec[0] = 0.0
     run = battery_run(vehicle, dt, soc0, lambda _soc, _aux: p_elec)
     bat = vehicle.battery
-    return _Run(n, tr, v, w_mot, a, p_elec, run, bat.max_discharge_power(run.soc_start),
-                bat.max_charge_power(run.soc_start))
+    return _Run(
+        n,
+        tr,
+        v,
+        w_mot,
+        a,
+        p_elec,
+        run,
+        bat.max_discharge_power(run.soc_start),
+        bat.max_charge_power(run.soc_start),
+    )
 
 
 def _charge_floor(traction: Traction, r: _Run, floor: np.ndarray) -> np.ndarray:
@@ -307,24 +344,42 @@ def _series(vehicle: Vehicle, traction: Traction, sched: _Schedule, r: _Run) -> 
     c0, c1 = vehicle.axle.traction_coefficients(m, grade)
     j = traction.wheel_dof()
     # wheel-state torque of the motor (rigid drivelines; undefined with flexible shafts)
-    q = (traction.nm.input_matrix[j, traction.k] * U if j is not None
-         else np.full_like(t, np.nan))
+    q = traction.nm.input_matrix[j, traction.k] * U if j is not None else np.full_like(t, np.nan)
     return {
-        "time_s": t, "speed_mps": r.v, "speed_ref_mps": sched.v_ref[:n], "accel_mps2": r.a,
-        "grade": grade, "road_force_n": FR, "wheel_torque_nm": q,
-        "motor_speed_radps": r.w_mot, "motor_torque_nm": U,
+        "time_s": t,
+        "speed_mps": r.v,
+        "speed_ref_mps": sched.v_ref[:n],
+        "accel_mps2": r.a,
+        "grade": grade,
+        "road_force_n": FR,
+        "wheel_torque_nm": q,
+        "motor_speed_radps": r.w_mot,
+        "motor_torque_nm": U,
         "friction_brake_force_n": tr.FB[:n],
         "traction_force_n": np.where(U > 0, m * r.a + FR, 0.0),
-        "traction_limit_n": c0 + c1 * r.a, "motor_mech_power_w": U * r.w_mot,
-        "motor_elec_power_w": r.p_elec, "aux_power_w": bat.aux_w, "battery_power_w": bat.power_w,
-        "battery_current_a": bat.current_a, "battery_voltage_v": bat.voltage_v, "soc": bat.soc,
+        "traction_limit_n": c0 + c1 * r.a,
+        "motor_mech_power_w": U * r.w_mot,
+        "motor_elec_power_w": r.p_elec,
+        "aux_power_w": bat.aux_w,
+        "battery_power_w": bat.power_w,
+        "battery_current_a": bat.current_a,
+        "battery_voltage_v": bat.voltage_v,
+        "soc": bat.soc,
     }
 
 
-def forward(vehicle: Vehicle, cycle: Cycle | None = None, *, pedal=None,
-            duration_s: float | None = None, dt_s: float = SimSettings.dt_s,
-            soc_initial: float | None = None, driver: PIDriver | None = None,
-            stop_speed_mps: float | None = None, name: str | None = None) -> SimResult:
+def forward(
+    vehicle: Vehicle,
+    cycle: Cycle | None = None,
+    *,
+    pedal=None,
+    duration_s: float | None = None,
+    dt_s: float = SimSettings.dt_s,
+    soc_initial: float | None = None,
+    driver: PIDriver | None = None,
+    stop_speed_mps: float | None = None,
+    name: str | None = None,
+) -> SimResult:
     """Driver-in-the-loop (forward) simulation with a fixed step.
 
     Parameters
@@ -373,13 +428,24 @@ def forward(vehicle: Vehicle, cycle: Cycle | None = None, *, pedal=None,
         # the battery cannot take this much regeneration: rerun with a torque floor
         floor = _charge_floor(traction, r, floor)
     bat, p_batt, soc = vehicle.battery, r.bat.power_w, r.bat.soc
-    issues = find_issues([
-        ("battery_power", p_batt > r.p_dis_max * (1 + 1e-9) + 1e-6, p_batt - r.p_dis_max, "W"),
-        ("battery_charge", -p_batt > r.p_chg_max * (1 + 1e-9) + 1e-6, -p_batt - r.p_chg_max,
-         "W"),
-        ("soc_window", (soc < bat.soc_min - 1e-12) | (soc > bat.soc_max + 1e-12),
-         np.maximum(bat.soc_min - soc, soc - bat.soc_max), "-"),
-    ], sched.t[: r.n])
+    issues = find_issues(
+        [
+            ("battery_power", p_batt > r.p_dis_max * (1 + 1e-9) + 1e-6, p_batt - r.p_dis_max, "W"),
+            (
+                "battery_charge",
+                -p_batt > r.p_chg_max * (1 + 1e-9) + 1e-6,
+                -p_batt - r.p_chg_max,
+                "W",
+            ),
+            (
+                "soc_window",
+                (soc < bat.soc_min - 1e-12) | (soc > bat.soc_max + 1e-12),
+                np.maximum(bat.soc_min - soc, soc - bat.soc_max),
+                "-",
+            ),
+        ],
+        sched.t[: r.n],
+    )
     series = _series(vehicle, traction, sched, r)
     trace = None
     extra = {"dt_s": float(dt_s)}

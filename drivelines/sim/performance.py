@@ -17,8 +17,13 @@ __all__ = ["performance", "tested_vehicle"]
 #: 1 ft roll-out (the drag-strip convention), m.
 ROLLOUT_M = 0.3048
 #: Reported intervals: key -> (from, to) km/h.
-MARKS = {"t_0_48_s": (0, 48), "t_0_96_s": (0, 96), "t_0_100_s": (0, 100),
-         "t_60_100_s": (60, 100), "t_80_120_s": (80, 120)}
+MARKS = {
+    "t_0_48_s": (0, 48),
+    "t_0_96_s": (0, 96),
+    "t_0_100_s": (0, 100),
+    "t_60_100_s": (60, 100),
+    "t_80_120_s": (80, 120),
+}
 
 
 def _crossing(t: np.ndarray, kph: np.ndarray, target_kph: float) -> float | None:
@@ -41,9 +46,14 @@ def tested_vehicle(vehicle: Vehicle, load_kg: float | None) -> Vehicle:
     return vehicle
 
 
-def performance(vehicle: Vehicle, *, load_kg: float | None = PerfSettings.load_kg,
-                dt_s: float = PerfSettings.dt_s, duration_s: float = PerfSettings.duration_s,
-                soc_initial: float | None = PerfSettings.soc_initial) -> dict[str, Any]:
+def performance(
+    vehicle: Vehicle,
+    *,
+    load_kg: float | None = PerfSettings.load_kg,
+    dt_s: float = PerfSettings.dt_s,
+    duration_s: float = PerfSettings.duration_s,
+    soc_initial: float | None = PerfSettings.soc_initial,
+) -> dict[str, Any]:
     """Full-pedal acceleration from standstill, traction-limited (forward simulation).
 
     Parameters
@@ -71,24 +81,30 @@ def performance(vehicle: Vehicle, *, load_kg: float | None = PerfSettings.load_k
     settings = PerfSettings(load_kg, dt_s, duration_s, soc_initial)
     vehicle = tested_vehicle(vehicle, settings.load_kg)
     soc0 = vehicle.battery.soc_max if soc_initial is None else soc_initial
-    res = forward(vehicle, pedal=1.0, duration_s=duration_s, dt_s=dt_s, soc_initial=soc0,
-                  name="wot")
+    res = forward(
+        vehicle, pedal=1.0, duration_s=duration_s, dt_s=dt_s, soc_initial=soc0, name="wot"
+    )
     t, v = res.time_s, res.series["speed_mps"]
     kph = v * 3.6
     x = np.concatenate(([0.0], np.cumsum(0.5 * (v[1:] + v[:-1]) * np.diff(t))))
     t_roll = float(np.interp(ROLLOUT_M, x, t)) if x[-1] > ROLLOUT_M else None
-    out: dict[str, Any] = {"vehicle": vehicle.name, "mass_kg": vehicle.mass_kg,
-                           "top_speed_kph": float(np.max(kph))}
+    out: dict[str, Any] = {
+        "vehicle": vehicle.name,
+        "mass_kg": vehicle.mass_kg,
+        "top_speed_kph": float(np.max(kph)),
+    }
     for key, (lo, hi) in MARKS.items():
         t_hi = _crossing(t, kph, hi)
         t_lo = 0.0 if lo == 0 else _crossing(t, kph, lo)
         out[key] = None if t_hi is None or t_lo is None else t_hi - t_lo
     for key in ("t_0_48_s", "t_0_96_s", "t_0_100_s"):
-        out[key.replace("_s", "_rollout_s")] = (None if out[key] is None or t_roll is None
-                                                 else out[key] - t_roll)
+        out[key.replace("_s", "_rollout_s")] = (
+            None if out[key] is None or t_roll is None else out[key] - t_roll
+        )
     s = res.series
-    out["traction_limited_s"] = float(np.sum(
-        np.diff(t) * (s["traction_force_n"][1:] >= s["traction_limit_n"][1:] * (1 - 1e-3))))
+    out["traction_limited_s"] = float(
+        np.sum(np.diff(t) * (s["traction_force_n"][1:] >= s["traction_limit_n"][1:] * (1 - 1e-3)))
+    )
     out["feasible"] = res.feasible
     out["issues"] = [i.to_dict() for i in res.issues]
     out["dt_s"] = dt_s

@@ -99,7 +99,9 @@ def find_issues(
             continue
         worst = idx[np.argmax(amount[idx])]
         issues.append(
-            Issue(kind, int(idx.size), float(t[idx[0]]), float(t[worst]), float(amount[worst]), unit)
+            Issue(
+                kind, int(idx.size), float(t[idx[0]]), float(t[worst]), float(amount[worst]), unit
+            )
         )
     return issues
 

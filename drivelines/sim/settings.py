@@ -12,12 +12,12 @@ from drivelines.vehicle.loads import DRIVER_KG
 __all__ = ["PerfSettings", "SimSettings"]
 
 
-def _check(owner: str, name: str, value: object, *, positive: bool, upper: float | None = None):
-    ok = isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
-    if ok:
-        ok = value > 0 if positive else value >= 0
-    if ok and upper is not None:
-        ok = value <= upper
+def _check(
+    owner: str, name: str, value: object, *, positive: bool, upper: float | None = None
+) -> None:
+    ok = False
+    if isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value):
+        ok = (value > 0 if positive else value >= 0) and (upper is None or value <= upper)
     if not ok:
         bound = f"in (0, {upper:g}]" if upper is not None else "> 0" if positive else ">= 0"
         raise ParameterError(f"{owner}: {name} must be {bound}, got {value!r}")
@@ -73,5 +73,7 @@ class PerfSettings:
     @classmethod
     def help(cls, name: str) -> str:
         """The default of field ``name`` as CLI help text (``"0.01"``)."""
-        default = next(f.default for f in fields(cls) if f.name == name)
+        if name not in {f.name for f in fields(cls)}:
+            raise ParameterError(f"PerfSettings: no setting '{name}'")
+        default = getattr(cls, name)
         return f"{default:g}" if isinstance(default, float) else str(default)

@@ -18,7 +18,7 @@ each one line naming the file and the key.
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping
+from collections.abc import Collection, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -344,7 +344,7 @@ class _Reader:
         return value
 
     def numbers(self, table: Mapping, where: str, schema: Mapping[str, str],
-                options: set[str] = frozenset(), required: bool = True) -> None:
+                options: Collection[str] = frozenset(), required: bool = True) -> None:
         for key in table:
             if key not in schema and key not in options:
                 raise _unknown_key(self.file, where, key, list(schema) + sorted(options))
@@ -525,8 +525,8 @@ def _read_movers(r: _Reader, movers: Mapping, comps: Mapping[str, dict]) -> bool
     if has_apu and sorted(roles.count(x) for x in ("apu_engine", "apu_generator")) != [1, 1]:
         raise r.fail("movers", "a range extender needs one 'apu_engine' and one "
                                "'apu_generator' mover")
-    for cname, comp in comps.items():
-        if comp["kind"] in ("electric_machine", "engine") and cname not in used:
+    for cname, table in comps.items():
+        if table["kind"] in ("electric_machine", "engine") and cname not in used:
             raise r.fail(f"components.{cname}", "not used by any mover")
     return has_apu
 

@@ -239,7 +239,7 @@ class Vehicle:
 
     def with_params(self, params: Mapping[str, object] | None = None, **kwargs) -> Vehicle:
         """A copy with some parameters changed (names as in :attr:`parameters`)."""
-        merged = {k: self.parameters[k] for k in self.overridden}
+        merged: dict[str, object] = {k: self.parameters[k] for k in self.overridden}
         merged.update(params or {})
         merged.update(kwargs)
         return get_vehicle(self.source or self.name, merged)

@@ -19,7 +19,7 @@ from _shared import SHARED_CYCLES
 from drivelines.cycles.cycles import MPS_PER_MPH, Cycle, load_cycle
 from drivelines.errors import InfeasibleError, InputFileError, ParameterError
 from drivelines.model import templates
-from drivelines.sim.simulate import (
+from drivelines.sim import (
     PIDriver,
     SimResult,
     backward,
