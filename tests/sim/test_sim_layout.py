@@ -17,8 +17,7 @@ def test_package_names_are_the_functions_even_after_the_module_import():
     importlib.import_module("drivelines.sim.forward")
     importlib.import_module("drivelines.sim.performance")
     import drivelines.sim as sim
-    from drivelines.sim import backward, forward, performance
-    from drivelines.sim import simulate
+    from drivelines.sim import backward, forward, performance, simulate
 
     for f in (backward, forward, performance):
         assert callable(f) and not isinstance(f, type(sim))
