@@ -95,25 +95,27 @@ def _schedule(cycle, pedal, duration_s, dt_s: float, name: str | None) -> _Sched
     return _Schedule(t, zeros, zeros, np.zeros_like(t), pedal_arr, name or "pedal")
 
 
-class _Table:
-    """A function of speed tabulated on a uniform grid from 0 (plain lists: scalar look-ups
-    in the step loop are several times faster than on arrays)."""
+def _table(x_max: float, f: Callable[[np.ndarray], np.ndarray], points: int):
+    """``f`` tabulated on ``points`` uniform points over ``[0, x_max]``: a look-up function of
+    one float (linear between points, held beyond the ends) and the value at 0. Plain lists and
+    closure variables: scalar look-ups in the step loop are several times faster than on
+    arrays."""
+    x = np.linspace(0.0, x_max, points)
+    values = f(x).tolist()
+    dx = x[1] - x[0]
+    last = points - 1
 
-    def __init__(self, x_max: float, f: Callable[[np.ndarray], np.ndarray], points: int):
-        x = np.linspace(0.0, x_max, points)
-        self.values = f(x).tolist()
-        self.dx = x[1] - x[0]
-        self.last = points - 1
-
-    def __call__(self, x: float) -> float:
-        s = x / self.dx
+    def at(x: float) -> float:
+        s = x / dx
         if s <= 0:
-            return float(self.values[0])
+            return float(values[0])
         j = int(s)
-        if j >= self.last:
-            return float(self.values[self.last])
+        if j >= last:
+            return float(values[last])
         f = s - j
-        return float(self.values[j] * (1 - f) + self.values[j + 1] * f)
+        return float(values[j] * (1 - f) + values[j + 1] * f)
+
+    return at, float(values[0])
 
 
 class _Actuators:
@@ -130,11 +132,13 @@ class _Actuators:
             # 10 % above the speed at the motor's speed limit
             v_lim = 1.1 * motor.max_speed_radps * float(traction.c_v[0] / traction.speed_row[0])
             v_hi = max(v_hi, v_lim + 5.0)
-        self.road = _Table(v_hi, lambda v: road.force(v, np.zeros_like(v)), _TABLE_POINTS)
+        self.road, self.road_0 = _table(
+            v_hi, lambda v: road.force(v, np.zeros_like(v)), _TABLE_POINTS
+        )
         self.w_max = motor.max_speed_radps
-        self.t_max = _Table(self.w_max, motor.max_torque, _TABLE_POINTS)
-        self.t_gen = _Table(self.w_max, motor.min_torque, _TABLE_POINTS)
-        self.blend = _Table(v_hi, vehicle.blending.factor, _BLEND_POINTS)
+        self.t_max, self.t_max_0 = _table(self.w_max, motor.max_torque, _TABLE_POINTS)
+        self.t_gen, self.t_gen_0 = _table(self.w_max, motor.min_torque, _TABLE_POINTS)
+        self.blend, _ = _table(v_hi, vehicle.blending.factor, _BLEND_POINTS)
         c0, c1 = axle.traction_coefficients(m, sched.grade)
         self.c0 = np.asarray(np.broadcast_to(c0, sched.t.shape), dtype=float).tolist()
         self.c1 = float(np.broadcast_to(c1, sched.t.shape)[0])
@@ -143,46 +147,76 @@ class _Actuators:
 
     def resistance(self, v: float, k: int) -> float:
         """Road load at speed ``v`` (m/s) and step ``k``, N (a standing vehicle: at 0)."""
-        return (self.road(v) if v > EPS_V else self.road.values[0]) + self.f_grade[k]
+        return (self.road(v) if v > EPS_V else self.road_0) + self.f_grade[k]
 
     def torque_range(self, w: float) -> tuple[float, float]:
         """Motor torque envelope ``(generating <= 0, motoring >= 0)`` at speed ``w``, N m."""
         if w >= self.w_max:
             return 0.0, 0.0
         if w <= 0:
-            return self.t_gen.values[0], self.t_max.values[0]
+            return self.t_gen_0, self.t_max_0
         return self.t_gen(w), self.t_max(w)
+
+
+def _linear_maps(
+    Ad: np.ndarray, b: np.ndarray, h: np.ndarray, rows: dict[str, np.ndarray]
+) -> tuple[Callable[..., tuple[float, ...]], Callable[..., tuple[list[float], float]]]:
+    """The step loop's two linear maps, generated for the model's state count (as
+    ``dataclasses`` generates its methods): ``outputs(x)`` gives ``(row @ x for row in
+    rows)`` and ``step(x, u, l)`` gives ``(Ad x + b u + h l, c_v @ that)``. Written out as plain
+    float expressions they cost a fraction of numpy calls on arrays of one to a few elements;
+    the sums run left to right (for one state each is exactly the product itself).
+    """
+    n = Ad.shape[0]
+    consts: dict[str, float] = {}
+
+    def lin(name: str, row: np.ndarray, x: str = "x") -> str:
+        terms = []
+        for jj in range(n):
+            consts[f"{name}_{jj}"] = float(row[jj])
+            terms.append(f"{name}_{jj} * {x}[{jj}]")
+        return " + ".join(terms)
+
+    out = ", ".join(lin(key, row) for key, row in rows.items())
+    new = []
+    for i in range(n):
+        consts[f"b_{i}"], consts[f"h_{i}"] = float(b[i]), float(h[i])
+        new.append(f"{lin(f'A{i}', Ad[i])} + b_{i} * u + h_{i} * l")
+    src = (
+        f"def outputs(x):\n    return ({out},)\n"
+        f"def step(x, u, l):\n    y = [{', '.join(new)}]\n"
+        f"    return y, {lin('cv', rows['cv'], 'y')}\n"
+    )
+    exec(src, consts)  # noqa: S102  # generated from the matrices' shape only
+    return consts["outputs"], consts["step"]  # type: ignore[return-value]
 
 
 @dataclass(frozen=True)
 class _Dynamics:
-    """The discretised driveline seen through the vehicle speed and the motor torque."""
+    """The discretised driveline seen through the vehicle speed and the motor torque.
 
-    Ad: np.ndarray
-    b: np.ndarray  # state change per N m of motor torque over a step
-    h: np.ndarray  # state change per N of resisting force over a step
+    The step loop works on plain floats (:func:`_linear_maps`): the states are few, and numpy's
+    per-call cost on arrays of one to a few elements was most of the loop's time.
+    """
+
     c_v: np.ndarray  # vehicle speed row
-    c_free: np.ndarray  # vehicle speed after a step with no input, per state
-    w_row: np.ndarray  # motor speed row
     vb: float  # dv per N m of motor torque over a step
     vh: float  # dv per N of resisting force over a step (< 0)
     n_speed: int  # speed states (the first ones; twist states follow)
+    #: ``outputs(x)``: vehicle speed (m/s), motor speed (rad/s) and the vehicle speed after a
+    #: step with no input (m/s) at state ``x``
+    outputs: Callable[..., tuple[float, ...]]
+    #: ``step(x, u, l)``: ``(Ad x + Bd u + Hd l, its vehicle speed m/s)``, one exact ZOH step
+    #: with motor torque ``u`` (N m) and resisting force ``l`` (N)
+    step: Callable[..., tuple[list[float], float]]
 
     @classmethod
     def of(cls, traction: Traction, dt_s: float) -> _Dynamics:
         Ad, Bd, Hd = traction.nm.discretize(dt_s)
         c_v, b, h = traction.c_v, Bd[:, traction.k], Hd[:, 0]
-        return cls(
-            Ad,
-            b,
-            h,
-            c_v,
-            c_v @ Ad,
-            traction.speed_row_full,
-            float(c_v @ b),
-            float(c_v @ h),
-            traction.n_speed,
-        )
+        rows = {"cv": c_v, "wr": traction.speed_row_full, "cf": c_v @ Ad}
+        outputs, step = _linear_maps(Ad, b, h, rows)
+        return cls(c_v, float(c_v @ b), float(c_v @ h), traction.n_speed, outputs, step)
 
     @property
     def k_f(self) -> float:
@@ -193,6 +227,14 @@ class _Dynamics:
         """Motor torque that takes the vehicle from ``v`` at ``a`` over one step against the
         resistance ``f_r``, N m."""
         return (v + a * dt_s - v_free - self.vh * f_r) / self.vb
+
+    def start(self, v0: float) -> list[float]:
+        """The state moving at ``v0`` m/s (least-squares over the speed states)."""
+        x = np.zeros(self.c_v.size)
+        if v0 > 0:
+            ns = self.n_speed
+            x[:ns] = v0 * np.linalg.pinv(self.c_v[None, :ns]).ravel()
+        return x.tolist()
 
 
 @dataclass
@@ -229,33 +271,33 @@ def _steps(
     floor_l = floor.tolist()
     v_ref, v_ref_next = sched.v_ref.tolist(), sched.v_ref_next.tolist()
     pedal = None if sched.pedal is None else sched.pedal.tolist()
-    N, n = sched.t.size, dyn.Ad.shape[0]
-    tr = _Trace(np.zeros((N, n)), np.zeros(N), np.zeros(N), np.zeros(N), N - 1)
-    x = np.zeros(n)
-    if pedal is None and v_ref[0] > 0:
-        ns = dyn.n_speed
-        x[:ns] = v_ref[0] * np.linalg.pinv(dyn.c_v[None, :ns]).ravel()
-    tr.X[0] = x
+    zero = [0.0] * dyn.c_v.size
+    x = dyn.start(v_ref[0]) if pedal is None else zero
+    X, U, FB, FR = [x], [0.0], [0.0], [0.0]
     integ = 0.0
-    for k in range(N - 1):
-        v, w, v_free = float(dyn.c_v @ x), float(dyn.w_row @ x), float(dyn.c_free @ x)
+    k_f = dyn.k_f
+    # bound once: attribute look-ups are a good part of a step's cost
+    outputs, step, torque_for = dyn.outputs, dyn.step, dyn.torque_for
+    resistance, torque_range = act.resistance, act.torque_range
+    for k in range(sched.t.size - 1):
+        v, w, v_free = outputs(x)
         standing = v <= EPS_V
-        f_r = act.resistance(v, k)
-        t_lo, t_hi = act.torque_range(w)
+        f_r = resistance(v, k)
+        t_lo, t_hi = torque_range(w)
         # adhesion: largest acceleration the driven axle supports, then the torque for it
         c0 = act.c0[k]
-        u_adh = dyn.torque_for(v, (c0 - f_r) / (act.m - act.c1), dt_s, v_free, f_r)
+        u_adh = torque_for(v, (c0 - f_r) / (act.m - act.c1), dt_s, v_free, f_r)
         u_adh = u_adh if u_adh > 0 else 0.0
         fb = 0.0
         if pedal is None:
             a_des = driver.desired_accel(v_ref[k], v_ref_next[k], v, integ, dt_s)
-            u_des = dyn.torque_for(v, a_des, dt_s, v_free, f_r)
+            u_des = torque_for(v, a_des, dt_s, v_free, f_r)
             if u_des >= 0:
                 u_cmd = min(u_des, t_hi, u_adh)
                 saturated = u_cmd < u_des - 1e-9
             else:
                 fz_brk = c0 + act.c1 * min(a_des, 0.0)
-                lowest = max(t_lo, -fz_brk / dyn.k_f, floor_l[k])
+                lowest = max(t_lo, -fz_brk / k_f, floor_l[k])
                 u_cmd, fb = _braking(act, u_des, v, lowest, dyn)
                 saturated = fb > act.f_fric_max
                 fb = min(fb, act.f_fric_max)
@@ -268,18 +310,21 @@ def _steps(
             u_eq = -(-pedal[k] * act.f_fric_max) * (-dyn.vh) / dyn.vb
             u_cmd, fb = _braking(act, u_eq, v, max(t_lo, floor_l[k]), dyn)
         # standing vehicle: static friction holds it while the drive is below the resistance
-        if standing and dyn.k_f * u_cmd <= f_r + 1e-9:
-            x = np.zeros(n)
+        v_next = 0.0
+        if standing and k_f * u_cmd <= f_r + 1e-9:
+            x = zero
             fb = f_r = 0.0
         else:
-            x = dyn.Ad @ x + dyn.b * u_cmd + dyn.h * (f_r + fb)
-            if float(dyn.c_v @ x) < 0:
-                x = np.zeros(n)
-        tr.X[k + 1], tr.U[k + 1], tr.FB[k + 1], tr.FR[k + 1] = x, u_cmd, fb, f_r
-        if stop_speed_mps is not None and float(dyn.c_v @ tr.X[k + 1]) >= stop_speed_mps:
-            tr.last = k + 1
+            x, v_next = step(x, u_cmd, f_r + fb)
+            if v_next < 0:
+                x, v_next = zero, 0.0
+        X.append(x)
+        U.append(u_cmd)
+        FB.append(fb)
+        FR.append(f_r)
+        if stop_speed_mps is not None and v_next >= stop_speed_mps:
             break
-    return tr
+    return _Trace(np.array(X), np.array(U), np.array(FB), np.array(FR), len(U) - 1)
 
 
 @dataclass(frozen=True)
