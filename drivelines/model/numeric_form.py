@@ -17,7 +17,7 @@ import numpy as np
 
 from drivelines.errors import ParameterError, finite_number, suggest
 
-__all__ = ["NumericForm", "NumericModel", "check_parameter", "resolve_parameters"]
+__all__ = ["NumericForm", "NumericModel", "check_parameter", "resolve_parameters", "zoh_step"]
 
 #: Parameters that must be strictly positive (by name prefix); all others must be >= 0.
 _POSITIVE_PREFIXES = ("i_", "r_", "gamma_", "k_", "beta", "m_")
@@ -73,6 +73,14 @@ class NumericModel:
             raise ParameterError(f"unknown block '{block}' ({suggest(block, self.speed_map)})")
         return float(self.speed_map[block][wheel_state])
 
+    def discretize(self, dt_s: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Exact zero-order hold at step ``dt_s`` [s]: ``(Ad, Bd, Hd)`` with
+        ``x[k+1] = Ad x[k] + Bd u[k] + Hd l[k]`` (numpy; :meth:`DrivelineModel.discretize`
+        gives the same as a ``control.StateSpace``)."""
+        nu = self.B.shape[1]
+        Ad, BHd = zoh_step(self.A, np.hstack([self.B, self.H]), float(dt_s))
+        return Ad, BHd[:, :nu], BHd[:, nu:]
+
     def derivative(self, x, u, road_force_n: float) -> np.ndarray:
         """``x' = A x + B u + H l`` for one state vector (units as the states)."""
         return (
@@ -94,6 +102,18 @@ def resolve_parameters(
             )
         out[name] = check_parameter(name, value)
     return out
+
+
+def zoh_step(A: np.ndarray, BH: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray]:
+    """Exact zero-order hold of ``x' = A x + BH w`` over ``dt`` [s]: ``(Ad, BHd)`` (one
+    matrix exponential of the augmented system)."""
+    from scipy.linalg import expm
+
+    n, m = A.shape[0], BH.shape[1]
+    aug = np.zeros((n + m, n + m))
+    aug[:n, :n], aug[:n, n:] = A, BH
+    e = expm(aug * dt)
+    return e[:n, :n], e[:n, n:]
 
 
 #: The names generated code may call: numpy's namespace, as ``lambdify(modules="numpy")`` binds it.

@@ -26,6 +26,7 @@ import numpy as np
 
 from drivelines.errors import ParameterError, suggest
 from drivelines.model.driveline_model import DrivelineModel
+from drivelines.model.numeric_form import zoh_step
 
 METHODS = ("zoh", "ode")
 
@@ -225,22 +226,12 @@ def _initial_state(model: DrivelineModel, x0) -> np.ndarray:
 
 
 # -- integration ------------------------------------------------------------------------------
-def _zoh_step(A: np.ndarray, BH: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray]:
-    from scipy.linalg import expm
-
-    n, m = A.shape[0], BH.shape[1]
-    aug = np.zeros((n + m, n + m))
-    aug[:n, :n], aug[:n, n:] = A, BH
-    e = expm(aug * dt)
-    return e[:n, :n], e[:n, n:]
-
-
 def _simulate_zoh(A, BH, t, w, x0) -> np.ndarray:
     dts = np.diff(t)
     # one exponential per distinct step; linspace/arange steps differ in the last bits only
     keys = np.array([float(f"{dt:.12g}") for dt in dts])
     unique, which = np.unique(keys, return_inverse=True)
-    steps = [_zoh_step(A, BH, float(dt)) for dt in unique]
+    steps = [zoh_step(A, BH, float(dt)) for dt in unique]
     inc = np.empty((dts.size, x0.size))
     for j, (_, Bd) in enumerate(steps):
         mask = which == j
