@@ -74,7 +74,7 @@ def main(argv=None) -> int:
         return 0
 
     from drivelines.cycles.cycles import load_cycle
-    from drivelines.sim.simulate import backward, forward
+    from drivelines.sim import backward, forward
     from drivelines.vehicle.vehicle import get_vehicle
 
     vehicle = get_vehicle("spark_ev")

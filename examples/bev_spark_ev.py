@@ -12,7 +12,7 @@ from __future__ import annotations
 import argparse
 
 from drivelines.cycles.cycles import load_cycle
-from drivelines.sim.simulate import backward, forward, performance
+from drivelines.sim import backward, forward, performance
 from drivelines.vehicle.vehicle import get_vehicle
 from ems.procedures.bev import label
 

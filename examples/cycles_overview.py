@@ -1,11 +1,11 @@
-"""Print the statistics of the bundled drive cycles (plus SC03 when available).
+"""Print the statistics of the bundled drive cycles (UDDS, HWFET, US06, FTP-75, SC03) and of any
+CSV cycles in a folder of your own.
 
 Usage::
 
     python examples/cycles_overview.py [--cycle-dir DIR] [--json] [--plot out.png]
 
-SC03 is looked for in ``--cycle-dir``, then ``$DRIVELINES_SHARED_CYCLES``, then
-``$DRIVELINES_CYCLE_DIR``, then ``../shared/data/cycles`` next to the repository.
+``--cycle-dir`` adds every ``*.csv`` cycle in DIR (``drivelines.cycles`` CSV format).
 ``--plot`` saves one speed-trace panel per cycle (matplotlib, Agg backend).
 """
 
@@ -13,24 +13,11 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
-import sys
 from pathlib import Path
 
-from drivelines.cycles.cycles import BUNDLED_CYCLES, Cycle, load_cycle
+from drivelines.cycles import BUNDLED_CYCLES, Cycle, load_cycle
 
 REPO = Path(__file__).resolve().parents[1]
-
-
-def find_sc03(cycle_dir: str | None) -> Path | None:
-    """Return the path of sc03.csv in the first directory that has it, or None."""
-    candidates = [cycle_dir, os.environ.get("DRIVELINES_SHARED_CYCLES")]
-    candidates += os.environ.get("DRIVELINES_CYCLE_DIR", "").split(os.pathsep)
-    candidates.append(str(REPO.parent / "shared" / "data" / "cycles"))
-    for d in candidates:
-        if d and (Path(d) / "sc03.csv").is_file():
-            return Path(d) / "sc03.csv"
-    return None
 
 
 def plot(cycles: list[Cycle], path: Path) -> None:
@@ -56,20 +43,14 @@ def plot(cycles: list[Cycle], path: Path) -> None:
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--cycle-dir", help="directory holding sc03.csv (and other cycles)")
+    parser.add_argument("--cycle-dir", help="a folder of your own CSV cycles to add")
     parser.add_argument("--json", action="store_true", help="print the full stats as JSON")
     parser.add_argument("--plot", type=Path, metavar="OUT.png", help="save speed traces")
     args = parser.parse_args(argv)
 
     cycles = [load_cycle(name) for name in BUNDLED_CYCLES]
-    sc03 = find_sc03(args.cycle_dir)
-    if sc03 is not None:
-        cycles.append(load_cycle(sc03))
-    else:
-        print(
-            "note: sc03.csv not found (use --cycle-dir); showing bundled cycles only",
-            file=sys.stderr,
-        )
+    if args.cycle_dir:
+        cycles += [load_cycle(p) for p in sorted(Path(args.cycle_dir).glob("*.csv"))]
 
     if args.json:
         print(json.dumps([c.stats() for c in cycles], indent=2))

@@ -470,15 +470,14 @@ def test_cycles_summary():
 def test_example_script_runs(tmp_path):
     out = tmp_path / "trace.png"
     env = dict(os.environ, PYTHONPATH=str(REPO), MPLBACKEND="Agg")
-    env["DRIVELINES_SHARED_CYCLES"] = str(_shared_cycles_dir())
     proc = subprocess.run(
         [sys.executable, str(REPO / "examples" / "cycles_overview.py"), "--plot", str(out)],
         capture_output=True, text=True, env=env, timeout=60, cwd=tmp_path,
     )
     assert proc.returncode == 0, proc.stderr
-    for name in ("udds", "hwfet", "us06", "ftp75"):
-        assert re.search(rf"^{name}\b", proc.stdout, re.M), proc.stdout
-    assert "7.45" in proc.stdout and "11.04" in proc.stdout
+    for name in ("udds", "hwfet", "us06", "ftp75", "sc03"):
+        assert len(re.findall(rf"^{name}\b", proc.stdout, re.M)) == 1, proc.stdout
+    assert "7.45" in proc.stdout and "11.04" in proc.stdout and "3.58" in proc.stdout
     assert out.stat().st_size > 10_000
     assert out.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 
