@@ -229,6 +229,37 @@ def _sides(v: np.ndarray, weights: np.ndarray, names) -> tuple[list[str], list[s
     return same, other
 
 
+def _relation(
+    same: list[str],
+    other: list[str],
+    order: list[str],
+    speed_states: list[str],
+    wheel_states: set[str],
+) -> str:
+    """How the speed states move in a mode: together, one side against the other, or
+    against a nearly still body or the ground (named after the most twisted shaft)."""
+    where = f" (shaft {order[0]})" if order else ""
+    if not order:  # nothing twists: a rigid-body motion (kinematic signs only)
+        return ", ".join(same + other) + (" together" if len(same + other) > 1 else "")
+    if other:
+        return f"{', '.join(same)} against {', '.join(other)}{where}"
+    # the other end barely moves (a heavy body) or is grounded: name what it is
+    still = [s for s in speed_states if s in wheel_states and s not in same]
+    anchor = f"the nearly still {', '.join(still)}" if still else "the ground"
+    return f"{', '.join(same)} against {anchor}{where}"
+
+
+def _real_mode(relation: str, zero: bool, twists: bool, tau: float, record: dict) -> Mode:
+    """A non-oscillatory mode: an integrator, an overdamped twist or a rigid-body decay."""
+    if zero:
+        return Mode(
+            "integrator", "integrator", f"integrator: {relation} (no friction to ground)", **record
+        )
+    if twists:
+        return Mode("real", "overdamped", f"overdamped: {relation}", **record)
+    return Mode("real", "rigid-body", f"rigid-body: {relation}, tau = {tau:.4g} s", **record)
+
+
 def modal_analysis(
     model: DrivelineModel, params: Mapping[str, object] | None = None
 ) -> ModalAnalysis:
@@ -297,16 +328,7 @@ def modal_analysis(
         zeta = float("nan") if zero else -z.real / omega_n + 0.0
         tau = math.inf if z.real == 0 else -1.0 / z.real
         same, other = _sides(v[:d], weights, speed_states)
-        where = f" (shaft {order[0]})" if order else ""
-        together = ", ".join(same + other) + (" together" if len(same + other) > 1 else "")
-        if not order:  # nothing twists: a rigid-body motion (kinematic signs only)
-            relation = together
-        elif other:
-            relation = f"{', '.join(same)} against {', '.join(other)}{where}"
-        else:  # the other end barely moves (a heavy body) or is grounded: name what it is
-            still = [s for s in speed_states if s in wheel_states and s not in same]
-            anchor = f"the nearly still {', '.join(still)}" if still else "the ground"
-            relation = f"{', '.join(same)} against {anchor}{where}"
+        relation = _relation(same, other, order, speed_states, wheel_states)
         # the Mode fields shared by every kind (heterogeneous values: Any)
         record: dict[str, Any] = dict(
             eigenvalue=z,
@@ -322,21 +344,8 @@ def modal_analysis(
         )
         if not is_real:
             oscillatory.append((relation, same + other, record))
-        elif zero:
-            real.append(
-                Mode(
-                    "integrator",
-                    "integrator",
-                    f"integrator: {relation} (no friction to ground)",
-                    **record,
-                )
-            )
-        elif order:
-            real.append(Mode("real", "overdamped", f"overdamped: {relation}", **record))
         else:
-            real.append(
-                Mode("real", "rigid-body", f"rigid-body: {relation}, tau = {tau:.4g} s", **record)
-            )
+            real.append(_real_mode(relation, zero, bool(order), tau, record))
 
     oscillatory.sort(key=lambda item: item[2]["omega_n_rad_s"])
     modes, shuffle_named = [], False
