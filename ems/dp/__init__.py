@@ -7,7 +7,7 @@ from typing import TYPE_CHECKING
 
 from drivelines._exports import lazy_exports
 
-_MODULES = ("grid", "strategy")
+_MODULES = ("grid", "problem", "stages", "tables", "strategy")
 __getattr__, __dir__ = lazy_exports(__name__, _MODULES)
 
 if TYPE_CHECKING:

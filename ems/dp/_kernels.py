@@ -323,6 +323,45 @@ def _line_generic(ptrs, spans, roff, strides, j, ax, T, cost, bad, gsize, unifor
         J_min[t] = total if total < J_min[t] else J_min[t]
 
 
+@njit(cache=True, fastmath=False, nogil=True)
+def _one_axis_lines(discrete, strides, ax):
+    """Whether a line along ``ax`` moves one interpolated axis only: ``ax`` is the only
+    continuous axis and no discrete next state varies along it."""
+    n = discrete.shape[0]
+    n_cont = 0
+    for a in range(n):
+        if not discrete[a]:
+            n_cont += 1
+    fused = n_cont == 1 and not discrete[ax]
+    for a in range(n):
+        if discrete[a] and strides[a, ax + 1] != 0:
+            fused = False
+    return fused
+
+
+@njit(cache=True, fastmath=False, nogil=True)
+def _line_start(line, ax, gsize, tstride, strides, idx, roff):
+    """Flat table index of the first point of line ``line`` (axis ``ax`` at 0); fills its
+    multi-index ``idx`` (C order) and each model output's offset ``roff`` there."""
+    n = gsize.shape[0]
+    rem = line
+    for a in range(n - 1, -1, -1):
+        if a == ax:
+            idx[a] = 0
+        else:
+            idx[a] = rem % gsize[a]
+            rem //= gsize[a]
+    p0 = np.int64(0)
+    for a in range(n):
+        p0 += idx[a] * tstride[a]
+    for q in range(n + 2):
+        o = 0
+        for a in range(n):
+            o += idx[a] * strides[q, a + 1]
+        roff[q] = o
+    return p0
+
+
 @njit(parallel=True, fastmath=False, cache=True, nogil=True)
 def backward_step(ptrs, spans, strides, n_controls, gsize, uniform, discrete, g0, inv_h, gpts,
                   goff, tstride, L_next, J_next, L_out, J_out, J_ext, L_store, J_store, ax,
@@ -355,14 +394,7 @@ def backward_step(ptrs, spans, strides, n_controls, gsize, uniform, discrete, g0
     tst = tstride[ax]
     P = L_out.shape[0]
     n_lines = P // T
-    n_cont = 0
-    for a in range(n):
-        if not discrete[a]:
-            n_cont += 1
-    fused = n_cont == 1 and not discrete[ax]
-    for a in range(n):
-        if discrete[a] and strides[a, ax + 1] != 0:
-            fused = False
+    fused = _one_axis_lines(discrete, strides, ax)
     # cost and feasibility constant along the lines: one value per line and control
     const_cost = strides[n, ax + 1] == 0 and strides[n + 1, ax + 1] == 0
     chunk = (n_lines + n_chunks - 1) // n_chunks
@@ -391,22 +423,7 @@ def backward_step(ptrs, spans, strides, n_controls, gsize, uniform, discrete, g0
         valid = np.empty(n_controls, np.int64)
         bases = np.empty(n_controls, np.int64)
         for line in range(first, last):
-            # multi-index of the line's first point (axis ax at 0), C order
-            rem = line
-            for a in range(n - 1, -1, -1):
-                if a == ax:
-                    idx[a] = 0
-                else:
-                    idx[a] = rem % gsize[a]
-                    rem //= gsize[a]
-            p0 = np.int64(0)
-            for a in range(n):
-                p0 += idx[a] * tstride[a]
-            for q in range(n + 2):
-                o = 0
-                for a in range(n):
-                    o += idx[a] * strides[q, a + 1]
-                roff[q] = o
+            p0 = _line_start(line, ax, gsize, tstride, strides, idx, roff)
             if fused and const_cost and uniform[ax] and tst == 1 and extend:
                 # the thesis case: each admissible control in one fused loop
                 _fused_uniform_line(ptrs, spans, roff, strides, n_controls, ax, T, p0, tst,
