@@ -236,10 +236,10 @@ def _cmd_vehicles(args) -> int:
 
 
 def _cmd_tune(args) -> int:
-    """``ems tune VEHICLE --strategy recms|ecms``: NSGA-II tuning (:mod:`ems.tuning.nsga`)."""
+    """``ems tune VEHICLE --strategy recms|ecms``: NSGA-II tuning (:mod:`ems.tuning`)."""
     import warnings
 
-    from ems.tuning import nsga as tuning
+    from ems import tuning
 
     tuning.check_request(args.strategy, args.pop, args.gens)
     names = [c.strip() for c in args.cycles.split(",") if c.strip()]
@@ -254,16 +254,16 @@ def _cmd_tune(args) -> int:
         if path is not None:
             _check_output(flag, path)
     vehicle = _vehicle(args)
-    progress = sys.stderr.isatty() if args.progress is None else args.progress
+    settings = tuning.TuneSettings(
+        cycles=tuple(cycles.values()), pop=args.pop, gens=args.gens, seed=args.seed,
+        checkpoint=args.checkpoint, soc_tol_pct=args.soc_tol, mdt_s=args.mdt,
+        check_cycles=tuple(checks), kept_from=args.kept,
+        progress=sys.stderr.isatty() if args.progress is None else args.progress)
     try:
         with warnings.catch_warnings(record=True):   # the notes are reported below
             warnings.simplefilter("always")
             with tuning.make_executor(args.workers, args.dask, args.scheduler) as executor:
-                res = tuning.tune(args.strategy, vehicle, list(cycles.values()), pop=args.pop,
-                                  gens=args.gens, seed=args.seed, executor=executor,
-                                  checkpoint=args.checkpoint, progress=progress,
-                                  soc_tol_pct=args.soc_tol, mdt_s=args.mdt,
-                                  check_cycles=checks, kept_from=args.kept)
+                res = tuning.tune(vehicle, args.strategy, settings, executor=executor)
     except KeyboardInterrupt:
         hint = (f"; run the same command to resume from {args.checkpoint}" if args.checkpoint
                 else "")
@@ -275,9 +275,9 @@ def _cmd_tune(args) -> int:
         tuning.plot_fronts(res, args.plot)
     if args.save:
         res.save_parameters(args.save)
-    out = res.to_dict(front_points=False)
+    out = res.summary()
     if args.json:
-        print(json.dumps(jsonable(out), indent=2))
+        print(json.dumps(out, indent=2))
     else:
         print(tuning.format_report(out))
     for note in out["notes"]:
@@ -380,29 +380,37 @@ def build_parser() -> argparse.ArgumentParser:
     vs = sub.add_parser("vehicles", help="list the bundled vehicle files")
     vs.add_argument("--json", action="store_true")
     vs.set_defaults(func=_cmd_vehicles)
+    from ems.tuning.settings import KEPT_FROM, TuneSettings  # defaults; no pymoo import
+
+    td = TuneSettings.default
     tu = sub.add_parser("tune", help="tune ECMS / R-ECMS parameters with NSGA-II (thesis "
                         "§5.3.5)")
     tu.add_argument("vehicle", help="vehicle with an APU: bevx or a .toml vehicle file")
     tu.add_argument("--strategy", default="recms", help="recms or ecms (default recms)")
     tu.add_argument("--param", action="append", default=[], metavar="NAME=VALUE",
                     help="vehicle parameter override (repeatable)")
-    tu.add_argument("--pop", type=int, default=200, help="population size (default 200)")
-    tu.add_argument("--gens", type=int, default=15, help="generations (default 15)")
-    tu.add_argument("--cycles", default="udds,hwfet",
+    tu.add_argument("--pop", type=int, default=td("pop"),
+                    help="population size (default %(default)s)")
+    tu.add_argument("--gens", type=int, default=td("gens"),
+                    help="generations (default %(default)s)")
+    tu.add_argument("--cycles", default=",".join(td("cycles")),
                     help="tuning cycles, comma-separated names or CSV files (default "
-                         "udds,hwfet)")
-    tu.add_argument("--check-cycles", default="us06",
-                    help="cycles run with the chosen set, untuned (default us06; '' for none)")
-    tu.add_argument("--cycle-dir", default=None, help="directory of user cycle CSV files")
-    tu.add_argument("--seed", type=int, default=0, help="GA seed (default 0)")
-    tu.add_argument("--soc-tol", type=float, default=0.01, metavar="PCT",
-                    help="kept solutions: |final SOC deviation| <= PCT points (default 0.01)")
-    tu.add_argument("--kept", choices=("all", "front"), default="all",
-                    help="kept solutions: every archived one within the tolerance (default) "
-                         "or only the Pareto-front ones")
-    tu.add_argument("--mdt", type=float, default=0.0, metavar="S",
-                    help="minimum engine dwell time during tuning, s (default 0)")
-    tu.add_argument("--checkpoint", default=None, metavar="PATH",
+                         "%(default)s)")
+    tu.add_argument("--check-cycles", default=",".join(td("check_cycles")),
+                    help="cycles run with the chosen set, untuned (default %(default)s; '' "
+                         "for none)")
+    tu.add_argument("--cycle-dir", default=td("cycle_dir"),
+                    help="directory of user cycle CSV files")
+    tu.add_argument("--seed", type=int, default=td("seed"), help="GA seed (default %(default)s)")
+    tu.add_argument("--soc-tol", type=float, default=td("soc_tol_pct"), metavar="PCT",
+                    help="kept solutions: |final SOC deviation| <= PCT points (default "
+                         "%(default)s)")
+    tu.add_argument("--kept", choices=KEPT_FROM, default=td("kept_from"),
+                    help="kept solutions: every archived one within the tolerance ('all') "
+                         "or only the Pareto-front ones (default %(default)s)")
+    tu.add_argument("--mdt", type=float, default=td("mdt_s"), metavar="S",
+                    help="minimum engine dwell time during tuning, s (default %(default)s)")
+    tu.add_argument("--checkpoint", default=td("checkpoint"), metavar="PATH",
                     help="checkpoint after every generation; resume from it when it exists")
     _add_executor_arguments(tu, "evaluate")
     tu.add_argument("--dp", action="store_true",

@@ -1,5 +1,5 @@
-"""NSGA-II tuning of ECMS / R-ECMS (ems.tuning.nsga): batch evaluation, selection rule, checkpoints,
-executors and the ``ems tune`` command. Short cycle pieces and small populations keep it fast."""
+"""NSGA-II tuning of ECMS / R-ECMS (ems.tuning): settings, batch evaluation, selection rule,
+checkpoints, executors and the ``ems tune`` command. Short cycle pieces and small populations keep it fast."""
 
 from __future__ import annotations
 
@@ -23,8 +23,16 @@ from ems.strategies.ecms import ECMS  # noqa: E402
 from ems.strategies.loop import simulate  # noqa: E402
 from ems.strategies.problem import EnergyProblem  # noqa: E402
 from ems.strategies.recms import RECMS  # noqa: E402
+from ems.tuning import evaluation  # noqa: E402
 from ems.tuning import nsga as tuning  # noqa: E402
-from ems.tuning.nsga import Archive, box_statistics, pareto_mask, select_parameters, tune  # noqa: E402
+from ems.tuning import (  # noqa: E402
+    Archive,
+    TuneSettings,
+    box_statistics,
+    pareto_mask,
+    select_parameters,
+    tune,
+)
 
 SMALL = dict(pop=8, progress=False, check_cycles=())
 # tiny populations on short cycles rarely sustain the charge with the median set
@@ -78,13 +86,13 @@ def test_batch_evaluation_equals_member_by_member_runs(vehicle, short_cycles, st
 
 def test_tune_evaluates_each_population_in_one_batch(vehicle, short_cycles, monkeypatch):
     calls = []
-    real = tuning.evaluate_population
+    real = evaluation.evaluate_population
 
     def spy(problem, strategy, X, *args, **kwargs):
         calls.append(np.asarray(X).shape[0])
         return real(problem, strategy, X, *args, **kwargs)
 
-    monkeypatch.setattr(tuning, "evaluate_population", spy)
+    monkeypatch.setattr(evaluation, "evaluate_population", spy)
     res = tune("recms", vehicle, cycles=short_cycles, gens=3, **SMALL)
     # 2 cycles x 3 generations, each one call with the whole population, then 2 re-runs
     assert calls[:6] == [8] * 6 and calls[6:] == [1, 1]
@@ -281,3 +289,56 @@ def test_cli_tune_bad_input_is_one_line_exit_2(capsys, argv, match):
     lines = err.strip().splitlines()
     assert len(lines) == 1 and re.match(r"ems( tune)?: error: ", lines[0]), err
     assert match in lines[0]
+
+
+# ---- settings -------------------------------------------------------------------------------
+def test_settings_own_the_defaults_and_the_cli_help_reads_them():
+    s = TuneSettings()
+    assert (s.pop, s.gens, s.seed, s.soc_tol_pct, s.kept_from) == (200, 15, 0, 0.01, "all")
+    assert s.cycles == ("udds", "hwfet") and s.check_cycles == ("us06",)
+    assert TuneSettings.default("pop") == 200
+    import argparse
+
+    parser = cli.build_parser()
+    sub = next(a for a in parser._actions if isinstance(a, argparse._SubParsersAction))
+    tune_parser = sub.choices["tune"]
+    defaults = {a.dest: a.default for a in tune_parser._actions}
+    assert defaults["pop"] == s.pop and defaults["gens"] == s.gens
+    assert defaults["soc_tol"] == s.soc_tol_pct and defaults["kept"] == s.kept_from
+    assert defaults["cycles"] == ",".join(s.cycles)
+
+
+@pytest.mark.parametrize("overrides, match", [
+    ({"popsize": 8}, r"unknown tuning setting 'popsize' \(did you mean 'pop'\?"),
+    ({"chunks": 0}, "chunks must be an integer >= 1"),
+    ({"mdt_s": -1.0}, "mdt_s must be >= 0 s"),
+    ({"kept_from": "best"}, "kept_from must be 'front' or 'all'"),
+    ({"backend": "gpu"}, "backend must be auto, numba or numpy"),
+    ({"seed": 1.5}, "seed must be an integer"),
+])
+def test_bad_settings_are_one_parameter_error(overrides, match):
+    with pytest.raises(ParameterError, match=match):
+        TuneSettings.from_overrides(None, overrides)
+    with pytest.raises(ParameterError, match=match):
+        tune("bevx", "recms", **overrides)
+
+
+def test_call_forms_and_result_protocol(vehicle, short_cycles, tmp_path):
+    from drivelines.results import Result
+
+    settings = TuneSettings(cycles=tuple(short_cycles), gens=2, **SMALL)
+    new = tune(vehicle, "ecms", settings)
+    old = tune("ecms", vehicle, short_cycles, gens=2, **SMALL)      # the former order
+    _same_archives(new, old)
+    assert new.settings == old.settings
+    assert isinstance(new, Result)
+    summary = new.summary()
+    json.dumps(summary, allow_nan=False)
+    assert summary["parameters"] == pytest.approx(new.parameters)
+    assert "front" not in next(iter(summary["cycles"].values()))
+    path = new.to_json(tmp_path / "tuning.json")
+    written = json.loads(path.read_text())
+    assert written["parameters"] == summary["parameters"]
+    assert all(v["front"] for v in written["cycles"].values())
+    with pytest.raises(ParameterError, match="cycles given twice"):
+        tune("ecms", vehicle, short_cycles, cycles=short_cycles, **SMALL)
