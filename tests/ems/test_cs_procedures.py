@@ -193,8 +193,8 @@ def test_bad_inputs(bevx, tmp_path):
         csp.charge_sustaining_test(get_vehicle("spark_ev"), "udds")
     with pytest.raises(InputFileError, match="does not exist"):
         csp.load_cs_cycle("sc03", tmp_path / "absent")
-    with pytest.raises(InputFileError, match="sc03"):
-        csp.load_cs_cycle("sc03", tmp_path)            # an existing folder without it
+    with pytest.raises(InputFileError, match="sc07"):
+        csp.load_cs_cycle("sc07", tmp_path)            # an existing folder without it
 
 
 # ---- the command ---------------------------------------------------------------------------------
@@ -257,12 +257,33 @@ def test_five_cycle_dp_reference(bevx):
     assert sum(s["fuel_g"] for s in dp["segments"]) == pytest.approx(dp["total"]["fuel_g"])
 
 
-def test_sc03_is_found_in_the_default_shared_folder():
-    """Without a cycle folder the procedures look in <repo>/../shared/data/cycles."""
+def test_sc03_is_found_bundled_or_in_the_default_shared_folder():
+    """Without a cycle folder SC03 comes from the package when ``available_cycles()`` lists it,
+    else from <repo>/../shared/data/cycles; the shared folder is only the default while a CS
+    cycle is missing from the list."""
+    from drivelines.cycles import available_cycles
+
+    listed = set(available_cycles())
     folder = csp.default_cycle_dir()
-    if folder is None:
-        pytest.skip("this checkout has no ../shared/data/cycles next to it")
-    assert csp.load_cs_cycle("sc03").name == "sc03"
+    if set(csp.CS_CYCLES) <= listed:
+        assert folder is None
+    elif folder is None:
+        pytest.skip("SC03 is not bundled and this checkout has no ../shared/data/cycles")
+    sc03 = csp.load_cs_cycle("sc03")
+    assert sc03.name == "sc03"
+    np.testing.assert_array_equal(sc03.speed_mps, load_cycle("sc03", SHARED).speed_mps)
+
+
+def test_reports_follow_the_result_protocol(five, tmp_path):
+    from drivelines.results import Result
+
+    assert isinstance(five, Result) and isinstance(five, dict)
+    summary = five.summary()
+    assert "results" not in summary and "problem" not in summary
+    assert summary["total"]["fuel_g"] == five["total"]["fuel_g"]
+    json.dumps(summary, allow_nan=False)
+    path = five.to_json(tmp_path / "five.json")
+    assert json.loads(path.read_text()) == summary
 
 
 def test_mdt_sweep_on_executors_matches_in_process(bevx):
