@@ -50,6 +50,7 @@ from __future__ import annotations
 
 import itertools
 from collections.abc import Sequence
+from typing import Any
 
 import numpy as np
 
@@ -135,7 +136,7 @@ def solve(
         the feasible set no longer contains the trajectory and the best reachable final state.
     """
     backend = _resolve_backend(backend)
-    x0, budget = _checked_inputs(problem, x0, max_table_bytes)
+    x, budget = _checked_inputs(problem, x0, max_table_bytes)
     shape = problem.grid_shape
     interp = _GridInterpolator(problem.state_grids, problem.discrete)
     L = _final_level_set(problem)
@@ -145,6 +146,8 @@ def solve(
         from tqdm import tqdm
 
         steps = tqdm(steps, total=N, desc="DP backward", unit="step")
+    stages: _KernelStages | _NumpyStages
+    kernels: Any = None
     if backend == "numba":
         from ems.dp import _kernels as kernels
 
@@ -153,7 +156,6 @@ def solve(
         layout = _TableLayout(grid.layout_shape, grid.sweep)
         final_L = grid.to_layout(L)
     else:
-        kernels = None
         stages = _NumpyStages(problem, L, interp)
         layout = _TableLayout(shape, None)
         final_L = L.reshape(-1)
@@ -165,20 +167,22 @@ def solve(
         use_overlap = backend == "numba" and (
             overlap if overlap is not None else single and _usable_cpus() >= 2
         )
+        tables: _StoredTables | _SegmentedTables
         if (N + 1) * per_stage <= budget:
             tables = _StoredTables(layout, N, final_L)
             _run_stages(stages, steps, tables.rows, use_overlap)
         else:
             segment = max(1, budget // per_stage - 1)
-            tables = _SegmentedTables(layout, N, final_L, segment, stages, use_overlap)
-            tables.first_pass(steps)
+            segmented = _SegmentedTables(layout, N, final_L, segment, stages, use_overlap)
+            segmented.first_pass(steps)
+            tables = segmented
         pick = (
             _numba_picker(grid, kernels, tables)
             if backend == "numba"
             else _numpy_picker(interp, tables)
         )
         evaluations = int(np.prod(shape)) * problem.n_controls * N
-        return _forward(problem, x0, tables, interp, evaluations, pick, progress)
+        return _forward(problem, x, tables, interp, evaluations, pick, progress)
 
 
 def _checked_inputs(
@@ -186,6 +190,7 @@ def _checked_inputs(
 ) -> tuple[np.ndarray, int]:
     """The initial state as an array (checked against the grids) and the table budget."""
     grids = problem.state_grids
+    assert problem.state_names is not None  # filled in by DPProblem.__post_init__
     n = len(grids)
     x = np.asarray(x0, float)
     if x.shape != (n,):
@@ -214,6 +219,7 @@ def _final_level_set(problem: DPProblem) -> np.ndarray:
     """
     grids = problem.state_grids
     shape = problem.grid_shape
+    assert problem.discrete is not None  # filled in by DPProblem.__post_init__
     full = np.meshgrid(*grids, indexing="ij")
     L = np.full(shape, -np.inf)
     outside = np.zeros(shape)

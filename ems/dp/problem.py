@@ -12,6 +12,7 @@ import functools
 import itertools
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
+from typing import Any, cast
 
 import numpy as np
 
@@ -189,9 +190,9 @@ class _GridInterpolator:
             stride, w = loc.corners[0]
             lo = flat.take(loc.base)
             return lo + w * (flat.take(loc.base + stride) - lo)
-        result = 0.0
+        result: Any = 0.0  # an array from the first corner on
         for corner in itertools.product((0, 1), repeat=len(loc.corners)):
-            offset, weight = 0, 1.0
+            offset, weight = 0, cast(Any, 1.0)   # an array once multiplied by a weight
             for c, (stride, w) in zip(corner, loc.corners):
                 offset += c * stride
                 weight = weight * (w if c else 1.0 - w)

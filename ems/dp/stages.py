@@ -90,6 +90,7 @@ def _sweep_axis(problem: DPProblem) -> int:
     """The axis the numba kernel sweeps in lines: the interpolated axis if it is alone (the
     nearest-feasible extension then runs along the same lines), else the longest."""
     shape = problem.grid_shape
+    assert problem.discrete is not None  # filled in by DPProblem.__post_init__
     continuous = [a for a in range(len(shape)) if not problem.discrete[a]]
     if len(continuous) == 1:
         return continuous[0]

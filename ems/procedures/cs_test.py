@@ -285,7 +285,7 @@ def charge_sustaining_test(
 def _cs_summary(problem: EnergyProblem, res: EmsResult, mdt_s: float) -> dict:
     s = dict(res.summary)
     s["j1711"] = j1711(problem, s)
-    s["aux_w"] = float(np.mean(problem.aux_w))
+    s["aux_w"] = float(np.mean(np.asarray(problem.aux_w, float)))
     s["fuel_l"] = s["fuel_g"] / problem.fuel_density_g_per_l
     s["short_dwells"] = short_dwells(res, mdt_s) if mdt_s > 0 else 0
     s["trace_note"] = problem.trace_note

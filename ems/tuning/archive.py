@@ -165,9 +165,10 @@ def select_parameters(
     if kept_from not in KEPT_FROM:
         raise ParameterError(f"kept_from must be 'front' or 'all', got {kept_from!r}")
     kept, fallback, best, notes = {}, {}, {}, []
-    names = None
+    if not archives:
+        raise ParameterError("select_parameters: no archives given")
+    names: tuple = next(iter(archives.values())).names
     for cycle, ar in archives.items():
-        names = ar.names if names is None else names
         if ar.names != names:
             raise ParameterError(
                 f"archive of '{cycle}' has parameters {ar.names}, expected {names}"

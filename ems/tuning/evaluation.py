@@ -13,12 +13,16 @@ from __future__ import annotations
 import os
 import threading
 from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from pymoo.core.problem import Problem
 
 from drivelines.errors import ParameterError
 from ems.tuning.settings import TUNABLE
+
+if TYPE_CHECKING:
+    from drivelines.cycles import Cycle
 
 
 @dataclass(frozen=True)
@@ -32,13 +36,13 @@ class CycleSpec:
     key: str
     vehicle_name: str
     vehicle_overrides: tuple
-    cycle: object
+    cycle: Cycle
     strategy: str
     mdt_s: float
     backend: str = "auto"
 
 
-_PROBLEMS: dict[str, object] = {}
+_PROBLEMS: dict[str, Any] = {}
 _PROBLEMS_LOCK = threading.Lock()
 
 
@@ -74,7 +78,8 @@ def make_batch_strategy(strategy: str, X: np.ndarray):
     """The strategy object carrying one parameter set per row of ``X`` (batch evaluation)."""
     X = np.atleast_2d(np.asarray(X, float))
     names = TUNABLE[strategy]
-    params = {n: X[:, i].copy() for i, n in enumerate(names)}
+    # the strategies take one value per batch member (arrays)
+    params: dict[str, Any] = {n: X[:, i].copy() for i, n in enumerate(names)}
     if strategy == "recms":
         from ems.strategies import RECMS
 
@@ -188,9 +193,9 @@ class TuningProblem(Problem):
         )
         self.cycle = cycle
         self.names = tuple(names)
-        self.backend = None
-        self._pending = None
-        self.last = None
+        self.backend: Any = None          # the _Backend, attached per run (not pickled)
+        self._pending: tuple | None = None
+        self.last: tuple | None = None
 
     def attach(self, backend) -> None:
         self.backend, self._pending, self.last = backend, None, None
@@ -219,7 +224,8 @@ def _limit_numba_threads(n: int) -> None:
     try:
         import numba
 
-        numba.set_num_threads(max(1, min(int(n), numba.config.NUMBA_NUM_THREADS)))
+        limit = numba.config.NUMBA_NUM_THREADS  # type: ignore[attr-defined]
+        numba.set_num_threads(max(1, min(int(n), limit)))
     except Exception:  # noqa: BLE001 - numba missing or not parallel: nothing to limit
         pass
 
@@ -240,7 +246,7 @@ class make_executor:
         if workers is not None and (int(workers) != workers or workers < 0):
             raise ParameterError(f"workers must be an integer >= 0, got {workers!r}")
         self.workers, self.dask, self.scheduler = workers or 0, dask, scheduler
-        self._close = []
+        self._close: list[Any] = []
 
     def __enter__(self):
         per_worker = max(1, (os.cpu_count() or 1) // max(1, self.workers))

@@ -22,7 +22,7 @@ def plot_fronts(result: TuningResult, prefix) -> list[Path]:
         plot_pareto(
             ar.fuel_g,
             ar.soc_deviation_pct,
-            kept,
+            kept.tolist(),
             path,
             title=f"{result.strategy} on {cycle}: {len(ar)} evaluations, "
             f"{int(kept.sum())} kept (|ΔSOC| <= {tol:g} %)",

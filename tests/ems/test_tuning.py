@@ -342,3 +342,8 @@ def test_call_forms_and_result_protocol(vehicle, short_cycles, tmp_path):
     assert all(v["front"] for v in written["cycles"].values())
     with pytest.raises(ParameterError, match="cycles given twice"):
         tune("ecms", vehicle, short_cycles, cycles=short_cycles, **SMALL)
+
+
+def test_selection_needs_an_archive():
+    with pytest.raises(ParameterError, match="no archives given"):
+        select_parameters({})
