@@ -192,7 +192,7 @@ class _GridInterpolator:
             return lo + w * (flat.take(loc.base + stride) - lo)
         result: Any = 0.0  # an array from the first corner on
         for corner in itertools.product((0, 1), repeat=len(loc.corners)):
-            offset, weight = 0, cast(Any, 1.0)   # an array once multiplied by a weight
+            offset, weight = 0, cast(Any, 1.0)  # an array once multiplied by a weight
             for c, (stride, w) in zip(corner, loc.corners):
                 offset += c * stride
                 weight = weight * (w if c else 1.0 - w)

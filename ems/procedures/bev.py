@@ -33,10 +33,10 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from drivelines.cycles.cycles import M_PER_MI, Cycle, load_cycle
+from drivelines.cycles import Cycle, load_cycle
 from drivelines.errors import ParameterError
-from drivelines.sim.simulate import SimResult, backward, recharge_energy_wh
-from drivelines.units import WH_PER_GALLON
+from drivelines.sim import SimResult, backward, recharge_energy_wh
+from drivelines.units import M_PER_MI, WH_PER_GALLON
 
 __all__ = [
     "ADJUSTMENT_FACTOR",

@@ -193,7 +193,7 @@ class TuningProblem(Problem):
         )
         self.cycle = cycle
         self.names = tuple(names)
-        self.backend: Any = None          # the _Backend, attached per run (not pickled)
+        self.backend: Any = None  # the _Backend, attached per run (not pickled)
         self._pending: tuple | None = None
         self.last: tuple | None = None
 

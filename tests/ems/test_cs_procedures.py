@@ -12,13 +12,13 @@ import numpy as np
 import pytest
 
 from _shared import SHARED_CYCLES, loopback_dask_client, run_cli
-from drivelines.cycles.cycles import load_cycle
+from drivelines.cycles import load_cycle
 from drivelines.errors import InputFileError, ParameterError
-from drivelines.vehicle.vehicle import get_vehicle
+from drivelines.units import LITRES_PER_GALLON
+from drivelines.vehicle import get_vehicle
 from ems import cli
 from ems.procedures import charge_sustaining as csp
 from ems.procedures.bev import ADJUSTMENT_FACTOR
-from ems.strategies.problem import LITRES_PER_GALLON
 
 SHARED = SHARED_CYCLES
 
@@ -91,7 +91,7 @@ def test_five_cycle_sequence_is_one_run_not_five(bevx, five):
 
 
 def test_j1711_check_flags_a_large_net_energy_change(bevx):
-    from ems.strategies.registry import run_strategy
+    from ems.strategies import run_strategy
 
     problem, _ = csp.cs_run(bevx, "udds", "rule")
     # a thermostat with a low switch-on SOC ends the cycle mid-band
@@ -102,7 +102,7 @@ def test_j1711_check_flags_a_large_net_energy_change(bevx):
 
 
 def _summary(problem, strategy):
-    from ems.strategies.registry import run_strategy
+    from ems.strategies import run_strategy
 
     return run_strategy(problem, strategy).summary
 

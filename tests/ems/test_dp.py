@@ -320,7 +320,7 @@ def test_numba_and_numpy_backends_agree(name):
 def test_auto_backend_and_bad_backend(monkeypatch):
     prob, x0 = _random_problem(4, n_steps=4)
     ref = solve(prob, x0, backend="numpy")
-    import ems.dp.problem as dp_module     # where the backend is chosen
+    import ems.dp.problem as dp_module  # where the backend is chosen
     monkeypatch.setattr(dp_module, "numba_available", lambda: False)
     assert dp_module._resolve_backend("auto") == "numpy"
     np.testing.assert_array_equal(solve(prob, x0).controls, ref.controls)

@@ -14,9 +14,10 @@ import math
 import numpy as np
 import pytest
 
-from drivelines.cycles.cycles import M_PER_MI, load_cycle
+from drivelines.cycles import load_cycle
 from drivelines.errors import ParameterError
-from drivelines.sim.simulate import backward
+from drivelines.sim import backward
+from drivelines.units import M_PER_MI
 from ems.procedures.bev import (
     ADJUSTMENT_FACTOR,
     WH_PER_GALLON,

@@ -1,5 +1,6 @@
 """NSGA-II tuning of ECMS / R-ECMS (ems.tuning): settings, batch evaluation, selection rule,
-checkpoints, executors and the ``ems tune`` command. Short cycle pieces and small populations keep it fast."""
+checkpoints, executors and the ``ems tune`` command. Short cycle pieces and small populations
+keep it fast."""
 
 from __future__ import annotations
 
@@ -15,24 +16,21 @@ import pytest
 pytest.importorskip("pymoo")
 
 from _shared import loopback_dask_client, run_cli  # noqa: E402
-from drivelines.cycles.cycles import load_cycle  # noqa: E402
+from drivelines.cycles import load_cycle  # noqa: E402
 from drivelines.errors import DrivelineError, ParameterError  # noqa: E402
-from drivelines.vehicle.vehicle import get_vehicle  # noqa: E402
+from drivelines.vehicle import get_vehicle  # noqa: E402
 from ems import cli  # noqa: E402
-from ems.strategies.ecms import ECMS  # noqa: E402
-from ems.strategies.loop import simulate  # noqa: E402
-from ems.strategies.problem import EnergyProblem  # noqa: E402
-from ems.strategies.recms import RECMS  # noqa: E402
-from ems.tuning import evaluation  # noqa: E402
-from ems.tuning import nsga as tuning  # noqa: E402
+from ems.strategies import ECMS, RECMS, EnergyProblem, simulate  # noqa: E402
 from ems.tuning import (  # noqa: E402
     Archive,
     TuneSettings,
     box_statistics,
+    evaluation,  # the module tune() evaluates through (patched below)
     pareto_mask,
     select_parameters,
     tune,
 )
+from ems.tuning import nsga as tuning  # noqa: E402
 
 SMALL = dict(pop=8, progress=False, check_cycles=())
 # tiny populations on short cycles rarely sustain the charge with the median set
