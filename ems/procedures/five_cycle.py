@@ -295,12 +295,9 @@ def bevx_label(
     total = five["total"]
     mpg = float(total["mpg"])
     e_range = float(cd["range_mi_adj"])
-    apu_mpg = mpg * k
-    tank_gal_max = e_range / apu_mpg
-    tank_l = math.floor(tank_gal_max * LITRES_PER_GALLON / tank_step_l + 1e-9) * tank_step_l
+    tank_l, tank_gal_max, apu_range = _fuel_tank(e_range, mpg * k, tank_step_l)
     tank_gal = tank_l / LITRES_PER_GALLON
-    apu_range = tank_gal * apu_mpg
-    tank_l_unadj = math.floor(e_range / mpg * LITRES_PER_GALLON / tank_step_l + 1e-9) * tank_step_l
+    tank_l_unadj = _fuel_tank(e_range, mpg, tank_step_l)[0]
     out = {
         "procedure": "label",
         "vehicle": vehicle.name,
@@ -341,6 +338,15 @@ def bevx_label(
     if keep_results and "results" in five:
         out["results"] = five["results"]
     return ProcedureReport(out)
+
+
+def _fuel_tank(e_range_mi: float, apu_mpg: float, step_l: float) -> tuple[float, float, float]:
+    """Requirement #04: the largest tank [L] (a multiple of ``step_l``) whose APU range at
+    ``apu_mpg`` does not exceed the electric range; also the exact limit [gal] and the range
+    of that tank [mi]."""
+    gal_max = e_range_mi / apu_mpg
+    tank_l = math.floor(gal_max * LITRES_PER_GALLON / step_l + 1e-9) * step_l
+    return tank_l, gal_max, tank_l / LITRES_PER_GALLON * apu_mpg
 
 
 __all__ = [
