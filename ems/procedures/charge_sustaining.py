@@ -16,6 +16,7 @@ from ems.procedures.cs_test import (
     CS_CYCLES,
     CYCLE_AUX_W,
     J1711_LIMIT,
+    CSSettings,
     apu_best_efficiency,
     charge_sustaining_test,
     corrected_fuel_g,
@@ -29,6 +30,7 @@ from ems.procedures.cs_test import (
 )
 from ems.procedures.five_cycle import (
     FIVE_CYCLE_SEQUENCE,
+    LABEL_MDT_S,
     MIN_ELECTRIC_RANGE_MI,
     THESIS_LABEL,
     bevx_label,
@@ -44,9 +46,11 @@ __all__ = [
     "CYCLE_AUX_W",
     "FIVE_CYCLE_SEQUENCE",
     "J1711_LIMIT",
+    "LABEL_MDT_S",
     "MIN_ELECTRIC_RANGE_MI",
     "THESIS_LABEL",
     "THESIS_MDTS_S",
+    "CSSettings",
     "ProcedureReport",
     "apu_best_efficiency",
     "bevx_label",

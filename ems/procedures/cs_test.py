@@ -21,8 +21,10 @@ exists (:func:`default_cycle_dir`).
 from __future__ import annotations
 
 import math
+import os
 import sys
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -197,42 +199,100 @@ def _check_mdt(mdt_s) -> float:
     return x
 
 
+@dataclass(frozen=True)
+class CSSettings:
+    """Options shared by the charge-sustaining procedures: their defaults and domains, checked
+    once (the procedures' keyword arguments default to these fields).
+
+    Parameters
+    ----------
+    strategy : str
+        ``dp``, ``ecms``, ``recms`` or ``rule``.
+    mdt_s : float
+        Minimum engine on/off dwell time of the causal strategies [s] (>= 0).
+    params : mapping, optional
+        Strategy parameter overrides.
+    soc_points : int, optional
+        DP SOC grid (>= 2; default the thesis' 2600).
+    soc_initial : float, optional
+        Initial SOC (0 < x < 1; default the CS level 0.065).
+    cycle_dir : path, optional
+        Directory of user cycle CSV files.
+    progress : bool or None
+        Progress bars (None: when stderr is a terminal).
+    """
+
+    strategy: str = "recms"
+    mdt_s: float = 0.0
+    params: Mapping[str, float] | None = None
+    soc_points: int | None = None
+    soc_initial: float | None = None
+    cycle_dir: str | os.PathLike[str] | None = None
+    progress: bool | None = False
+
+    def __post_init__(self) -> None:
+        check_name(self.strategy)
+        object.__setattr__(self, "mdt_s", _check_mdt(self.mdt_s))  # frozen: the checked value
+        n = self.soc_points
+        if n is not None and (isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 2):
+            raise ParameterError(f"soc_points must be an integer >= 2, got {n!r}")
+        x = self.soc_initial
+        if x is not None and not (isinstance(x, (int, float)) and 0.0 < x < 1.0):
+            raise ParameterError(f"soc_initial must lie in (0, 1), got {x!r}")
+        if self.params is not None and not isinstance(self.params, Mapping):
+            raise ParameterError(f"params must be a mapping name -> value, got {self.params!r}")
+
+    def run(self, vehicle, cycle: str | Cycle, aux_w=None) -> tuple[EnergyProblem, EmsResult]:
+        """The energy problem of ``cycle`` and the run of :attr:`strategy` on it."""
+        cyc = load_cs_cycle(cycle, self.cycle_dir)
+        problem = EnergyProblem(vehicle, cyc, soc_initial=self.soc_initial, aux_w=aux_w)
+        params = dict(self.params) if self.params is not None else None
+        res = run_strategy(
+            problem,
+            self.strategy,
+            params,
+            mdt_s=self.mdt_s,
+            soc_points=self.soc_points,
+            progress=bool(self.progress),
+        )
+        return problem, res
+
+
+#: The defaults of the procedures' keyword arguments.
+_D = CSSettings
+
+
 def cs_run(
     vehicle,
     cycle,
-    strategy: str = "recms",
+    strategy: str = _D.strategy,
     *,
     aux_w=None,
-    mdt_s: float = 0.0,
-    params: dict | None = None,
-    soc_points: int | None = None,
-    soc_initial: float | None = None,
-    cycle_dir=None,
-    progress: bool = False,
+    mdt_s: float = _D.mdt_s,
+    params: Mapping[str, float] | None = _D.params,
+    soc_points: int | None = _D.soc_points,
+    soc_initial: float | None = _D.soc_initial,
+    cycle_dir=_D.cycle_dir,
+    progress: bool | None = _D.progress,
 ) -> tuple[EnergyProblem, EmsResult]:
-    """The problem and the run behind :func:`charge_sustaining_test` (for plots and series)."""
-    check_name(strategy)
-    mdt = _check_mdt(mdt_s)
-    cyc = load_cs_cycle(cycle, cycle_dir)
-    problem = EnergyProblem(vehicle, cyc, soc_initial=soc_initial, aux_w=aux_w)
-    res = run_strategy(
-        problem, strategy, params, mdt_s=mdt, soc_points=soc_points, progress=progress
-    )
-    return problem, res
+    """The problem and the run behind :func:`charge_sustaining_test` (for plots and series);
+    the options are those of :class:`CSSettings`."""
+    s = CSSettings(strategy, mdt_s, params, soc_points, soc_initial, cycle_dir, progress)
+    return s.run(vehicle, cycle, aux_w)
 
 
 def charge_sustaining_test(
     vehicle,
     cycle,
-    strategy: str = "recms",
+    strategy: str = _D.strategy,
     aux_w=None,
-    mdt_s: float = 0.0,
+    mdt_s: float = _D.mdt_s,
     *,
-    params: dict | None = None,
-    soc_points: int | None = None,
-    soc_initial: float | None = None,
-    cycle_dir=None,
-    progress: bool = False,
+    params: Mapping[str, float] | None = _D.params,
+    soc_points: int | None = _D.soc_points,
+    soc_initial: float | None = _D.soc_initial,
+    cycle_dir=_D.cycle_dir,
+    progress: bool | None = _D.progress,
 ) -> dict:
     """One charge-sustaining test: the cycle from the CS level with one strategy.
 
@@ -267,19 +327,9 @@ def charge_sustaining_test(
         limit, ok), ``aux_w`` (mean), ``fuel_l``, ``short_dwells`` (episodes shorter than
         ``mdt_s``: safety releases) and ``trace_note``.
     """
-    problem, res = cs_run(
-        vehicle,
-        cycle,
-        strategy,
-        aux_w=aux_w,
-        mdt_s=mdt_s,
-        params=params,
-        soc_points=soc_points,
-        soc_initial=soc_initial,
-        cycle_dir=cycle_dir,
-        progress=progress,
-    )
-    return ProcedureReport(_cs_summary(problem, res, mdt_s))
+    s = CSSettings(strategy, mdt_s, params, soc_points, soc_initial, cycle_dir, progress)
+    problem, res = s.run(vehicle, cycle, aux_w)
+    return ProcedureReport(_cs_summary(problem, res, s.mdt_s))
 
 
 def _cs_summary(problem: EnergyProblem, res: EmsResult, mdt_s: float) -> dict:
@@ -294,14 +344,14 @@ def _cs_summary(problem: EnergyProblem, res: EmsResult, mdt_s: float) -> dict:
 
 def cs_cycles(
     vehicle,
-    strategy: str = "recms",
+    strategy: str = _D.strategy,
     *,
     cycles: Sequence[str] = CS_CYCLES,
-    mdt_s: float = 0.0,
-    params: dict | None = None,
-    soc_points: int | None = None,
-    cycle_dir=None,
-    progress: bool | None = False,
+    mdt_s: float = _D.mdt_s,
+    params: Mapping[str, float] | None = _D.params,
+    soc_points: int | None = _D.soc_points,
+    cycle_dir=_D.cycle_dir,
+    progress: bool | None = _D.progress,
     keep_results: bool = False,
 ) -> dict:
     """CS tests on each cycle (default UDDS, HWFET, US06, SC03), each with its Table 5.18
@@ -315,25 +365,19 @@ def cs_cycles(
     """
     if not cycles:
         raise ParameterError("cs_cycles: no cycles given")
+    # the bar runs over the cycles; each run shows none
+    s = CSSettings(strategy, mdt_s, params, soc_points, None, cycle_dir, progress=False)
     out, results = {}, {}
     for name in _bar(list(cycles), progress, f"CS tests ({strategy})"):
         cyc = load_cs_cycle(name, cycle_dir)
-        problem, res = cs_run(
-            vehicle,
-            cyc,
-            strategy,
-            aux_w=_aux_of(cyc.name, vehicle),
-            mdt_s=mdt_s,
-            params=params,
-            soc_points=soc_points,
-        )
-        out[cyc.name] = _cs_summary(problem, res, mdt_s)
+        problem, res = s.run(vehicle, cyc, _aux_of(cyc.name, vehicle))
+        out[cyc.name] = _cs_summary(problem, res, s.mdt_s)
         results[cyc.name] = res
     report = {
         "procedure": "cycles",
         "vehicle": vehicle.name,
         "strategy": strategy,
-        "mdt_s": float(mdt_s),
+        "mdt_s": s.mdt_s,
         "cycles": out,
     }
     if keep_results:
@@ -347,6 +391,7 @@ __all__ = [
     "CS_CYCLES",
     "CYCLE_AUX_W",
     "J1711_LIMIT",
+    "CSSettings",
     "apu_best_efficiency",
     "charge_sustaining_test",
     "corrected_fuel_g",

@@ -16,6 +16,7 @@
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 
 import numpy as np
 
@@ -24,17 +25,18 @@ from drivelines.errors import ParameterError
 from drivelines.units import LITRES_PER_GALLON, M_PER_MI
 from ems.procedures.cs_report import ProcedureReport
 from ems.procedures.cs_test import (
+    _D,
     AC_OFF_W,
     AC_ON_W,
     J1711_LIMIT,
-    _check_mdt,
+    CSSettings,
     _want_progress,
     corrected_fuel_g,
     j1711,
     load_cs_cycle,
     short_dwells,
 )
-from ems.strategies import EmsResult, EnergyProblem, check_name, run_strategy
+from ems.strategies import EmsResult, EnergyProblem, run_strategy
 
 #: Table 5.18: the 5-cycle sequence, (cycle, auxiliary load [W]).
 FIVE_CYCLE_SEQUENCE = (
@@ -54,6 +56,8 @@ THESIS_LABEL = {
 }
 #: Requirement #03 (thesis §5.2.2): electric range >= 80 mi.
 MIN_ELECTRIC_RANGE_MI = 80.0
+#: Dwell time of the label's 5-cycle run: the thesis' final configuration (R-ECMS, MDT 10 s).
+LABEL_MDT_S = 10.0
 
 
 def five_cycle_problem(
@@ -150,14 +154,14 @@ def _total(problem: EnergyProblem, res: EmsResult, mdt_s: float) -> dict:
 
 def five_cycle(
     vehicle,
-    strategy: str = "recms",
-    cycle_dir=None,
-    mdt_s: float = 0.0,
+    strategy: str = _D.strategy,
+    cycle_dir=_D.cycle_dir,
+    mdt_s: float = _D.mdt_s,
     *,
-    params: dict | None = None,
+    params: Mapping[str, float] | None = _D.params,
     dp_reference: bool = True,
-    soc_points: int | None = None,
-    progress: bool | None = False,
+    soc_points: int | None = _D.soc_points,
+    progress: bool | None = _D.progress,
     keep_results: bool = False,
 ) -> dict:
     """The Table 5.18 5-cycle sequence as one stitched CS problem.
@@ -189,10 +193,11 @@ def five_cycle(
         segments, ``mpg_ratio`` = strategy MPG / DP MPG, ``mpg_ratio_corrected`` with the
         strategy's fuel corrected to the DP's final SOC by :func:`corrected_fuel_g`).
     """
-    check_name(strategy)
-    mdt = _check_mdt(mdt_s)
+    s = CSSettings(strategy, mdt_s, params, soc_points, None, cycle_dir, progress)
+    mdt = s.mdt_s
     problem, segments = five_cycle_problem(vehicle, cycle_dir)
     show = _want_progress(progress)
+    params = dict(s.params) if s.params is not None else None
     res = run_strategy(problem, strategy, params, mdt_s=mdt, soc_points=soc_points, progress=show)
     out = {
         "procedure": "five-cycle",
@@ -237,14 +242,14 @@ def five_cycle(
 
 def bevx_label(
     vehicle,
-    strategy: str = "recms",
+    strategy: str = _D.strategy,
     *,
-    mdt_s: float = 10.0,
-    params: dict | None = None,
-    cycle_dir=None,
+    mdt_s: float = LABEL_MDT_S,
+    params: Mapping[str, float] | None = _D.params,
+    cycle_dir=_D.cycle_dir,
     apu_adjustment: float | None = None,
     tank_step_l: float = 0.1,
-    progress: bool | None = False,
+    progress: bool | None = _D.progress,
     five: dict | None = None,
     keep_results: bool = False,
 ) -> dict:
@@ -272,8 +277,7 @@ def bevx_label(
     """
     from ems.procedures.bev import ADJUSTMENT_FACTOR, label
 
-    check_name(strategy)
-    mdt = _check_mdt(mdt_s)
+    mdt = CSSettings(strategy, mdt_s, params, None, None, cycle_dir, progress).mdt_s
     k = ADJUSTMENT_FACTOR if apu_adjustment is None else float(apu_adjustment)
     if not (math.isfinite(k) and 0 < k <= 1):
         raise ParameterError(f"apu_adjustment must lie in (0, 1], got {k:g}")
@@ -353,6 +357,7 @@ __all__ = [
     "FIVE_CYCLE_SEQUENCE",
     "THESIS_LABEL",
     "MIN_ELECTRIC_RANGE_MI",
+    "LABEL_MDT_S",
     "five_cycle_problem",
     "five_cycle",
     "bevx_label",

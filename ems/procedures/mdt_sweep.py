@@ -4,14 +4,23 @@ per cycle and minimum engine dwell time, in-process or on an executor."""
 from __future__ import annotations
 
 import threading
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 
 from drivelines.cycles import Cycle
 from drivelines.errors import ParameterError
 from ems.procedures.cs_report import ProcedureReport
-from ems.procedures.cs_test import _aux_of, _bar, _check_mdt, j1711, load_cs_cycle, short_dwells
-from ems.strategies import EnergyProblem, check_name, run_strategy
+from ems.procedures.cs_test import (
+    _D,
+    CSSettings,
+    _aux_of,
+    _bar,
+    _check_mdt,
+    j1711,
+    load_cs_cycle,
+    short_dwells,
+)
+from ems.strategies import EnergyProblem, run_strategy
 
 #: Table 5.20: mean dwell times 0-60 s in steps of 10 s.
 THESIS_MDTS_S = (0.0, 10.0, 20.0, 30.0, 40.0, 50.0, 60.0)
@@ -19,13 +28,13 @@ THESIS_MDTS_S = (0.0, 10.0, 20.0, 30.0, 40.0, 50.0, 60.0)
 
 def mdt_sweep(
     vehicle,
-    strategy: str = "recms",
+    strategy: str = _D.strategy,
     cycles: Sequence[str] = ("udds", "hwfet"),
     mdts: Sequence[float] = THESIS_MDTS_S,
     *,
-    params: dict | None = None,
-    cycle_dir=None,
-    progress: bool | None = False,
+    params: Mapping[str, float] | None = _D.params,
+    cycle_dir=_D.cycle_dir,
+    progress: bool | None = _D.progress,
     executor=None,
 ) -> dict:
     """Final SOC deviation, fuel and engine starts per cycle and mean dwell time (Table 5.20).
@@ -42,7 +51,7 @@ def mdt_sweep(
         ``rows``: one per MDT, ``{"mdt_s": x, "<cycle>": {"soc_deviation_pct", "fuel_g",
         "engine_starts", "window_violations", "short_dwells", "j1711_ok"}, ...}``.
     """
-    check_name(strategy)
+    CSSettings(strategy, params=params, cycle_dir=cycle_dir, progress=progress)  # checks them
     if strategy == "dp":
         raise ParameterError(
             "mdt_sweep: the dwell rule applies to the causal strategies "
@@ -65,7 +74,7 @@ def mdt_sweep(
             for name, cyc in loaded.items()
         }
         for m, name in _bar(jobs, progress, f"MDT sweep ({strategy})"):
-            by_mdt[m][name] = _sweep_case(problems[name], strategy, params, m)
+            by_mdt[m][name] = _sweep_case(problems[name], strategy, dict(params or {}) or None, m)
     else:
         from ems.tuning.evaluation import vehicle_identity
 

@@ -303,3 +303,23 @@ def test_mdt_sweep_on_executors_matches_in_process(bevx):
 def test_cli_workers_only_for_the_mdt_sweep(capsys):
     code, out, err = _run(capsys, "cs", "bevx", "--procedure", "cycles", "--workers", "2")
     assert code == 2 and "apply to --procedure mdt only" in err and out == ""
+
+
+def test_cs_settings_own_the_defaults_and_check_them_once():
+    import inspect
+
+    s = csp.CSSettings()
+    assert (s.strategy, s.mdt_s, s.progress) == ("recms", 0.0, False)
+    for fn in (csp.cs_run, csp.charge_sustaining_test, csp.five_cycle):
+        sig = inspect.signature(fn).parameters
+        assert sig["mdt_s"].default == s.mdt_s and sig["strategy"].default == s.strategy
+    assert inspect.signature(csp.bevx_label).parameters["mdt_s"].default == csp.LABEL_MDT_S
+    for kwargs, match in [(dict(strategy="mpc"), "unknown strategy 'mpc'"),
+                          (dict(mdt_s=-1), "mdt must be a finite number of seconds >= 0"),
+                          (dict(soc_points=1), "soc_points must be an integer >= 2"),
+                          (dict(soc_initial=1.5), r"soc_initial must lie in \(0, 1\)"),
+                          (dict(params=[1.0]), "params must be a mapping")]:
+        with pytest.raises(ParameterError, match=match):
+            csp.CSSettings(**kwargs)
+    with pytest.raises(ParameterError, match="soc_points must be an integer >= 2"):
+        csp.five_cycle(get_vehicle("bevx"), "dp", SHARED, soc_points=0)
