@@ -12,13 +12,13 @@ import numpy as np
 import pytest
 
 from _shared import SHARED_CYCLES, loopback_dask_client, run_cli
-from drivelines.cycles.cycles import load_cycle
+from drivelines.cycles import load_cycle
 from drivelines.errors import InputFileError, ParameterError
-from drivelines.vehicle.vehicle import get_vehicle
+from drivelines.units import LITRES_PER_GALLON
+from drivelines.vehicle import get_vehicle
 from ems import cli
 from ems.procedures import charge_sustaining as csp
 from ems.procedures.bev import ADJUSTMENT_FACTOR
-from ems.strategies.problem import LITRES_PER_GALLON
 
 SHARED = SHARED_CYCLES
 
@@ -91,7 +91,7 @@ def test_five_cycle_sequence_is_one_run_not_five(bevx, five):
 
 
 def test_j1711_check_flags_a_large_net_energy_change(bevx):
-    from ems.strategies.registry import run_strategy
+    from ems.strategies import run_strategy
 
     problem, _ = csp.cs_run(bevx, "udds", "rule")
     # a thermostat with a low switch-on SOC ends the cycle mid-band
@@ -102,7 +102,7 @@ def test_j1711_check_flags_a_large_net_energy_change(bevx):
 
 
 def _summary(problem, strategy):
-    from ems.strategies.registry import run_strategy
+    from ems.strategies import run_strategy
 
     return run_strategy(problem, strategy).summary
 
@@ -193,8 +193,8 @@ def test_bad_inputs(bevx, tmp_path):
         csp.charge_sustaining_test(get_vehicle("spark_ev"), "udds")
     with pytest.raises(InputFileError, match="does not exist"):
         csp.load_cs_cycle("sc03", tmp_path / "absent")
-    with pytest.raises(InputFileError, match="sc03"):
-        csp.load_cs_cycle("sc03", tmp_path)            # an existing folder without it
+    with pytest.raises(InputFileError, match="sc07"):
+        csp.load_cs_cycle("sc07", tmp_path)            # an existing folder without it
 
 
 # ---- the command ---------------------------------------------------------------------------------
@@ -257,12 +257,33 @@ def test_five_cycle_dp_reference(bevx):
     assert sum(s["fuel_g"] for s in dp["segments"]) == pytest.approx(dp["total"]["fuel_g"])
 
 
-def test_sc03_is_found_in_the_default_shared_folder():
-    """Without a cycle folder the procedures look in <repo>/../shared/data/cycles."""
+def test_sc03_is_found_bundled_or_in_the_default_shared_folder():
+    """Without a cycle folder SC03 comes from the package when ``available_cycles()`` lists it,
+    else from <repo>/../shared/data/cycles; the shared folder is only the default while a CS
+    cycle is missing from the list."""
+    from drivelines.cycles import available_cycles
+
+    listed = set(available_cycles())
     folder = csp.default_cycle_dir()
-    if folder is None:
-        pytest.skip("this checkout has no ../shared/data/cycles next to it")
-    assert csp.load_cs_cycle("sc03").name == "sc03"
+    if set(csp.CS_CYCLES) <= listed:
+        assert folder is None
+    elif folder is None:
+        pytest.skip("SC03 is not bundled and this checkout has no ../shared/data/cycles")
+    sc03 = csp.load_cs_cycle("sc03")
+    assert sc03.name == "sc03"
+    np.testing.assert_array_equal(sc03.speed_mps, load_cycle("sc03", SHARED).speed_mps)
+
+
+def test_reports_follow_the_result_protocol(five, tmp_path):
+    from drivelines.results import Result
+
+    assert isinstance(five, Result) and isinstance(five, dict)
+    summary = five.summary()
+    assert "results" not in summary and "problem" not in summary
+    assert summary["total"]["fuel_g"] == five["total"]["fuel_g"]
+    json.dumps(summary, allow_nan=False)
+    path = five.to_json(tmp_path / "five.json")
+    assert json.loads(path.read_text()) == summary
 
 
 def test_mdt_sweep_on_executors_matches_in_process(bevx):
@@ -282,3 +303,23 @@ def test_mdt_sweep_on_executors_matches_in_process(bevx):
 def test_cli_workers_only_for_the_mdt_sweep(capsys):
     code, out, err = _run(capsys, "cs", "bevx", "--procedure", "cycles", "--workers", "2")
     assert code == 2 and "apply to --procedure mdt only" in err and out == ""
+
+
+def test_cs_settings_own_the_defaults_and_check_them_once():
+    import inspect
+
+    s = csp.CSSettings()
+    assert (s.strategy, s.mdt_s, s.progress) == ("recms", 0.0, False)
+    for fn in (csp.cs_run, csp.charge_sustaining_test, csp.five_cycle):
+        sig = inspect.signature(fn).parameters
+        assert sig["mdt_s"].default == s.mdt_s and sig["strategy"].default == s.strategy
+    assert inspect.signature(csp.bevx_label).parameters["mdt_s"].default == csp.LABEL_MDT_S
+    for kwargs, match in [(dict(strategy="mpc"), "unknown strategy 'mpc'"),
+                          (dict(mdt_s=-1), "mdt must be a finite number of seconds >= 0"),
+                          (dict(soc_points=1), "soc_points must be an integer >= 2"),
+                          (dict(soc_initial=1.5), r"soc_initial must lie in \(0, 1\)"),
+                          (dict(params=[1.0]), "params must be a mapping")]:
+        with pytest.raises(ParameterError, match=match):
+            csp.CSSettings(**kwargs)
+    with pytest.raises(ParameterError, match="soc_points must be an integer >= 2"):
+        csp.five_cycle(get_vehicle("bevx"), "dp", SHARED, soc_points=0)
