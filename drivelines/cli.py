@@ -37,8 +37,11 @@ def _model_report(model, params, symbolic: bool, exact: bool = False) -> dict:
         "disturbances": list(model.disturbances),
         "outputs": list(model.outputs),
         "parameters": nm.parameters,
-        "A": nm.A.tolist(), "B": nm.B.tolist(), "H": nm.H.tolist(),
-        "C": nm.C.tolist(), "D": nm.D.tolist(),
+        "A": nm.A.tolist(),
+        "B": nm.B.tolist(),
+        "H": nm.H.tolist(),
+        "C": nm.C.tolist(),
+        "D": nm.D.tolist(),
         "controllable": verdict.controllable,
         "observable": verdict.observable,
         "analysis": verdict.to_dict(),
@@ -57,8 +60,11 @@ def _print_text(model, report: dict, expanded: bool = False) -> None:
     from drivelines.model.analysis import Verdict, exact_text
 
     mode = ", ".join(f"{k}={v}" for k, v in report["mode"].items()) or "none"
-    print(f"model {report['name']}  (mode: {mode}"
-          + (f"; reduction: {report['reduction']}" if report["reduction"] else "") + ")")
+    print(
+        f"model {report['name']}  (mode: {mode}"
+        + (f"; reduction: {report['reduction']}" if report["reduction"] else "")
+        + ")"
+    )
     print(f"  states  x = [{', '.join(report['states'])}]")
     print(f"  inputs  u = [{', '.join(report['inputs'])}]   [N·m]")
     print("  load    l = [F_road]   [N]")
@@ -86,15 +92,17 @@ def _cmd_show(args) -> int:
     model = topo.compile(mode, outputs=args.output, reduction=args.reduce)
     if args.latex:
         if args.json or args.expanded:
-            raise ParameterError("--latex prints only the LaTeX fragment: drop "
-                                 + ("--json" if args.json else "--expanded"))
-        model.resolve_parameters(params)   # a bad --param still fails
+            raise ParameterError(
+                "--latex prints only the LaTeX fragment: drop "
+                + ("--json" if args.json else "--expanded")
+            )
+        model.resolve_parameters(params)  # a bad --param still fails
         print(model.latex(), end="")
         return 0
     report = _model_report(model, params, args.symbolic, args.exact)
     modal = model.modal(params) if args.modal else None
     if modal is not None:
-        report["modal"] = modal.to_dict()      # {"modes": [...], "real_modes": [...]}
+        report["modal"] = modal.to_dict()  # {"modes": [...], "real_modes": [...]}
     if args.json:
         print(json.dumps(report, indent=2))
     else:
@@ -114,8 +122,9 @@ def _cmd_modes(args) -> int:
     )
 
     topo = _load_target(args.target)
-    combos = mode_combinations(topo, mode_from_arguments(topo, args.mode),
-                               limit=check_limit(args.limit))
+    combos = mode_combinations(
+        topo, mode_from_arguments(topo, args.mode), limit=check_limit(args.limit)
+    )
     report = modes_report(topo, combos)
     print(json.dumps(report, indent=2) if args.json else format_modes(report))
     return 0
@@ -143,8 +152,11 @@ def _cmd_templates(args) -> int:
     from drivelines.model.templates import TEMPLATES
 
     if args.json:
-        print(json.dumps([{"name": t.name, "summary": t.summary} for t in TEMPLATES.values()],
-                         indent=2))
+        print(
+            json.dumps(
+                [{"name": t.name, "summary": t.summary} for t in TEMPLATES.values()], indent=2
+            )
+        )
     else:
         for t in TEMPLATES.values():
             print(f"{t.name:18s} {t.summary}")
@@ -159,8 +171,10 @@ def _cmd_cycles(args) -> int:
         print(json.dumps(rows, indent=2))
     else:
         for r in rows:
-            print(f"{r['name']:8s} {r['duration_s']:7.0f} s  {r['distance_mi']:6.2f} mi  "
-                  f"max {r['max_speed_mph']:5.1f} mph  {r['stops']:3d} stops")
+            print(
+                f"{r['name']:8s} {r['duration_s']:7.0f} s  {r['distance_mi']:6.2f} mi  "
+                f"max {r['max_speed_mph']:5.1f} mph  {r['stops']:3d} stops"
+            )
     return 0
 
 
@@ -175,15 +189,22 @@ def _cmd_perf(args) -> int:
     if args.json:
         print(json.dumps(out, indent=2))
     else:
+
         def fmt(x):
             return "not reached" if x is None else f"{x:.2f} s"
 
-        print(f"{out['vehicle']} full-pedal acceleration (forward, traction-limited, "
-              f"mass {out['mass_kg']:.0f} kg)")
+        print(
+            f"{out['vehicle']} full-pedal acceleration (forward, traction-limited, "
+            f"mass {out['mass_kg']:.0f} kg)"
+        )
         print(f"  top speed  {out['top_speed_kph']:.1f} km/h")
-        for key, label in (("t_0_48_s", "0-48 km/h"), ("t_0_96_s", "0-96 km/h"),
-                           ("t_0_100_s", "0-100 km/h"), ("t_60_100_s", "60-100 km/h"),
-                           ("t_80_120_s", "80-120 km/h")):
+        for key, label in (
+            ("t_0_48_s", "0-48 km/h"),
+            ("t_0_96_s", "0-96 km/h"),
+            ("t_0_100_s", "0-100 km/h"),
+            ("t_60_100_s", "60-100 km/h"),
+            ("t_80_120_s", "80-120 km/h"),
+        ):
             print(f"  {label:11s} {fmt(out[key])}")
         print(f"  traction-limited for {out['traction_limited_s']:.2f} s")
     return 0
@@ -192,14 +213,17 @@ def _cmd_perf(args) -> int:
 def _cmd_export(args) -> int:
     from drivelines.model.fmu import check_output_path
 
-    check_output_path(args.fmu)     # refuse a bad target before compiling anything
+    check_output_path(args.fmu)  # refuse a bad target before compiling anything
     topo = _load_target(args.target)
-    model = topo.compile(parse_pairs(args.mode, "--mode"), outputs=args.output,
-                         reduction=args.reduce)
+    model = topo.compile(
+        parse_pairs(args.mode, "--mode"), outputs=args.output, reduction=args.reduce
+    )
     info = model.to_fmu(args.fmu, parse_pairs(args.param, "--param"))
     v = info.variables
-    print(f"wrote {info.path} (FMI 3.0 model exchange, {info.platform}, "
-          f"{info.size_bytes / 1024:.1f} KiB, {info.seconds:.2f} s)")
+    print(
+        f"wrote {info.path} (FMI 3.0 model exchange, {info.platform}, "
+        f"{info.size_bytes / 1024:.1f} KiB, {info.seconds:.2f} s)"
+    )
     for key in ("parameters", "inputs", "outputs", "states"):
         print(f"  {key:10s} {', '.join(v[key])}")
     return 0
@@ -211,42 +235,89 @@ def build_parser() -> argparse.ArgumentParser:
     sub = p.add_subparsers(dest="command", required=True, parser_class=OneLineParser)
     s = sub.add_parser("show", help="compile a template or TOML topology and print its model")
     s.add_argument("target", help="template name (see 'drivelines templates') or a .toml file")
-    s.add_argument("--mode", action="append", default=[], metavar="NAME|BLOCK=STATE",
-                   help="a named mode (ev1) and/or block modes, e.g. cl=open or tr=3, "
-                        "overriding it (repeatable)")
-    s.add_argument("--param", action="append", default=[], metavar="NAME=VALUE",
-                   help="parameter override in SI units, e.g. m=1400 (repeatable)")
-    s.add_argument("--output", action="append", default=[], metavar="BLOCK",
-                   help="extra output: a block speed, BLOCK.PORT or a state (repeatable)")
-    s.add_argument("--reduce", default=None, metavar="NAME",
-                   help="apply a named reduction (split: 'beta')")
+    s.add_argument(
+        "--mode",
+        action="append",
+        default=[],
+        metavar="NAME|BLOCK=STATE",
+        help="a named mode (ev1) and/or block modes, e.g. cl=open or tr=3, "
+        "overriding it (repeatable)",
+    )
+    s.add_argument(
+        "--param",
+        action="append",
+        default=[],
+        metavar="NAME=VALUE",
+        help="parameter override in SI units, e.g. m=1400 (repeatable)",
+    )
+    s.add_argument(
+        "--output",
+        action="append",
+        default=[],
+        metavar="BLOCK",
+        help="extra output: a block speed, BLOCK.PORT or a state (repeatable)",
+    )
+    s.add_argument(
+        "--reduce", default=None, metavar="NAME", help="apply a named reduction (split: 'beta')"
+    )
     s.add_argument("--json", action="store_true", help="print one JSON object")
-    s.add_argument("--symbolic", action="store_true",
-                   help="JSON: include symbolic A, B, H, C and the structured form")
-    s.add_argument("--expanded", action="store_true",
-                   help="print x' = A x + B u + H l multiplied out instead of the structured form")
-    s.add_argument("--latex", action="store_true",
-                   help="print the structured equations as a LaTeX fragment (amsmath align)")
-    s.add_argument("--modal", action="store_true",
-                   help="also print natural frequencies, damping ratios and mode shapes")
-    s.add_argument("--exact", action="store_true",
-                   help="also the exact verdict in rational arithmetic at the parameters")
+    s.add_argument(
+        "--symbolic",
+        action="store_true",
+        help="JSON: include symbolic A, B, H, C and the structured form",
+    )
+    s.add_argument(
+        "--expanded",
+        action="store_true",
+        help="print x' = A x + B u + H l multiplied out instead of the structured form",
+    )
+    s.add_argument(
+        "--latex",
+        action="store_true",
+        help="print the structured equations as a LaTeX fragment (amsmath align)",
+    )
+    s.add_argument(
+        "--modal",
+        action="store_true",
+        help="also print natural frequencies, damping ratios and mode shapes",
+    )
+    s.add_argument(
+        "--exact",
+        action="store_true",
+        help="also the exact verdict in rational arithmetic at the parameters",
+    )
     s.set_defaults(func=_cmd_show)
-    m = sub.add_parser("modes", help="list the mode combinations (clutch states x gears) and "
-                                     "what each compiles to")
+    m = sub.add_parser(
+        "modes", help="list the mode combinations (clutch states x gears) and what each compiles to"
+    )
     m.add_argument("target", help="template name or a .toml file")
-    m.add_argument("--mode", action="append", default=[], metavar="NAME|BLOCK=STATE",
-                   help="pin blocks to a state (or to a named mode's states) (repeatable)")
-    m.add_argument("--limit", type=int, default=256,
-                   help="largest number of combinations to check (default 256)")
+    m.add_argument(
+        "--mode",
+        action="append",
+        default=[],
+        metavar="NAME|BLOCK=STATE",
+        help="pin blocks to a state (or to a named mode's states) (repeatable)",
+    )
+    m.add_argument(
+        "--limit",
+        type=int,
+        default=256,
+        help="largest number of combinations to check (default 256)",
+    )
     m.add_argument("--json", action="store_true", help="print one JSON object")
     m.set_defaults(func=_cmd_modes)
     dr = sub.add_parser("draw", help="draw the topology (matplotlib) to .svg, .png or .pdf")
     dr.add_argument("target", help="template name or a .toml file")
-    dr.add_argument("-o", "--output", required=True, metavar="FILE",
-                    help="output picture: .svg, .png or .pdf")
-    dr.add_argument("--mode", action="append", default=[], metavar="NAME|BLOCK=STATE",
-                    help="draw clutches and gears in this mode (repeatable)")
+    dr.add_argument(
+        "-o", "--output", required=True, metavar="FILE", help="output picture: .svg, .png or .pdf"
+    )
+    dr.add_argument(
+        "--mode",
+        action="append",
+        default=[],
+        metavar="NAME|BLOCK=STATE",
+        help="draw clutches and gears in this mode (repeatable)",
+    )
     dr.set_defaults(func=_cmd_draw)
     r = sub.add_parser("reference", help="print the DSL/TOML vocabulary reference (markdown)")
     r.set_defaults(func=_cmd_reference)
@@ -259,28 +330,57 @@ def build_parser() -> argparse.ArgumentParser:
     c.set_defaults(func=_cmd_cycles)
     pf = sub.add_parser("perf", help="full-pedal acceleration and top speed of a vehicle")
     pf.add_argument("vehicle", help="bundled vehicle name (spark_ev, bevx) or a .toml vehicle file")
-    pf.add_argument("--param", action="append", default=[], metavar="NAME=VALUE",
-                    help="vehicle parameter override, e.g. m=1500 (repeatable)")
+    pf.add_argument(
+        "--param",
+        action="append",
+        default=[],
+        metavar="NAME=VALUE",
+        help="vehicle parameter override, e.g. m=1500 (repeatable)",
+    )
     from drivelines.sim.settings import PerfSettings as Perf
 
-    pf.add_argument("--load-kg", type=float, default=Perf.load_kg,
-                    help=f"load on top of the curb mass, kg (default {Perf.help('load_kg')}: "
-                         f"one driver; ignored when m or load_kg is given with --param)")
-    pf.add_argument("--dt", type=float, default=Perf.dt_s,
-                    help=f"step, s (default {Perf.help('dt_s')})")
-    pf.add_argument("--duration", type=float, default=Perf.duration_s,
-                    help=f"run length, s (default {Perf.help('duration_s')})")
+    pf.add_argument(
+        "--load-kg",
+        type=float,
+        default=Perf.load_kg,
+        help=f"load on top of the curb mass, kg (default {Perf.help('load_kg')}: "
+        f"one driver; ignored when m or load_kg is given with --param)",
+    )
+    pf.add_argument(
+        "--dt", type=float, default=Perf.dt_s, help=f"step, s (default {Perf.help('dt_s')})"
+    )
+    pf.add_argument(
+        "--duration",
+        type=float,
+        default=Perf.duration_s,
+        help=f"run length, s (default {Perf.help('duration_s')})",
+    )
     pf.add_argument("--json", action="store_true", help="print one JSON object")
     pf.set_defaults(func=_cmd_perf)
     ex = sub.add_parser("export", help="export a compiled model as an FMI 3.0 FMU")
     ex.add_argument("target", help="template name or a .toml file")
     ex.add_argument("--fmu", required=True, metavar="OUT.fmu", help="FMU file to write")
-    ex.add_argument("--mode", action="append", default=[], metavar="BLOCK=STATE",
-                    help="block mode, e.g. tr=3 (repeatable)")
-    ex.add_argument("--param", action="append", default=[], metavar="NAME=VALUE",
-                    help="start value of an FMU parameter, SI units (repeatable)")
-    ex.add_argument("--output", action="append", default=[], metavar="BLOCK",
-                    help="extra output: a block speed, BLOCK.PORT or a state (repeatable)")
+    ex.add_argument(
+        "--mode",
+        action="append",
+        default=[],
+        metavar="BLOCK=STATE",
+        help="block mode, e.g. tr=3 (repeatable)",
+    )
+    ex.add_argument(
+        "--param",
+        action="append",
+        default=[],
+        metavar="NAME=VALUE",
+        help="start value of an FMU parameter, SI units (repeatable)",
+    )
+    ex.add_argument(
+        "--output",
+        action="append",
+        default=[],
+        metavar="BLOCK",
+        help="extra output: a block speed, BLOCK.PORT or a state (repeatable)",
+    )
     ex.add_argument("--reduce", default=None, metavar="NAME", help="apply a named reduction")
     ex.set_defaults(func=_cmd_export)
     return p

@@ -64,14 +64,25 @@ def plot_runs(results: Sequence, vehicle, path) -> None:
     W = np.broadcast_to(w, T.shape)
     bsfc = engine.bsfc(W, T)
     rpm = W * 30 / np.pi
-    cs = ax_map.contour(rpm, T, np.where(T > 0.05 * t_max.max(), bsfc, np.nan),
-                        levels=[240, 250, 260, 280, 300, 350, 400, 500], linewidths=0.7)
+    cs = ax_map.contour(
+        rpm,
+        T,
+        np.where(T > 0.05 * t_max.max(), bsfc, np.nan),
+        levels=[240, 250, 260, 280, 300, 350, 400, 500],
+        linewidths=0.7,
+    )
     ax_map.clabel(cs, fontsize=7, fmt="%d")
     ax_map.plot(w * 30 / np.pi, t_max, "k-", lw=1.2, label="max torque")
     for r in results:
         on = r.engine_torque_nm > 0
-        ax_map.plot(r.speed_rpm[on], r.engine_torque_nm[on], "o", ms=3, alpha=0.6,
-                    label=f"{r.strategy} operating points")
+        ax_map.plot(
+            r.speed_rpm[on],
+            r.engine_torque_nm[on],
+            "o",
+            ms=3,
+            alpha=0.6,
+            label=f"{r.strategy} operating points",
+        )
     ax_map.set_xlabel("engine speed [rpm]")
     ax_map.set_ylabel("engine torque [N·m]")
     ax_map.set_title("BSFC [g/kWh] and operating points")
@@ -80,8 +91,9 @@ def plot_runs(results: Sequence, vehicle, path) -> None:
     _save(fig, path)
 
 
-def plot_pareto(fuel_g: np.ndarray, soc_dev_pct: np.ndarray, chosen: Sequence[bool], path,
-                title: str = "") -> None:
+def plot_pareto(
+    fuel_g: np.ndarray, soc_dev_pct: np.ndarray, chosen: Sequence[bool], path, title: str = ""
+) -> None:
     """Pareto front of a tuning run: fuel against |final SOC deviation|."""
     plt = _pyplot()
     fig, ax = plt.subplots(figsize=(6.5, 4.5))

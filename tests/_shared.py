@@ -27,10 +27,15 @@ def loopback_dask_client():
     """A ``dask.distributed.Client`` on a loopback ``LocalCluster`` (1 worker, 2 threads)."""
     distributed = pytest.importorskip("dask.distributed")
     try:
-        cluster = distributed.LocalCluster(n_workers=1, threads_per_worker=2, processes=False,
-                                           protocol="tcp", host="127.0.0.1",
-                                           dashboard_address=None)
-    except Exception as exc:   # noqa: BLE001 - no sockets in this sandbox, etc.
+        cluster = distributed.LocalCluster(
+            n_workers=1,
+            threads_per_worker=2,
+            processes=False,
+            protocol="tcp",
+            host="127.0.0.1",
+            dashboard_address=None,
+        )
+    except Exception as exc:  # noqa: BLE001 - no sockets in this sandbox, etc.
         pytest.skip(f"dask LocalCluster cannot start on loopback: {exc}")
     try:
         with distributed.Client(cluster) as client:

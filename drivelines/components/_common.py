@@ -12,8 +12,15 @@ from drivelines.errors import ParameterError
 from drivelines.units import J_PER_KWH, RADPS_TO_RPM, RPM_TO_RADPS  # noqa: F401  (re-exported)
 
 
-def as_float(where: str, name: str, value: object, *, positive: bool = False,
-             nonnegative: bool = False, finite: bool = True) -> float:
+def as_float(
+    where: str,
+    name: str,
+    value: object,
+    *,
+    positive: bool = False,
+    nonnegative: bool = False,
+    finite: bool = True,
+) -> float:
     """Validate a scalar and return it as ``float`` (raises :class:`ParameterError`)."""
     try:
         v = float(value)  # type: ignore[arg-type]
@@ -32,23 +39,29 @@ def as_axis(where: str, name: str, values: ArrayLike, *, min_size: int = 2) -> N
     """Validate a strictly increasing, finite 1-D breakpoint vector."""
     arr = np.asarray(values, dtype=float)
     if arr.ndim != 1 or arr.size < min_size:
-        raise ParameterError(f"{where}: {name} must be a 1-D array with >= {min_size} points, "
-                             f"got shape {arr.shape}")
+        raise ParameterError(
+            f"{where}: {name} must be a 1-D array with >= {min_size} points, got shape {arr.shape}"
+        )
     if not np.all(np.isfinite(arr)):
         raise ParameterError(f"{where}: {name} must be finite, got NaN or inf")
     if np.any(np.diff(arr) <= 0.0):
         i = int(np.argmax(np.diff(arr) <= 0.0))
-        raise ParameterError(f"{where}: {name} must be strictly increasing, got "
-                             f"{arr[i]:g} then {arr[i + 1]:g} at index {i + 1}")
+        raise ParameterError(
+            f"{where}: {name} must be strictly increasing, got "
+            f"{arr[i]:g} then {arr[i + 1]:g} at index {i + 1}"
+        )
     return arr
 
 
-def as_table(where: str, name: str, values: ArrayLike, shape: tuple[int, ...]) -> NDArray[np.float64]:
+def as_table(
+    where: str, name: str, values: ArrayLike, shape: tuple[int, ...]
+) -> NDArray[np.float64]:
     """Validate a finite table of the given shape."""
     arr = np.asarray(values, dtype=float)
     if arr.shape != shape:
-        raise ParameterError(f"{where}: {name} must have shape {shape} (axes lengths), "
-                             f"got {arr.shape}")
+        raise ParameterError(
+            f"{where}: {name} must have shape {shape} (axes lengths), got {arr.shape}"
+        )
     if not np.all(np.isfinite(arr)):
         raise ParameterError(f"{where}: {name} must be finite, got NaN or inf")
     return arr
@@ -59,8 +72,13 @@ def interp1(x: ArrayLike, xp: NDArray[np.float64], fp: NDArray[np.float64]) -> N
     return np.interp(np.asarray(x, dtype=float), xp, fp)
 
 
-def bilinear(x: ArrayLike, y: ArrayLike, xp: NDArray[np.float64], yp: NDArray[np.float64],
-             table: NDArray[np.float64]) -> NDArray[np.float64]:
+def bilinear(
+    x: ArrayLike,
+    y: ArrayLike,
+    xp: NDArray[np.float64],
+    yp: NDArray[np.float64],
+    table: NDArray[np.float64],
+) -> NDArray[np.float64]:
     """Vectorised bilinear interpolation on a rectilinear grid, clamped at the edges.
 
     Parameters
@@ -89,5 +107,4 @@ def bilinear(x: ArrayLike, y: ArrayLike, xp: NDArray[np.float64], yp: NDArray[np
     f10 = table[i + 1, j]
     f01 = table[i, j + 1]
     f11 = table[i + 1, j + 1]
-    return (f00 * (1 - tx) * (1 - ty) + f10 * tx * (1 - ty) + f01 * (1 - tx) * ty
-            + f11 * tx * ty)
+    return f00 * (1 - tx) * (1 - ty) + f10 * tx * (1 - ty) + f01 * (1 - tx) * ty + f11 * tx * ty

@@ -38,9 +38,11 @@ def jitable(fn: Callable | None = None, *, inline: str = "always") -> Callable:
     around them then vectorises); functions with loops use ``"never"`` (LLVM still inlines
     small ones; numba's IR inliner mishandles their variables).
     """
+
     def mark(f: Callable) -> Callable:
         _JITABLE.append((f, inline))
         return f
+
     return mark if fn is None else mark(fn)
 
 
@@ -68,14 +70,15 @@ def register() -> None:
             c, x, y = args
             x = context.cast(builder, x, signature.args[1], kind)
             y = context.cast(builder, y, signature.args[2], kind)
-            return builder.select(context.cast(builder, c, signature.args[0], types.boolean),
-                                  x, y)
+            return builder.select(context.cast(builder, c, signature.args[0], types.boolean), x, y)
+
         return sig, codegen
 
     @overload(sel, inline="always")
     def _sel(cond, a, b):
         def impl(cond, a, b):
             return _select(cond, a, b)
+
         return impl
 
     for fn, inline in _JITABLE:

@@ -45,10 +45,12 @@ __all__ = [
 #: breakpoints from Sunil, Pattipati & Balasingam (2025), "Piecewise Linear Approximation of
 #: Battery Open-Circuit Voltage Characteristics Using Dynamic Programming", IEEE Trans.
 #: Instrum. Meas. (data table in github.com/soorajsunil/Piecewise-Battery-OCV, README).
-NMC_OCV_SOC = np.array([0.0000, 0.0151, 0.0452, 0.0955, 0.1508, 0.2915, 0.4573, 0.8342, 0.9497,
-                        1.0000])
-NMC_OCV_V = np.array([2.5061, 2.8981, 3.1461, 3.3231, 3.4218, 3.5737, 3.7017, 4.0637, 4.1009,
-                      4.1932])
+NMC_OCV_SOC = np.array(
+    [0.0000, 0.0151, 0.0452, 0.0955, 0.1508, 0.2915, 0.4573, 0.8342, 0.9497, 1.0000]
+)
+NMC_OCV_V = np.array(
+    [2.5061, 2.8981, 3.1461, 3.3231, 3.4218, 3.5737, 3.7017, 4.0637, 4.1009, 4.1932]
+)
 
 #: FASTSim ``ess_max_kw`` of the 2016 Spark EV record, W.
 SPARK_EV_MAX_POWER_W = 115e3
@@ -61,8 +63,12 @@ def _trapezoid(y: NDArray[np.float64], x: NDArray[np.float64]) -> float:
     return float(np.sum(0.5 * (y[1:] + y[:-1]) * np.diff(x)))
 
 
-def _soc_profile(where: str, name: str, soc: NDArray[np.float64], value: ArrayLike,
-                 ) -> NDArray[np.float64]:
+def _soc_profile(
+    where: str,
+    name: str,
+    soc: NDArray[np.float64],
+    value: ArrayLike,
+) -> NDArray[np.float64]:
     """Scalar or per-breakpoint resistance table, validated > 0."""
     arr = np.asarray(value, dtype=float)
     if arr.ndim == 0:
@@ -113,41 +119,64 @@ class Battery:
     (10.0287, True)
     """
 
-    def __init__(self, name: str, capacity_ah: float, soc_points: ArrayLike, ocv_v: ArrayLike,
-                 r_discharge_ohm: ArrayLike, r_charge_ohm: ArrayLike, *,
-                 coulombic_efficiency: float = 1.0, soc_min: float = 0.0, soc_max: float = 1.0,
-                 max_discharge_current_a: float = np.inf, max_charge_current_a: float = np.inf,
-                 max_discharge_power_w: float = np.inf, max_charge_power_w: float = np.inf,
-                 v_min: float = 0.0, v_max: float = np.inf, mass_kg: float | None = None,
-                 n_series: int = 1, n_parallel: int = 1):
+    def __init__(
+        self,
+        name: str,
+        capacity_ah: float,
+        soc_points: ArrayLike,
+        ocv_v: ArrayLike,
+        r_discharge_ohm: ArrayLike,
+        r_charge_ohm: ArrayLike,
+        *,
+        coulombic_efficiency: float = 1.0,
+        soc_min: float = 0.0,
+        soc_max: float = 1.0,
+        max_discharge_current_a: float = np.inf,
+        max_charge_current_a: float = np.inf,
+        max_discharge_power_w: float = np.inf,
+        max_charge_power_w: float = np.inf,
+        v_min: float = 0.0,
+        v_max: float = np.inf,
+        mass_kg: float | None = None,
+        n_series: int = 1,
+        n_parallel: int = 1,
+    ):
         where = f"battery '{name}'"
         self.name = str(name)
         self.capacity_ah = as_float(where, "capacity_ah", capacity_ah, positive=True)
         self.soc_points = as_axis(where, "soc_points", soc_points)
         if self.soc_points[0] < 0 or self.soc_points[-1] > 1:
-            raise ParameterError(f"{where}: soc_points must lie in [0, 1], got "
-                                 f"{self.soc_points[0]:g}..{self.soc_points[-1]:g}")
+            raise ParameterError(
+                f"{where}: soc_points must lie in [0, 1], got "
+                f"{self.soc_points[0]:g}..{self.soc_points[-1]:g}"
+            )
         self.ocv_table = as_table(where, "ocv_v", ocv_v, self.soc_points.shape)
         if np.any(self.ocv_table <= 0):
             raise ParameterError(f"{where}: ocv_v must be > 0, got {self.ocv_table.min():g}")
-        self.r_dis_table = _soc_profile(where, "r_discharge_ohm", self.soc_points,
-                                        r_discharge_ohm)
+        self.r_dis_table = _soc_profile(where, "r_discharge_ohm", self.soc_points, r_discharge_ohm)
         self.r_chg_table = _soc_profile(where, "r_charge_ohm", self.soc_points, r_charge_ohm)
-        self.coulombic_efficiency = as_float(where, "coulombic_efficiency",
-                                             coulombic_efficiency, positive=True)
+        self.coulombic_efficiency = as_float(
+            where, "coulombic_efficiency", coulombic_efficiency, positive=True
+        )
         if self.coulombic_efficiency > 1:
-            raise ParameterError(f"{where}: coulombic_efficiency must be in (0, 1], got "
-                                 f"{self.coulombic_efficiency:g}")
+            raise ParameterError(
+                f"{where}: coulombic_efficiency must be in (0, 1], got "
+                f"{self.coulombic_efficiency:g}"
+            )
         self.soc_min = as_float(where, "soc_min", soc_min)
         self.soc_max = as_float(where, "soc_max", soc_max)
         if not 0.0 <= self.soc_min < self.soc_max <= 1.0:
-            raise ParameterError(f"{where}: need 0 <= soc_min < soc_max <= 1, got "
-                                 f"soc_min={self.soc_min:g}, soc_max={self.soc_max:g}")
+            raise ParameterError(
+                f"{where}: need 0 <= soc_min < soc_max <= 1, got "
+                f"soc_min={self.soc_min:g}, soc_max={self.soc_max:g}"
+            )
         lim = {}
-        for key, value in (("max_discharge_current_a", max_discharge_current_a),
-                           ("max_charge_current_a", max_charge_current_a),
-                           ("max_discharge_power_w", max_discharge_power_w),
-                           ("max_charge_power_w", max_charge_power_w)):
+        for key, value in (
+            ("max_discharge_current_a", max_discharge_current_a),
+            ("max_charge_current_a", max_charge_current_a),
+            ("max_discharge_power_w", max_discharge_power_w),
+            ("max_charge_power_w", max_charge_power_w),
+        ):
             lim[key] = as_float(where, key, value, positive=True, finite=False)
         self.max_discharge_current_a = lim["max_discharge_current_a"]
         self.max_charge_current_a = lim["max_charge_current_a"]
@@ -156,20 +185,33 @@ class Battery:
         self.v_min = as_float(where, "v_min", v_min, nonnegative=True)
         self.v_max = as_float(where, "v_max", v_max, positive=True, finite=False)
         if self.v_max <= self.v_min:
-            raise ParameterError(f"{where}: v_max must exceed v_min, got {self.v_max:g} <= "
-                                 f"{self.v_min:g}")
-        self.mass_kg = None if mass_kg is None else as_float(where, "mass_kg", mass_kg,
-                                                             positive=True)
+            raise ParameterError(
+                f"{where}: v_max must exceed v_min, got {self.v_max:g} <= {self.v_min:g}"
+            )
+        self.mass_kg = (
+            None if mass_kg is None else as_float(where, "mass_kg", mass_kg, positive=True)
+        )
         self.n_series = int(n_series)
         self.n_parallel = int(n_parallel)
 
     @classmethod
-    def from_cells(cls, name: str, n_series: int, n_parallel: int, cell_capacity_ah: float,
-                   soc_points: ArrayLike, cell_ocv_v: ArrayLike,
-                   cell_r_discharge_ohm: ArrayLike, cell_r_charge_ohm: ArrayLike, *,
-                   cell_v_min: float = 0.0, cell_v_max: float = np.inf,
-                   cell_max_discharge_current_a: float = np.inf,
-                   cell_max_charge_current_a: float = np.inf, **kwargs: Any) -> Battery:
+    def from_cells(
+        cls,
+        name: str,
+        n_series: int,
+        n_parallel: int,
+        cell_capacity_ah: float,
+        soc_points: ArrayLike,
+        cell_ocv_v: ArrayLike,
+        cell_r_discharge_ohm: ArrayLike,
+        cell_r_charge_ohm: ArrayLike,
+        *,
+        cell_v_min: float = 0.0,
+        cell_v_max: float = np.inf,
+        cell_max_discharge_current_a: float = np.inf,
+        cell_max_charge_current_a: float = np.inf,
+        **kwargs: Any,
+    ) -> Battery:
         """Pack of ``n_series`` x ``n_parallel`` identical cells.
 
         ``Q = n_p Q_cell``, ``OCV = n_s OCV_cell``, ``R = (n_s / n_p) R_cell``,
@@ -205,15 +247,21 @@ class Battery:
         ns, npar = int(n_series), int(n_parallel)
         scale_r = ns / npar
         soc = np.asarray(soc_points, dtype=float)
-        return cls(name, as_float(where, "cell_capacity_ah", cell_capacity_ah,
-                                  positive=True) * npar,
-                   soc, ns * np.asarray(cell_ocv_v, dtype=float),
-                   scale_r * np.asarray(cell_r_discharge_ohm, dtype=float),
-                   scale_r * np.asarray(cell_r_charge_ohm, dtype=float),
-                   max_discharge_current_a=npar * cell_max_discharge_current_a,
-                   max_charge_current_a=npar * cell_max_charge_current_a,
-                   v_min=ns * cell_v_min, v_max=ns * cell_v_max, n_series=ns, n_parallel=npar,
-                   **kwargs)
+        return cls(
+            name,
+            as_float(where, "cell_capacity_ah", cell_capacity_ah, positive=True) * npar,
+            soc,
+            ns * np.asarray(cell_ocv_v, dtype=float),
+            scale_r * np.asarray(cell_r_discharge_ohm, dtype=float),
+            scale_r * np.asarray(cell_r_charge_ohm, dtype=float),
+            max_discharge_current_a=npar * cell_max_discharge_current_a,
+            max_charge_current_a=npar * cell_max_charge_current_a,
+            v_min=ns * cell_v_min,
+            v_max=ns * cell_v_max,
+            n_series=ns,
+            n_parallel=npar,
+            **kwargs,
+        )
 
     # --- tables ------------------------------------------------------------------------------
     def ocv(self, soc: ArrayLike) -> NDArray[np.float64]:
@@ -255,8 +303,11 @@ class Battery:
         soc, i = np.broadcast_arrays(np.asarray(soc, float), np.asarray(current_a, float))
         return self.ocv(soc) - self.resistance(soc, i) * i
 
-    def current(self, soc: ArrayLike, power_w: ArrayLike,
-                ) -> tuple[NDArray[np.float64], NDArray[np.bool_]]:
+    def current(
+        self,
+        soc: ArrayLike,
+        power_w: ArrayLike,
+    ) -> tuple[NDArray[np.float64], NDArray[np.bool_]]:
         """Current for a terminal power.
 
         Parameters
@@ -277,28 +328,48 @@ class Battery:
         # SOC axis is much smaller than the SOC x power product; the step itself is
         # drivelines.components.battery_step.current (one implementation for every consumer)
         soc = np.asarray(soc, float)
-        i, ok = battery_step.current(soc, self.ocv(soc), self.r_discharge(soc),
-                                     self.r_charge(soc), np.asarray(power_w, float),
-                                     self.kernel_limits())
+        i, ok = battery_step.current(
+            soc,
+            self.ocv(soc),
+            self.r_discharge(soc),
+            self.r_charge(soc),
+            np.asarray(power_w, float),
+            self.kernel_limits(),
+        )
         shape = np.broadcast_shapes(soc.shape, np.shape(power_w))
         return np.broadcast_to(i, shape).copy(), np.broadcast_to(ok, shape).copy()
 
     def kernel_limits(self) -> NDArray[np.float64]:
         """Limits in the layout of :mod:`~drivelines.components.battery_step`:
         ``(i_dis, i_chg, p_dis, p_chg, v_min, v_max, tol)`` (A, A, W, W, V, V, -)."""
-        return np.array([self.max_discharge_current_a, self.max_charge_current_a,
-                         self.max_discharge_power_w, self.max_charge_power_w, self.v_min,
-                         self.v_max, _TOL], float)
+        return np.array(
+            [
+                self.max_discharge_current_a,
+                self.max_charge_current_a,
+                self.max_discharge_power_w,
+                self.max_charge_power_w,
+                self.v_min,
+                self.v_max,
+                _TOL,
+            ],
+            float,
+        )
 
     def soc_derivative(self, current_a: ArrayLike) -> NDArray[np.float64]:
         """``d soc / dt`` in 1/s for a current (coulombic efficiency on charge only)."""
-        return battery_step.soc_rate(np.asarray(current_a, dtype=float),
-                                     self.coulombic_efficiency, self.capacity_ah)
+        return battery_step.soc_rate(
+            np.asarray(current_a, dtype=float), self.coulombic_efficiency, self.capacity_ah
+        )
 
-    def advance(self, soc: ArrayLike, p_apu_w: ArrayLike, demand_w: ArrayLike,
-                dt_s: ArrayLike, soc_min: float, soc_max: float,
-                ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.bool_],
-                           NDArray[np.float64]]:
+    def advance(
+        self,
+        soc: ArrayLike,
+        p_apu_w: ArrayLike,
+        demand_w: ArrayLike,
+        dt_s: ArrayLike,
+        soc_min: float,
+        soc_max: float,
+    ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.bool_], NDArray[np.float64]]:
         """The energy-management step (:func:`battery_step.advance`), broadcast.
 
         Parameters
@@ -320,17 +391,30 @@ class Battery:
             ``spilled_soc`` is the charge sent to the friction brakes, in SOC units.
         """
         soc = np.asarray(soc, float)
-        out = battery_step.advance(soc, self.ocv(soc), self.r_discharge(soc), self.r_charge(soc),
-                                   np.asarray(p_apu_w, float), np.asarray(demand_w, float),
-                                   np.asarray(dt_s, float), self.kernel_limits(),
-                                   self.coulombic_efficiency, self.capacity_ah,
-                                   float(soc_min), float(soc_max))
+        out = battery_step.advance(
+            soc,
+            self.ocv(soc),
+            self.r_discharge(soc),
+            self.r_charge(soc),
+            np.asarray(p_apu_w, float),
+            np.asarray(demand_w, float),
+            np.asarray(dt_s, float),
+            self.kernel_limits(),
+            self.coulombic_efficiency,
+            self.capacity_ah,
+            float(soc_min),
+            float(soc_max),
+        )
         shape = np.broadcast_shapes(*(np.shape(a) for a in (soc, p_apu_w, demand_w, dt_s)))
         soc_next, p_batt, feasible, spilled = (np.broadcast_to(a, shape).copy() for a in out)
         return soc_next, p_batt, feasible, spilled
 
-    def step(self, soc: ArrayLike, power_w: ArrayLike, dt_s: ArrayLike,
-             ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.bool_]]:
+    def step(
+        self,
+        soc: ArrayLike,
+        power_w: ArrayLike,
+        dt_s: ArrayLike,
+    ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.bool_]]:
         """Advance the SOC by one time step at constant terminal power.
 
         Parameters
@@ -353,8 +437,7 @@ class Battery:
         """
         dt = np.asarray(dt_s, dtype=float)
         if np.any(~(dt > 0)):
-            raise ParameterError(f"battery '{self.name}': dt_s must be > 0, got "
-                                 f"{np.min(dt):g}")
+            raise ParameterError(f"battery '{self.name}': dt_s must be > 0, got {np.min(dt):g}")
         soc = np.asarray(soc, dtype=float)
         i, ok = self.current(soc, power_w)
         soc_next = soc + self.soc_derivative(i) * dt
@@ -368,8 +451,11 @@ class Battery:
         i_v = np.where(r > 0, (ocv - self.v_min) / np.maximum(r, 1e-300), np.inf)
         i_mp = np.where(r > 0, ocv / (2.0 * np.maximum(r, 1e-300)), np.inf)
         i = np.minimum(np.minimum(i_v, i_mp), self.max_discharge_current_a)
-        p = np.where(np.isfinite(i), (ocv - r * np.where(np.isfinite(i), i, 0.0))
-                     * np.where(np.isfinite(i), i, 0.0), np.inf)
+        p = np.where(
+            np.isfinite(i),
+            (ocv - r * np.where(np.isfinite(i), i, 0.0)) * np.where(np.isfinite(i), i, 0.0),
+            np.inf,
+        )
         return np.maximum(np.minimum(p, self.max_discharge_power_w), 0.0)
 
     def max_charge_power(self, soc: ArrayLike) -> NDArray[np.float64]:
@@ -383,13 +469,16 @@ class Battery:
         return np.maximum(np.minimum(p, self.max_charge_power_w), 0.0)
 
     def __repr__(self) -> str:
-        return (f"Battery('{self.name}', {self.n_series}s{self.n_parallel}p, "
-                f"{self.capacity_ah:g} Ah, {self.nominal_voltage_v:.1f} V, "
-                f"{self.energy_wh(0.0, 1.0) / 1000:.2f} kWh)")
+        return (
+            f"Battery('{self.name}', {self.n_series}s{self.n_parallel}p, "
+            f"{self.capacity_ah:g} Ah, {self.nominal_voltage_v:.1f} V, "
+            f"{self.energy_wh(0.0, 1.0) / 1000:.2f} kWh)"
+        )
 
 
-def spark_ev_battery(capacity_ah: float = 60.0, coulombic_efficiency: float = 0.95,
-                     cell_v_min: float = 2.5) -> Battery:
+def spark_ev_battery(
+    capacity_ah: float = 60.0, coulombic_efficiency: float = 0.95, cell_v_min: float = 2.5
+) -> Battery:
     """Pack of the 2015 Chevrolet Spark EV (thesis §2.5.2, Table A.6; FASTSim 2016 record).
 
     192 LG Chem cells as 96s2p, 3.7 V nominal (355.2 V), 52 Ah rated (18.4 kWh) and 60 Ah as
@@ -429,19 +518,30 @@ def spark_ev_battery(capacity_ah: float = 60.0, coulombic_efficiency: float = 0.
     cell_ocv = interp1(grid, NMC_OCV_SOC, NMC_OCV_V)
     r_cell_mid = spark_ev_cell_resistance_ohm()
     return Battery.from_cells(
-        "spark_ev", n_s, n_p, cap / n_p, grid, cell_ocv,
-        r_cell_mid * interp1(grid, soc, shape_dis), r_cell_mid * interp1(grid, soc, shape_chg),
-        cell_v_min=as_float(where, "cell_v_min", cell_v_min, positive=True), cell_v_max=4.15,
+        "spark_ev",
+        n_s,
+        n_p,
+        cap / n_p,
+        grid,
+        cell_ocv,
+        r_cell_mid * interp1(grid, soc, shape_dis),
+        r_cell_mid * interp1(grid, soc, shape_chg),
+        cell_v_min=as_float(where, "cell_v_min", cell_v_min, positive=True),
+        cell_v_max=4.15,
         cell_max_discharge_current_a=SPARK_EV_MAX_POWER_W / (n_s * 3.0) / n_p,
         cell_max_charge_current_a=SPARK_EV_MAX_POWER_W / (n_s * 3.0) / n_p,
-        coulombic_efficiency=coulombic_efficiency, soc_min=0.03, soc_max=0.98,
-        max_discharge_power_w=SPARK_EV_MAX_POWER_W, max_charge_power_w=SPARK_EV_MAX_POWER_W,
-        mass_kg=215.0)
+        coulombic_efficiency=coulombic_efficiency,
+        soc_min=0.03,
+        soc_max=0.98,
+        max_discharge_power_w=SPARK_EV_MAX_POWER_W,
+        max_charge_power_w=SPARK_EV_MAX_POWER_W,
+        mass_kg=215.0,
+    )
 
 
-def spark_ev_cell_resistance_ohm(round_trip_efficiency: float = 0.97,
-                                 reference_current_a: float = 52.0,
-                                 soc_ref: float = 0.5) -> float:
+def spark_ev_cell_resistance_ohm(
+    round_trip_efficiency: float = 0.97, reference_current_a: float = 52.0, soc_ref: float = 0.5
+) -> float:
     """Cell resistance giving a round-trip efficiency at a reference pack current.
 
     For equal charge and discharge resistance ``R`` and pack OCV ``V`` at ``soc_ref``, a
@@ -463,10 +563,15 @@ def spark_ev_cell_resistance_ohm(round_trip_efficiency: float = 0.97,
     float
         Cell resistance, ohm (pack resistance is ``96/2`` times larger).
     """
-    eta = as_float("spark_ev_cell_resistance_ohm", "round_trip_efficiency",
-                   round_trip_efficiency, positive=True)
-    i = as_float("spark_ev_cell_resistance_ohm", "reference_current_a", reference_current_a,
-                 positive=True)
+    eta = as_float(
+        "spark_ev_cell_resistance_ohm",
+        "round_trip_efficiency",
+        round_trip_efficiency,
+        positive=True,
+    )
+    i = as_float(
+        "spark_ev_cell_resistance_ohm", "reference_current_a", reference_current_a, positive=True
+    )
     v_pack = 96.0 * float(interp1(soc_ref, NMC_OCV_SOC, NMC_OCV_V))
     r_pack = v_pack * (1.0 - eta) / (i * (1.0 + eta))
     return r_pack * 2.0 / 96.0

@@ -103,24 +103,31 @@ class TorqueLimit:
         Additional power cap, W (``T <= P / w``); ``inf`` for none.
     """
 
-    def __init__(self, speed_radps: ArrayLike, torque_nm: ArrayLike, max_speed_radps: float,
-                 max_power_w: float = np.inf):
+    def __init__(
+        self,
+        speed_radps: ArrayLike,
+        torque_nm: ArrayLike,
+        max_speed_radps: float,
+        max_power_w: float = np.inf,
+    ):
         where = "TorqueLimit"
         self.speed_radps = as_axis(where, "speed_radps", speed_radps)
         self.torque_nm = as_table(where, "torque_nm", torque_nm, self.speed_radps.shape)
         if self.speed_radps[0] < 0:
-            raise ParameterError(f"{where}: speed_radps must start at >= 0, got "
-                                 f"{self.speed_radps[0]:g}")
+            raise ParameterError(
+                f"{where}: speed_radps must start at >= 0, got {self.speed_radps[0]:g}"
+            )
         if np.any(self.torque_nm < 0):
-            raise ParameterError(f"{where}: torque_nm must be >= 0 (a magnitude), got "
-                                 f"{self.torque_nm.min():g}")
+            raise ParameterError(
+                f"{where}: torque_nm must be >= 0 (a magnitude), got {self.torque_nm.min():g}"
+            )
         self.max_speed_radps = as_float(where, "max_speed_radps", max_speed_radps, positive=True)
-        self.max_power_w = as_float(where, "max_power_w", max_power_w, positive=True,
-                                    finite=False)
+        self.max_power_w = as_float(where, "max_power_w", max_power_w, positive=True, finite=False)
 
     @classmethod
-    def constant_power(cls, max_torque_nm: float, max_power_w: float,
-                       max_speed_radps: float) -> TorqueLimit:
+    def constant_power(
+        cls, max_torque_nm: float, max_power_w: float, max_speed_radps: float
+    ) -> TorqueLimit:
         """Constant torque ``max_torque_nm`` up to base speed ``P/T``, constant power above.
 
         Parameters
@@ -138,13 +145,15 @@ class TorqueLimit:
         """
         t = as_float("TorqueLimit.constant_power", "max_torque_nm", max_torque_nm, positive=True)
         p = as_float("TorqueLimit.constant_power", "max_power_w", max_power_w, positive=True)
-        w = as_float("TorqueLimit.constant_power", "max_speed_radps", max_speed_radps,
-                     positive=True)
+        w = as_float(
+            "TorqueLimit.constant_power", "max_speed_radps", max_speed_radps, positive=True
+        )
         return cls([0.0, w], [t, t], w, max_power_w=p)
 
     @classmethod
-    def table(cls, speed_radps: ArrayLike, torque_nm: ArrayLike,
-              max_speed_radps: float | None = None) -> TorqueLimit:
+    def table(
+        cls, speed_radps: ArrayLike, torque_nm: ArrayLike, max_speed_radps: float | None = None
+    ) -> TorqueLimit:
         """Piecewise-linear torque limit; max speed defaults to the last breakpoint."""
         speed = np.asarray(speed_radps, dtype=float)
         w = float(speed[-1]) if max_speed_radps is None and speed.size else max_speed_radps
@@ -163,8 +172,7 @@ class TorqueLimit:
         t = interp1(w, self.speed_radps, self.torque_nm)
         if np.isfinite(self.max_power_w):
             with np.errstate(divide="ignore"):
-                t = np.minimum(t, np.where(w > 0, self.max_power_w / np.maximum(w, 1e-300),
-                                           np.inf))
+                t = np.minimum(t, np.where(w > 0, self.max_power_w / np.maximum(w, 1e-300), np.inf))
         return np.where((w < 0) | (w > self.max_speed_radps * (1 + _TORQUE_TOL)), 0.0, t)
 
 
@@ -174,19 +182,22 @@ class TorqueLimit:
 class EfficiencyModel(Protocol):
     """Interface of a machine efficiency model ("map type")."""
 
-    def electrical_power(self, speed_radps: NDArray[np.float64],
-                         torque_nm: NDArray[np.float64]) -> NDArray[np.float64]:
+    def electrical_power(
+        self, speed_radps: NDArray[np.float64], torque_nm: NDArray[np.float64]
+    ) -> NDArray[np.float64]:
         """DC power drawn (W; negative when generating) at the given operating points."""
         ...
 
-    def efficiency(self, speed_radps: NDArray[np.float64],
-                   torque_nm: NDArray[np.float64]) -> NDArray[np.float64]:
+    def efficiency(
+        self, speed_radps: NDArray[np.float64], torque_nm: NDArray[np.float64]
+    ) -> NDArray[np.float64]:
         """Energy-conversion efficiency in [0, 1] in the direction of power flow."""
         ...
 
 
-def _efficiency_from_powers(p_mech: NDArray[np.float64],
-                            p_elec: NDArray[np.float64]) -> NDArray[np.float64]:
+def _efficiency_from_powers(
+    p_mech: NDArray[np.float64], p_elec: NDArray[np.float64]
+) -> NDArray[np.float64]:
     """``P_mech/P_elec`` motoring, ``P_elec/P_mech`` generating, 0 where undefined."""
     out = np.zeros(np.broadcast(p_mech, p_elec).shape)
     motoring = (p_mech > 0) & (p_elec > 0)
@@ -221,12 +232,15 @@ class EfficiencyTable:
         where = "EfficiencyTable"
         self.speed_radps = as_axis(where, "speed_radps", speed_radps)
         self.torque_nm = as_axis(where, "torque_nm", torque_nm)
-        self.table = as_table(where, "efficiency", efficiency,
-                              (self.speed_radps.size, self.torque_nm.size))
+        self.table = as_table(
+            where, "efficiency", efficiency, (self.speed_radps.size, self.torque_nm.size)
+        )
         if np.any(self.table <= 0) or np.any(self.table > 1):
             bad = self.table[(self.table <= 0) | (self.table > 1)][0]
-            raise ParameterError(f"{where}: efficiency values must be in (0, 1], got {bad:g} "
-                                 f"(use a small positive value such as 0.05 at zero torque)")
+            raise ParameterError(
+                f"{where}: efficiency values must be in (0, 1], got {bad:g} "
+                f"(use a small positive value such as 0.05 at zero torque)"
+            )
         self.symmetric = bool(self.torque_nm[0] >= 0)
 
     def efficiency(self, speed_radps: ArrayLike, torque_nm: ArrayLike) -> NDArray[np.float64]:
@@ -276,8 +290,9 @@ class LossModel:
         w, t = np.broadcast_arrays(np.asarray(speed_radps, float), np.asarray(torque_nm, float))
         aw = np.abs(w)
         energised = (w != 0) | (t != 0)
-        return self.k_c * t**2 + self.k_i * aw + self.k_w * aw**3 + np.where(energised,
-                                                                           self.c0, 0.0)
+        return (
+            self.k_c * t**2 + self.k_i * aw + self.k_w * aw**3 + np.where(energised, self.c0, 0.0)
+        )
 
     def electrical_power(self, speed_radps: ArrayLike, torque_nm: ArrayLike) -> NDArray[np.float64]:
         """DC power in W: ``P_mech + P_loss``."""
@@ -319,28 +334,43 @@ class ElectricMachine:
     (True, [True, True])
     """
 
-    def __init__(self, name: str, motor_limit: TorqueLimit, efficiency_model: EfficiencyModel,
-                 generator_limit: TorqueLimit | None = None, inertia_kgm2: float = 0.0,
-                 mass_kg: float | None = None):
+    def __init__(
+        self,
+        name: str,
+        motor_limit: TorqueLimit,
+        efficiency_model: EfficiencyModel,
+        generator_limit: TorqueLimit | None = None,
+        inertia_kgm2: float = 0.0,
+        mass_kg: float | None = None,
+    ):
         if not isinstance(motor_limit, TorqueLimit):
-            raise ParameterError(f"electric machine '{name}': motor_limit must be a TorqueLimit, "
-                                 f"got {type(motor_limit).__name__}")
+            raise ParameterError(
+                f"electric machine '{name}': motor_limit must be a TorqueLimit, "
+                f"got {type(motor_limit).__name__}"
+            )
         if generator_limit is not None and not isinstance(generator_limit, TorqueLimit):
-            raise ParameterError(f"electric machine '{name}': generator_limit must be a "
-                                 f"TorqueLimit, got {type(generator_limit).__name__}")
+            raise ParameterError(
+                f"electric machine '{name}': generator_limit must be a "
+                f"TorqueLimit, got {type(generator_limit).__name__}"
+            )
         for attr in ("electrical_power", "efficiency"):
             if not callable(getattr(efficiency_model, attr, None)):
-                raise ParameterError(f"electric machine '{name}': efficiency_model has no "
-                                     f"{attr}() method, got {type(efficiency_model).__name__}")
+                raise ParameterError(
+                    f"electric machine '{name}': efficiency_model has no "
+                    f"{attr}() method, got {type(efficiency_model).__name__}"
+                )
         self.name = str(name)
         self.motor_limit = motor_limit
         self.generator_limit = generator_limit if generator_limit is not None else motor_limit
         self.efficiency_model = efficiency_model
-        self.inertia_kgm2 = as_float(f"electric machine '{name}'", "inertia_kgm2", inertia_kgm2,
-                                     nonnegative=True)
-        self.mass_kg = (None if mass_kg is None
-                        else as_float(f"electric machine '{name}'", "mass_kg", mass_kg,
-                                      positive=True))
+        self.inertia_kgm2 = as_float(
+            f"electric machine '{name}'", "inertia_kgm2", inertia_kgm2, nonnegative=True
+        )
+        self.mass_kg = (
+            None
+            if mass_kg is None
+            else as_float(f"electric machine '{name}'", "mass_kg", mass_kg, positive=True)
+        )
 
     # --- envelope ----------------------------------------------------------------------------
     @property
@@ -361,12 +391,20 @@ class ElectricMachine:
         w, t = np.broadcast_arrays(np.asarray(speed_radps, float), np.asarray(torque_nm, float))
         tol = _TORQUE_TOL * (1.0 + np.abs(t))
         in_speed = (w >= 0) & (w <= self.max_speed_radps * (1 + _TORQUE_TOL))
-        return (in_speed & (t <= self.max_torque(w) + tol) & (t >= self.min_torque(w) - tol)
-                & np.isfinite(w) & np.isfinite(t))
+        return (
+            in_speed
+            & (t <= self.max_torque(w) + tol)
+            & (t >= self.min_torque(w) - tol)
+            & np.isfinite(w)
+            & np.isfinite(t)
+        )
 
     # --- evaluation --------------------------------------------------------------------------
-    def electrical_power(self, speed_radps: ArrayLike, torque_nm: ArrayLike,
-                         ) -> tuple[NDArray[np.float64], NDArray[np.bool_]]:
+    def electrical_power(
+        self,
+        speed_radps: ArrayLike,
+        torque_nm: ArrayLike,
+    ) -> tuple[NDArray[np.float64], NDArray[np.bool_]]:
         """DC electrical power and feasibility at the operating points.
 
         Parameters
@@ -402,24 +440,36 @@ class ElectricMachine:
         p, _ = self.electrical_power(w, t)
         return p - w * t
 
-    def electrical_power_or_inf(self, speed_radps: ArrayLike,
-                                torque_nm: ArrayLike) -> NDArray[np.float64]:
+    def electrical_power_or_inf(
+        self, speed_radps: ArrayLike, torque_nm: ArrayLike
+    ) -> NDArray[np.float64]:
         """Electrical power with ``+inf`` at infeasible points (a DP cost convenience)."""
         p, ok = self.electrical_power(speed_radps, torque_nm)
         return np.where(ok, p, np.inf)
 
     def __repr__(self) -> str:
-        return (f"ElectricMachine('{self.name}', max_torque={self.max_torque(0.0):.4g} N m, "
-                f"max_speed={self.max_speed_radps * RADPS_TO_RPM:.0f} rpm, "
-                f"model={type(self.efficiency_model).__name__})")
+        return (
+            f"ElectricMachine('{self.name}', max_torque={self.max_torque(0.0):.4g} N m, "
+            f"max_speed={self.max_speed_radps * RADPS_TO_RPM:.0f} rpm, "
+            f"model={type(self.efficiency_model).__name__})"
+        )
 
     # --- constructors ------------------------------------------------------------------------
     @classmethod
-    def from_loss_model(cls, name: str, max_torque_nm: float, max_power_w: float,
-                        max_speed_radps: float, k_c: float, k_i: float, k_w: float, c0: float,
-                        gen_max_torque_nm: float | None = None,
-                        gen_max_power_w: float | None = None,
-                        **kwargs: Any) -> ElectricMachine:
+    def from_loss_model(
+        cls,
+        name: str,
+        max_torque_nm: float,
+        max_power_w: float,
+        max_speed_radps: float,
+        k_c: float,
+        k_i: float,
+        k_w: float,
+        c0: float,
+        gen_max_torque_nm: float | None = None,
+        gen_max_power_w: float | None = None,
+        **kwargs: Any,
+    ) -> ElectricMachine:
         """Machine with a constant-torque/constant-power envelope and a :class:`LossModel`.
 
         Parameters
@@ -444,23 +494,39 @@ class ElectricMachine:
         if gen_max_torque_nm is not None or gen_max_power_w is not None:
             gen = TorqueLimit.constant_power(
                 max_torque_nm if gen_max_torque_nm is None else gen_max_torque_nm,
-                max_power_w if gen_max_power_w is None else gen_max_power_w, max_speed_radps)
+                max_power_w if gen_max_power_w is None else gen_max_power_w,
+                max_speed_radps,
+            )
         return cls(name, motor, LossModel(k_c, k_i, k_w, c0), gen, **kwargs)
 
     @classmethod
-    def from_efficiency_table(cls, name: str, speed_radps: ArrayLike, torque_nm: ArrayLike,
-                              efficiency: ArrayLike, max_torque_nm: float, max_power_w: float,
-                              max_speed_radps: float, **kwargs: Any) -> ElectricMachine:
+    def from_efficiency_table(
+        cls,
+        name: str,
+        speed_radps: ArrayLike,
+        torque_nm: ArrayLike,
+        efficiency: ArrayLike,
+        max_torque_nm: float,
+        max_power_w: float,
+        max_speed_radps: float,
+        **kwargs: Any,
+    ) -> ElectricMachine:
         """Machine with a constant-torque/constant-power envelope and an
         :class:`EfficiencyTable` (arguments as in those classes; SI units)."""
         motor = TorqueLimit.constant_power(max_torque_nm, max_power_w, max_speed_radps)
         return cls(name, motor, EfficiencyTable(speed_radps, torque_nm, efficiency), **kwargs)
 
     @classmethod
-    def from_fastsim_row(cls, row: Mapping[str, Any] | None = None, *,
-                         max_torque_nm: float = 444.0, max_speed_rpm: float = 5000.0,
-                         lookup: str = "fastsim", peak_efficiency: float | None = None,
-                         name: str | None = None) -> ElectricMachine:
+    def from_fastsim_row(
+        cls,
+        row: Mapping[str, Any] | None = None,
+        *,
+        max_torque_nm: float = 444.0,
+        max_speed_rpm: float = 5000.0,
+        lookup: str = "fastsim",
+        peak_efficiency: float | None = None,
+        name: str | None = None,
+    ) -> ElectricMachine:
         """Traction motor from a FASTSim 2.1.5 vehicle record.
 
         FASTSim describes the motor only by its peak output power ``mc_max_kw`` and an
@@ -496,23 +562,33 @@ class ElectricMachine:
         if row is None:
             row = load_vehicle_record("spark_ev_fastsim")
         get = _RowReader(row)
-        mc_max_kw = as_float("ElectricMachine.from_fastsim_row", "mc_max_kw",
-                             get("mc_max_kw", "maxMotorKw"), positive=True)
+        mc_max_kw = as_float(
+            "ElectricMachine.from_fastsim_row",
+            "mc_max_kw",
+            get("mc_max_kw", "maxMotorKw"),
+            positive=True,
+        )
         perc = get("mc_pwr_out_perc", "mcPwrOutPerc")
         perc = FASTSIM_MC_PWR_OUT_PERC if perc is None else np.asarray(perc, dtype=float)
         if perc.shape != FASTSIM_MC_PWR_OUT_PERC.shape:
-            raise ParameterError(f"ElectricMachine.from_fastsim_row: mc_pwr_out_perc must have "
-                                 f"{FASTSIM_MC_PWR_OUT_PERC.size} points like FASTSim's "
-                                 f"large_baseline_eff, got {perc.size}")
+            raise ParameterError(
+                f"ElectricMachine.from_fastsim_row: mc_pwr_out_perc must have "
+                f"{FASTSIM_MC_PWR_OUT_PERC.size} points like FASTSim's "
+                f"large_baseline_eff, got {perc.size}"
+            )
         eff_map = get("mc_eff_map", "mcEffMap")
         if peak_efficiency is None:
             peak_efficiency = get("mc_peak_eff_override", "mcPeakEffOverride")
         eff = fastsim_motor_efficiency_curve(mc_max_kw, eff_map, peak_efficiency)
         model = PowerFractionEfficiency(mc_max_kw * 1000.0, perc, eff, lookup=lookup)
-        limit = TorqueLimit.constant_power(max_torque_nm, mc_max_kw * 1000.0,
-                                           as_float("ElectricMachine.from_fastsim_row",
-                                                    "max_speed_rpm", max_speed_rpm,
-                                                    positive=True) * RPM_TO_RADPS)
+        limit = TorqueLimit.constant_power(
+            max_torque_nm,
+            mc_max_kw * 1000.0,
+            as_float(
+                "ElectricMachine.from_fastsim_row", "max_speed_rpm", max_speed_rpm, positive=True
+            )
+            * RPM_TO_RADPS,
+        )
         label = name or get("Scenario name", "scenario_name") or "fastsim motor"
         return cls(str(label), limit, model)
 
@@ -547,6 +623,10 @@ def apu_generator(max_speed_rpm: float = 11000.0) -> ElectricMachine:
     ElectricMachine
     """
     return ElectricMachine.from_loss_model(
-        "apu_generator", 325.0, 70e3,
+        "apu_generator",
+        325.0,
+        70e3,
         as_float("apu_generator", "max_speed_rpm", max_speed_rpm, positive=True) * RPM_TO_RADPS,
-        mass_kg=50.0, **APU_GENERATOR_LOSSES)
+        mass_kg=50.0,
+        **APU_GENERATOR_LOSSES,
+    )

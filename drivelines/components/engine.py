@@ -70,8 +70,9 @@ _TOL = 1e-9
 # ---------------------------------------------------------------------------------------------
 # conversions
 # ---------------------------------------------------------------------------------------------
-def torque_from_bmep(bmep_bar: ArrayLike, n_cyl: int, v_cyl_m3: float,
-                     n_r: int = 2) -> NDArray[np.float64]:
+def torque_from_bmep(
+    bmep_bar: ArrayLike, n_cyl: int, v_cyl_m3: float, n_r: int = 2
+) -> NDArray[np.float64]:
     """Brake torque from brake mean effective pressure (thesis Eq. 5.1, corrected).
 
     Parameters
@@ -93,27 +94,31 @@ def torque_from_bmep(bmep_bar: ArrayLike, n_cyl: int, v_cyl_m3: float,
     return n_cyl * v_cyl_m3 * np.asarray(bmep_bar, dtype=float) * 1e5 / (2.0 * np.pi * n_r)
 
 
-def bmep_from_torque(torque_nm: ArrayLike, n_cyl: int, v_cyl_m3: float,
-                     n_r: int = 2) -> NDArray[np.float64]:
+def bmep_from_torque(
+    torque_nm: ArrayLike, n_cyl: int, v_cyl_m3: float, n_r: int = 2
+) -> NDArray[np.float64]:
     """Inverse of :func:`torque_from_bmep`: bmep in bar from torque in N m."""
     return np.asarray(torque_nm, dtype=float) * 2.0 * np.pi * n_r / (n_cyl * v_cyl_m3 * 1e5)
 
 
-def efficiency_from_bsfc(bsfc_g_per_kwh: ArrayLike,
-                         q_lhv_j_per_kg: float = Q_LHV_GASOLINE_J_PER_KG) -> NDArray[np.float64]:
+def efficiency_from_bsfc(
+    bsfc_g_per_kwh: ArrayLike, q_lhv_j_per_kg: float = Q_LHV_GASOLINE_J_PER_KG
+) -> NDArray[np.float64]:
     """Brake efficiency ``eta = 3.6e9 / (BSFC [g/kWh] * Q_LHV [J/kg])`` (0 for infinite BSFC)."""
     b = np.asarray(bsfc_g_per_kwh, dtype=float)
     with np.errstate(divide="ignore"):
         return np.where(np.isfinite(b) & (b > 0), J_PER_KWH * 1000.0 / (b * q_lhv_j_per_kg), 0.0)
 
 
-def bsfc_from_efficiency(efficiency: ArrayLike,
-                         q_lhv_j_per_kg: float = Q_LHV_GASOLINE_J_PER_KG) -> NDArray[np.float64]:
+def bsfc_from_efficiency(
+    efficiency: ArrayLike, q_lhv_j_per_kg: float = Q_LHV_GASOLINE_J_PER_KG
+) -> NDArray[np.float64]:
     """BSFC in g/kWh from brake efficiency (``inf`` where the efficiency is <= 0)."""
     e = np.asarray(efficiency, dtype=float)
     with np.errstate(divide="ignore"):
-        return np.where(e > 0, J_PER_KWH * 1000.0 / (np.maximum(e, 1e-300) * q_lhv_j_per_kg),
-                        np.inf)
+        return np.where(
+            e > 0, J_PER_KWH * 1000.0 / (np.maximum(e, 1e-300) * q_lhv_j_per_kg), np.inf
+        )
 
 
 # ---------------------------------------------------------------------------------------------
@@ -122,8 +127,12 @@ def bsfc_from_efficiency(efficiency: ArrayLike,
 class FuelModel(Protocol):
     """Fuel-consumption model: fuel mass rate from speed and torque."""
 
-    def fuel_rate_g_per_s(self, speed_radps: NDArray[np.float64], torque_nm: NDArray[np.float64],
-                          q_lhv_j_per_kg: float) -> NDArray[np.float64]:
+    def fuel_rate_g_per_s(
+        self,
+        speed_radps: NDArray[np.float64],
+        torque_nm: NDArray[np.float64],
+        q_lhv_j_per_kg: float,
+    ) -> NDArray[np.float64]:
         """Fuel mass rate in g/s (>= 0, finite) at the operating points."""
         ...
 
@@ -150,18 +159,22 @@ class BsfcTable:
         where = "BsfcTable"
         self.speed_radps = as_axis(where, "speed_radps", speed_radps)
         self.torque_nm = as_axis(where, "torque_nm", torque_nm)
-        self.bsfc = as_table(where, "bsfc_g_per_kwh", bsfc_g_per_kwh,
-                             (self.speed_radps.size, self.torque_nm.size))
+        self.bsfc = as_table(
+            where, "bsfc_g_per_kwh", bsfc_g_per_kwh, (self.speed_radps.size, self.torque_nm.size)
+        )
         if np.any(self.bsfc <= 0):
-            raise ParameterError(f"{where}: bsfc_g_per_kwh must be > 0, got "
-                                 f"{self.bsfc.min():g}")
+            raise ParameterError(f"{where}: bsfc_g_per_kwh must be > 0, got {self.bsfc.min():g}")
 
     def bsfc_g_per_kwh(self, speed_radps: ArrayLike, torque_nm: ArrayLike) -> NDArray[np.float64]:
         """Interpolated BSFC, g/kWh."""
         return bilinear(speed_radps, torque_nm, self.speed_radps, self.torque_nm, self.bsfc)
 
-    def fuel_rate_g_per_s(self, speed_radps: ArrayLike, torque_nm: ArrayLike,
-                          q_lhv_j_per_kg: float = Q_LHV_GASOLINE_J_PER_KG) -> NDArray[np.float64]:
+    def fuel_rate_g_per_s(
+        self,
+        speed_radps: ArrayLike,
+        torque_nm: ArrayLike,
+        q_lhv_j_per_kg: float = Q_LHV_GASOLINE_J_PER_KG,
+    ) -> NDArray[np.float64]:
         """Fuel rate ``BSFC * max(P, 0) / 3.6e6`` in g/s."""
         w, t = np.broadcast_arrays(np.asarray(speed_radps, float), np.asarray(torque_nm, float))
         power = np.maximum(w * t, 0.0)
@@ -210,29 +223,46 @@ class WillansFuelModel:
         Full-load enrichment onset (load fraction) and efficiency penalty at WOT.
     """
 
-    def __init__(self, n_cyl: int, v_cyl_m3: float, n_r: int, stroke_m: float,
-                 wot_speed_radps: ArrayLike, wot_torque_nm: ArrayLike, *, e_max: float,
-                 n_opt_radps: float, k_n: float, friction_bar: tuple[float, float, float, float],
-                 k_pmax: float, k_p_bar: float, x_en: float, k_en: float):
+    def __init__(
+        self,
+        n_cyl: int,
+        v_cyl_m3: float,
+        n_r: int,
+        stroke_m: float,
+        wot_speed_radps: ArrayLike,
+        wot_torque_nm: ArrayLike,
+        *,
+        e_max: float,
+        n_opt_radps: float,
+        k_n: float,
+        friction_bar: tuple[float, float, float, float],
+        k_pmax: float,
+        k_p_bar: float,
+        x_en: float,
+        k_en: float,
+    ):
         where = "WillansFuelModel"
         self.n_cyl = int(n_cyl)
         self.v_cyl_m3 = as_float(where, "v_cyl_m3", v_cyl_m3, positive=True)
         self.n_r = int(n_r)
         self.stroke_m = as_float(where, "stroke_m", stroke_m, positive=True)
         self.wot_speed_radps = as_axis(where, "wot_speed_radps", wot_speed_radps)
-        self.wot_torque_nm = as_table(where, "wot_torque_nm", wot_torque_nm,
-                                      self.wot_speed_radps.shape)
+        self.wot_torque_nm = as_table(
+            where, "wot_torque_nm", wot_torque_nm, self.wot_speed_radps.shape
+        )
         self.e_max = as_float(where, "e_max", e_max, positive=True)
         if self.e_max >= 1:
             raise ParameterError(f"{where}: e_max must be < 1, got {self.e_max:g}")
         self.n_opt_radps = as_float(where, "n_opt_radps", n_opt_radps, positive=True)
         self.k_n = as_float(where, "k_n", k_n, nonnegative=True)
         if len(friction_bar) != 4:
-            raise ParameterError(f"{where}: friction_bar must be (A, B, C, D), got "
-                                 f"{len(friction_bar)} values")
+            raise ParameterError(
+                f"{where}: friction_bar must be (A, B, C, D), got {len(friction_bar)} values"
+            )
         self.a_bar, self.b, self.c_bar, self.d_bar = (
             as_float(where, n, v, nonnegative=True)
-            for n, v in zip(("A", "B", "C", "D"), friction_bar))
+            for n, v in zip(("A", "B", "C", "D"), friction_bar)
+        )
         self.k_pmax = as_float(where, "k_pmax", k_pmax, nonnegative=True)
         if self.b * self.k_pmax >= 1:
             raise ParameterError(f"{where}: B*k_pmax must be < 1, got {self.b * self.k_pmax:g}")
@@ -252,7 +282,9 @@ class WillansFuelModel:
     def _bmep_bar(self, torque_nm: NDArray[np.float64]) -> NDArray[np.float64]:
         return bmep_from_torque(torque_nm, self.n_cyl, self.v_cyl_m3, self.n_r)
 
-    def breakdown(self, speed_radps: ArrayLike, torque_nm: ArrayLike) -> dict[str, NDArray[np.float64]]:
+    def breakdown(
+        self, speed_radps: ArrayLike, torque_nm: ArrayLike
+    ) -> dict[str, NDArray[np.float64]]:
         """Mean effective pressures (bar) and efficiencies at the operating points.
 
         Returns
@@ -283,11 +315,24 @@ class WillansFuelModel:
         p_mp = np.maximum(self.k_p_bar * (1.0 - load), 0.0)
         eta = np.zeros_like(p_me)
         np.divide(p_me, p_mphi, out=eta, where=(p_me > 0) & (p_mphi > 0))
-        return {"p_me": p_me, "p_mi": p_mi, "p_mf": p_mf, "p_mp": p_mp, "p_mphi": p_mphi,
-                "c_m": c_m, "load": load, "e": e, "eta": eta}
+        return {
+            "p_me": p_me,
+            "p_mi": p_mi,
+            "p_mf": p_mf,
+            "p_mp": p_mp,
+            "p_mphi": p_mphi,
+            "c_m": c_m,
+            "load": load,
+            "e": e,
+            "eta": eta,
+        }
 
-    def fuel_rate_g_per_s(self, speed_radps: ArrayLike, torque_nm: ArrayLike,
-                          q_lhv_j_per_kg: float = Q_LHV_GASOLINE_J_PER_KG) -> NDArray[np.float64]:
+    def fuel_rate_g_per_s(
+        self,
+        speed_radps: ArrayLike,
+        torque_nm: ArrayLike,
+        q_lhv_j_per_kg: float = Q_LHV_GASOLINE_J_PER_KG,
+    ) -> NDArray[np.float64]:
         """Fuel rate ``p_mphi 1e5 V_d n / (n_r Q_LHV)`` converted to g/s (0 at zero speed)."""
         w, t = np.broadcast_arrays(np.asarray(speed_radps, float), np.asarray(torque_nm, float))
         p_mphi = self.breakdown(w, t)["p_mphi"]
@@ -355,40 +400,57 @@ class Engine:
         Rotating inertia, kg m^2 (informational).
     """
 
-    def __init__(self, name: str, fuel_model: Any, max_torque_speed_radps: ArrayLike,
-                 max_torque_nm: ArrayLike, idle_speed_radps: float, max_speed_radps: float,
-                 n_cyl: int, v_cyl_m3: float, n_r: int = 2,
-                 q_lhv_j_per_kg: float = Q_LHV_GASOLINE_J_PER_KG, mass_kg: float | None = None,
-                 inertia_kgm2: float = 0.0):
+    def __init__(
+        self,
+        name: str,
+        fuel_model: Any,
+        max_torque_speed_radps: ArrayLike,
+        max_torque_nm: ArrayLike,
+        idle_speed_radps: float,
+        max_speed_radps: float,
+        n_cyl: int,
+        v_cyl_m3: float,
+        n_r: int = 2,
+        q_lhv_j_per_kg: float = Q_LHV_GASOLINE_J_PER_KG,
+        mass_kg: float | None = None,
+        inertia_kgm2: float = 0.0,
+    ):
         where = f"engine '{name}'"
         self.name = str(name)
         if not callable(getattr(fuel_model, "fuel_rate_g_per_s", None)):
-            raise ParameterError(f"{where}: fuel_model needs a fuel_rate_g_per_s() method, got "
-                                 f"{type(fuel_model).__name__}")
+            raise ParameterError(
+                f"{where}: fuel_model needs a fuel_rate_g_per_s() method, got "
+                f"{type(fuel_model).__name__}"
+            )
         self.fuel_model = fuel_model
         self.curve_speed_radps = as_axis(where, "max_torque_speed_radps", max_torque_speed_radps)
-        self.curve_torque_nm = as_table(where, "max_torque_nm", max_torque_nm,
-                                        self.curve_speed_radps.shape)
+        self.curve_torque_nm = as_table(
+            where, "max_torque_nm", max_torque_nm, self.curve_speed_radps.shape
+        )
         if np.any(self.curve_torque_nm < 0):
-            raise ParameterError(f"{where}: max_torque_nm must be >= 0, got "
-                                 f"{self.curve_torque_nm.min():g}")
-        self.idle_speed_radps = as_float(where, "idle_speed_radps", idle_speed_radps,
-                                         positive=True)
+            raise ParameterError(
+                f"{where}: max_torque_nm must be >= 0, got {self.curve_torque_nm.min():g}"
+            )
+        self.idle_speed_radps = as_float(where, "idle_speed_radps", idle_speed_radps, positive=True)
         self.max_speed_radps = as_float(where, "max_speed_radps", max_speed_radps, positive=True)
         if self.max_speed_radps <= self.idle_speed_radps:
-            raise ParameterError(f"{where}: max_speed_radps must exceed idle_speed_radps, got "
-                                 f"{self.max_speed_radps:g} <= {self.idle_speed_radps:g}")
+            raise ParameterError(
+                f"{where}: max_speed_radps must exceed idle_speed_radps, got "
+                f"{self.max_speed_radps:g} <= {self.idle_speed_radps:g}"
+            )
         if not (isinstance(n_cyl, (int, np.integer)) and n_cyl > 0):
             raise ParameterError(f"{where}: n_cyl must be a positive integer, got {n_cyl!r}")
         if n_r not in (1, 2):
-            raise ParameterError(f"{where}: n_r (revolutions per cycle) must be 1 or 2, got "
-                                 f"{n_r!r}")
+            raise ParameterError(
+                f"{where}: n_r (revolutions per cycle) must be 1 or 2, got {n_r!r}"
+            )
         self.n_cyl = int(n_cyl)
         self.v_cyl_m3 = as_float(where, "v_cyl_m3", v_cyl_m3, positive=True)
         self.n_r = int(n_r)
         self.q_lhv_j_per_kg = as_float(where, "q_lhv_j_per_kg", q_lhv_j_per_kg, positive=True)
-        self.mass_kg = None if mass_kg is None else as_float(where, "mass_kg", mass_kg,
-                                                             positive=True)
+        self.mass_kg = (
+            None if mass_kg is None else as_float(where, "mass_kg", mass_kg, positive=True)
+        )
         self.inertia_kgm2 = as_float(where, "inertia_kgm2", inertia_kgm2, nonnegative=True)
 
     # --- geometry ----------------------------------------------------------------------------
@@ -410,8 +472,9 @@ class Engine:
         """Full-load torque at ``speed_radps`` (rad/s), N m; 0 outside [idle, max speed]."""
         w = np.asarray(speed_radps, dtype=float)
         t = interp1(w, self.curve_speed_radps, self.curve_torque_nm)
-        running = (w >= self.idle_speed_radps * (1 - _TOL)) & (w <= self.max_speed_radps
-                                                              * (1 + _TOL))
+        running = (w >= self.idle_speed_radps * (1 - _TOL)) & (
+            w <= self.max_speed_radps * (1 + _TOL)
+        )
         return np.where(running, t, 0.0)
 
     @property
@@ -428,9 +491,12 @@ class Engine:
     def feasible(self, speed_radps: ArrayLike, torque_nm: ArrayLike) -> NDArray[np.bool_]:
         """Engine off, or running with ``idle <= w <= max`` and ``0 <= T <= max_torque(w)``."""
         w, t = np.broadcast_arrays(np.asarray(speed_radps, float), np.asarray(torque_nm, float))
-        running = ((w >= self.idle_speed_radps * (1 - _TOL))
-                   & (w <= self.max_speed_radps * (1 + _TOL))
-                   & (t >= 0.0) & (t <= self.max_torque(w) * (1 + _TOL) + _TOL))
+        running = (
+            (w >= self.idle_speed_radps * (1 - _TOL))
+            & (w <= self.max_speed_radps * (1 + _TOL))
+            & (t >= 0.0)
+            & (t <= self.max_torque(w) * (1 + _TOL) + _TOL)
+        )
         return (running | self.is_off(w, t)) & np.isfinite(w) & np.isfinite(t)
 
     # --- evaluation --------------------------------------------------------------------------
@@ -440,8 +506,11 @@ class Engine:
         m = np.asarray(self.fuel_model.fuel_rate_g_per_s(ws, ts, self.q_lhv_j_per_kg), float)
         return np.where(self.is_off(w, t), 0.0, np.maximum(m, 0.0))
 
-    def fuel_rate(self, speed_radps: ArrayLike, torque_nm: ArrayLike,
-                  ) -> tuple[NDArray[np.float64], NDArray[np.bool_]]:
+    def fuel_rate(
+        self,
+        speed_radps: ArrayLike,
+        torque_nm: ArrayLike,
+    ) -> tuple[NDArray[np.float64], NDArray[np.bool_]]:
         """Fuel mass rate and feasibility (thesis Eq. 5.3).
 
         Parameters
@@ -480,8 +549,9 @@ class Engine:
         return bsfc_from_efficiency(self.efficiency(speed_radps, torque_nm), self.q_lhv_j_per_kg)
 
     # --- optimal operation -------------------------------------------------------------------
-    def optimal_operating_line(self, speed_radps: ArrayLike | None = None,
-                               n_torque: int = 801) -> OperatingLine:
+    def optimal_operating_line(
+        self, speed_radps: ArrayLike | None = None, n_torque: int = 801
+    ) -> OperatingLine:
         """Torque of maximum brake efficiency at each speed (thesis Fig. 5.3).
 
         Parameters
@@ -510,12 +580,15 @@ class Engine:
         rows = np.arange(w.size)
         t_best = t_grid[rows, k]
         eta_best = eta[rows, k]
-        return OperatingLine(w, t_best, eta_best, w * t_best,
-                             bsfc_from_efficiency(eta_best, self.q_lhv_j_per_kg))
+        return OperatingLine(
+            w, t_best, eta_best, w * t_best, bsfc_from_efficiency(eta_best, self.q_lhv_j_per_kg)
+        )
 
-    def best_torque_for_power(self, power_w: ArrayLike, n_speed: int = 701,
-                              ) -> tuple[NDArray[np.float64], NDArray[np.float64],
-                                         NDArray[np.float64], NDArray[np.bool_]]:
+    def best_torque_for_power(
+        self,
+        power_w: ArrayLike,
+        n_speed: int = 701,
+    ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64], NDArray[np.bool_]]:
         """Most efficient (speed, torque) that delivers a given brake power.
 
         Searches a speed grid between idle and max speed with ``T = P / w``.
@@ -545,7 +618,7 @@ class Engine:
         reachable = np.empty(flat.size, dtype=bool)
         chunk = max(1, 2_000_000 // w.size)  # bound the (n_power, n_speed) work arrays
         for start in range(0, flat.size, chunk):
-            pc = flat[start:start + chunk]
+            pc = flat[start : start + chunk]
             t = np.where(pc[:, None] > 0, np.maximum(pc[:, None], 0.0) / w[None, :], 0.0)
             ok = t <= t_lim[None, :] * (1 + _TOL)
             eta = np.where(ok, self.efficiency(w[None, :], t), -1.0)
@@ -567,16 +640,32 @@ class Engine:
         eta_best = np.where(off, 0.0, eta_best)
         feasible = reachable | off
         shape = p.shape
-        return (w_best.reshape(shape), t_best.reshape(shape), eta_best.reshape(shape),
-                feasible.reshape(shape))
+        return (
+            w_best.reshape(shape),
+            t_best.reshape(shape),
+            eta_best.reshape(shape),
+            feasible.reshape(shape),
+        )
 
     # --- constructors ------------------------------------------------------------------------
     @classmethod
-    def from_bsfc_map(cls, name: str, speed_rpm: ArrayLike, bsfc_g_per_kwh: ArrayLike, *,
-                      torque_nm: ArrayLike | None = None, bmep_bar: ArrayLike | None = None,
-                      max_torque_speed_rpm: ArrayLike, max_torque_nm: ArrayLike,
-                      idle_speed_rpm: float, max_speed_rpm: float, n_cyl: int, v_cyl_m3: float,
-                      n_r: int = 2, **kwargs: Any) -> Engine:
+    def from_bsfc_map(
+        cls,
+        name: str,
+        speed_rpm: ArrayLike,
+        bsfc_g_per_kwh: ArrayLike,
+        *,
+        torque_nm: ArrayLike | None = None,
+        bmep_bar: ArrayLike | None = None,
+        max_torque_speed_rpm: ArrayLike,
+        max_torque_nm: ArrayLike,
+        idle_speed_rpm: float,
+        max_speed_rpm: float,
+        n_cyl: int,
+        v_cyl_m3: float,
+        n_r: int = 2,
+        **kwargs: Any,
+    ) -> Engine:
         """Engine from a tabulated BSFC map over speed and torque **or** bmep (Fig. 5.1a).
 
         Parameters
@@ -603,23 +692,52 @@ class Engine:
         Engine
         """
         if (torque_nm is None) == (bmep_bar is None):
-            raise ParameterError(f"engine '{name}': give exactly one of torque_nm or bmep_bar "
-                                 f"for the BSFC map load axis")
-        load = (np.asarray(torque_nm, float) if torque_nm is not None
-                else torque_from_bmep(bmep_bar, n_cyl, v_cyl_m3, n_r))  # type: ignore[arg-type]
+            raise ParameterError(
+                f"engine '{name}': give exactly one of torque_nm or bmep_bar "
+                f"for the BSFC map load axis"
+            )
+        load = (
+            np.asarray(torque_nm, float)
+            if torque_nm is not None
+            else torque_from_bmep(bmep_bar, n_cyl, v_cyl_m3, n_r)  # type: ignore[arg-type]
+        )
         table = BsfcTable(np.asarray(speed_rpm, float) * RPM_TO_RADPS, load, bsfc_g_per_kwh)
-        return cls(name, table, np.asarray(max_torque_speed_rpm, float) * RPM_TO_RADPS,
-                   max_torque_nm, idle_speed_rpm * RPM_TO_RADPS, max_speed_rpm * RPM_TO_RADPS,
-                   n_cyl, v_cyl_m3, n_r, **kwargs)
+        return cls(
+            name,
+            table,
+            np.asarray(max_torque_speed_rpm, float) * RPM_TO_RADPS,
+            max_torque_nm,
+            idle_speed_rpm * RPM_TO_RADPS,
+            max_speed_rpm * RPM_TO_RADPS,
+            n_cyl,
+            v_cyl_m3,
+            n_r,
+            **kwargs,
+        )
 
     @classmethod
-    def willans(cls, name: str, *, max_torque_speed_rpm: ArrayLike, max_torque_nm: ArrayLike,
-                idle_speed_rpm: float, max_speed_rpm: float, n_cyl: int, v_cyl_m3: float,
-                stroke_m: float, n_r: int = 2, e_max: float = 0.40,
-                n_opt_rpm: float = 2800.0, k_n: float = 0.20,
-                friction_bar: tuple[float, float, float, float] | None = None,
-                k_pmax: float = 4.0, k_p_bar: float = 0.8, x_en: float = 0.75,
-                k_en: float = 0.10, **kwargs: Any) -> Engine:
+    def willans(
+        cls,
+        name: str,
+        *,
+        max_torque_speed_rpm: ArrayLike,
+        max_torque_nm: ArrayLike,
+        idle_speed_rpm: float,
+        max_speed_rpm: float,
+        n_cyl: int,
+        v_cyl_m3: float,
+        stroke_m: float,
+        n_r: int = 2,
+        e_max: float = 0.40,
+        n_opt_rpm: float = 2800.0,
+        k_n: float = 0.20,
+        friction_bar: tuple[float, float, float, float] | None = None,
+        k_pmax: float = 4.0,
+        k_p_bar: float = 0.8,
+        x_en: float = 0.75,
+        k_en: float = 0.10,
+        **kwargs: Any,
+    ) -> Engine:
         """Engine with a physics-based :class:`WillansFuelModel`.
 
         Parameters
@@ -650,21 +768,44 @@ class Engine:
         if friction_bar is None:
             krpm_per_cm = 1.0 / (2.0 * stroke * 1000.0 / 60.0)  # N/1000 per (m/s) of c_m
             b = 0.005
-            friction_bar = (0.97 - b * k_pmax * 16.0, b, 0.15 * krpm_per_cm,
-                            0.05 * krpm_per_cm**2)
+            friction_bar = (0.97 - b * k_pmax * 16.0, b, 0.15 * krpm_per_cm, 0.05 * krpm_per_cm**2)
         speed = np.asarray(max_torque_speed_rpm, float) * RPM_TO_RADPS
-        model = WillansFuelModel(n_cyl, v_cyl_m3, n_r, stroke, speed, max_torque_nm,
-                                 e_max=e_max, n_opt_radps=n_opt_rpm * RPM_TO_RADPS, k_n=k_n,
-                                 friction_bar=friction_bar, k_pmax=k_pmax, k_p_bar=k_p_bar,
-                                 x_en=x_en, k_en=k_en)
-        return cls(name, model, speed, max_torque_nm, idle_speed_rpm * RPM_TO_RADPS,
-                   max_speed_rpm * RPM_TO_RADPS, n_cyl, v_cyl_m3, n_r, **kwargs)
+        model = WillansFuelModel(
+            n_cyl,
+            v_cyl_m3,
+            n_r,
+            stroke,
+            speed,
+            max_torque_nm,
+            e_max=e_max,
+            n_opt_radps=n_opt_rpm * RPM_TO_RADPS,
+            k_n=k_n,
+            friction_bar=friction_bar,
+            k_pmax=k_pmax,
+            k_p_bar=k_p_bar,
+            x_en=x_en,
+            k_en=k_en,
+        )
+        return cls(
+            name,
+            model,
+            speed,
+            max_torque_nm,
+            idle_speed_rpm * RPM_TO_RADPS,
+            max_speed_rpm * RPM_TO_RADPS,
+            n_cyl,
+            v_cyl_m3,
+            n_r,
+            **kwargs,
+        )
 
     def __repr__(self) -> str:
-        return (f"Engine('{self.name}', {self.displacement_m3 * 1e3:.2f} L, "
-                f"{self.n_cyl} cyl, idle {self.idle_speed_radps * RADPS_TO_RPM:.0f} rpm, "
-                f"max {self.max_speed_radps * RADPS_TO_RPM:.0f} rpm, "
-                f"fuel={type(self.fuel_model).__name__})")
+        return (
+            f"Engine('{self.name}', {self.displacement_m3 * 1e3:.2f} L, "
+            f"{self.n_cyl} cyl, idle {self.idle_speed_radps * RADPS_TO_RPM:.0f} rpm, "
+            f"max {self.max_speed_radps * RADPS_TO_RPM:.0f} rpm, "
+            f"fuel={type(self.fuel_model).__name__})"
+        )
 
 
 #: Assumed full-load curve of the APU engine (Appendix C gives only 112 N m at 2500 rpm).
@@ -690,7 +831,16 @@ def apu_engine(q_lhv_j_per_kg: float = Q_LHV_GASOLINE_J_PER_KG) -> Engine:
     -------
     Engine
     """
-    return Engine.willans("apu_engine", max_torque_speed_rpm=APU_ENGINE_WOT_RPM,
-                          max_torque_nm=APU_ENGINE_WOT_NM, idle_speed_rpm=1000.0,
-                          max_speed_rpm=4500.0, n_cyl=4, v_cyl_m3=0.25e-3, stroke_m=0.0675,
-                          n_r=2, q_lhv_j_per_kg=q_lhv_j_per_kg, mass_kg=90.0)
+    return Engine.willans(
+        "apu_engine",
+        max_torque_speed_rpm=APU_ENGINE_WOT_RPM,
+        max_torque_nm=APU_ENGINE_WOT_NM,
+        idle_speed_rpm=1000.0,
+        max_speed_rpm=4500.0,
+        n_cyl=4,
+        v_cyl_m3=0.25e-3,
+        stroke_m=0.0675,
+        n_r=2,
+        q_lhv_j_per_kg=q_lhv_j_per_kg,
+        mass_kg=90.0,
+    )

@@ -24,7 +24,6 @@ from drivelines.units import MPS_PER_MPH
 __all__ = ["AuxiliaryLoad", "BrakeBlending"]
 
 
-
 class BrakeBlending:
     """Fraction of the braking demand sent to the electric machine, over vehicle speed.
 
@@ -48,18 +47,21 @@ class BrakeBlending:
         self.speed_mps = as_axis(where, "speed_mps", speed_mps)
         self.fraction = as_table(where, "fraction", fraction, self.speed_mps.shape)
         if self.speed_mps[0] != 0.0:
-            raise ParameterError(f"{where}: speed_mps must start at 0, got "
-                                 f"{self.speed_mps[0]:g}")
+            raise ParameterError(f"{where}: speed_mps must start at 0, got {self.speed_mps[0]:g}")
         if self.fraction[0] != 0.0:
-            raise ParameterError(f"{where}: fraction must be 0 at standstill, got "
-                                 f"{self.fraction[0]:g}")
+            raise ParameterError(
+                f"{where}: fraction must be 0 at standstill, got {self.fraction[0]:g}"
+            )
         if np.any(self.fraction < 0) or np.any(self.fraction > 1):
-            raise ParameterError(f"{where}: fraction must be in [0, 1], got "
-                                 f"{self.fraction.min():g}..{self.fraction.max():g}")
+            raise ParameterError(
+                f"{where}: fraction must be in [0, 1], got "
+                f"{self.fraction.min():g}..{self.fraction.max():g}"
+            )
 
     @classmethod
-    def ramp(cls, v_start_mps: float = 1.5, v_full_mps: float = 5.0,
-             max_fraction: float = 1.0) -> BrakeBlending:
+    def ramp(
+        cls, v_start_mps: float = 1.5, v_full_mps: float = 5.0, max_fraction: float = 1.0
+    ) -> BrakeBlending:
         """0 up to ``v_start_mps``, linear to ``max_fraction`` at ``v_full_mps``, then flat.
 
         Parameters
@@ -79,15 +81,22 @@ class BrakeBlending:
         v1 = as_float("BrakeBlending.ramp", "v_full_mps", v_full_mps, positive=True)
         f = as_float("BrakeBlending.ramp", "max_fraction", max_fraction, positive=True)
         if v1 <= v0:
-            raise ParameterError(f"BrakeBlending.ramp: v_full_mps must exceed v_start_mps, got "
-                                 f"{v1:g} <= {v0:g}")
+            raise ParameterError(
+                f"BrakeBlending.ramp: v_full_mps must exceed v_start_mps, got {v1:g} <= {v0:g}"
+            )
         if v0 == 0.0:
             return cls([0.0, v1], [0.0, f])
         return cls([0.0, v0, v1], [0.0, 0.0, f])
 
     @classmethod
-    def fastsim(cls, max_regen: float = 0.98, regen_a: float = 500.0, regen_b: float = 0.99,
-                v_max_mps: float = 45.0, n_points: int = 91) -> BrakeBlending:
+    def fastsim(
+        cls,
+        max_regen: float = 0.98,
+        regen_a: float = 500.0,
+        regen_b: float = 0.99,
+        v_max_mps: float = 45.0,
+        n_points: int = 91,
+    ) -> BrakeBlending:
         """FASTSim's regen limit ``max_regen / (1 + a exp(-b (mph + 1)))`` sampled on a table.
 
         FASTSim 2.1.5 (simdrive.py, ``regen_contrl_lim_kw_perc``) with the 2016 Spark EV
@@ -107,8 +116,11 @@ class BrakeBlending:
         -------
         BrakeBlending
         """
-        v = np.linspace(0.0, as_float("BrakeBlending.fastsim", "v_max_mps", v_max_mps,
-                                      positive=True), int(n_points))
+        v = np.linspace(
+            0.0,
+            as_float("BrakeBlending.fastsim", "v_max_mps", v_max_mps, positive=True),
+            int(n_points),
+        )
         f = max_regen / (1.0 + regen_a * np.exp(-regen_b * (v / MPS_PER_MPH + 1.0)))
         f[0] = 0.0
         return cls(v, f)
@@ -117,8 +129,12 @@ class BrakeBlending:
         """Regenerative fraction at speed ``|v_mps|`` (m/s), in [0, 1]."""
         return interp1(np.abs(np.asarray(v_mps, dtype=float)), self.speed_mps, self.fraction)
 
-    def split(self, v_mps: ArrayLike, brake_demand: ArrayLike, regen_limit: ArrayLike,
-              ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    def split(
+        self,
+        v_mps: ArrayLike,
+        brake_demand: ArrayLike,
+        regen_limit: ArrayLike,
+    ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
         """Split a braking demand into regenerative and friction parts.
 
         Parameters
@@ -139,9 +155,11 @@ class BrakeBlending:
         friction : numpy.ndarray
             Part for the friction brakes (<= 0), ``demand - regen``.
         """
-        v, d, lim = np.broadcast_arrays(np.asarray(v_mps, float),
-                                        np.asarray(brake_demand, float),
-                                        np.asarray(regen_limit, float))
+        v, d, lim = np.broadcast_arrays(
+            np.asarray(v_mps, float),
+            np.asarray(brake_demand, float),
+            np.asarray(regen_limit, float),
+        )
         braking = np.minimum(d, 0.0)
         regen = np.maximum(self.factor(v) * braking, np.minimum(lim, 0.0))
         return regen, braking - regen

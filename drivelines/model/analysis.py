@@ -57,11 +57,13 @@ def _numeric_structure(model: DrivelineModel, values: dict[str, float]):
     c = _cache(model)
     mats = _structure(model)
     if "lambdified" not in c:
-        c["lambdified"] = sp.lambdify(list(model.symbols.values()), list(mats),
-                                      modules="numpy")  # small entries: cse costs more
+        c["lambdified"] = sp.lambdify(
+            list(model.symbols.values()), list(mats), modules="numpy"
+        )  # small entries: cse costs more
     arrays = c["lambdified"](*values.values())
-    return tuple(np.array(a, dtype=float).reshape(m.shape)
-                 for a, m in zip(arrays, mats, strict=True))
+    return tuple(
+        np.array(a, dtype=float).reshape(m.shape) for a, m in zip(arrays, mats, strict=True)
+    )
 
 
 def _dissipative_parameters(model: DrivelineModel) -> list[str]:
@@ -71,8 +73,11 @@ def _dissipative_parameters(model: DrivelineModel) -> list[str]:
         M, D, K, E, G, C = _structure(model)
         other = set().union(*(X.free_symbols for X in (M, K, E, G, C)))
         names = {v: k for k, v in model.symbols.items()}
-        c["dissipative"] = sorted(names[s] for s in D.free_symbols - other
-                                  if s in names and names[s].startswith(("b", "c_")))
+        c["dissipative"] = sorted(
+            names[s]
+            for s in D.free_symbols - other
+            if s in names and names[s].startswith(("b", "c_"))
+        )
     return c["dissipative"]
 
 
@@ -80,14 +85,14 @@ def _dissipative_parameters(model: DrivelineModel) -> list[str]:
 class _Scaled:
     """The model in scaled energy coordinates (see :func:`_energy_coordinates`)."""
 
-    A: np.ndarray          # time-scaled A_z
-    A0: np.ndarray         # the same without damping (all frictions and dampings zero)
+    A: np.ndarray  # time-scaled A_z
+    A0: np.ndarray  # the same without damping (all frictions and dampings zero)
     B: np.ndarray
     C: np.ndarray
-    f_to_x: np.ndarray     # functional f_z -> f_x = T^-T f_z
-    v_to_x: np.ndarray     # vector v_z -> v_x = T v_z
-    Linv: np.ndarray       # L^-1 with M = L L^T
-    rho: float             # the time scale: A_z was divided by it
+    f_to_x: np.ndarray  # functional f_z -> f_x = T^-T f_z
+    v_to_x: np.ndarray  # vector v_z -> v_x = T v_z
+    Linv: np.ndarray  # L^-1 with M = L L^T
+    rho: float  # the time scale: A_z was divided by it
 
     def with_damping(self, D: np.ndarray) -> np.ndarray:
         """The scaled ``A_z`` for another damping matrix ``D`` (same scaling)."""
@@ -109,9 +114,11 @@ def _energy_coordinates(model: DrivelineModel, values: dict[str, float]) -> _Sca
     try:
         L = np.linalg.cholesky(M)
     except np.linalg.LinAlgError:
-        raise ParameterError(f"model '{model.name}': these parameters leave a degree of "
-                             "freedom without inertia (the reduced inertia matrix is "
-                             "singular); give its blocks an inertia J > 0") from None
+        raise ParameterError(
+            f"model '{model.name}': these parameters leave a degree of "
+            "freedom without inertia (the reduced inertia matrix is "
+            "singular); give its blocks an inertia J > 0"
+        ) from None
     Linv = np.linalg.solve(L, np.eye(d))
     # spring constants from the columns k_j E_j^T of K
     k = np.array([K[:, j] @ E[j] / (E[j] @ E[j]) if E[j].any() else 1.0 for j in range(nf)])
@@ -136,8 +143,7 @@ def _energy_coordinates(model: DrivelineModel, values: dict[str, float]) -> _Sca
     Tinv_T = np.zeros((n, n))
     Tinv_T[:d, :d] = L
     Tinv_T[d:, d:] = np.diag(sk)
-    return _Scaled(A, A0, _normalise(Bz, axis=0), _normalise(Cz, axis=1), Tinv_T, T, Linv,
-                   rho)
+    return _Scaled(A, A0, _normalise(Bz, axis=0), _normalise(Cz, axis=1), Tinv_T, T, Linv, rho)
 
 
 def _norm2(X: np.ndarray) -> float:
@@ -155,6 +161,7 @@ def _normalise(X: np.ndarray, axis: int) -> np.ndarray:
 # ---------------------------------------------------------------------------------------------
 # numeric: staircase + PBH
 # ---------------------------------------------------------------------------------------------
+
 
 def _staircase(A: np.ndarray, B: np.ndarray, tol: float):
     """Orthogonal controllability staircase of ``(A, B)``.
@@ -180,7 +187,7 @@ def _staircase(A: np.ndarray, B: np.ndarray, tol: float):
         P[r:, r:] = U
         A = P.T @ A @ P
         Q = Q @ P
-        Z = A[:, r:r + k]
+        Z = A[:, r : r + k]
         r += k
     return r, Q, accepted, rejected
 
@@ -205,11 +212,11 @@ class _Part:
     """One side (controllability, or observability via the dual) of the numeric verdict."""
 
     rank: int
-    lost: list            # lost vectors (scaled coordinates)
+    lost: list  # lost vectors (scaled coordinates)
     margin: float
     residual: float
-    weak_lost: list       # vectors lost without the weak coupling
-    weak_reason: str      # "" when not weak; "damping" or "margin"
+    weak_lost: list  # vectors lost without the weak coupling
+    weak_reason: str  # "" when not weak; "damping" or "margin"
 
 
 def _extra_lost(Q_w, r_w, Q, r) -> list:
@@ -230,7 +237,7 @@ def _numeric_part(A, A0, B, rtol, weak) -> _Part:
     margin = min([*accepted, pbh]) if r else 0.0
     weak_lost, reason = [], ""
     r0, Q0, _, _ = _staircase(A0, B, rtol)
-    if r0 < r:      # the rank needs friction or damping: a small, dissipative coupling
+    if r0 < r:  # the rank needs friction or damping: a small, dissipative coupling
         weak_lost, reason = _extra_lost(Q0, r0, Q, r), "damping"
     elif r and margin < weak:
         reason = "margin"
@@ -270,8 +277,9 @@ def _canonical(vectors, names, rel: float = 1e-8) -> list[str]:
     return [_direction_text(R[k], names) for k in rows]
 
 
-def analyse(model: DrivelineModel, params=None, *, rtol: float = RTOL,
-            weak: float = WEAK) -> Verdict:
+def analyse(
+    model: DrivelineModel, params=None, *, rtol: float = RTOL, weak: float = WEAK
+) -> Verdict:
     """Numeric controllability and observability verdict at a parameter set.
 
     The model is taken to energy coordinates and time-scaled (see the module docstring), then
@@ -294,32 +302,43 @@ def analyse(model: DrivelineModel, params=None, *, rtol: float = RTOL,
         With margins, residuals and the weak flags.
     """
     if not 0 < rtol < weak < 1:
-        raise ParameterError(f"analyse: need 0 < rtol < weak < 1, got rtol={rtol:g}, "
-                             f"weak={weak:g}")
+        raise ParameterError(f"analyse: need 0 < rtol < weak < 1, got rtol={rtol:g}, weak={weak:g}")
     values = model.resolve_parameters(params)
     z = _energy_coordinates(model, values)
     names = model.states
     n = len(names)
     ctrl = _numeric_part(z.A, z.A0, z.B, rtol, weak)
     obs = _numeric_part(z.A.T, z.A0.T, z.C.T, rtol, weak)
-    reasons = [_weak_reason(model, values, z, part, weak, side, rtol)
-               for part, side in ((ctrl, "c"), (obs, "o"))]
+    reasons = [
+        _weak_reason(model, values, z, part, weak, side, rtol)
+        for part, side in ((ctrl, "c"), (obs, "o"))
+    ]
     return Verdict(
-        ctrl.rank == n, obs.rank == n, ctrl.rank, obs.rank, n,
+        ctrl.rank == n,
+        obs.rank == n,
+        ctrl.rank,
+        obs.rank,
+        n,
         _canonical([z.f_to_x @ v for v in ctrl.lost], names),
         _canonical([z.v_to_x @ v for v in obs.lost], names),
         f"numeric (energy coordinates, staircase + PBH, rtol={rtol:g}, weak<{weak:g})",
         _groups(model),
-        controllability_margin=ctrl.margin, observability_margin=obs.margin,
-        controllability_residual=ctrl.residual, observability_residual=obs.residual,
-        weakly_controllable=bool(ctrl.weak_reason), weakly_observable=bool(obs.weak_reason),
+        controllability_margin=ctrl.margin,
+        observability_margin=obs.margin,
+        controllability_residual=ctrl.residual,
+        observability_residual=obs.residual,
+        weakly_controllable=bool(ctrl.weak_reason),
+        weakly_observable=bool(obs.weak_reason),
         weak_uncontrollable=_canonical([z.f_to_x @ v for v in ctrl.weak_lost], names),
         weak_unobservable=_canonical([z.v_to_x @ v for v in obs.weak_lost], names),
-        weak_controllability_reason=reasons[0], weak_observability_reason=reasons[1])
+        weak_controllability_reason=reasons[0],
+        weak_observability_reason=reasons[1],
+    )
 
 
-def _weak_reason(model, values, z: _Scaled, part: _Part, weak: float, side: str,
-                 rtol: float) -> str:
+def _weak_reason(
+    model, values, z: _Scaled, part: _Part, weak: float, side: str, rtol: float
+) -> str:
     """Readable cause of a weak verdict; for damping, the parameters that alone carry it."""
     if part.weak_reason == "margin":
         return f"margin {part.margin:.2g} < {weak:g}"
@@ -328,8 +347,9 @@ def _weak_reason(model, values, z: _Scaled, part: _Part, weak: float, side: str,
     diss = _dissipative_parameters(model)
     c = _cache(model)
     if "damping" not in c:
-        c["damping"] = sp.lambdify(list(model.symbols.values()), _structure(model)[1],
-                                   modules="numpy")
+        c["damping"] = sp.lambdify(
+            list(model.symbols.values()), _structure(model)[1], modules="numpy"
+        )
     carriers = []
     for name in diss:
         if not values[name]:
@@ -339,8 +359,7 @@ def _weak_reason(model, values, z: _Scaled, part: _Part, weak: float, side: str,
         A, B = (A, z.B) if side == "c" else (A.T, z.C.T)
         if _staircase(A, B, rtol)[0] == part.rank:
             carriers.append(f"{name}={values[name]:g}")
-    return ("carried only by friction/damping"
-            + (f" ({', '.join(carriers)})" if carriers else ""))
+    return "carried only by friction/damping" + (f" ({', '.join(carriers)})" if carriers else "")
 
 
 __all__ = [

@@ -79,22 +79,26 @@ def compile_topology(topo, mode, outputs, reduction, preference, *, structure_on
         loads += _block_loads(block, mode.get(name), several, wheels[0].name)
     springs = [ld for ld in loads if ld.kind == "spring"]
     nf = len(springs)
-    M, Dm, Km, E, G, h, inputs, G_cols = _virtual_power(loads, springs, row, symbols,
-                                                         len(kin.dof_vars))
+    M, Dm, Km, E, G, h, inputs, G_cols = _virtual_power(
+        loads, springs, row, symbols, len(kin.dof_vars)
+    )
 
     speed_states = [_state_name(v) for v in kin.dof_vars]
     reduction_maps = None
     if reduction is not None:
         full = dict(speed_states=tuple(speed_states), rows=dict(row), inputs=tuple(inputs))
         M, Dm, Km, G, h, E, row, speed_states, inputs, P, V = _reduce(
-            reduction, topo, mode, M, Dm, Km, G, h, E, row, speed_states, inputs, symbols)
+            reduction, topo, mode, M, Dm, Km, G, h, E, row, speed_states, inputs, symbols
+        )
         reduction_maps = dict(full, P=P, V=V)
 
     _check_mass_matrix(M, values, symbols, speed_states, kin)
     if structure_only:
-        return ModeStructure(tuple(speed_states + [f"dtheta_{ld.block}" for ld in springs]),
-                             tuple(inputs), tuple(u for u, col in zip(inputs, G_cols, strict=True)
-                                                  if any(c != 0 for c in col)))
+        return ModeStructure(
+            tuple(speed_states + [f"dtheta_{ld.block}" for ld in springs]),
+            tuple(inputs),
+            tuple(u for u, col in zip(inputs, G_cols, strict=True) if any(c != 0 for c in col)),
+        )
 
     A, B, H = _state_space(M, Dm, Km, G, h, E)
     states = speed_states + [f"dtheta_{ld.block}" for ld in springs]
@@ -115,15 +119,34 @@ def compile_topology(topo, mode, outputs, reduction, preference, *, structure_on
             continue
         speed_map[name] = row[block.speed_variable(mode.get(name))]
     return DrivelineModel(
-        name=topo.name, mode=dict(mode), states=tuple(states), inputs=tuple(inputs),
-        disturbances=("F_road",), outputs=tuple(out_names), parameters=dict(values),
-        A=A, B=B, H=H, C=C, D=Dmat, mass_matrix=M, damping_matrix=Dm, input_matrix=G,
-        road_vector=h, speed_rows=speed_map, port_rows=dict(row),
+        name=topo.name,
+        mode=dict(mode),
+        states=tuple(states),
+        inputs=tuple(inputs),
+        disturbances=("F_road",),
+        outputs=tuple(out_names),
+        parameters=dict(values),
+        A=A,
+        B=B,
+        H=H,
+        C=C,
+        D=Dmat,
+        mass_matrix=M,
+        damping_matrix=Dm,
+        input_matrix=G,
+        road_vector=h,
+        speed_rows=speed_map,
+        port_rows=dict(row),
         groups={_state_name(v): tuple(g) for v, g in kin.groups.items()},
-        wheel=wheel.name, wheels=tuple(w.name for w in wheels),
+        wheel=wheel.name,
+        wheels=tuple(w.name for w in wheels),
         reduction=None if reduction is None else reduction.name,
-        loop_constraints=tuple(kin.loops or ()), stiffness_matrix=Km, twist_matrix=E,
-        loads=tuple(loads), reduction_maps=reduction_maps)
+        loop_constraints=tuple(kin.loops or ()),
+        stiffness_matrix=Km,
+        twist_matrix=E,
+        loads=tuple(loads),
+        reduction_maps=reduction_maps,
+    )
 
 
 def _parameter_values(blocks, mode, several: bool, reduction) -> dict[str, float]:
@@ -134,8 +157,10 @@ def _parameter_values(blocks, mode, several: bool, reduction) -> dict[str, float
     for name, block in blocks.items():
         for key, value in _block_parameters(block, mode.get(name), several).items():
             if key in owner and owner[key] != name:
-                clashes.append(f"parameter '{key}' would belong to both {blocks[owner[key]].kind} "
-                               f"'{owner[key]}' and {block.kind} '{name}'; rename one of them")
+                clashes.append(
+                    f"parameter '{key}' would belong to both {blocks[owner[key]].kind} "
+                    f"'{owner[key]}' and {block.kind} '{name}'; rename one of them"
+                )
             owner.setdefault(key, name)
             values[key] = value
     if clashes:
@@ -209,9 +234,11 @@ def _check_unique_states(states: list[str]) -> None:
         seen[s_] = seen.get(s_, 0) + 1
     dup = [s_ for s_, c in seen.items() if c > 1]
     if dup:
-        raise TopologyError(f"state name {dup[0]!r} would name two different speeds (a block "
-                            "named like another block's port, e.g. 'f2_in' and 'f2.in'); "
-                            "rename the block")
+        raise TopologyError(
+            f"state name {dup[0]!r} would name two different speeds (a block "
+            "named like another block's port, e.g. 'f2_in' and 'f2.in'); "
+            "rename the block"
+        )
 
 
 @dataclass(frozen=True)
@@ -241,12 +268,15 @@ def _output_row(o, topo, mode, row, states, nf):
     if name not in blocks:
         valid = list(blocks) + list(states)
         raise TopologyError(
-            f"output '{o}': unknown block or state '{name}' ({suggest(name, valid)})")
+            f"output '{o}': unknown block or state '{name}' ({suggest(name, valid)})"
+        )
     block = blocks[name]
     if port:
         if port not in block.port_names:
-            raise TopologyError(f"output '{o}': {block.kind} '{name}' has no port '{port}' "
-                                f"({suggest(port, block.port_names)})")
+            raise TopologyError(
+                f"output '{o}': {block.kind} '{name}' has no port '{port}' "
+                f"({suggest(port, block.port_names)})"
+            )
         var = block.port_variable(port, mode.get(name))
     else:
         var = block.speed_variable(mode.get(name))
@@ -267,8 +297,10 @@ def _reduce(red, topo, mode, M, Dm, Km, G, h, E, row, speed_states, inputs, symb
     constraint = fast - beta * slow
     d = M.shape[0]
     if all(sp.simplify(c) == 0 for c in constraint):
-        raise TopologyError(f"reduction '{red.name}': '{red.fast}' and '{red.slow}' are already "
-                            "rigidly linked; nothing to reduce")
+        raise TopologyError(
+            f"reduction '{red.name}': '{red.fast}' and '{red.slow}' are already "
+            "rigidly linked; nothing to reduce"
+        )
     # eliminate a state the constraint involves; the wheel speed stays a state when it can
     wheel_state = _state_name(blocks[topo.wheel().name].speed_variable())
     involved = [k for k in range(d) if sp.simplify(constraint[k]) != 0]
@@ -283,8 +315,9 @@ def _reduce(red, topo, mode, M, Dm, Km, G, h, E, row, speed_states, inputs, symb
     try:
         gcol = G[:, inputs.index(f"U_{react}")]
     except ValueError:
-        raise TopologyError(f"reduction '{red.name}': reaction block '{react}' has no input "
-                            "torque in this mode") from None
+        raise TopologyError(
+            f"reduction '{red.name}': reaction block '{react}' has no input torque in this mode"
+        ) from None
     jr = max((k for k in range(d) if sp.simplify(gcol[k]) != 0), default=None)
     if jr is None:
         raise TopologyError(f"reduction '{red.name}': '{react}' does no work on the model")
@@ -300,8 +333,7 @@ def _reduce(red, topo, mode, M, Dm, Km, G, h, E, row, speed_states, inputs, symb
     E_r = cancel(E * V)
     row_r = {v: cancel(r * V) for v, r in row.items()}
     states_r = [s for k, s in enumerate(speed_states) if k != j]
-    return (M_r, D_r, K_r, G_r, h_r, E_r, row_r, states_r, [inputs[k] for k in keep_inputs],
-            P, V)
+    return (M_r, D_r, K_r, G_r, h_r, E_r, row_r, states_r, [inputs[k] for k in keep_inputs], P, V)
 
 
 def _check_mass_matrix(M, values, symbols, states, kin):
@@ -317,10 +349,14 @@ def _check_mass_matrix(M, values, symbols, states, kin):
         for vec in bad:
             for k in np.flatnonzero(np.abs(vec) > 1e-6):
                 names.append(states[k])
-        detail = "; ".join(f"{s} (blocks {', '.join(kin.groups.get(_var_of(s, kin), ()))})"
-                           for s in dict.fromkeys(names))
-        raise TopologyError(f"degree of freedom without inertia: {detail}; give one of its "
-                            "blocks an inertia J > 0 or connect it")
+        detail = "; ".join(
+            f"{s} (blocks {', '.join(kin.groups.get(_var_of(s, kin), ()))})"
+            for s in dict.fromkeys(names)
+        )
+        raise TopologyError(
+            f"degree of freedom without inertia: {detail}; give one of its "
+            "blocks an inertia J > 0 or connect it"
+        )
 
 
 def _var_of(state: str, kin) -> str:

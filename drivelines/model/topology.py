@@ -140,8 +140,9 @@ class Topology:
         elif name in self._modes:
             self._problems.append(f"mode '{name}' is defined twice")
         elif not isinstance(mapping, Mapping):
-            self._problems.append(f"mode '{name}': expected a table of block = state, "
-                                  f"got {mapping!r}")
+            self._problems.append(
+                f"mode '{name}': expected a table of block = state, got {mapping!r}"
+            )
         else:
             self._modes[name] = dict(mapping)
         return self
@@ -169,8 +170,11 @@ class Topology:
         """Named operating modes: mode name -> {block: state} as given."""
         return {k: dict(v) for k, v in self._modes.items()}
 
-    def mode_mapping(self, mode: str | Mapping[str, object] | None = None,
-                     overrides: Mapping[str, object] | None = None) -> dict[str, object]:
+    def mode_mapping(
+        self,
+        mode: str | Mapping[str, object] | None = None,
+        overrides: Mapping[str, object] | None = None,
+    ) -> dict[str, object]:
         """The block -> state mapping of a named mode (or a mapping) with ``overrides`` on top.
 
         Parameters
@@ -189,8 +193,9 @@ class Topology:
             out: dict[str, object] = {}
         elif isinstance(mode, str):
             if mode not in self._modes:
-                raise TopologyError(f"topology '{self.name}': unknown mode '{mode}' "
-                                    f"({suggest(mode, self._modes)})")
+                raise TopologyError(
+                    f"topology '{self.name}': unknown mode '{mode}' ({suggest(mode, self._modes)})"
+                )
             out = dict(self._modes[mode])
         else:
             out = dict(mode)
@@ -242,8 +247,9 @@ class Topology:
             return [f"topology '{self.name}' has no wheel: add a block of kind 'wheel'"]
         return []
 
-    def _resolve_endpoint(self, text: str, side: str, problems: list[str],
-                          where: str | None = None) -> tuple[str, str] | None:
+    def _resolve_endpoint(
+        self, text: str, side: str, problems: list[str], where: str | None = None
+    ) -> tuple[str, str] | None:
         """``(block, port)`` of an endpoint, or None with its problem (``where``: connection)."""
         text = str(text)
         where = text if where is None else where
@@ -252,22 +258,29 @@ class Topology:
         if block is None and name in self._unbuilt:
             return None  # the block's own problem (bad kind, bad name) is the root cause
         if block is None:
-            problems.append(f"connection '{where}': unknown block '{name}' "
-                            f"({suggest(name, self._blocks)})")
+            problems.append(
+                f"connection '{where}': unknown block '{name}' ({suggest(name, self._blocks)})"
+            )
             return None
         if not port:
             if isinstance(block, Planetary):
-                problems.append(f"connection '{where}': planetary '{name}' needs a port: "
-                                + ", ".join(f"{name}.{p}" for p in block.port_names))
+                problems.append(
+                    f"connection '{where}': planetary '{name}' needs a port: "
+                    + ", ".join(f"{name}.{p}" for p in block.port_names)
+                )
                 return None
             if side == "source" and isinstance(block, Wheel):
-                problems.append(f"connection '{where}': wheel '{name}' has no downstream side; "
-                                "it must be the last block (use it as 'to')")
+                problems.append(
+                    f"connection '{where}': wheel '{name}' has no downstream side; "
+                    "it must be the last block (use it as 'to')"
+                )
                 return None
             port = block.port_names[-1] if side == "source" else block.port_names[0]
         elif port not in block.port_names:
-            problems.append(f"connection '{where}': {block.kind} '{name}' has no port '{port}' "
-                            f"({suggest(port, block.port_names)})")
+            problems.append(
+                f"connection '{where}': {block.kind} '{name}' has no port '{port}' "
+                f"({suggest(port, block.port_names)})"
+            )
             return None
         return name, port
 
@@ -307,15 +320,18 @@ class Topology:
             resolved.append((c, ends[0], ends[1]))
         for message, conns in uses.items():
             conns = list(dict.fromkeys(conns))
-            which = (f"connection '{conns[0]}'" if len(conns) == 1 else
-                     "connections " + ", ".join(f"'{u}'" for u in conns))
+            which = (
+                f"connection '{conns[0]}'"
+                if len(conns) == 1
+                else "connections " + ", ".join(f"'{u}'" for u in conns)
+            )
             problems.append(message.replace(f"connection '{mark}'", which, 1))
         for c, a, b in resolved:
             if a is None or b is None:
                 for text in (c.source, c.target):
                     name = text.partition(".")[0]
                     excused.add(name)
-                    if name not in self._blocks:   # a misspelt name: excuse what it meant
+                    if name not in self._blocks:  # a misspelt name: excuse what it meant
                         excused.update(_close_names(name, self._blocks))
                 continue
             if a[0] == b[0]:
@@ -325,8 +341,10 @@ class Topology:
             if key in seen:
                 first, first_source = seen[key]
                 how = "repeats" if first_source == a else "reverses"
-                problems.append(f"connection '{c}' {how} connection '{first}' (both join "
-                                f"{a[0]}.{a[1]} and {b[0]}.{b[1]}); remove one")
+                problems.append(
+                    f"connection '{c}' {how} connection '{first}' (both join "
+                    f"{a[0]}.{a[1]} and {b[0]}.{b[1]}); remove one"
+                )
                 continue
             seen[key] = (str(c), a)
             out.append(ResolvedConnection(a[0], a[1], b[0], b[1], str(c)))
@@ -338,7 +356,7 @@ class Topology:
         for block in self._blocks.values():
             problems += block.problems()
         wheels = self.wheels()
-        if wheels or not self._unbuilt:   # an unbuilt block may be the wheel: no follow-on
+        if wheels or not self._unbuilt:  # an unbuilt block may be the wheel: no follow-on
             problems += self._wheel_problems(wheels)
         connections, excused = self._resolve_all(problems)
         # With a connection dropped the graph is incomplete: reachability would be a follow-on.
@@ -350,7 +368,8 @@ class Topology:
             touched[c.source].add(c.source_port)
             touched[c.target].add(c.target_port)
             if not isinstance(self._blocks[c.source], Ground) and not isinstance(
-                    self._blocks[c.target], Ground):
+                self._blocks[c.target], Ground
+            ):
                 neighbours[c.source].add(c.target)
                 neighbours[c.target].add(c.source)
         for name, block in self._blocks.items():
@@ -362,19 +381,21 @@ class Topology:
                 problems += _planetary_member_problems(block, touched[name])
         if wheels and complete:
             problems += self._decoupled_problems([w.name for w in wheels], neighbours)
-            problems += self._reachability_problems([w.name for w in wheels], neighbours,
-                                                    touched)
+            problems += self._reachability_problems([w.name for w in wheels], neighbours, touched)
         for p in self.state_preference:
             if p not in self._blocks and p not in self._unbuilt:
                 problems.append(f"prefer: unknown block '{p}' ({suggest(p, self._blocks)})")
         for red in self._reductions.values():
             for role, blk in (("fast", red.fast), ("slow", red.slow), ("reaction", red.reaction)):
                 if blk not in self._blocks and blk not in self._unbuilt:
-                    problems.append(f"reduction '{red.name}': unknown {role} block '{blk}' "
-                                    f"({suggest(blk, self._blocks)})")
+                    problems.append(
+                        f"reduction '{red.name}': unknown {role} block '{blk}' "
+                        f"({suggest(blk, self._blocks)})"
+                    )
             if red.reaction in self._blocks and not isinstance(self._blocks[red.reaction], Mover):
-                problems.append(f"reduction '{red.name}': reaction block '{red.reaction}' "
-                                "must be a mover")
+                problems.append(
+                    f"reduction '{red.name}': reaction block '{red.reaction}' must be a mover"
+                )
         return problems
 
     def _decoupled_problems(self, wheels: list[str], neighbours) -> list[str]:
@@ -383,7 +404,7 @@ class Topology:
         The flag only excuses a mover that cannot reach the wheels (an APU); a mover behind a
         clutch is linked, and the clutch's mode, not this flag, decouples it.
         """
-        linked: dict[str, str] = {}   # block -> the wheel its group reaches
+        linked: dict[str, str] = {}  # block -> the wheel its group reaches
         for wheel in wheels:
             stack = [wheel]
             while stack:
@@ -391,11 +412,13 @@ class Topology:
                 if n not in linked:
                     linked[n] = wheel
                     stack.extend(neighbours[n] - set(linked))
-        return [f"mover '{n}': decoupled = true, but it is connected to the wheel "
-                f"'{linked[n]}'; remove decoupled (it marks a mover not linked to the wheels, "
-                "such as an APU; an open clutch is a mode)"
-                for n, b in self._blocks.items()
-                if isinstance(b, Mover) and b.decoupled is True and n in linked]
+        return [
+            f"mover '{n}': decoupled = true, but it is connected to the wheel "
+            f"'{linked[n]}'; remove decoupled (it marks a mover not linked to the wheels, "
+            "such as an APU; an open clutch is a mode)"
+            for n, b in self._blocks.items()
+            if isinstance(b, Mover) and b.decoupled is True and n in linked
+        ]
 
     def _reachability_problems(self, wheels: list[str], neighbours, touched) -> list[str]:
         """Movers that reach no wheel, unless their group is declared decoupled; with several
@@ -407,7 +430,7 @@ class Topology:
         problems = []
         seen: set[str] = set()
         several = len(wheels) > 1
-        target = (f"a wheel ({', '.join(wheels)})" if several else f"the wheel '{wheels[0]}'")
+        target = f"a wheel ({', '.join(wheels)})" if several else f"the wheel '{wheels[0]}'"
         for start in self._blocks:
             if start in seen or isinstance(self._blocks[start], Ground):
                 continue
@@ -429,7 +452,8 @@ class Topology:
                     problems.append(
                         f"wheel '{reached[0]}' has no driven path: no mover reaches it (its "
                         f"group: {', '.join(ordered)}); connect a mover to it, or put an "
-                        "undriven axle's inertia and mass share into a driven wheel block")
+                        "undriven axle's inertia and mass share into a driven wheel block"
+                    )
                 continue
             if any(m.decoupled for m in movers.values()):
                 continue
@@ -438,10 +462,12 @@ class Topology:
                     problems.append(
                         f"mover '{n}' cannot reach {target} (its group: "
                         f"{', '.join(ordered)}); connect it, or set decoupled = true on a mover "
-                        "of an auxiliary unit such as an APU")
+                        "of an auxiliary unit such as an APU"
+                    )
             else:
-                problems.append(f"blocks {', '.join(ordered)} are not linked to {target} "
-                                "nor to any mover")
+                problems.append(
+                    f"blocks {', '.join(ordered)} are not linked to {target} nor to any mover"
+                )
         return problems
 
     def _named_mode_problems(self) -> list[str]:
@@ -451,14 +477,15 @@ class Topology:
             for key, value in mapping.items():
                 where = f"mode '{mname}', key '{key}'"
                 if key not in self._blocks and key in self._unbuilt:
-                    continue   # the block's own problem (bad kind, bad name) is the root cause
+                    continue  # the block's own problem (bad kind, bad name) is the root cause
                 _, problem = self._mode_entry(where, str(key), value, hint_value=True)
                 if problem:
                     problems.append(problem)
         return problems
 
-    def _mode_entry(self, where: str, name: str, value: object,
-                    hint_value: bool = False) -> tuple[object, str | None]:
+    def _mode_entry(
+        self, where: str, name: str, value: object, hint_value: bool = False
+    ) -> tuple[object, str | None]:
         """``(parsed state, None)`` for a valid ``block = state`` entry, else
         ``(None, problem)``."""
         block = self._blocks.get(name)
@@ -466,8 +493,10 @@ class Topology:
         if block is None:
             return None, f"{where}: unknown block '{name}' ({suggest(name, choices)})"
         if not block.modes():
-            return None, (f"{where}: {block.kind} '{name}' has no modes (blocks with modes: "
-                          f"{', '.join(choices) or 'none'})")
+            return None, (
+                f"{where}: {block.kind} '{name}' has no modes (blocks with modes: "
+                f"{', '.join(choices) or 'none'})"
+            )
         try:
             return block.parse_mode(value), None
         except ValueError as exc:
@@ -499,9 +528,14 @@ class Topology:
         return parsed
 
     # -- compiling ---------------------------------------------------------------------------
-    def compile(self, mode: str | Mapping[str, object] | None = None, *,
-                outputs: Iterable[str] = (), reduction: str | Reduction | None = None,
-                prefer: Iterable[str] = ()):
+    def compile(
+        self,
+        mode: str | Mapping[str, object] | None = None,
+        *,
+        outputs: Iterable[str] = (),
+        reduction: str | Reduction | None = None,
+        prefer: Iterable[str] = (),
+    ):
         """Derive the state-space model ``x' = A x + B u + H l, y = C x + D u``.
 
         Parameters
@@ -527,8 +561,10 @@ class Topology:
         parsed = self.parse_mode(self.mode_mapping(mode) if isinstance(mode, str) else mode)
         if isinstance(reduction, str):
             if reduction not in self._reductions:
-                raise TopologyError(f"topology '{self.name}': unknown reduction '{reduction}' "
-                                    f"({suggest(reduction, self._reductions)})")
+                raise TopologyError(
+                    f"topology '{self.name}': unknown reduction '{reduction}' "
+                    f"({suggest(reduction, self._reductions)})"
+                )
             reduction = self._reductions[reduction]
         preference = tuple(prefer) or self.state_preference
         return compile_topology(self, parsed, tuple(outputs), reduction, preference)
@@ -572,14 +608,18 @@ def _planetary_member_problems(block: Planetary, touched: set[str]) -> list[str]
     members = [p for p in block.port_names if p in touched]
     if len(members) < 2:
         got = ", ".join(members) if members else "none"
-        return [f"planetary '{name}' needs at least two connected members "
-                f"(sun, carrier, ring), got {got}"]
+        return [
+            f"planetary '{name}' needs at least two connected members "
+            f"(sun, carrier, ring), got {got}"
+        ]
     out = []
     for member, J in block._member_inertias().items():
         if member not in touched and (J is None or J == 0):
-            out.append(f"planetary '{name}': {member} is free and massless, so the set "
-                       f"transmits no torque and splits the model in two; connect "
-                       f"{name}.{member}, ground it, or give J_{member} > 0")
+            out.append(
+                f"planetary '{name}': {member} is free and massless, so the set "
+                f"transmits no torque and splits the model in two; connect "
+                f"{name}.{member}, ground it, or give J_{member} > 0"
+            )
     return out
 
 

@@ -48,38 +48,60 @@ def _machine(spec: VehicleSpec, cname: str, p, checks):
     if family == "fastsim":
         record = dict(load_vehicle_record(comp["map"].split(":", 1)[1]))
         record["mc_max_kw"] = power / 1000.0
-        return ElectricMachine.from_fastsim_row(record, max_torque_nm=torque,
-                                                max_speed_rpm=speed_rpm,
-                                                lookup=comp.get("lookup", "fastsim"),
-                                                name=label)
+        return ElectricMachine.from_fastsim_row(
+            record,
+            max_torque_nm=torque,
+            max_speed_rpm=speed_rpm,
+            lookup=comp.get("lookup", "fastsim"),
+            name=label,
+        )
     if family == "loss":
         return ElectricMachine.from_loss_model(
-            label, torque, power, speed_rpm * RPM_TO_RADPS,
-            _p(p, checks, f"{cname}_k_c_w_per_nm2"), _p(p, checks, f"{cname}_k_i_w_per_radps"),
-            _p(p, checks, f"{cname}_k_w_w_per_radps3"), _p(p, checks, f"{cname}_c0_w"))
-    speed, torque_axis, eff = read_efficiency_csv(spec.path.parent / comp["map"], spec.file,
-                                                  f"components.{cname}.map")
-    return ElectricMachine.from_efficiency_table(label, speed * RPM_TO_RADPS, torque_axis, eff,
-                                                 torque, power, speed_rpm * RPM_TO_RADPS)
+            label,
+            torque,
+            power,
+            speed_rpm * RPM_TO_RADPS,
+            _p(p, checks, f"{cname}_k_c_w_per_nm2"),
+            _p(p, checks, f"{cname}_k_i_w_per_radps"),
+            _p(p, checks, f"{cname}_k_w_w_per_radps3"),
+            _p(p, checks, f"{cname}_c0_w"),
+        )
+    speed, torque_axis, eff = read_efficiency_csv(
+        spec.path.parent / comp["map"], spec.file, f"components.{cname}.map"
+    )
+    return ElectricMachine.from_efficiency_table(
+        label, speed * RPM_TO_RADPS, torque_axis, eff, torque, power, speed_rpm * RPM_TO_RADPS
+    )
 
 
 def _battery(spec: VehicleSpec, cname: str, p, checks):
     from drivelines.components import NMC_OCV_SOC, NMC_OCV_V, Battery, spark_ev_battery
 
     if spec.components[cname]["family"] == "spark_ev":
-        return spark_ev_battery(capacity_ah=_p(p, checks, "battery_capacity_ah"),
-                                coulombic_efficiency=_p(p, checks, "coulombic_eff"))
+        return spark_ev_battery(
+            capacity_ah=_p(p, checks, "battery_capacity_ah"),
+            coulombic_efficiency=_p(p, checks, "coulombic_eff"),
+        )
     # a pack of NMC cells (the generic OCV curve of components.battery), constant resistance
     r_cell = _p(p, checks, "battery_cell_resistance_ohm")
     power = _p(p, checks, "battery_max_power_w")
     return Battery.from_cells(
-        spec.components[cname].get("label", cname), int(_p(p, checks, "battery_n_series")),
-        int(_p(p, checks, "battery_n_parallel")), _p(p, checks, "battery_cell_capacity_ah"),
-        NMC_OCV_SOC, NMC_OCV_V, r_cell, r_cell, cell_v_min=_p(p, checks, "battery_cell_v_min"),
+        spec.components[cname].get("label", cname),
+        int(_p(p, checks, "battery_n_series")),
+        int(_p(p, checks, "battery_n_parallel")),
+        _p(p, checks, "battery_cell_capacity_ah"),
+        NMC_OCV_SOC,
+        NMC_OCV_V,
+        r_cell,
+        r_cell,
+        cell_v_min=_p(p, checks, "battery_cell_v_min"),
         cell_v_max=_p(p, checks, "battery_cell_v_max"),
         coulombic_efficiency=_p(p, checks, "coulombic_eff"),
-        soc_min=_p(p, checks, "battery_soc_min"), soc_max=_p(p, checks, "battery_soc_max"),
-        max_discharge_power_w=power, max_charge_power_w=power)
+        soc_min=_p(p, checks, "battery_soc_min"),
+        soc_max=_p(p, checks, "battery_soc_max"),
+        max_discharge_power_w=power,
+        max_charge_power_w=power,
+    )
 
 
 def read_efficiency_csv(path: Path, file: str, key: str):
@@ -90,24 +112,29 @@ def read_efficiency_csv(path: Path, file: str, key: str):
     try:
         rows = np.genfromtxt(path, delimiter=",", names=True, dtype=float)
     except (OSError, ValueError) as exc:
-        raise InputFileError(f"vehicle file '{file}': {key}: cannot read '{path.name}' "
-                             f"({exc})") from None
+        raise InputFileError(
+            f"vehicle file '{file}': {key}: cannot read '{path.name}' ({exc})"
+        ) from None
     names = rows.dtype.names or ()
     if set(names) != {"speed_rpm", "torque_nm", "efficiency"}:
-        raise InputFileError(f"vehicle file '{file}': {key}: '{path.name}' needs the columns "
-                             f"speed_rpm, torque_nm, efficiency, got {', '.join(names)}")
+        raise InputFileError(
+            f"vehicle file '{file}': {key}: '{path.name}' needs the columns "
+            f"speed_rpm, torque_nm, efficiency, got {', '.join(names)}"
+        )
     speed = np.unique(rows["speed_rpm"])
     torque = np.unique(rows["torque_nm"])
     if rows.size != speed.size * torque.size:
-        raise InputFileError(f"vehicle file '{file}': {key}: '{path.name}' is not a full "
-                             f"speed x torque grid ({rows.size} rows for {speed.size} speeds "
-                             f"and {torque.size} torques)")
+        raise InputFileError(
+            f"vehicle file '{file}': {key}: '{path.name}' is not a full "
+            f"speed x torque grid ({rows.size} rows for {speed.size} speeds "
+            f"and {torque.size} torques)"
+        )
     table = np.full((speed.size, torque.size), np.nan)
-    table[np.searchsorted(speed, rows["speed_rpm"]),
-          np.searchsorted(torque, rows["torque_nm"])] = rows["efficiency"]
+    table[np.searchsorted(speed, rows["speed_rpm"]), np.searchsorted(torque, rows["torque_nm"])] = (
+        rows["efficiency"]
+    )
     if np.isnan(table).any():
-        raise InputFileError(f"vehicle file '{file}': {key}: '{path.name}' repeats a grid "
-                             f"point")
+        raise InputFileError(f"vehicle file '{file}': {key}: '{path.name}' repeats a grid point")
     return speed, torque, table
 
 
@@ -121,8 +148,7 @@ def _traction_inputs(model) -> dict[str, str]:
     input_matrix = model.numeric().input_matrix
     for k, name in enumerate(model.inputs):
         if not name.startswith("U_"):
-            raise TopologyError(f"driveline '{model.name}': input '{name}' is not named "
-                                f"U_<block>")
+            raise TopologyError(f"driveline '{model.name}': input '{name}' is not named U_<block>")
         if j is None or input_matrix[j, k] != 0:
             out[name] = name[2:]
     return out
@@ -136,28 +162,38 @@ def _check_roles(spec: VehicleSpec, model, topology) -> dict[str, str]:
     movers = {b.name: b for b in topology.blocks.values() if isinstance(b, Mover)}
     for block in spec.movers:
         if block not in movers:
-            raise TopologyError(f"{where}: movers.{block}: the topology has no mover "
-                                f"'{block}' ({_hint(block, movers)})")
+            raise TopologyError(
+                f"{where}: movers.{block}: the topology has no mover "
+                f"'{block}' ({_hint(block, movers)})"
+            )
     for block in movers:
         if block not in spec.movers:
-            raise TopologyError(f"{where}: movers.{block}: missing: the topology's mover "
-                                f"'{block}' needs a role (traction, apu_engine or "
-                                f"apu_generator)")
+            raise TopologyError(
+                f"{where}: movers.{block}: missing: the topology's mover "
+                f"'{block}' needs a role (traction, apu_engine or "
+                f"apu_generator)"
+            )
     traction = _traction_inputs(model)
     driving = set(traction.values())
     for block, mover in spec.movers.items():
         role = mover["role"]
         if role == "traction" and block not in driving:
-            raise TopologyError(f"{where}: movers.{block}.role: the topology cannot carry "
-                                f"'traction' here: mover '{block}' does not drive the wheels")
+            raise TopologyError(
+                f"{where}: movers.{block}.role: the topology cannot carry "
+                f"'traction' here: mover '{block}' does not drive the wheels"
+            )
         if role != "traction" and block in driving:
-            raise TopologyError(f"{where}: movers.{block}.role: the topology cannot carry "
-                                f"'{role}' here: mover '{block}' drives the wheels (a range "
-                                f"extender must be decoupled from them)")
+            raise TopologyError(
+                f"{where}: movers.{block}.role: the topology cannot carry "
+                f"'{role}' here: mover '{block}' drives the wheels (a range "
+                f"extender must be decoupled from them)"
+            )
         if role == "apu_engine" and movers[block].role != "engine":
-            raise TopologyError(f"{where}: movers.{block}.role: 'apu_engine' needs a mover "
-                                f"with role = \"engine\" in the topology, '{block}' has "
-                                f"{movers[block].role!r}")
+            raise TopologyError(
+                f"{where}: movers.{block}.role: 'apu_engine' needs a mover "
+                f"with role = \"engine\" in the topology, '{block}' has "
+                f"{movers[block].role!r}"
+            )
     return {u: b for u, b in traction.items() if b in spec.movers}
 
 
@@ -184,7 +220,7 @@ def build_vehicle(spec: VehicleSpec, values: Mapping[str, float], overridden: fr
     checks = spec.checks
     driveline = dict(spec.driveline_defaults)
     driveline.update({k: v for k, v in values.items() if k in model.parameters})
-    _p(p, checks, "curb_kg"), _p(p, checks, "load_kg")   # checked even when m is given
+    _p(p, checks, "curb_kg"), _p(p, checks, "load_kg")  # checked even when m is given
     if "m" not in driveline:
         driveline["m"] = derived_mass_kg(p)
     # from here on the mass exists once: the driveline's m at this parameter set (nm)
@@ -192,25 +228,48 @@ def build_vehicle(spec: VehicleSpec, values: Mapping[str, float], overridden: fr
     blocks = _check_roles(spec, model, topology)
 
     kinds = {c["kind"]: name for name, c in spec.components.items()}
-    motors = {u: (b, _machine(spec, spec.movers[b]["machine"], p, checks))
-              for u, b in blocks.items()}
+    motors = {
+        u: (b, _machine(spec, spec.movers[b]["machine"], p, checks)) for u, b in blocks.items()
+    }
     battery = _battery(spec, kinds["battery"], p, checks)
     keys = ROAD_LOADS[spec.road_load_kind]
     road = RoadLoadLaw(spec.road_load_kind, tuple(_p(p, checks, k) for k in keys))
-    road.at(float(nm.parameters["m"]))   # check the coefficients now, not at the first use
+    road.at(float(nm.parameters["m"]))  # check the coefficients now, not at the first use
     if spec.components[kinds["brake_blending"]]["family"] == "fastsim":
         blending = BrakeBlending.fastsim(max_regen=_p(p, checks, "max_regen"))
     else:
-        blending = BrakeBlending.ramp(_p(p, checks, "regen_start_mps"),
-                                      _p(p, checks, "regen_full_mps"),
-                                      _p(p, checks, "max_regen"))
+        blending = BrakeBlending.ramp(
+            _p(p, checks, "regen_start_mps"),
+            _p(p, checks, "regen_full_mps"),
+            _p(p, checks, "max_regen"),
+        )
     aux = AuxiliaryLoad(_p(p, checks, "aux_w"))
-    axle = AxleGeometry(p["wheelbase_m"], p["cg_to_front_m"], p["cg_height_m"],
-                        spec.driven_axle, _p(p, checks, "mu"))
+    axle = AxleGeometry(
+        p["wheelbase_m"],
+        p["cg_to_front_m"],
+        p["cg_height_m"],
+        spec.driven_axle,
+        _p(p, checks, "mu"),
+    )
     source = spec.name if _is_bundled(spec) else str(spec.path.resolve())
-    vehicle = Vehicle(spec.name, spec.description, model, nm, motors, battery, road, blending,
-                      aux, _p(p, checks, "charger_eff"), _p(p, checks, "charge_power_w"), axle,
-                      p, overridden, dict(spec.sources), source=source)
+    vehicle = Vehicle(
+        spec.name,
+        spec.description,
+        model,
+        nm,
+        motors,
+        battery,
+        road,
+        blending,
+        aux,
+        _p(p, checks, "charger_eff"),
+        _p(p, checks, "charge_power_w"),
+        axle,
+        p,
+        overridden,
+        dict(spec.sources),
+        source=source,
+    )
     roles = {m["role"]: b for b, m in spec.movers.items()}
     if "apu_engine" not in roles:
         return vehicle
@@ -218,9 +277,11 @@ def build_vehicle(spec: VehicleSpec, values: Mapping[str, float], overridden: fr
     state = next((s for s, g in model.groups.items() if engine_block in g), None)
     j = model.states.index(state) if state in model.states else None
     if j is None or generator_block not in model.groups[state]:
-        raise TopologyError(f"vehicle file '{spec.file}': movers.{generator_block}.role: the "
-                            f"topology cannot carry 'apu_generator' here: '{generator_block}' "
-                            f"does not turn with the engine '{engine_block}'")
+        raise TopologyError(
+            f"vehicle file '{spec.file}': movers.{generator_block}.role: the "
+            f"topology cannot carry 'apu_generator' here: '{generator_block}' "
+            f"does not turn with the engine '{engine_block}'"
+        )
     w_eng = float(nm.speed_map[engine_block][j])
     ratio = float(nm.speed_map[generator_block][j]) / w_eng
     inertia = float(nm.mass_matrix[j, j]) / w_eng**2

@@ -70,9 +70,15 @@ def _positive(where: str, **values: float) -> dict[str, float]:
     return out
 
 
-def bicycle_matrices(vx_mps: float, mass_kg: float, izz_kgm2: float, a1_m: float, a2_m: float,
-                     c_alpha_front: float, c_alpha_rear: float,
-                     ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+def bicycle_matrices(
+    vx_mps: float,
+    mass_kg: float,
+    izz_kgm2: float,
+    a1_m: float,
+    a2_m: float,
+    c_alpha_front: float,
+    c_alpha_rear: float,
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
     """State and input matrices of the linear bicycle model at speed ``vx_mps``.
 
     Parameters
@@ -104,21 +110,38 @@ def bicycle_matrices(vx_mps: float, mass_kg: float, izz_kgm2: float, a1_m: float
     ParameterError
         If any argument is not finite and strictly positive.
     """
-    p = _positive("bicycle_matrices", vx_mps=vx_mps, mass_kg=mass_kg, izz_kgm2=izz_kgm2,
-                  a1_m=a1_m, a2_m=a2_m, c_alpha_front=c_alpha_front, c_alpha_rear=c_alpha_rear)
+    p = _positive(
+        "bicycle_matrices",
+        vx_mps=vx_mps,
+        mass_kg=mass_kg,
+        izz_kgm2=izz_kgm2,
+        a1_m=a1_m,
+        a2_m=a2_m,
+        c_alpha_front=c_alpha_front,
+        c_alpha_rear=c_alpha_rear,
+    )
     vx, m, izz = p["vx_mps"], p["mass_kg"], p["izz_kgm2"]
     a1, a2, cf, cr = p["a1_m"], p["a2_m"], p["c_alpha_front"], p["c_alpha_rear"]
-    a = np.array([
-        [-(cf + cr) / (m * vx), (a2 * cr - a1 * cf) / (m * vx) - vx],
-        [(a2 * cr - a1 * cf) / (izz * vx), -(a1**2 * cf + a2**2 * cr) / (izz * vx)],
-    ])
+    a = np.array(
+        [
+            [-(cf + cr) / (m * vx), (a2 * cr - a1 * cf) / (m * vx) - vx],
+            [(a2 * cr - a1 * cf) / (izz * vx), -(a1**2 * cf + a2**2 * cr) / (izz * vx)],
+        ]
+    )
     b = np.array([[cf / m], [a1 * cf / izz]])
     return a, b
 
 
-def bicycle_statespace(vx_mps: float, mass_kg: float, izz_kgm2: float, a1_m: float, a2_m: float,
-                       c_alpha_front: float, c_alpha_rear: float,
-                       name: str = "bicycle") -> control.StateSpace:
+def bicycle_statespace(
+    vx_mps: float,
+    mass_kg: float,
+    izz_kgm2: float,
+    a1_m: float,
+    a2_m: float,
+    c_alpha_front: float,
+    c_alpha_rear: float,
+    name: str = "bicycle",
+) -> control.StateSpace:
     """The bicycle model as a named :class:`control.StateSpace`.
 
     Parameters
@@ -140,12 +163,14 @@ def bicycle_statespace(vx_mps: float, mass_kg: float, izz_kgm2: float, a1_m: flo
     vx = float(vx_mps)
     c = np.array([[0.0, 1.0], [a[0, 0], a[0, 1] + vx]])
     d = np.array([[0.0], [b[0, 0]]])
-    return control.ss(a, b, c, d, states=["v_y", "r"], inputs=["delta"], outputs=["r", "a_y"],
-                      name=name)
+    return control.ss(
+        a, b, c, d, states=["v_y", "r"], inputs=["delta"], outputs=["r", "a_y"], name=name
+    )
 
 
-def understeer_gradient(mass_kg: float, a1_m: float, a2_m: float, c_alpha_front: float,
-                        c_alpha_rear: float) -> float:
+def understeer_gradient(
+    mass_kg: float, a1_m: float, a2_m: float, c_alpha_front: float, c_alpha_rear: float
+) -> float:
     """Understeer gradient ``K = m (a2 C_r - a1 C_f) / (L C_f C_r)``.
 
     Parameters
@@ -158,15 +183,27 @@ def understeer_gradient(mass_kg: float, a1_m: float, a2_m: float, c_alpha_front:
     float
         K in rad/(m/s^2); positive = understeer.
     """
-    p = _positive("understeer_gradient", mass_kg=mass_kg, a1_m=a1_m, a2_m=a2_m,
-                  c_alpha_front=c_alpha_front, c_alpha_rear=c_alpha_rear)
+    p = _positive(
+        "understeer_gradient",
+        mass_kg=mass_kg,
+        a1_m=a1_m,
+        a2_m=a2_m,
+        c_alpha_front=c_alpha_front,
+        c_alpha_rear=c_alpha_rear,
+    )
     m, a1, a2 = p["mass_kg"], p["a1_m"], p["a2_m"]
     cf, cr = p["c_alpha_front"], p["c_alpha_rear"]
     return m * (a2 * cr - a1 * cf) / ((a1 + a2) * cf * cr)
 
 
-def steady_state_yaw_gain(vx_mps: float, mass_kg: float, a1_m: float, a2_m: float,
-                          c_alpha_front: float, c_alpha_rear: float) -> float:
+def steady_state_yaw_gain(
+    vx_mps: float,
+    mass_kg: float,
+    a1_m: float,
+    a2_m: float,
+    c_alpha_front: float,
+    c_alpha_rear: float,
+) -> float:
     """Closed-form steady-state yaw-rate gain ``r/delta = vx / (L + K vx^2)``.
 
     Parameters
@@ -185,8 +222,9 @@ def steady_state_yaw_gain(vx_mps: float, mass_kg: float, a1_m: float, a2_m: floa
     return float(vx / denom) if denom != 0.0 else float("inf")
 
 
-def critical_speed(mass_kg: float, a1_m: float, a2_m: float, c_alpha_front: float,
-                   c_alpha_rear: float) -> float:
+def critical_speed(
+    mass_kg: float, a1_m: float, a2_m: float, c_alpha_front: float, c_alpha_rear: float
+) -> float:
     """Speed above which an oversteering vehicle is unstable, ``sqrt(-L/K)``.
 
     Returns

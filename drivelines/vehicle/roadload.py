@@ -66,8 +66,9 @@ RHO_AIR_STANDARD = 1.2041
 MPH_TO_MPS = MPS_PER_MPH  # the name this module has always exported
 
 
-def _check_finite(where: str, name: str, value: float, *, positive: bool = False,
-                  nonnegative: bool = False) -> float:
+def _check_finite(
+    where: str, name: str, value: float, *, positive: bool = False, nonnegative: bool = False
+) -> float:
     """Validate a scalar parameter and return it as float."""
     try:
         value = float(value)
@@ -134,15 +135,25 @@ class PhysicalRoadLoad:
     94.34
     """
 
-    def __init__(self, mass_kg: float, f0: float, fs: float, cd: float, frontal_area_m2: float,
-                 rho: float = RHO_AIR_STANDARD, g: float = G_STANDARD, wind_mps: float = 0.0):
+    def __init__(
+        self,
+        mass_kg: float,
+        f0: float,
+        fs: float,
+        cd: float,
+        frontal_area_m2: float,
+        rho: float = RHO_AIR_STANDARD,
+        g: float = G_STANDARD,
+        wind_mps: float = 0.0,
+    ):
         where = "PhysicalRoadLoad"
         self.mass_kg = _check_finite(where, "mass_kg", mass_kg, positive=True)
         self.f0 = _check_finite(where, "f0", f0, nonnegative=True)
         self.fs = _check_finite(where, "fs", fs, nonnegative=True)
         self.cd = _check_finite(where, "cd", cd, nonnegative=True)
-        self.frontal_area_m2 = _check_finite(where, "frontal_area_m2", frontal_area_m2,
-                                             nonnegative=True)
+        self.frontal_area_m2 = _check_finite(
+            where, "frontal_area_m2", frontal_area_m2, nonnegative=True
+        )
         self.rho = _check_finite(where, "rho", rho, positive=True)
         self.g = _check_finite(where, "g", g, positive=True)
         self.wind_mps = _check_finite(where, "wind_mps", wind_mps)
@@ -192,14 +203,20 @@ class PhysicalRoadLoad:
             ``cos(eta)`` factor on rolling resistance.
         """
         mg = self.mass_kg * self.g
-        return CoastdownRoadLoad(self.f0 * mg, self.fs * mg,
-                                 0.5 * self.rho * self.cd * self.frontal_area_m2,
-                                 self.mass_kg, g=self.g)
+        return CoastdownRoadLoad(
+            self.f0 * mg,
+            self.fs * mg,
+            0.5 * self.rho * self.cd * self.frontal_area_m2,
+            self.mass_kg,
+            g=self.g,
+        )
 
     def __repr__(self) -> str:
-        return (f"PhysicalRoadLoad(mass_kg={self.mass_kg:g}, f0={self.f0:g}, fs={self.fs:g}, "
-                f"cd={self.cd:g}, frontal_area_m2={self.frontal_area_m2:g}, rho={self.rho:g}, "
-                f"g={self.g:g}, wind_mps={self.wind_mps:g})")
+        return (
+            f"PhysicalRoadLoad(mass_kg={self.mass_kg:g}, f0={self.f0:g}, fs={self.fs:g}, "
+            f"cd={self.cd:g}, frontal_area_m2={self.frontal_area_m2:g}, rho={self.rho:g}, "
+            f"g={self.g:g}, wind_mps={self.wind_mps:g})"
+        )
 
 
 class CoastdownRoadLoad:
@@ -225,8 +242,14 @@ class CoastdownRoadLoad:
     motion.
     """
 
-    def __init__(self, a_n: float, b_n_per_mps: float, c_n_per_mps2: float, mass_kg: float,
-                 g: float = G_STANDARD):
+    def __init__(
+        self,
+        a_n: float,
+        b_n_per_mps: float,
+        c_n_per_mps2: float,
+        mass_kg: float,
+        g: float = G_STANDARD,
+    ):
         where = "CoastdownRoadLoad"
         self.a_n = _check_finite(where, "a_n", a_n)
         self.b_n_per_mps = _check_finite(where, "b_n_per_mps", b_n_per_mps)
@@ -235,8 +258,14 @@ class CoastdownRoadLoad:
         self.g = _check_finite(where, "g", g, positive=True)
 
     @classmethod
-    def from_epa(cls, a_lbf: float, b_lbf_per_mph: float, c_lbf_per_mph2: float,
-                 mass_kg: float, g: float = G_STANDARD) -> CoastdownRoadLoad:
+    def from_epa(
+        cls,
+        a_lbf: float,
+        b_lbf_per_mph: float,
+        c_lbf_per_mph2: float,
+        mass_kg: float,
+        g: float = G_STANDARD,
+    ) -> CoastdownRoadLoad:
         """Build from EPA target coefficients.
 
         Parameters
@@ -262,8 +291,9 @@ class CoastdownRoadLoad:
         a = _check_finite(where, "a_lbf", a_lbf)
         b = _check_finite(where, "b_lbf_per_mph", b_lbf_per_mph)
         c = _check_finite(where, "c_lbf_per_mph2", c_lbf_per_mph2)
-        return cls(a * LBF_TO_N, b * LBF_TO_N / MPH_TO_MPS, c * LBF_TO_N / MPH_TO_MPS**2,
-                   mass_kg, g=g)
+        return cls(
+            a * LBF_TO_N, b * LBF_TO_N / MPH_TO_MPS, c * LBF_TO_N / MPH_TO_MPS**2, mass_kg, g=g
+        )
 
     def to_epa(self) -> tuple[float, float, float]:
         """Coefficients in EPA units.
@@ -273,8 +303,11 @@ class CoastdownRoadLoad:
         tuple of float
             ``(A lbf, B lbf/mph, C lbf/mph^2)``.
         """
-        return (self.a_n / LBF_TO_N, self.b_n_per_mps * MPH_TO_MPS / LBF_TO_N,
-                self.c_n_per_mps2 * MPH_TO_MPS**2 / LBF_TO_N)
+        return (
+            self.a_n / LBF_TO_N,
+            self.b_n_per_mps * MPH_TO_MPS / LBF_TO_N,
+            self.c_n_per_mps2 * MPH_TO_MPS**2 / LBF_TO_N,
+        )
 
     @property
     def coefficients(self) -> tuple[float, float, float]:
@@ -304,12 +337,19 @@ class CoastdownRoadLoad:
         return direction * level + self.mass_kg * self.g * sin_eta
 
     def __repr__(self) -> str:
-        return (f"CoastdownRoadLoad(a_n={self.a_n:g}, b_n_per_mps={self.b_n_per_mps:g}, "
-                f"c_n_per_mps2={self.c_n_per_mps2:g}, mass_kg={self.mass_kg:g})")
+        return (
+            f"CoastdownRoadLoad(a_n={self.a_n:g}, b_n_per_mps={self.b_n_per_mps:g}, "
+            f"c_n_per_mps2={self.c_n_per_mps2:g}, mass_kg={self.mass_kg:g})"
+        )
 
 
-def coastdown_force(mass_kg: float, accel_mps2: ArrayLike, grade: ArrayLike = 0.0,
-                    traction_n: ArrayLike = 0.0, g: float = G_STANDARD) -> NDArray[np.float64]:
+def coastdown_force(
+    mass_kg: float,
+    accel_mps2: ArrayLike,
+    grade: ArrayLike = 0.0,
+    traction_n: ArrayLike = 0.0,
+    g: float = G_STANDARD,
+) -> NDArray[np.float64]:
     """Level-road resistance force implied by a measured acceleration (thesis Eq. 5.17).
 
     From ``m a = F_x - F_level - m g sin(eta)``:
@@ -338,8 +378,11 @@ def coastdown_force(mass_kg: float, accel_mps2: ArrayLike, grade: ArrayLike = 0.
     """
     mass_kg = _check_finite("coastdown_force", "mass_kg", mass_kg, positive=True)
     _, sin_eta = _grade_terms(grade)
-    return (np.asarray(traction_n, dtype=float) - mass_kg * np.asarray(accel_mps2, dtype=float)
-            - mass_kg * g * sin_eta)
+    return (
+        np.asarray(traction_n, dtype=float)
+        - mass_kg * np.asarray(accel_mps2, dtype=float)
+        - mass_kg * g * sin_eta
+    )
 
 
 def fit_coastdown(v_mps: ArrayLike, force_n: ArrayLike) -> tuple[float, float, float]:
@@ -366,14 +409,18 @@ def fit_coastdown(v_mps: ArrayLike, force_n: ArrayLike) -> tuple[float, float, f
     v = np.asarray(v_mps, dtype=float).ravel()
     f = np.asarray(force_n, dtype=float).ravel()
     if v.shape != f.shape:
-        raise ParameterError(f"fit_coastdown: v_mps and force_n must have the same length, "
-                             f"got {v.size} and {f.size}")
+        raise ParameterError(
+            f"fit_coastdown: v_mps and force_n must have the same length, got {v.size} and {f.size}"
+        )
     if not (np.all(np.isfinite(v)) and np.all(np.isfinite(f))):
-        raise ParameterError("fit_coastdown: v_mps and force_n must be finite, got NaN or inf "
-                             "(drop invalid samples first)")
+        raise ParameterError(
+            "fit_coastdown: v_mps and force_n must be finite, got NaN or inf "
+            "(drop invalid samples first)"
+        )
     if np.unique(v).size < 3:
-        raise ParameterError(f"fit_coastdown: need at least 3 distinct speeds, got "
-                             f"{np.unique(v).size}")
+        raise ParameterError(
+            f"fit_coastdown: need at least 3 distinct speeds, got {np.unique(v).size}"
+        )
     phi = np.column_stack([np.ones_like(v), v, v**2])
     theta, *_ = np.linalg.lstsq(phi, f, rcond=None)
     return float(theta[0]), float(theta[1]), float(theta[2])
@@ -408,25 +455,30 @@ class RecursiveLeastSquares:
         theta = np.asarray(theta0, dtype=float).ravel().copy()
         n = theta.size
         if n == 0 or not np.all(np.isfinite(theta)):
-            raise ParameterError(f"RecursiveLeastSquares: theta0 must be a finite non-empty "
-                                 f"vector, got {theta0!r}")
+            raise ParameterError(
+                f"RecursiveLeastSquares: theta0 must be a finite non-empty vector, got {theta0!r}"
+            )
         p = np.asarray(p0, dtype=float)
         if p.ndim == 0:
             p = float(p) * np.eye(n)
         elif p.ndim == 1:
             if p.size != n:
-                raise ParameterError(f"RecursiveLeastSquares: p0 diagonal must have {n} "
-                                     f"entries, got {p.size}")
+                raise ParameterError(
+                    f"RecursiveLeastSquares: p0 diagonal must have {n} entries, got {p.size}"
+                )
             p = np.diag(p)
         elif p.shape != (n, n):
             raise ParameterError(f"RecursiveLeastSquares: p0 must be ({n}, {n}), got {p.shape}")
         if not np.all(np.isfinite(p)) or np.any(np.linalg.eigvalsh(0.5 * (p + p.T)) <= 0):
-            raise ParameterError("RecursiveLeastSquares: p0 must be symmetric positive "
-                                 "definite, got a matrix with a non-positive eigenvalue")
+            raise ParameterError(
+                "RecursiveLeastSquares: p0 must be symmetric positive "
+                "definite, got a matrix with a non-positive eigenvalue"
+            )
         lam = _check_finite("RecursiveLeastSquares", "forgetting", forgetting, positive=True)
         if lam > 1.0:
-            raise ParameterError(f"RecursiveLeastSquares: forgetting must be in (0, 1], "
-                                 f"got {lam:g}")
+            raise ParameterError(
+                f"RecursiveLeastSquares: forgetting must be in (0, 1], got {lam:g}"
+            )
         self.theta = theta
         self.p = p.copy()
         self.forgetting = lam
@@ -450,8 +502,10 @@ class RecursiveLeastSquares:
         phi = np.asarray(phi, dtype=float).ravel()
         y = float(y)
         if phi.size != self.theta.size or not np.all(np.isfinite(phi)) or not np.isfinite(y):
-            raise ParameterError(f"RecursiveLeastSquares.update: need a finite regressor of "
-                                 f"length {self.theta.size} and finite y, got phi={phi}, y={y}")
+            raise ParameterError(
+                f"RecursiveLeastSquares.update: need a finite regressor of "
+                f"length {self.theta.size} and finite y, got phi={phi}, y={y}"
+            )
         p_phi = self.p @ phi
         gain = p_phi / (self.forgetting + phi @ p_phi)
         error = y - phi @ self.theta
@@ -491,8 +545,14 @@ class RoadLoadRLS:
     SI units, which converges in a few hundred samples of a 100-40 km/h coast-down.
     """
 
-    def __init__(self, mass_kg: float, theta0: tuple[float, float, float] = (100.0, 1.0, 0.3),
-                 p0: ArrayLike | None = None, forgetting: float = 1.0, g: float = G_STANDARD):
+    def __init__(
+        self,
+        mass_kg: float,
+        theta0: tuple[float, float, float] = (100.0, 1.0, 0.3),
+        p0: ArrayLike | None = None,
+        forgetting: float = 1.0,
+        g: float = G_STANDARD,
+    ):
         self.mass_kg = _check_finite("RoadLoadRLS", "mass_kg", mass_kg, positive=True)
         self.g = _check_finite("RoadLoadRLS", "g", g, positive=True)
         if p0 is None:
@@ -510,8 +570,9 @@ class RoadLoadRLS:
         """Current 3x3 covariance matrix (SI units)."""
         return self._rls.p.copy()
 
-    def update(self, v_mps: float, accel_mps2: float, grade: float = 0.0,
-               traction_n: float = 0.0) -> tuple[float, float, float]:
+    def update(
+        self, v_mps: float, accel_mps2: float, grade: float = 0.0, traction_n: float = 0.0
+    ) -> tuple[float, float, float]:
         """Assimilate one sample of speed, acceleration, slope (and tractive force).
 
         Parameters
@@ -535,8 +596,13 @@ class RoadLoadRLS:
         self._rls.update((1.0, v, v * v), y)
         return self.coefficients
 
-    def update_many(self, v_mps: ArrayLike, accel_mps2: ArrayLike, grade: ArrayLike = 0.0,
-                    traction_n: ArrayLike = 0.0) -> NDArray[np.float64]:
+    def update_many(
+        self,
+        v_mps: ArrayLike,
+        accel_mps2: ArrayLike,
+        grade: ArrayLike = 0.0,
+        traction_n: ArrayLike = 0.0,
+    ) -> NDArray[np.float64]:
         """Assimilate a time series sample by sample (the estimator is sequential).
 
         Parameters
@@ -549,8 +615,9 @@ class RoadLoadRLS:
         numpy.ndarray
             History of estimates, shape (n_samples, 3).
         """
-        v, a, gr, fx = np.broadcast_arrays(*(np.asarray(x, dtype=float).ravel()
-                                             for x in (v_mps, accel_mps2, grade, traction_n)))
+        v, a, gr, fx = np.broadcast_arrays(
+            *(np.asarray(x, dtype=float).ravel() for x in (v_mps, accel_mps2, grade, traction_n))
+        )
         y = coastdown_force(self.mass_kg, a, gr, fx, self.g)
         history = np.empty((v.size, 3))
         for k in range(v.size):  # inherently sequential
@@ -583,8 +650,9 @@ class RoadLoadLaw:
 
     def __post_init__(self) -> None:
         if self.kind not in ("epa_coastdown", "physical"):
-            raise ParameterError(f"RoadLoadLaw: kind must be 'epa_coastdown' or 'physical', "
-                                 f"got {self.kind!r}")
+            raise ParameterError(
+                f"RoadLoadLaw: kind must be 'epa_coastdown' or 'physical', got {self.kind!r}"
+            )
 
     def at(self, mass_kg: float) -> CoastdownRoadLoad | PhysicalRoadLoad:
         """The road-load model of a vehicle of mass ``mass_kg`` (kg)."""

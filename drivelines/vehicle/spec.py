@@ -35,9 +35,9 @@ __all__ = ["ROLES", "VehicleSpec", "derived_mass_kg", "load_spec"]
 
 #: Control roles of a mover: what the energy management does with it.
 ROLES = {
-    "traction": "machine",        # electric machine driving the wheels
-    "apu_engine": "engine",       # range-extender engine, decoupled from the wheels
-    "apu_generator": "machine",   # generator on the range-extender engine's shaft
+    "traction": "machine",  # electric machine driving the wheels
+    "apu_engine": "engine",  # range-extender engine, decoupled from the wheels
+    "apu_generator": "machine",  # generator on the range-extender engine's shaft
 }
 
 # value checks of the parameter keys ------------------------------------------------------------
@@ -46,36 +46,101 @@ COUNT, SHARE = "an integer >= 1", "in [0, 1]"
 
 # Unit suffixes recognised in key names (longest first when stripped). A key whose stem is a
 # known key's stem but whose unit differs is reported as a unit that does not fit.
-UNIT_SUFFIXES = tuple(sorted((
-    "kg", "lb", "g", "m", "mm", "cm", "in", "m2", "w", "kw", "hp", "nm", "lbft", "rpm", "radps",
-    "ah", "wh", "kwh", "v", "mv", "s", "ms", "h", "min", "lbf", "n", "lbf_per_mph", "lbf_per_mph2",
-    "n_per_mps", "n_per_mps2", "j_per_kg", "mj_per_kg", "kwh_per_g", "kg_per_l", "g_per_l",
-    "kph", "mph", "mps", "s_per_m", "ohm", "w_per_nm2", "w_per_radps", "w_per_radps3", "pct",
-    "eff"), key=len, reverse=True))
+UNIT_SUFFIXES = tuple(
+    sorted(
+        (
+            "kg",
+            "lb",
+            "g",
+            "m",
+            "mm",
+            "cm",
+            "in",
+            "m2",
+            "w",
+            "kw",
+            "hp",
+            "nm",
+            "lbft",
+            "rpm",
+            "radps",
+            "ah",
+            "wh",
+            "kwh",
+            "v",
+            "mv",
+            "s",
+            "ms",
+            "h",
+            "min",
+            "lbf",
+            "n",
+            "lbf_per_mph",
+            "lbf_per_mph2",
+            "n_per_mps",
+            "n_per_mps2",
+            "j_per_kg",
+            "mj_per_kg",
+            "kwh_per_g",
+            "kg_per_l",
+            "g_per_l",
+            "kph",
+            "mph",
+            "mps",
+            "s_per_m",
+            "ohm",
+            "w_per_nm2",
+            "w_per_radps",
+            "w_per_radps3",
+            "pct",
+            "eff",
+        ),
+        key=len,
+        reverse=True,
+    )
+)
 
 # Component schemas: (kind, map family) -> {key template: check}; "{c}" is the component name.
-_MACHINE_ENVELOPE = {"{c}_max_torque_nm": POSITIVE, "{c}_max_power_w": POSITIVE,
-                     "{c}_max_speed_rpm": POSITIVE}
+_MACHINE_ENVELOPE = {
+    "{c}_max_torque_nm": POSITIVE,
+    "{c}_max_power_w": POSITIVE,
+    "{c}_max_speed_rpm": POSITIVE,
+}
 COMPONENT_MAPS: dict[tuple[str, str], dict[str, str]] = {
     ("electric_machine", "fastsim"): dict(_MACHINE_ENVELOPE),
     ("electric_machine", "csv"): dict(_MACHINE_ENVELOPE),
-    ("electric_machine", "loss"): {**_MACHINE_ENVELOPE, "{c}_k_c_w_per_nm2": NONNEGATIVE,
-                                   "{c}_k_i_w_per_radps": NONNEGATIVE,
-                                   "{c}_k_w_w_per_radps3": NONNEGATIVE,
-                                   "{c}_c0_w": NONNEGATIVE},
+    ("electric_machine", "loss"): {
+        **_MACHINE_ENVELOPE,
+        "{c}_k_c_w_per_nm2": NONNEGATIVE,
+        "{c}_k_i_w_per_radps": NONNEGATIVE,
+        "{c}_k_w_w_per_radps3": NONNEGATIVE,
+        "{c}_c0_w": NONNEGATIVE,
+    },
     ("electric_machine", "apu_generator"): {},
-    ("engine", "apu_engine"): {"q_lhv_j_per_kg": POSITIVE, "fuel_density_kg_per_l": POSITIVE,
-                               "engine_start_s": POSITIVE},
+    ("engine", "apu_engine"): {
+        "q_lhv_j_per_kg": POSITIVE,
+        "fuel_density_kg_per_l": POSITIVE,
+        "engine_start_s": POSITIVE,
+    },
     ("battery", "spark_ev"): {"battery_capacity_ah": POSITIVE, "coulombic_eff": FRACTION},
-    ("battery", "nmc_cells"): {"battery_n_series": COUNT, "battery_n_parallel": COUNT,
-                               "battery_cell_capacity_ah": POSITIVE,
-                               "battery_cell_resistance_ohm": NONNEGATIVE,
-                               "battery_cell_v_min": POSITIVE, "battery_cell_v_max": POSITIVE,
-                               "battery_max_power_w": POSITIVE, "battery_soc_min": SHARE,
-                               "battery_soc_max": FRACTION, "coulombic_eff": FRACTION},
+    ("battery", "nmc_cells"): {
+        "battery_n_series": COUNT,
+        "battery_n_parallel": COUNT,
+        "battery_cell_capacity_ah": POSITIVE,
+        "battery_cell_resistance_ohm": NONNEGATIVE,
+        "battery_cell_v_min": POSITIVE,
+        "battery_cell_v_max": POSITIVE,
+        "battery_max_power_w": POSITIVE,
+        "battery_soc_min": SHARE,
+        "battery_soc_max": FRACTION,
+        "coulombic_eff": FRACTION,
+    },
     ("brake_blending", "fastsim"): {"max_regen": FRACTION},
-    ("brake_blending", "ramp"): {"regen_start_mps": NONNEGATIVE, "regen_full_mps": POSITIVE,
-                                 "max_regen": FRACTION},
+    ("brake_blending", "ramp"): {
+        "regen_start_mps": NONNEGATIVE,
+        "regen_full_mps": POSITIVE,
+        "max_regen": FRACTION,
+    },
     ("auxiliary_load", ""): {"aux_w": NONNEGATIVE},
     ("charger", ""): {"charger_eff": FRACTION, "charge_power_w": POSITIVE},
 }
@@ -84,20 +149,45 @@ SINGLE_KINDS = ("battery", "brake_blending", "auxiliary_load", "charger")
 
 GROUPS: dict[str, dict[str, str]] = {
     "mass": {"curb_kg": POSITIVE, "load_kg": NONNEGATIVE},
-    "axle": {"wheelbase_m": POSITIVE, "cg_to_front_m": POSITIVE, "cg_height_m": POSITIVE,
-             "mu": POSITIVE},
+    "axle": {
+        "wheelbase_m": POSITIVE,
+        "cg_to_front_m": POSITIVE,
+        "cg_height_m": POSITIVE,
+        "mu": POSITIVE,
+    },
     "control": {"soc_cs": FRACTION, "soc_cs_min": FRACTION},
 }
 ROAD_LOADS: dict[str, dict[str, str]] = {
-    "epa_coastdown": {"road_a_lbf": FINITE, "road_b_lbf_per_mph": FINITE,
-                      "road_c_lbf_per_mph2": FINITE},
-    "physical": {"road_f0": NONNEGATIVE, "road_fs_s_per_m": NONNEGATIVE, "road_cd": NONNEGATIVE,
-                 "road_frontal_area_m2": NONNEGATIVE},
+    "epa_coastdown": {
+        "road_a_lbf": FINITE,
+        "road_b_lbf_per_mph": FINITE,
+        "road_c_lbf_per_mph2": FINITE,
+    },
+    "physical": {
+        "road_f0": NONNEGATIVE,
+        "road_fs_s_per_m": NONNEGATIVE,
+        "road_cd": NONNEGATIVE,
+        "road_frontal_area_m2": NONNEGATIVE,
+    },
 }
-TOP_KEYS = {"name", "description", "based_on", "topology", "driveline", "mass", "road_load",
-            "axle", "components", "movers", "control", "sources"}
-DERIVED_MASS = ("the driveline mass m is derived from [mass] (curb_kg + load_kg); set it with "
-                "--param m=... instead")
+TOP_KEYS = {
+    "name",
+    "description",
+    "based_on",
+    "topology",
+    "driveline",
+    "mass",
+    "road_load",
+    "axle",
+    "components",
+    "movers",
+    "control",
+    "sources",
+}
+DERIVED_MASS = (
+    "the driveline mass m is derived from [mass] (curb_kg + load_kg); set it with "
+    "--param m=... instead"
+)
 
 
 def derived_mass_kg(values: Mapping[str, float]) -> float:
@@ -111,9 +201,14 @@ def derived_mass_kg(values: Mapping[str, float]) -> float:
 
 def check_value(name: str, value: float, check: str, where: str) -> float:
     """Check one parameter value; ``where`` prefixes the message (``parameter 'x'``)."""
-    ok = {POSITIVE: value > 0, NONNEGATIVE: value >= 0, FRACTION: 0 < value <= 1,
-          FINITE: True, COUNT: value >= 1 and float(value).is_integer(),
-          SHARE: 0 <= value <= 1}[check]
+    ok = {
+        POSITIVE: value > 0,
+        NONNEGATIVE: value >= 0,
+        FRACTION: 0 < value <= 1,
+        FINITE: True,
+        COUNT: value >= 1 and float(value).is_integer(),
+        SHARE: 0 <= value <= 1,
+    }[check]
     if not ok:
         raise ParameterError(f"{where}: must be {check}, got {value:g}")
     return float(value)
@@ -131,11 +226,14 @@ def _unknown_key(file: str, table: str, key: str, valid) -> InputFileError:
     for v in valid:
         vstem, vunit = _stem(v)
         if vstem == stem and vunit != unit:
-            return InputFileError(f"vehicle file '{file}': {table}.{key}: the unit "
-                                  f"'{unit or '(none)'}' does not fit, this key is '{v}' "
-                                  f"({vunit or 'no unit'})")
-    return InputFileError(f"vehicle file '{file}': {table}.{key}: unknown key "
-                          f"({suggest(key, valid)})")
+            return InputFileError(
+                f"vehicle file '{file}': {table}.{key}: the unit "
+                f"'{unit or '(none)'}' does not fit, this key is '{v}' "
+                f"({vunit or 'no unit'})"
+            )
+    return InputFileError(
+        f"vehicle file '{file}': {table}.{key}: unknown key ({suggest(key, valid)})"
+    )
 
 
 def _read_toml(path: Path, what: str = "vehicle file") -> dict:
@@ -158,8 +256,9 @@ def _read_with_base(path: Path, seen: tuple = ()) -> dict:
     if base is None:
         return {**data, "__depth__": len(seen)}
     if not isinstance(base, str):
-        raise InputFileError(f"vehicle file '{path}': based_on: must be a path string, got "
-                             f"{base!r}")
+        raise InputFileError(
+            f"vehicle file '{path}': based_on: must be a path string, got {base!r}"
+        )
     base_path = (path.parent / base).resolve()
     if base_path in seen:
         raise InputFileError(f"vehicle file '{path}': based_on: '{base}' is based on itself")
@@ -291,8 +390,9 @@ def topology_of(topology_key: tuple):
         return topology_from_mapping(_thaw(data), name=ref)
     except TopologyError as exc:
         file = Path(topology_key[3]).name
-        raise TopologyError([f"vehicle file '{file}': topology: {p}"
-                             for p in exc.problems]) from None
+        raise TopologyError(
+            [f"vehicle file '{file}': topology: {p}" for p in exc.problems]
+        ) from None
 
 
 def _freeze(obj):
@@ -338,16 +438,23 @@ class _Reader:
     def text(self, table: Mapping, where: str, key: str, choices=None, default=None) -> str:
         value = table.get(key, default)
         if value is None:
-            raise self.fail(f"{where}.{key}", "missing" + (f" (one of {', '.join(choices)})"
-                                                           if choices else ""))
+            raise self.fail(
+                f"{where}.{key}", "missing" + (f" (one of {', '.join(choices)})" if choices else "")
+            )
         if not isinstance(value, str):
             raise self.fail(f"{where}.{key}", f"must be a string, got {value!r}")
         if choices is not None and value not in choices:
             raise self.fail(f"{where}.{key}", f"unknown '{value}' ({suggest(value, choices)})")
         return value
 
-    def numbers(self, table: Mapping, where: str, schema: Mapping[str, str],
-                options: Collection[str] = frozenset(), required: bool = True) -> None:
+    def numbers(
+        self,
+        table: Mapping,
+        where: str,
+        schema: Mapping[str, str],
+        options: Collection[str] = frozenset(),
+        required: bool = True,
+    ) -> None:
         for key in table:
             if key not in schema and key not in options:
                 raise _unknown_key(self.file, where, key, list(schema) + sorted(options))
@@ -357,15 +464,16 @@ class _Reader:
                     raise self.fail(f"{where}.{key}", "missing")
                 continue
             if key in self.values:
-                raise self.fail(f"{where}.{key}", f"the parameter name is used twice (also "
-                                                  f"{self.keys[key]})")
+                raise self.fail(
+                    f"{where}.{key}", f"the parameter name is used twice (also {self.keys[key]})"
+                )
             value = table[key]
             if isinstance(value, bool) or not isinstance(value, (int, float)):
-                raise self.fail(f"{where}.{key}", f"must be a number, got {value!r}",
-                                ParameterError)
+                raise self.fail(
+                    f"{where}.{key}", f"must be a number, got {value!r}", ParameterError
+                )
             if not math.isfinite(value):
-                raise self.fail(f"{where}.{key}", f"must be finite, got {value!r}",
-                                ParameterError)
+                raise self.fail(f"{where}.{key}", f"must be finite, got {value!r}", ParameterError)
             check_value(key, value, check, f"vehicle file '{self.file}': {where}.{key}")
             self.values[key] = float(value)
             self.keys[key] = f"{where}.{key}"
@@ -384,10 +492,10 @@ def _map_family(reader: _Reader, where: str, kind: str, comp: Mapping) -> str:
     else:
         family = ref.split(":", 1)[0]
     if (kind, family) not in COMPONENT_MAPS:
-        names = [f for f in families if f != "csv"] + (["<file>.csv"] if "csv" in families
-                                                       else [])
-        raise reader.fail(f"{where}.map", f"unknown map '{ref}' for a {kind} "
-                                          f"({suggest(ref, names)})")
+        names = [f for f in families if f != "csv"] + (["<file>.csv"] if "csv" in families else [])
+        raise reader.fail(
+            f"{where}.map", f"unknown map '{ref}' for a {kind} ({suggest(ref, names)})"
+        )
     if kind == "electric_machine" and family == "fastsim":
         from drivelines.components import load_vehicle_record
 
@@ -397,8 +505,9 @@ def _map_family(reader: _Reader, where: str, kind: str, comp: Mapping) -> str:
         except ParameterError as exc:
             raise reader.fail(f"{where}.map", str(exc).split(": ", 1)[1]) from None
     if family == "csv" and not (reader.path.parent / ref).is_file():
-        raise reader.fail(f"{where}.map", f"map file '{ref}' not found (paths are relative to "
-                                          f"the vehicle file)")
+        raise reader.fail(
+            f"{where}.map", f"map file '{ref}' not found (paths are relative to the vehicle file)"
+        )
     return family
 
 
@@ -461,13 +570,24 @@ def load_spec(path: str | Path) -> VehicleSpec:
             raise r.fail(f"sources.{key}", f"must be a non-empty string, got {text!r}")
     for key, where in r.keys.items():
         if key not in sources:
-            raise r.fail(where, f"no source: add sources.{key} = \"...\"")
+            raise r.fail(where, f'no source: add sources.{key} = "..."')
     return VehicleSpec(
-        name=name, description=description, path=path, template=template,
-        topology=topology_key, defaults=dict(r.values), sources=dict(sources),
-        driveline_defaults={k: float(v) for k, v in driveline.items()}, keys=dict(r.keys),
-        checks=dict(r.checks), components=comps, movers={b: dict(m) for b, m in movers.items()},
-        road_load_kind=road_kind, driven_axle=driven, depth=depth)
+        name=name,
+        description=description,
+        path=path,
+        template=template,
+        topology=topology_key,
+        defaults=dict(r.values),
+        sources=dict(sources),
+        driveline_defaults={k: float(v) for k, v in driveline.items()},
+        keys=dict(r.keys),
+        checks=dict(r.checks),
+        components=comps,
+        movers={b: dict(m) for b, m in movers.items()},
+        road_load_kind=road_kind,
+        driven_axle=driven,
+        depth=depth,
+    )
 
 
 def _read_components(r: _Reader, components: Mapping) -> dict[str, dict]:
@@ -483,7 +603,7 @@ def _read_components(r: _Reader, components: Mapping) -> dict[str, dict]:
         schema = {k.format(c=cname): v for k, v in COMPONENT_MAPS[(kind, family)].items()}
         options = {"kind"} | ({"map"} if family else set())
         if kind == "electric_machine" or family == "nmc_cells":
-            options |= {"label"}     # the component's name in messages
+            options |= {"label"}  # the component's name in messages
         if kind == "electric_machine" and family == "fastsim":
             options |= {"lookup"}
             r.text(comp, where, "lookup", choices=("fastsim", "linear"), default="fastsim")
@@ -492,8 +612,10 @@ def _read_components(r: _Reader, components: Mapping) -> dict[str, dict]:
     for kind in SINGLE_KINDS:
         found = [c for c, v in comps.items() if v["kind"] == kind]
         if len(found) != 1:
-            raise r.fail("components", f"needs exactly one component of kind '{kind}', got "
-                                       f"{', '.join(found) or 'none'}")
+            raise r.fail(
+                "components",
+                f"needs exactly one component of kind '{kind}', got {', '.join(found) or 'none'}",
+            )
     return comps
 
 
@@ -511,23 +633,26 @@ def _read_movers(r: _Reader, movers: Mapping, comps: Mapping[str, dict]) -> bool
                 raise _unknown_key(r.file, where, key, ["role", slot])
         want = "engine" if slot == "engine" else "electric_machine"
         if slot not in mover:
-            raise r.fail(f"{where}.{slot}", f"missing: a '{role}' mover needs a {slot} (a "
-                                            f"component of kind '{want}')")
+            raise r.fail(
+                f"{where}.{slot}",
+                f"missing: a '{role}' mover needs a {slot} (a component of kind '{want}')",
+            )
         comp = r.text(mover, where, slot)
         if comp not in comps:
-            raise r.fail(f"{where}.{slot}", f"unknown component '{comp}' "
-                                            f"({suggest(comp, comps)})")
+            raise r.fail(f"{where}.{slot}", f"unknown component '{comp}' ({suggest(comp, comps)})")
         if comps[comp]["kind"] != want:
-            raise r.fail(f"{where}.{slot}", f"component '{comp}' is a {comps[comp]['kind']}, "
-                                            f"not a {want}")
+            raise r.fail(
+                f"{where}.{slot}", f"component '{comp}' is a {comps[comp]['kind']}, not a {want}"
+            )
         used.add(comp)
     roles = [m["role"] for m in movers.values()]
     if "traction" not in roles:
         raise r.fail("movers", "no mover has the role 'traction'")
     has_apu = "apu_engine" in roles or "apu_generator" in roles
     if has_apu and sorted(roles.count(x) for x in ("apu_engine", "apu_generator")) != [1, 1]:
-        raise r.fail("movers", "a range extender needs one 'apu_engine' and one "
-                               "'apu_generator' mover")
+        raise r.fail(
+            "movers", "a range extender needs one 'apu_engine' and one 'apu_generator' mover"
+        )
     for cname, table in comps.items():
         if table["kind"] in ("electric_machine", "engine") and cname not in used:
             raise r.fail(f"components.{cname}", "not used by any mover")
@@ -537,9 +662,11 @@ def _read_movers(r: _Reader, movers: Mapping, comps: Mapping[str, dict]) -> bool
 def _topology_key(r: _Reader, table: Mapping, mass_kg: float) -> tuple[tuple, str | None]:
     chosen = [k for k in ("template", "file", "blocks") if k in table]
     if len(chosen) != 1:
-        raise r.fail("topology", "give exactly one of template = \"NAME\", file = \"PATH\" or "
-                                 "inline [topology.blocks.*] tables"
-                     + (f", got {', '.join(chosen)}" if chosen else ""))
+        raise r.fail(
+            "topology",
+            'give exactly one of template = "NAME", file = "PATH" or '
+            "inline [topology.blocks.*] tables" + (f", got {', '.join(chosen)}" if chosen else ""),
+        )
     if chosen[0] == "template":
         from drivelines.model import templates
 
@@ -555,8 +682,9 @@ def _topology_key(r: _Reader, table: Mapping, mass_kg: float) -> tuple[tuple, st
         ref = r.text(table, "topology", "file")
         target = (r.path.parent / ref).resolve()
         if not target.is_file():
-            raise r.fail("topology.file", f"'{ref}' not found (paths are relative to the "
-                                          f"vehicle file)")
+            raise r.fail(
+                "topology.file", f"'{ref}' not found (paths are relative to the vehicle file)"
+            )
         return ("file", str(target), None), None
     blocks = dict(table["blocks"]) if isinstance(table["blocks"], Mapping) else table["blocks"]
     if isinstance(blocks, dict):
@@ -576,10 +704,14 @@ def driveline_parameter_check(spec: VehicleSpec, model) -> None:
     valid = set(model.parameters)
     for key in spec.driveline_defaults:
         if key not in valid:
-            raise InputFileError(f"vehicle file '{spec.file}': driveline.{key}: not a parameter "
-                                 f"of the driveline ({suggest(key, valid)})")
+            raise InputFileError(
+                f"vehicle file '{spec.file}': driveline.{key}: not a parameter "
+                f"of the driveline ({suggest(key, valid)})"
+            )
     known = valid | set(spec.defaults) | {"m"}
     for key in spec.sources:
         if key not in known:
-            raise InputFileError(f"vehicle file '{spec.file}': sources.{key}: no such "
-                                 f"parameter ({suggest(key, known)})")
+            raise InputFileError(
+                f"vehicle file '{spec.file}': sources.{key}: no such "
+                f"parameter ({suggest(key, known)})"
+            )

@@ -65,7 +65,6 @@ __all__ = [
 ]
 
 
-
 # =============================================================================================
 # Axle loads and the traction limit
 # =============================================================================================
@@ -104,14 +103,16 @@ class AxleGeometry:
         for name in ("wheelbase_m", "cg_to_front_m", "cg_height_m", "mu"):
             value = getattr(self, name)
             if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
-                raise ParameterError(f"{where}: {name} must be a finite number > 0, "
-                                     f"got {value!r}")
+                raise ParameterError(f"{where}: {name} must be a finite number > 0, got {value!r}")
         if not self.cg_to_front_m < self.wheelbase_m:
-            raise ParameterError(f"{where}: cg_to_front_m must be < wheelbase_m, got "
-                                 f"{self.cg_to_front_m:g} >= {self.wheelbase_m:g}")
+            raise ParameterError(
+                f"{where}: cg_to_front_m must be < wheelbase_m, got "
+                f"{self.cg_to_front_m:g} >= {self.wheelbase_m:g}"
+            )
         if self.driven_axle not in ("front", "rear"):
-            raise ParameterError(f"{where}: driven_axle must be 'front' or 'rear', got "
-                                 f"{self.driven_axle!r}")
+            raise ParameterError(
+                f"{where}: driven_axle must be 'front' or 'rear', got {self.driven_axle!r}"
+            )
 
     @property
     def static_front_fraction(self) -> float:
@@ -233,8 +234,10 @@ class Vehicle:
     def motor(self):
         """The traction motor when there is exactly one."""
         if len(self.motors) != 1:
-            raise ParameterError(f"vehicle '{self.name}': has {len(self.motors)} motors, "
-                                 f"name one of {', '.join(self.motors)}")
+            raise ParameterError(
+                f"vehicle '{self.name}': has {len(self.motors)} motors, "
+                f"name one of {', '.join(self.motors)}"
+            )
         return next(iter(self.motors.values()))[1]
 
     def with_params(self, params: Mapping[str, object] | None = None, **kwargs) -> Vehicle:
@@ -260,8 +263,10 @@ class Vehicle:
         }
 
     def __repr__(self) -> str:
-        return (f"Vehicle('{self.name}', m={self.mass_kg:g} kg, driveline '{self.model.name}', "
-                f"{len(self.motors)} motor(s))")
+        return (
+            f"Vehicle('{self.name}', m={self.mass_kg:g} kg, driveline '{self.model.name}', "
+            f"{len(self.motors)} motor(s))"
+        )
 
 
 # =============================================================================================
@@ -311,8 +316,10 @@ def vehicle_spec(vehicle: str | os.PathLike) -> VehicleSpec:
         if spec is None:
             spec = _FILE_SPECS[cache_key] = load_spec(path)
         return spec
-    raise ParameterError(f"unknown vehicle '{key}' ({suggest(key, VEHICLES)}); give a bundled "
-                         f"name or a path to a .toml vehicle file")
+    raise ParameterError(
+        f"unknown vehicle '{key}' ({suggest(key, VEHICLES)}); give a bundled "
+        f"name or a path to a .toml vehicle file"
+    )
 
 
 def get_vehicle(name: str | os.PathLike, params: Mapping[str, object] | None = None) -> Vehicle:
@@ -346,6 +353,7 @@ def get_vehicle(name: str | os.PathLike, params: Mapping[str, object] | None = N
     valid = set(spec.defaults) | set(model.parameters)
     for key in values:
         if key not in valid:
-            raise ParameterError(f"vehicle '{spec.name}': unknown parameter '{key}' "
-                                 f"({suggest(key, valid)})")
+            raise ParameterError(
+                f"vehicle '{spec.name}': unknown parameter '{key}' ({suggest(key, valid)})"
+            )
     return spec.build(values, frozenset(values))

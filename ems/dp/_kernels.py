@@ -52,7 +52,9 @@ def _pointer_intrinsic(dtype):
 
         def codegen(context, builder, signature, args):
             return builder.inttoptr(args[0], context.get_value_type(signature.return_type))
+
         return sig, codegen
+
     return address_as_pointer
 
 
@@ -103,8 +105,9 @@ def _clip(v, hi):
 
 
 @njit(cache=True, fastmath=False, nogil=True)
-def _locate_const(ptrs, spans, roff, strides, j, gsize, uniform, discrete, g0, inv_h, gpts,
-                  goff, tstride):
+def _locate_const(
+    ptrs, spans, roff, strides, j, gsize, uniform, discrete, g0, inv_h, gpts, goff, tstride
+):
     """Flat table offset of the (line-constant) discrete next states of control ``j``, or -1 if
     one of them is outside its grid (or NaN)."""
     base = 0
@@ -159,17 +162,48 @@ def _line_uniform(x, o, s, base_c, cj, T, na, x0, ih, L_next, J_next, L_min, J_m
 
 
 @njit(cache=True, fastmath=False, nogil=True)
-def _fused_uniform_line(ptrs, spans, roff, strides, n_controls, ax, T, p0, tst, extend, cost,
-                        bad, gsize, uniform, discrete, g0, inv_h, gpts, goff, tstride, L_next,
-                        J_next, L_out, J_out, J_ext, L_store, J_store, L_min, J_min, nxt, valid,
-                        bases):
+def _fused_uniform_line(
+    ptrs,
+    spans,
+    roff,
+    strides,
+    n_controls,
+    ax,
+    T,
+    p0,
+    tst,
+    extend,
+    cost,
+    bad,
+    gsize,
+    uniform,
+    discrete,
+    g0,
+    inv_h,
+    gpts,
+    goff,
+    tstride,
+    L_next,
+    J_next,
+    L_out,
+    J_out,
+    J_ext,
+    L_store,
+    J_store,
+    L_min,
+    J_min,
+    nxt,
+    valid,
+    bases,
+):
     """A line of the thesis case (see :func:`_line_uniform`), stage values and extension
     included; the first admissible control sets the running minima."""
     n = gsize.shape[0]
     n_valid = 0
     for j in range(n_controls):
-        base_c = _locate_const(ptrs, spans, roff, strides, j, gsize, uniform, discrete, g0,
-                               inv_h, gpts, goff, tstride)
+        base_c = _locate_const(
+            ptrs, spans, roff, strides, j, gsize, uniform, discrete, g0, inv_h, gpts, goff, tstride
+        )
         cj = cost[roff[n] + j * strides[n, 0]]
         if base_c < 0 or bad[roff[n + 1] + j * strides[n + 1, 0]] != 0 or not np.isfinite(cj):
             continue
@@ -189,14 +223,36 @@ def _fused_uniform_line(ptrs, spans, roff, strides, n_controls, ax, T, p0, tst, 
         j = valid[q]
         o = roff[ax] + j * strides[ax, 0]
         cj = cost[roff[n] + j * strides[n, 0]]
-        _line_uniform(x, o, s, bases[q], cj, T, na, x0, ih, L_next, J_next, L_min, J_min,
-                      q == 0)
+        _line_uniform(x, o, s, bases[q], cj, T, na, x0, ih, L_next, J_next, L_min, J_min, q == 0)
     _finish_line(L_min, J_min, nxt, T, p0, tst, L_out, J_out, J_ext, L_store, J_store, extend)
 
 
 @njit(cache=True, fastmath=False, nogil=True)
-def _line_one_axis(x, o, s, a, base_c, cost, oc, sc, bad, ob, sb, T, gsize, uniform, g0,
-                   inv_h, gpts, goff, tstride, L_next, J_next, L_min, J_min):
+def _line_one_axis(
+    x,
+    o,
+    s,
+    a,
+    base_c,
+    cost,
+    oc,
+    sc,
+    bad,
+    ob,
+    sb,
+    T,
+    gsize,
+    uniform,
+    g0,
+    inv_h,
+    gpts,
+    goff,
+    tstride,
+    L_next,
+    J_next,
+    L_min,
+    J_min,
+):
     """Fused sweep of one control along a line with a single interpolated axis ``a``.
 
     The other (discrete) next states are constant along the line and located in ``base_c``;
@@ -238,9 +294,37 @@ def _line_one_axis(x, o, s, a, base_c, cost, oc, sc, bad, ob, sb, T, gsize, unif
 
 
 @njit(cache=True, fastmath=False, nogil=True)
-def _line_generic(ptrs, spans, roff, strides, j, ax, T, cost, bad, gsize, uniform, discrete,
-                  g0, inv_h, gpts, goff, tstride, L_next, J_next, L_min, J_min, ok, cst, base,
-                  wts, wt, cstride, accL, accJ):
+def _line_generic(
+    ptrs,
+    spans,
+    roff,
+    strides,
+    j,
+    ax,
+    T,
+    cost,
+    bad,
+    gsize,
+    uniform,
+    discrete,
+    g0,
+    inv_h,
+    gpts,
+    goff,
+    tstride,
+    L_next,
+    J_next,
+    L_min,
+    J_min,
+    ok,
+    cst,
+    base,
+    wts,
+    wt,
+    cstride,
+    accL,
+    accJ,
+):
     """Sweep of control ``j`` along a line (axis ``ax``), any number of interpolated axes.
 
     Phases over the line (locate each axis, interpolate both tables at every corner, select),
@@ -363,9 +447,30 @@ def _line_start(line, ax, gsize, tstride, strides, idx, roff):
 
 
 @njit(parallel=True, fastmath=False, cache=True, nogil=True)
-def backward_step(ptrs, spans, strides, n_controls, gsize, uniform, discrete, g0, inv_h, gpts,
-                  goff, tstride, L_next, J_next, L_out, J_out, J_ext, L_store, J_store, ax,
-                  extend, n_chunks):
+def backward_step(
+    ptrs,
+    spans,
+    strides,
+    n_controls,
+    gsize,
+    uniform,
+    discrete,
+    g0,
+    inv_h,
+    gpts,
+    goff,
+    tstride,
+    L_next,
+    J_next,
+    L_out,
+    J_out,
+    J_ext,
+    L_store,
+    J_store,
+    ax,
+    extend,
+    n_chunks,
+):
     """One backward DP stage, fused over controls (``ems.dp.grid._NumpyStages.run``).
 
     For every grid point: locate each control's next state, reject out-of-grid and infeasible
@@ -426,33 +531,123 @@ def backward_step(ptrs, spans, strides, n_controls, gsize, uniform, discrete, g0
             p0 = _line_start(line, ax, gsize, tstride, strides, idx, roff)
             if fused and const_cost and uniform[ax] and tst == 1 and extend:
                 # the thesis case: each admissible control in one fused loop
-                _fused_uniform_line(ptrs, spans, roff, strides, n_controls, ax, T, p0, tst,
-                                    extend, cost, bad, gsize, uniform, discrete, g0, inv_h,
-                                    gpts, goff, tstride, L_next, J_next, L_out, J_out, J_ext,
-                                    L_store, J_store, L_min, J_min, nxt, valid, bases)
+                _fused_uniform_line(
+                    ptrs,
+                    spans,
+                    roff,
+                    strides,
+                    n_controls,
+                    ax,
+                    T,
+                    p0,
+                    tst,
+                    extend,
+                    cost,
+                    bad,
+                    gsize,
+                    uniform,
+                    discrete,
+                    g0,
+                    inv_h,
+                    gpts,
+                    goff,
+                    tstride,
+                    L_next,
+                    J_next,
+                    L_out,
+                    J_out,
+                    J_ext,
+                    L_store,
+                    J_store,
+                    L_min,
+                    J_min,
+                    nxt,
+                    valid,
+                    bases,
+                )
                 continue
             for t in range(T):
                 L_min[t] = np.inf
                 J_min[t] = np.inf
             for j in range(n_controls):
                 if fused:
-                    base_c = _locate_const(ptrs, spans, roff, strides, j, gsize, uniform,
-                                           discrete, g0, inv_h, gpts, goff, tstride)
-                    if base_c < 0:      # a discrete next state is outside its grid
+                    base_c = _locate_const(
+                        ptrs,
+                        spans,
+                        roff,
+                        strides,
+                        j,
+                        gsize,
+                        uniform,
+                        discrete,
+                        g0,
+                        inv_h,
+                        gpts,
+                        goff,
+                        tstride,
+                    )
+                    if base_c < 0:  # a discrete next state is outside its grid
                         continue
-                    _line_one_axis(_buffer(ptrs, spans, ax), roff[ax] + j * strides[ax, 0],
-                                   strides[ax, ax + 1], ax, base_c, cost,
-                                   roff[n] + j * strides[n, 0], strides[n, ax + 1], bad,
-                                   roff[n + 1] + j * strides[n + 1, 0], strides[n + 1, ax + 1],
-                                   T, gsize, uniform, g0, inv_h, gpts, goff, tstride, L_next,
-                                   J_next, L_min, J_min)
+                    _line_one_axis(
+                        _buffer(ptrs, spans, ax),
+                        roff[ax] + j * strides[ax, 0],
+                        strides[ax, ax + 1],
+                        ax,
+                        base_c,
+                        cost,
+                        roff[n] + j * strides[n, 0],
+                        strides[n, ax + 1],
+                        bad,
+                        roff[n + 1] + j * strides[n + 1, 0],
+                        strides[n + 1, ax + 1],
+                        T,
+                        gsize,
+                        uniform,
+                        g0,
+                        inv_h,
+                        gpts,
+                        goff,
+                        tstride,
+                        L_next,
+                        J_next,
+                        L_min,
+                        J_min,
+                    )
                 else:
-                    _line_generic(ptrs, spans, roff, strides, j, ax, T, cost, bad, gsize,
-                                  uniform, discrete, g0, inv_h, gpts, goff, tstride, L_next,
-                                  J_next, L_min, J_min, ok, cst, base, wts, wt, cstride, accL,
-                                  accJ)
-            _finish_line(L_min, J_min, nxt, T, p0, tst, L_out, J_out, J_ext, L_store, J_store,
-                         extend)
+                    _line_generic(
+                        ptrs,
+                        spans,
+                        roff,
+                        strides,
+                        j,
+                        ax,
+                        T,
+                        cost,
+                        bad,
+                        gsize,
+                        uniform,
+                        discrete,
+                        g0,
+                        inv_h,
+                        gpts,
+                        goff,
+                        tstride,
+                        L_next,
+                        J_next,
+                        L_min,
+                        J_min,
+                        ok,
+                        cst,
+                        base,
+                        wts,
+                        wt,
+                        cstride,
+                        accL,
+                        accJ,
+                    )
+            _finish_line(
+                L_min, J_min, nxt, T, p0, tst, L_out, J_out, J_ext, L_store, J_store, extend
+            )
 
 
 @njit(cache=True, fastmath=False, nogil=True)
@@ -509,7 +704,7 @@ def _extend_line(L_out, J_line, nxt, T, p0, tst, J_ext, f_first, f_last, count):
     lastf = -1
     for t in range(T):
         nx = nxt[_U(t)]
-        lastf = t if nx == t else lastf       # nx == t: node t is feasible
+        lastf = t if nx == t else lastf  # nx == t: node t is feasible
         up = nx if nx < T else t
         src = lastf if lastf >= 0 and (nx >= T or t - lastf <= nx - t) else up
         J_ext[_U(p0 + t * tst)] = J_line[_U(src)]
@@ -586,8 +781,9 @@ def _interpolate(table, base, cstride, cweight, m):
 
 
 @njit(cache=True, fastmath=False, nogil=True)
-def forward_candidates(xs, cost, bad, gsize, uniform, discrete, g0, inv_h, gpts, goff,
-                       tstride, L_table, J_table):
+def forward_candidates(
+    xs, cost, bad, gsize, uniform, discrete, g0, inv_h, gpts, goff, tstride, L_table, J_table
+):
     """Pick the forward-pass control among ``len(cost)`` candidates (as ``ems.dp.grid._forward``).
 
     ``xs[a, j]``: next value of state ``a`` for candidate ``j``; ``L_table`` and ``J_table`` are

@@ -80,16 +80,16 @@ class DepletionTest:
     """Result of :func:`depletion_test` (SI, with units in names where not SI)."""
 
     cycle: str
-    repeats: int                 # complete repetitions driven
-    distance_mi: float           # unadjusted range
+    repeats: int  # complete repetitions driven
+    distance_mi: float  # unadjusted range
     duration_s: float
     soc_start: float
     soc_end: float
-    end_reason: str              # "soc" or the shortfall that ended the test
-    end_time_s: float            # time into the last repetition
-    dc_energy_wh: float          # battery terminal energy delivered (net)
-    recharge_dc_wh: float        # energy into the battery terminals to recharge
-    wall_energy_wh: float        # from the wall (AC)
+    end_reason: str  # "soc" or the shortfall that ended the test
+    end_time_s: float  # time into the last repetition
+    dc_energy_wh: float  # battery terminal energy delivered (net)
+    recharge_dc_wh: float  # energy into the battery terminals to recharge
+    wall_energy_wh: float  # from the wall (AC)
     charger_loss_wh: float
     coulombic_loss_wh: float
     charge_resistive_loss_wh: float
@@ -105,10 +105,25 @@ class DepletionTest:
         return self.wall_energy_wh / self.distance_mi
 
     def to_dict(self) -> dict:
-        d = {k: getattr(self, k) for k in (
-            "cycle", "repeats", "distance_mi", "duration_s", "soc_start", "soc_end",
-            "end_reason", "end_time_s", "dc_energy_wh", "recharge_dc_wh", "wall_energy_wh",
-            "charger_loss_wh", "coulombic_loss_wh", "charge_resistive_loss_wh")}
+        d = {
+            k: getattr(self, k)
+            for k in (
+                "cycle",
+                "repeats",
+                "distance_mi",
+                "duration_s",
+                "soc_start",
+                "soc_end",
+                "end_reason",
+                "end_time_s",
+                "dc_energy_wh",
+                "recharge_dc_wh",
+                "wall_energy_wh",
+                "charger_loss_wh",
+                "coulombic_loss_wh",
+                "charge_resistive_loss_wh",
+            )
+        }
         d["wh_per_mi_dc"] = self.wh_per_mi_dc
         d["wh_per_mi_ac"] = self.wh_per_mi_ac
         return d
@@ -128,8 +143,9 @@ def _truncate(res: SimResult, soc_end: float) -> tuple[int, str]:
     return (len(soc) - 1 if end is None else end), reason
 
 
-def depletion_test(vehicle, cycle: Cycle | str, *, soc_start: float | None = None,
-                   soc_end: float = END_OF_TEST_SOC) -> DepletionTest:
+def depletion_test(
+    vehicle, cycle: Cycle | str, *, soc_start: float | None = None, soc_end: float = END_OF_TEST_SOC
+) -> DepletionTest:
     """Repeat a cycle from a full battery until the end-of-test SOC (or a shortfall).
 
     Parameters
@@ -150,8 +166,9 @@ def depletion_test(vehicle, cycle: Cycle | str, *, soc_start: float | None = Non
     bat = vehicle.battery
     s0 = bat.soc_max if soc_start is None else float(soc_start)
     if not (isinstance(soc_end, (int, float)) and bat.soc_min <= soc_end < s0):
-        raise ParameterError(f"depletion_test: soc_end must lie in [{bat.soc_min:g}, "
-                             f"{s0:g}), got {soc_end!r}")
+        raise ParameterError(
+            f"depletion_test: soc_end must lie in [{bat.soc_min:g}, {s0:g}), got {soc_end!r}"
+        )
     if cyc.distance_m <= 0:
         raise ParameterError(f"depletion_test: cycle '{cyc.name}' covers no distance")
     soc = s0
@@ -164,12 +181,12 @@ def depletion_test(vehicle, cycle: Cycle | str, *, soc_start: float | None = Non
         res = backward(vehicle, cyc, soc, strict=False)
         end, reason = _truncate(res, soc_end)
         finished = end < len(res.time_s) - 1 or reason != "soc" or res.soc[-1] <= soc_end
-        t = res.time_s[:end + 1]
-        v = res.series["speed_mps"][:end + 1]
-        p = res.series["battery_power_w"][:end + 1]
+        t = res.time_s[: end + 1]
+        v = res.series["speed_mps"][: end + 1]
+        p = res.series["battery_power_w"][: end + 1]
         dist_m += float(np.sum(0.5 * (v[1:] + v[:-1]) * np.diff(t)))
         dc_j += float(np.sum(p[1:] * np.diff(t)))
-        socs.append(res.soc[1:end + 1])
+        socs.append(res.soc[1 : end + 1])
         times.append(duration + t[1:] - t[0])
         duration += float(t[-1] - t[0])
         soc = float(res.soc[end])
@@ -178,20 +195,34 @@ def depletion_test(vehicle, cycle: Cycle | str, *, soc_start: float | None = Non
             break
         repeats += 1
     else:
-        raise ParameterError(f"depletion_test: SOC did not reach {soc_end:g} within "
-                             f"{_MAX_REPEATS} repetitions of '{cyc.name}'")
+        raise ParameterError(
+            f"depletion_test: SOC did not reach {soc_end:g} within "
+            f"{_MAX_REPEATS} repetitions of '{cyc.name}'"
+        )
     recharge = recharge_energy_wh(vehicle, soc, s0)
-    stored = bat.capacity_ah * float(np.trapezoid(bat.ocv(np.linspace(soc, s0, 401)),
-                                                  np.linspace(soc, s0, 401)))
+    stored = bat.capacity_ah * float(
+        np.trapezoid(bat.ocv(np.linspace(soc, s0, 401)), np.linspace(soc, s0, 401))
+    )
     coulombic = stored * (1.0 / bat.coulombic_efficiency - 1.0)
     wall = recharge / vehicle.charger_eff
     return DepletionTest(
-        cycle=cyc.name, repeats=repeats, distance_mi=dist_m / M_PER_MI, duration_s=duration,
-        soc_start=s0, soc_end=soc, end_reason=reason, end_time_s=end_time,
-        dc_energy_wh=dc_j / 3600.0, recharge_dc_wh=recharge, wall_energy_wh=wall,
-        charger_loss_wh=wall - recharge, coulombic_loss_wh=coulombic,
+        cycle=cyc.name,
+        repeats=repeats,
+        distance_mi=dist_m / M_PER_MI,
+        duration_s=duration,
+        soc_start=s0,
+        soc_end=soc,
+        end_reason=reason,
+        end_time_s=end_time,
+        dc_energy_wh=dc_j / 3600.0,
+        recharge_dc_wh=recharge,
+        wall_energy_wh=wall,
+        charger_loss_wh=wall - recharge,
+        coulombic_loss_wh=coulombic,
         charge_resistive_loss_wh=recharge - stored - coulombic,
-        soc_trace=np.concatenate(socs), time_trace_s=np.concatenate(times))
+        soc_trace=np.concatenate(socs),
+        time_trace_s=np.concatenate(times),
+    )
 
 
 def label(vehicle, *, soc_end: float = END_OF_TEST_SOC) -> dict:
@@ -244,7 +275,9 @@ def label(vehicle, *, soc_end: float = END_OF_TEST_SOC) -> dict:
         "soc_start": city.soc_start,
         "soc_end_of_test": soc_end,
         "tests": {"udds": city.to_dict(), "hwfet": hwy.to_dict()},
-        "basis": ("consumption: AC energy to recharge after a full-depletion test divided by "
-                  "its distance; adjusted = 0.7 x unadjusted MPGe; combined 55/45 harmonic; "
-                  "range = DC usable energy / adjusted DC consumption"),
+        "basis": (
+            "consumption: AC energy to recharge after a full-depletion test divided by "
+            "its distance; adjusted = 0.7 x unadjusted MPGe; combined 55/45 harmonic; "
+            "range = DC usable energy / adjusted DC consumption"
+        ),
     }

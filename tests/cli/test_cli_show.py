@@ -28,8 +28,20 @@ def test_show_json_for_every_template(capsys, name):
     code, out, err = run_cli(capsys, "show", name, "--json", "--symbolic")
     assert code == 0, err
     data = json.loads(out)
-    for key in ("states", "inputs", "outputs", "parameters", "A", "B", "H", "C", "D",
-                "controllable", "observable", "symbolic"):
+    for key in (
+        "states",
+        "inputs",
+        "outputs",
+        "parameters",
+        "A",
+        "B",
+        "H",
+        "C",
+        "D",
+        "controllable",
+        "observable",
+        "symbolic",
+    ):
         assert key in data
     n = len(data["states"])
     assert np.array(data["A"]).shape == (n, n)
@@ -39,22 +51,38 @@ def test_show_json_for_every_template(capsys, name):
     subs = {sp.Symbol(k, positive=True): v for k, v in data["parameters"].items()}
     local = {k: sp.Symbol(k, positive=True) for k in data["parameters"]}
     for key in ("A", "B", "H", "C"):
-        M = sp.Matrix([[sp.sympify(e, locals=local) for e in row]
-                       for row in data["symbolic"][key]]) if data["symbolic"][key] else None
+        M = (
+            sp.Matrix([[sp.sympify(e, locals=local) for e in row] for row in data["symbolic"][key]])
+            if data["symbolic"][key]
+            else None
+        )
         if M is not None and M.shape[1]:
-            np.testing.assert_allclose(np.array(M.subs(subs), dtype=float), data[key],
-                                       rtol=1e-9, atol=1e-15)
+            np.testing.assert_allclose(
+                np.array(M.subs(subs), dtype=float), data[key], rtol=1e-9, atol=1e-15
+            )
 
 
 def test_show_modes_params_outputs(capsys):
-    code, out, _ = run_cli(capsys, "show", "generic", "--mode", "cl=open", "--mode", "tr=3",
-                           "--param", "m=1500", "--output", "gm", "--json")
+    code, out, _ = run_cli(
+        capsys,
+        "show",
+        "generic",
+        "--mode",
+        "cl=open",
+        "--mode",
+        "tr=3",
+        "--param",
+        "m=1500",
+        "--output",
+        "gm",
+        "--json",
+    )
     assert code == 0
     data = json.loads(out)
     assert data["states"] == ["w_gm", "w_wh"]
     assert data["parameters"]["m"] == 1500 and data["parameters"]["i_tr"] == 1.4
     assert data["outputs"] == ["v_veh", "w_gm"]
-    assert data["controllable"] is False   # nothing drives the wheel with the clutch open
+    assert data["controllable"] is False  # nothing drives the wheel with the clutch open
 
 
 def test_show_text_prints_equations(capsys):
@@ -65,8 +93,9 @@ def test_show_text_prints_equations(capsys):
 
 
 def test_show_toml_file(capsys):
-    code, out, _ = run_cli(capsys, "show", str(ROOT / "examples/topologies/spark_ev.toml"),
-                           "--json")
+    code, out, _ = run_cli(
+        capsys, "show", str(ROOT / "examples/topologies/spark_ev.toml"), "--json"
+    )
     assert code == 0 and json.loads(out)["inputs"] == ["U_mot"]
 
 
@@ -82,15 +111,18 @@ def test_templates_listing(capsys):
     assert [t["name"] for t in json.loads(out)] == list(templates.TEMPLATES)
 
 
-@pytest.mark.parametrize("args, pattern", [
-    (["show", "spilt"], "unknown template 'spilt' (did you mean 'split'?"),
-    (["show", "generic", "--mode", "cl=half"], "mode must be engaged or open"),
-    (["show", "generic", "--mode", "cl"], "--mode 'cl': expected BLOCK=STATE or a named mode"),
-    (["show", "generic", "--param", "J_gm=-2"], "'J_gm': must be >= 0"),
-    (["show", "generic", "--param", "mass=2"], "unknown parameter 'mass'"),
-    (["show", "generic", "--output", "fdd"], "unknown block or state 'fdd'"),
-    (["show", "missing.toml"], "not found"),
-])
+@pytest.mark.parametrize(
+    "args, pattern",
+    [
+        (["show", "spilt"], "unknown template 'spilt' (did you mean 'split'?"),
+        (["show", "generic", "--mode", "cl=half"], "mode must be engaged or open"),
+        (["show", "generic", "--mode", "cl"], "--mode 'cl': expected BLOCK=STATE or a named mode"),
+        (["show", "generic", "--param", "J_gm=-2"], "'J_gm': must be >= 0"),
+        (["show", "generic", "--param", "mass=2"], "unknown parameter 'mass'"),
+        (["show", "generic", "--output", "fdd"], "unknown block or state 'fdd'"),
+        (["show", "missing.toml"], "not found"),
+    ],
+)
 def test_bad_input_exits_2_with_one_line(capsys, args, pattern):
     code, out, err = run_cli(capsys, *args)
     assert code == 2
@@ -103,8 +135,12 @@ def test_bad_input_exits_2_with_one_line(capsys, args, pattern):
 def test_malformed_toml_via_subprocess(tmp_path):
     bad = tmp_path / "bad.toml"
     bad.write_text("[blocks.mot\nkind='mover'\n")
-    proc = subprocess.run([sys.executable, "-m", "drivelines", "show", str(bad), "--json"],
-                          capture_output=True, text=True, cwd=ROOT)
+    proc = subprocess.run(
+        [sys.executable, "-m", "drivelines", "show", str(bad), "--json"],
+        capture_output=True,
+        text=True,
+        cwd=ROOT,
+    )
     assert proc.returncode == 2
     assert proc.stdout == ""
     assert "malformed TOML" in proc.stderr and "Traceback" not in proc.stderr

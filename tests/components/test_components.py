@@ -44,15 +44,15 @@ RPM = 2 * math.pi / 60
 def _table_machine():
     speed = np.linspace(0, 600, 7)
     torque = np.linspace(0, 300, 7)
-    eta = 0.70 + 0.25 * np.outer(np.sin(np.linspace(0.2, 2.9, 7)), np.sin(
-        np.linspace(0.3, 2.8, 7)))
+    eta = 0.70 + 0.25 * np.outer(np.sin(np.linspace(0.2, 2.9, 7)), np.sin(np.linspace(0.3, 2.8, 7)))
     return ElectricMachine.from_efficiency_table("table", speed, torque, eta, 300.0, 80e3, 600.0)
 
 
 MACHINES = {
     "table": _table_machine,
-    "loss": lambda: ElectricMachine.from_loss_model("loss", 300.0, 80e3, 900.0, 0.05, 2.0,
-                                                    1e-6, 150.0),
+    "loss": lambda: ElectricMachine.from_loss_model(
+        "loss", 300.0, 80e3, 900.0, 0.05, 2.0, 1e-6, 150.0
+    ),
     "fastsim": lambda: ElectricMachine.from_fastsim_row(),
     "fastsim_linear": lambda: ElectricMachine.from_fastsim_row(lookup="linear"),
     "apu_generator": apu_generator,
@@ -69,7 +69,7 @@ def test_machine_power_signs_and_losses_nonnegative(kind):
     p_mech = w * t
     assert ok.all()
     assert np.all(np.isfinite(p_elec))
-    assert np.all(p_elec[p_mech > 0] > 0)            # motoring draws power
+    assert np.all(p_elec[p_mech > 0] > 0)  # motoring draws power
     assert np.all(p_elec[p_mech > 0] >= p_mech[p_mech > 0])
     gen = p_mech < 0
     if kind not in ("loss", "apu_generator"):  # pure maps: generating always delivers power
@@ -92,8 +92,9 @@ def test_generating_at_useful_load_delivers_power():
 
 
 def test_loss_model_hand_computation():
-    em = ElectricMachine.from_loss_model("m", 200.0, 50e3, 1000.0, k_c=0.05, k_i=1.0,
-                                         k_w=1e-6, c0=100.0)
+    em = ElectricMachine.from_loss_model(
+        "m", 200.0, 50e3, 1000.0, k_c=0.05, k_i=1.0, k_w=1e-6, c0=100.0
+    )
     w, t = 100.0, 100.0
     loss = 0.05 * 100**2 + 1.0 * 100 + 1e-6 * 100**3 + 100.0
     p, ok = em.electrical_power([w, w, 0.0], [t, -t, 0.0])
@@ -111,11 +112,16 @@ def test_torque_limit_constant_power_and_feasibility():
     assert float(lim(2 * base)) == pytest.approx(222.0)
     assert float(lim(5001 * RPM)) == 0.0
     assert float(lim(-1.0)) == 0.0
-    em = ElectricMachine("m", lim, LossModel(0.01, 0.0, 0.0, 0.0),
-                         generator_limit=TorqueLimit.constant_power(300.0, 80e3, 5000 * RPM))
+    em = ElectricMachine(
+        "m",
+        lim,
+        LossModel(0.01, 0.0, 0.0, 0.0),
+        generator_limit=TorqueLimit.constant_power(300.0, 80e3, 5000 * RPM),
+    )
     assert float(em.min_torque(10.0)) == pytest.approx(-300.0)
-    _, ok = em.electrical_power([100.0, 100.0, 100.0, 2 * base, 600.0, -5.0],
-                                [444.0, 445.0, -301.0, 223.0, 10.0, 1.0])
+    _, ok = em.electrical_power(
+        [100.0, 100.0, 100.0, 2 * base, 600.0, -5.0], [444.0, 445.0, -301.0, 223.0, 10.0, 1.0]
+    )
     assert ok.tolist() == [True, False, False, False, False, False]
     # infeasible points are still evaluated, not clipped
     p, _ = em.electrical_power(100.0, 445.0)
@@ -127,8 +133,8 @@ def test_efficiency_table_bilinear_and_symmetric():
     tab = EfficiencyTable([0.0, 100.0], [0.0, 100.0], [[0.5, 0.7], [0.7, 0.9]])
     assert float(tab.efficiency(50.0, 50.0)) == pytest.approx(0.7)
     assert float(tab.efficiency(25.0, 100.0)) == pytest.approx(0.75)
-    assert float(tab.efficiency(50.0, -50.0)) == pytest.approx(0.7)     # symmetric
-    assert float(tab.efficiency(500.0, 500.0)) == pytest.approx(0.9)    # clamped at the edge
+    assert float(tab.efficiency(50.0, -50.0)) == pytest.approx(0.7)  # symmetric
+    assert float(tab.efficiency(500.0, 500.0)) == pytest.approx(0.9)  # clamped at the edge
     p = tab.electrical_power([50.0, 50.0], [50.0, -50.0])
     np.testing.assert_allclose(p, [2500 / 0.7, -2500 * 0.7])
 
@@ -140,8 +146,9 @@ def test_fastsim_curve_of_the_spark_record():
     np.testing.assert_allclose(eff, FASTSIM_LARGE_BASELINE_EFF + 0.01, atol=1e-12)
     np.testing.assert_allclose(eff, rec["_derived"]["mc_eff_array"], atol=1e-9)
     # proportional rescaling with a new peak (FASTSim mc_peak_eff setter)
-    np.testing.assert_allclose(fastsim_motor_efficiency_curve(105, peak_efficiency=0.9),
-                               eff * 0.9 / 0.95)
+    np.testing.assert_allclose(
+        fastsim_motor_efficiency_curve(105, peak_efficiency=0.9), eff * 0.9 / 0.95
+    )
     # small motors blend towards the small baseline curve
     small = fastsim_motor_efficiency_curve(7.5)
     assert small[0] == pytest.approx(0.12)
@@ -154,7 +161,7 @@ def test_fastsim_motor_reproduces_curve_points(lookup):
     curve = np.asarray(rec["_derived"]["mc_eff_array"])
     p_rated = rec["mc_max_kw"] * 1000.0
     w = 400.0
-    p_out = FASTSIM_MC_PWR_OUT_PERC[1:] * p_rated * (1 + 1e-9)   # just above each breakpoint
+    p_out = FASTSIM_MC_PWR_OUT_PERC[1:] * p_rated * (1 + 1e-9)  # just above each breakpoint
     p_out[-1] = p_rated
     p_elec, _ = em.electrical_power(w, p_out / w)
     np.testing.assert_allclose(p_out / p_elec, curve[1:], rtol=1e-7)
@@ -179,8 +186,16 @@ def test_fastsim_lookup_matches_simdrive_transcription():
     em = ElectricMachine.from_fastsim_row()
     model = em.efficiency_model
     rng = np.random.default_rng(7)
-    p_kw = np.r_[rng.uniform(-120, 120, 400), 0.0, 105.0, -105.0, 0.3, -0.3, 104.995,
-                 -model.kw_in_array.max()]
+    p_kw = np.r_[
+        rng.uniform(-120, 120, 400),
+        0.0,
+        105.0,
+        -105.0,
+        0.3,
+        -0.3,
+        104.995,
+        -model.kw_in_array.max(),
+    ]
     w = 300.0
     p_elec, _ = em.electrical_power(w, p_kw * 1000.0 / w)
     expected = np.array([_fastsim_scalar_reference(model, float(p)) for p in p_kw]) * 1000.0
@@ -228,7 +243,8 @@ def test_efficiency_bsfc_identity():
     assert float(efficiency_from_bsfc(250.0, 43e6)) == pytest.approx(3.6e9 / (250 * 43e6))
     # thesis Eq. 5.2 with Q_LHV = 0.013 kWh/g: eta = 1 / (BSFC * Q_LHV)
     assert float(efficiency_from_bsfc(250.0, Q_LHV_THESIS_J_PER_KG)) == pytest.approx(
-        1.0 / (250.0 * 0.013))
+        1.0 / (250.0 * 0.013)
+    )
     assert Q_LHV_THESIS_J_PER_KG == pytest.approx(46.8e6)
     b = np.array([200.0, 250.0, 400.0])
     np.testing.assert_allclose(bsfc_from_efficiency(efficiency_from_bsfc(b)), b)
@@ -242,9 +258,10 @@ def test_engine_efficiency_bsfc_and_fuel_rate_consistent():
     m, ok = eng.fuel_rate(w, t)
     assert ok.all()
     bsfc = eng.bsfc(w, t)
-    np.testing.assert_allclose(m, bsfc * t * w / 3.6e6, rtol=1e-10)           # Eq. 5.3
-    np.testing.assert_allclose(eng.efficiency(w, t) * bsfc * eng.q_lhv_j_per_kg, 3.6e9,
-                               rtol=1e-10)                                   # Eq. 5.2
+    np.testing.assert_allclose(m, bsfc * t * w / 3.6e6, rtol=1e-10)  # Eq. 5.3
+    np.testing.assert_allclose(
+        eng.efficiency(w, t) * bsfc * eng.q_lhv_j_per_kg, 3.6e9, rtol=1e-10
+    )  # Eq. 5.2
 
 
 def test_apu_engine_bsfc_minimum_and_shape():
@@ -256,7 +273,7 @@ def test_apu_engine_bsfc_minimum_and_shape():
     assert 235.0 <= bsfc.min() <= 260.0
     assert 0.33 <= eng.efficiency(w, t).max() <= 0.36
     assert 2000 <= w[k[0], 0] / RPM <= 3000
-    assert t[k] >= 0.6 * eng.max_torque(w[k[0], 0])      # high load
+    assert t[k] >= 0.6 * eng.max_torque(w[k[0], 0])  # high load
     # BSFC rises steeply at low load
     w0 = 2500 * RPM
     assert float(eng.bsfc(w0, 10.0)) > 1.8 * bsfc.min()
@@ -269,13 +286,15 @@ def test_apu_engine_bsfc_minimum_and_shape():
 
 def test_engine_off_and_envelope():
     eng = apu_engine()
-    m, ok = eng.fuel_rate([0.0, 500 * RPM, 500 * RPM, 1500 * RPM, 1500 * RPM, 1500 * RPM,
-                           5000 * RPM], [0.0, 0.0, 20.0, 0.0, -5.0, 120.0, 10.0])
+    m, ok = eng.fuel_rate(
+        [0.0, 500 * RPM, 500 * RPM, 1500 * RPM, 1500 * RPM, 1500 * RPM, 5000 * RPM],
+        [0.0, 0.0, 20.0, 0.0, -5.0, 120.0, 10.0],
+    )
     assert ok.tolist() == [True, False, False, True, False, False, False]
-    assert m[0] == 0.0                      # off: no fuel
-    assert m[3] > 0.0                       # running at zero torque burns idle fuel
+    assert m[0] == 0.0  # off: no fuel
+    assert m[3] > 0.0  # running at zero torque burns idle fuel
     assert np.all(np.isfinite(m))
-    assert float(eng.max_torque(999 * RPM)) == 0.0     # no torque below idle
+    assert float(eng.max_torque(999 * RPM)) == 0.0  # no torque below idle
     assert float(eng.max_torque(1000 * RPM)) > 0.0
     inf = eng.fuel_rate_or_inf([500 * RPM, 1500 * RPM], [20.0, 50.0])
     assert np.isinf(inf[0]) and np.isfinite(inf[1])
@@ -291,8 +310,9 @@ def test_optimal_operating_line_is_the_argmax_within_limits():
     best_fine = eta_fine.max(axis=1)
     assert np.all(line.efficiency <= best_fine + 1e-12)
     np.testing.assert_allclose(line.efficiency, best_fine, atol=2e-5)
-    np.testing.assert_allclose(line.torque_nm, fine[np.arange(15), eta_fine.argmax(axis=1)],
-                               atol=0.5)
+    np.testing.assert_allclose(
+        line.torque_nm, fine[np.arange(15), eta_fine.argmax(axis=1)], atol=0.5
+    )
     np.testing.assert_allclose(line.power_w, line.speed_radps * line.torque_nm)
 
 
@@ -315,19 +335,35 @@ def test_engine_from_bsfc_map_with_bmep_axis():
     speed_rpm = [1000.0, 3000.0]
     bmep = [1.0, 10.0]
     bsfc = [[500.0, 260.0], [520.0, 250.0]]
-    eng = Engine.from_bsfc_map("tab", speed_rpm, bsfc, bmep_bar=bmep,
-                               max_torque_speed_rpm=[1000, 3000], max_torque_nm=[90, 90],
-                               idle_speed_rpm=1000, max_speed_rpm=3000, n_cyl=4,
-                               v_cyl_m3=0.25e-3)
+    eng = Engine.from_bsfc_map(
+        "tab",
+        speed_rpm,
+        bsfc,
+        bmep_bar=bmep,
+        max_torque_speed_rpm=[1000, 3000],
+        max_torque_nm=[90, 90],
+        idle_speed_rpm=1000,
+        max_speed_rpm=3000,
+        n_cyl=4,
+        v_cyl_m3=0.25e-3,
+    )
     t10 = float(torque_from_bmep(10.0, 4, 0.25e-3))
     assert float(eng.bsfc(1000 * RPM, t10)) == pytest.approx(260.0)
     assert float(eng.bsfc(2000 * RPM, t10)) == pytest.approx(255.0)
     m, ok = eng.fuel_rate(2000 * RPM, t10)
     assert ok and float(m) == pytest.approx(255.0 * t10 * 2000 * RPM / 3.6e6)
     with pytest.raises(ParameterError, match="exactly one of torque_nm or bmep_bar"):
-        Engine.from_bsfc_map("tab", speed_rpm, bsfc, max_torque_speed_rpm=[1000, 3000],
-                             max_torque_nm=[90, 90], idle_speed_rpm=1000, max_speed_rpm=3000,
-                             n_cyl=4, v_cyl_m3=0.25e-3)
+        Engine.from_bsfc_map(
+            "tab",
+            speed_rpm,
+            bsfc,
+            max_torque_speed_rpm=[1000, 3000],
+            max_torque_nm=[90, 90],
+            idle_speed_rpm=1000,
+            max_speed_rpm=3000,
+            n_cyl=4,
+            v_cyl_m3=0.25e-3,
+        )
 
 
 # ------------------------------------------------------------------------------------------
@@ -356,8 +392,9 @@ def test_battery_current_solves_the_power_equation():
     p = np.linspace(-30e3, 80e3, 12)[None, :]
     i, ok = b.current(soc, p)
     assert ok.all()
-    np.testing.assert_allclose(b.terminal_voltage(soc, i) * i, np.broadcast_to(p, i.shape),
-                               rtol=1e-9, atol=1e-6)
+    np.testing.assert_allclose(
+        b.terminal_voltage(soc, i) * i, np.broadcast_to(p, i.shape), rtol=1e-9, atol=1e-6
+    )
     assert np.all(np.sign(i) == np.sign(np.broadcast_to(p, i.shape)))
     # the smaller root: the current is below the maximum-power current OCV / 2R
     assert np.all(i < b.ocv(soc) / (2 * b.r_discharge(soc)))
@@ -371,10 +408,10 @@ def test_battery_energy_conservation_and_soc_direction():
     s_chg, i_chg, ok_c = b.step(soc, -30e3, dt)
     assert ok_d.all() and ok_c.all()
     assert np.all(s_dis < soc) and np.all(s_chg > soc)
-    chem_out = b.ocv(soc) * i_dis * dt                    # chemical energy released
-    assert np.all(30e3 * dt <= chem_out)                  # terminal <= chemical on discharge
+    chem_out = b.ocv(soc) * i_dis * dt  # chemical energy released
+    assert np.all(30e3 * dt <= chem_out)  # terminal <= chemical on discharge
     chem_in = b.ocv(soc) * (-i_chg) * dt
-    assert np.all(chem_in <= 30e3 * dt)                   # chemical <= terminal on charge
+    assert np.all(chem_in <= 30e3 * dt)  # chemical <= terminal on charge
     # Coulomb counting by hand
     np.testing.assert_allclose(s_dis, soc - i_dis * dt / (3600 * 60.0))
     np.testing.assert_allclose(s_chg, soc - 0.95 * i_chg * dt / (3600 * 60.0))
@@ -383,33 +420,53 @@ def test_battery_energy_conservation_and_soc_direction():
 def test_round_trip_loses_charge_with_coulombic_efficiency():
     b = Battery("flat", 50.0, [0.0, 1.0], [360.0, 360.0], 0.0, 0.0, coulombic_efficiency=0.95)
     soc0 = 0.5
-    s1, i1, _ = b.step(soc0, 36e3, 100.0)       # 100 A for 100 s
-    s2, i2, _ = b.step(s1, -36e3, 100.0)        # back in at 100 A
+    s1, i1, _ = b.step(soc0, 36e3, 100.0)  # 100 A for 100 s
+    s2, i2, _ = b.step(s1, -36e3, 100.0)  # back in at 100 A
     assert float(i1) == pytest.approx(100.0) and float(i2) == pytest.approx(-100.0)
     assert float(s2) == pytest.approx(soc0 - (1 - 0.95) * 100 * 100 / (3600 * 50.0))
     assert float(s2) < soc0
 
 
 def test_battery_infeasible_points_flagged():
-    b = Battery("demo", 10.0, [0.0, 1.0], [300.0, 400.0], 0.1, 0.1, soc_min=0.1, soc_max=0.9,
-                max_discharge_power_w=200e3)
-    p_max = 350.0**2 / (4 * 0.1)                             # 306 kW at SOC 0.5
+    b = Battery(
+        "demo",
+        10.0,
+        [0.0, 1.0],
+        [300.0, 400.0],
+        0.1,
+        0.1,
+        soc_min=0.1,
+        soc_max=0.9,
+        max_discharge_power_w=200e3,
+    )
+    p_max = 350.0**2 / (4 * 0.1)  # 306 kW at SOC 0.5
     i, ok = b.current(0.5, [0.9 * 200e3, 1.1 * 200e3, 1.01 * p_max])
     assert ok.tolist() == [True, False, False]
     assert np.all(np.isfinite(i))
-    assert i[2] == pytest.approx(350.0 / 0.2)               # max-power-point current returned
+    assert i[2] == pytest.approx(350.0 / 0.2)  # max-power-point current returned
     _, _, ok = b.step([0.5, 0.1005, 0.8995], [1e3, 30e3, -30e3], 60.0)
-    assert ok.tolist() == [True, False, False]              # leaves the SOC window
+    assert ok.tolist() == [True, False, False]  # leaves the SOC window
     spark = spark_ev_battery()
-    _, ok = spark.current(0.5, [120e3, -120e3])             # FASTSim 115 kW limit
+    _, ok = spark.current(0.5, [120e3, -120e3])  # FASTSim 115 kW limit
     assert not ok.any()
-    _, ok = spark.current(0.97, -40e3)                      # would exceed 4.15 V per cell
+    _, ok = spark.current(0.97, -40e3)  # would exceed 4.15 V per cell
     assert not ok
 
 
 def test_battery_from_cells_scaling():
-    b = Battery.from_cells("p", 10, 3, 5.0, [0.0, 1.0], [3.0, 4.0], 0.03, 0.02,
-                           cell_v_min=2.5, cell_v_max=4.2, cell_max_discharge_current_a=20.0)
+    b = Battery.from_cells(
+        "p",
+        10,
+        3,
+        5.0,
+        [0.0, 1.0],
+        [3.0, 4.0],
+        0.03,
+        0.02,
+        cell_v_min=2.5,
+        cell_v_max=4.2,
+        cell_max_discharge_current_a=20.0,
+    )
     assert b.capacity_ah == 15.0
     assert float(b.ocv(1.0)) == 40.0
     assert float(b.r_discharge(0.5)) == pytest.approx(0.1)
@@ -422,20 +479,23 @@ def test_battery_from_cells_scaling():
 # ------------------------------------------------------------------------------------------
 def test_blending_zero_at_standstill_and_full_at_speed():
     bb = BrakeBlending.ramp(1.5, 5.0)
-    np.testing.assert_allclose(bb.factor([0.0, 1.0, 1.5, 3.25, 5.0, 30.0]),
-                               [0.0, 0.0, 0.0, 0.5, 1.0, 1.0])
+    np.testing.assert_allclose(
+        bb.factor([0.0, 1.0, 1.5, 3.25, 5.0, 30.0]), [0.0, 0.0, 0.0, 0.5, 1.0, 1.0]
+    )
     fs = BrakeBlending.fastsim()
     assert float(fs.factor(0.0)) == 0.0
     mph = 0.44704
-    assert float(fs.factor(10 * mph)) == pytest.approx(0.98 / (1 + 500 * math.exp(-0.99 * 11)),
-                                                       rel=1e-3)
+    assert float(fs.factor(10 * mph)) == pytest.approx(
+        0.98 / (1 + 500 * math.exp(-0.99 * 11)), rel=1e-3
+    )
     assert float(fs.factor(30.0)) == pytest.approx(0.98, rel=1e-6)
 
 
 def test_blending_split_respects_generating_limit():
     bb = BrakeBlending.ramp(1.0, 4.0)
-    regen, friction = bb.split([0.0, 2.5, 10.0, 10.0, 10.0], [-500.0, -500.0, -500.0,
-                                                             -2000.0, 300.0], -1200.0)
+    regen, friction = bb.split(
+        [0.0, 2.5, 10.0, 10.0, 10.0], [-500.0, -500.0, -500.0, -2000.0, 300.0], -1200.0
+    )
     np.testing.assert_allclose(regen, [0.0, -250.0, -500.0, -1200.0, 0.0])
     np.testing.assert_allclose(friction, [-500.0, -250.0, 0.0, -800.0, 0.0])
 
@@ -459,16 +519,20 @@ def test_spark_ev_fastsim_record():
     assert rec["ess_round_trip_eff"] == 0.97
     assert rec["drag_coef"] == 0.33 and rec["frontal_area_m2"] == 2.357
     assert rec["mc_pwr_out_perc"] == pytest.approx(FASTSIM_MC_PWR_OUT_PERC.tolist())
-    assert rec["_derived"]["veh_kg"] == pytest.approx(136 + 647.505 + 1.4 * (
-        114 + 21 * 8 + 75 + 21.6 + 0.833 * 105))
+    assert rec["_derived"]["veh_kg"] == pytest.approx(
+        136 + 647.505 + 1.4 * (114 + 21 * 8 + 75 + 21.6 + 0.833 * 105)
+    )
 
 
 # ------------------------------------------------------------------------------------------
 # error paths
 # ------------------------------------------------------------------------------------------
 def test_component_errors():
-    with pytest.raises(ParameterError, match=r"battery 'spark_ev': capacity_ah must be > 0, "
-                                             r"got -52"):
+    with pytest.raises(
+        ParameterError,
+        match=r"battery 'spark_ev': capacity_ah must be > 0, "
+        r"got -52",
+    ):
         spark_ev_battery(-52)
     with pytest.raises(ParameterError, match="coulombic_efficiency must be in"):
         Battery("b", 10, [0, 1], [3, 4], 0.1, 0.1, coulombic_efficiency=1.2)
@@ -485,8 +549,16 @@ def test_component_errors():
     with pytest.raises(ParameterError, match="k_c must be >= 0"):
         LossModel(-1, 0, 0, 0)
     with pytest.raises(ParameterError, match="max_speed_radps must exceed idle_speed_radps"):
-        Engine("e", object.__new__(type("F", (), {"fuel_rate_g_per_s": lambda *a: 0})),
-               [100, 400], [80, 80], 400.0, 300.0, 4, 0.25e-3)
+        Engine(
+            "e",
+            object.__new__(type("F", (), {"fuel_rate_g_per_s": lambda *a: 0})),
+            [100, 400],
+            [80, 80],
+            400.0,
+            300.0,
+            4,
+            0.25e-3,
+        )
     with pytest.raises(ParameterError, match="fraction must be 0 at standstill"):
         BrakeBlending([0.0, 5.0], [0.1, 1.0])
     with pytest.raises(ParameterError, match="power_w must be >= 0"):

@@ -43,8 +43,9 @@ def _shared_cycles_dir() -> Path:
 def shared_dir() -> Path:
     d = _shared_cycles_dir()
     if not (d / "sc03.csv").is_file():
-        pytest.skip(f"shared cycle directory with sc03.csv not found at {d} "
-                    f"(set DRIVELINES_SHARED_CYCLES)")
+        pytest.skip(
+            f"shared cycle directory with sc03.csv not found at {d} (set DRIVELINES_SHARED_CYCLES)"
+        )
     return d
 
 
@@ -143,8 +144,9 @@ def test_acceleration_forward_difference():
     assert a.shape == u.speed_mps.shape
     assert a.max() == pytest.approx(1.475, abs=1e-3)  # 3.3 mph/s, the UDDS peak
     # integrating a over each interval reproduces the speed trace
-    np.testing.assert_allclose(u.speed_mps[0] + np.concatenate([[0], np.cumsum(a[:-1])]),
-                               u.speed_mps, atol=1e-9)
+    np.testing.assert_allclose(
+        u.speed_mps[0] + np.concatenate([[0], np.cumsum(a[:-1])]), u.speed_mps, atol=1e-9
+    )
 
 
 def test_cycle_arrays_read_only_and_validated():
@@ -216,8 +218,7 @@ def test_ftp75_with_soak():
     bags = ftp75_bags()
     assert bags["bag3"] == (1969.0, 2474.0)
     # bag 3 repeats bag 1, the soak is at standstill
-    np.testing.assert_array_equal(f.segment(*bags["bag3"]).speed_mps,
-                                  u.segment(0, 505).speed_mps)
+    np.testing.assert_array_equal(f.segment(*bags["bag3"]).speed_mps, u.segment(0, 505).speed_mps)
     assert np.all(f.segment(*bags["soak"]).speed_mps == 0.0)
     np.testing.assert_array_equal(f.segment(0, 1369).speed_mps, u.speed_mps)
     assert np.all(np.diff(f.time_s) > 0)
@@ -290,16 +291,28 @@ def test_add_soak_end_and_start():
 def test_kph_and_mph_csv_equal_mps(tmp_path):
     u = load_cycle("udds")
     kph = tmp_path / "u_kph.csv"
-    kph.write_text("t,speed_kph\n" + "".join(
-        f"{t:g},{float(v) * 3.6!r}\n" for t, v in zip(u.time_s, u.speed_mps, strict=True)))
+    kph.write_text(
+        "t,speed_kph\n"
+        + "".join(f"{t:g},{float(v) * 3.6!r}\n" for t, v in zip(u.time_s, u.speed_mps, strict=True))
+    )
     mph = tmp_path / "u_mph.csv"
-    mph.write_text("time,speed_mph,grade\n" + "".join(
-        f"{t:g},{float(v) / MPH!r},0\n" for t, v in zip(u.time_s, u.speed_mps, strict=True)))
+    mph.write_text(
+        "time,speed_mph,grade\n"
+        + "".join(
+            f"{t:g},{float(v) / MPH!r},0\n" for t, v in zip(u.time_s, u.speed_mps, strict=True)
+        )
+    )
     bare = tmp_path / "u_bare.csv"
-    bare.write_text("time_seconds,speed\n" + "".join(
-        f"{t:g},{float(v) / MPH!r}\n" for t, v in zip(u.time_s, u.speed_mps, strict=True)))
-    for c in (load_cycle(kph), load_cycle(mph), load_cycle(bare, units="mph"),
-              load_cycle(str(bare), units="MPH")):
+    bare.write_text(
+        "time_seconds,speed\n"
+        + "".join(f"{t:g},{float(v) / MPH!r}\n" for t, v in zip(u.time_s, u.speed_mps, strict=True))
+    )
+    for c in (
+        load_cycle(kph),
+        load_cycle(mph),
+        load_cycle(bare, units="mph"),
+        load_cycle(str(bare), units="MPH"),
+    ):
         np.testing.assert_allclose(c.speed_mps, u.speed_mps, rtol=1e-12, atol=1e-12)
         assert c.distance_mi == pytest.approx(u.distance_mi, rel=1e-12)
 
@@ -326,12 +339,18 @@ def _csv(tmp_path, text, name="c.csv"):
         ("time_s,speed_mps\n0,0\n1,\n", None, r"row 3, column 'speed_mps': not a number, got ''"),
         ("time_s,speed_mps\n0,0\n1,nan\n", None, r"row 3, column 'speed_mps': speed is NaN"),
         ("time_s,speed_kph\n0,0\n1,-3.5\n", None, r"row 3, .*negative speed, got -3.5 km/h"),
-        ("time,speed_mps\n0,0\n1,1\n1,2\n", None,
-         r"column 'time' is not monotonic at row 4 \(t=1.0 s after 1.0 s\)"),
+        (
+            "time,speed_mps\n0,0\n1,1\n1,2\n",
+            None,
+            r"column 'time' is not monotonic at row 4 \(t=1.0 s after 1.0 s\)",
+        ),
         ("time_s,speed_mps\n0,0\n", None, r"1 data row, a cycle needs at least 2"),
         ("", None, r"empty file"),
-        ("tme_s,speed_mps\n0,0\n1,1\n", None,
-         r"no time column, found 'tme_s', 'speed_mps' \(expected one of .*did you mean 'time_s'"),
+        (
+            "tme_s,speed_mps\n0,0\n1,1\n",
+            None,
+            r"no time column, found 'tme_s', 'speed_mps' \(expected one of .*did you mean 'time_s'",
+        ),
         ("time_s,velocity\n0,0\n1,1\n", None, r"no speed column, found 'time_s', 'velocity'"),
         ("time_s,speed\n0,0\n1,1\n", None, r"column 'speed' does not state its unit"),
         ("time_s,speed\n0,0\n1,1\n", "furlongs", r"unknown speed unit, got units='furlongs'"),
@@ -351,9 +370,11 @@ def test_csv_errors(tmp_path, text, units, pattern):
 
 
 def test_unknown_name_lists_valid_with_suggestion():
-    with pytest.raises(InputFileError,
-                       match=r"cycle 'udsd': unknown cycle name.*did you mean 'udds'\? "
-                             r"valid: ftp75, hwfet, sc03, udds, us06"):
+    with pytest.raises(
+        InputFileError,
+        match=r"cycle 'udsd': unknown cycle name.*did you mean 'udds'\? "
+        r"valid: ftp75, hwfet, sc03, udds, us06",
+    ):
         load_cycle("udsd")
 
 
@@ -472,7 +493,11 @@ def test_example_script_runs(tmp_path):
     env = dict(os.environ, PYTHONPATH=str(REPO), MPLBACKEND="Agg")
     proc = subprocess.run(
         [sys.executable, str(REPO / "examples" / "cycles_overview.py"), "--plot", str(out)],
-        capture_output=True, text=True, env=env, timeout=60, cwd=tmp_path,
+        capture_output=True,
+        text=True,
+        env=env,
+        timeout=60,
+        cwd=tmp_path,
     )
     assert proc.returncode == 0, proc.stderr
     for name in ("udds", "hwfet", "us06", "ftp75", "sc03"):

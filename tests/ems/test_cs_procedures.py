@@ -22,9 +22,10 @@ from ems.procedures.bev import ADJUSTMENT_FACTOR
 
 SHARED = SHARED_CYCLES
 
-pytestmark = pytest.mark.skipif(not (SHARED / "sc03.csv").is_file(),
-                                reason=f"SC03 (not bundled) is not in {SHARED}; the 5-cycle "
-                                       "and CS procedures need it")
+pytestmark = pytest.mark.skipif(
+    not (SHARED / "sc03.csv").is_file(),
+    reason=f"SC03 (not bundled) is not in {SHARED}; the 5-cycle and CS procedures need it",
+)
 
 
 @pytest.fixture(scope="module")
@@ -44,7 +45,7 @@ def test_five_cycle_problem_follows_table_5_18(bevx):
     for s in segments:
         cyc = load_cycle(s["cycle"], SHARED)
         assert s["end_step"] - s["first_step"] == cyc.time_s.size - 1
-        assert np.all(problem.aux_w[s["first_step"]:s["end_step"]] == s["aux_w"])
+        assert np.all(problem.aux_w[s["first_step"] : s["end_step"]] == s["aux_w"])
     assert problem.soc_initial == problem.soc_target == 0.065
 
 
@@ -54,10 +55,12 @@ def test_five_cycle_segments_add_up_to_the_total(five):
     assert sum(s["fuel_g"] for s in segs) == pytest.approx(tot["fuel_g"], rel=1e-12)
     assert sum(s["distance_mi"] for s in segs) == pytest.approx(tot["distance_mi"], rel=1e-9)
     assert sum(s["soc_deviation_pct"] for s in segs) == pytest.approx(
-        tot["soc_deviation_pct"], abs=1e-12)
+        tot["soc_deviation_pct"], abs=1e-12
+    )
     assert sum(s["engine_starts"] for s in segs) == tot["engine_starts"]
     assert sum(s["net_energy_change_wh"] for s in segs) == pytest.approx(
-        tot["net_energy_change_wh"], abs=1e-9)
+        tot["net_energy_change_wh"], abs=1e-9
+    )
     # the SOC carries over: each segment starts where the previous one ended
     assert segs[0]["soc_start"] == 0.065
     for a, b in pairwise(segs):
@@ -66,7 +69,8 @@ def test_five_cycle_segments_add_up_to_the_total(five):
     gallons = tot["fuel_g"] / 745.0 / LITRES_PER_GALLON
     assert tot["mpg"] == pytest.approx(tot["distance_mi"] / gallons, rel=1e-9)
     assert tot["fuel_gal"] == pytest.approx(gallons) and tot["fuel_l"] == pytest.approx(
-        gallons * LITRES_PER_GALLON)
+        gallons * LITRES_PER_GALLON
+    )
     assert tot["distance_mi"] == pytest.approx(7.45 + 10.26 + 8.01 + 3.58 + 7.45, abs=0.05)
     assert min(s["mpg"] for s in segs) < tot["mpg"] < max(s["mpg"] for s in segs)
     # the A/C segment costs more fuel per mile than the other low-speed cycle
@@ -122,7 +126,7 @@ def test_cs_cycles_uses_the_ac_load_on_sc03(bevx):
     assert rep["cycles"]["sc03"]["aux_w"] == 1500.0
     assert {rep["cycles"][c]["aux_w"] for c in ("udds", "hwfet", "us06")} == {300.0}
     ac_off = csp.charge_sustaining_test(bevx, "sc03", "recms", cycle_dir=SHARED)
-    assert rep["cycles"]["sc03"]["fuel_g"] > ac_off["fuel_g"] + 30   # 1.2 kW over 600 s
+    assert rep["cycles"]["sc03"]["fuel_g"] > ac_off["fuel_g"] + 30  # 1.2 kW over 600 s
     for s in rep["cycles"].values():
         assert s["window_violations"] == 0 and s["j1711_ok"]
 
@@ -135,12 +139,18 @@ def test_mdt_sweep_shape(bevx):
     for row in rep["rows"]:
         for c in ("udds", "hwfet"):
             cell = row[c]
-            assert set(cell) >= {"soc_deviation_pct", "fuel_g", "engine_starts",
-                                 "window_violations", "short_dwells", "j1711_ok"}
+            assert set(cell) >= {
+                "soc_deviation_pct",
+                "fuel_g",
+                "engine_starts",
+                "window_violations",
+                "short_dwells",
+                "j1711_ok",
+            }
             assert math.isfinite(cell["soc_deviation_pct"]) and cell["fuel_g"] > 0
             assert cell["window_violations"] == 0
     starts = [r["udds"]["engine_starts"] for r in rep["rows"]]
-    assert starts[0] > starts[1] > starts[2]          # longer dwell, fewer starts
+    assert starts[0] > starts[1] > starts[2]  # longer dwell, fewer starts
     assert rep["rows"][0]["udds"]["short_dwells"] == 0  # no rule, nothing to release
 
 
@@ -151,8 +161,15 @@ def test_mdt_sweep_default_is_table_5_20(bevx):
 # ---- the label --------------------------------------------------------------------------------
 def test_bevx_label_fields_and_tank_rule(bevx, five):
     lab = csp.bevx_label(bevx, "recms", five=five)
-    for key in ("mpge_electric", "mpg_gasoline", "electric_range_mi", "fuel_tank_l",
-                "fuel_tank_gal", "apu_range_mi", "total_range_mi"):
+    for key in (
+        "mpge_electric",
+        "mpg_gasoline",
+        "electric_range_mi",
+        "fuel_tank_l",
+        "fuel_tank_gal",
+        "apu_range_mi",
+        "total_range_mi",
+    ):
         assert isinstance(lab[key], float) and math.isfinite(lab[key]) and lab[key] > 0, key
     assert lab["mpg_gasoline"] == five["total"]["mpg"]
     assert 95 < lab["mpge_electric"] < 120 and 30 < lab["mpg_gasoline"] < 70
@@ -168,8 +185,7 @@ def test_bevx_label_fields_and_tank_rule(bevx, five):
     assert bigger > lab["electric_range_mi"]
     assert lab["fuel_tank_gal"] == pytest.approx(lab["fuel_tank_l"] / LITRES_PER_GALLON)
     assert lab["fuel_tank_l_unadjusted_basis"] < lab["fuel_tank_l"]
-    assert lab["total_range_mi"] == pytest.approx(lab["electric_range_mi"]
-                                                  + lab["apu_range_mi"])
+    assert lab["total_range_mi"] == pytest.approx(lab["electric_range_mi"] + lab["apu_range_mi"])
     assert lab["total_range_mi"] <= 2 * lab["electric_range_mi"]
     # the CD part is the BEV 2-cycle label down to the CS level
     assert lab["cd_label"]["soc_end_of_test"] == 0.065
@@ -194,7 +210,7 @@ def test_bad_inputs(bevx, tmp_path):
     with pytest.raises(InputFileError, match="does not exist"):
         csp.load_cs_cycle("sc03", tmp_path / "absent")
     with pytest.raises(InputFileError, match="sc07"):
-        csp.load_cs_cycle("sc07", tmp_path)            # an existing folder without it
+        csp.load_cs_cycle("sc07", tmp_path)  # an existing folder without it
 
 
 # ---- the command ---------------------------------------------------------------------------------
@@ -213,31 +229,54 @@ def test_cli_cs_cycles_json(capsys):
 
 def test_cli_cs_mdt_text_and_plot(capsys, tmp_path):
     png = tmp_path / "mdt.png"
-    code, out, err = _run(capsys, "cs", "bevx", "--procedure", "mdt", "--mdt", "10",
-                          "--strategy", "ecms", "--plot", str(png))
+    code, out, err = _run(
+        capsys,
+        "cs",
+        "bevx",
+        "--procedure",
+        "mdt",
+        "--mdt",
+        "10",
+        "--strategy",
+        "ecms",
+        "--plot",
+        str(png),
+    )
     assert code == 0, err
     assert "Table 5.20" in out and re.search(r"^\s+10\s+[+-]\d", out, re.M)
     assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 
 
 def test_cli_cs_five_cycle_without_dp(capsys):
-    code, out, err = _run(capsys, "cs", "bevx", "--procedure", "five-cycle", "--no-dp",
-                          "--json", "--cycle-dir", str(SHARED))
+    code, out, err = _run(
+        capsys,
+        "cs",
+        "bevx",
+        "--procedure",
+        "five-cycle",
+        "--no-dp",
+        "--json",
+        "--cycle-dir",
+        str(SHARED),
+    )
     assert code == 0, err
     d = json.loads(out)
     assert "dp" not in d and len(d["segments"]) == 5 and d["total"]["j1711_ok"] is True
 
 
-@pytest.mark.parametrize("argv, message", [
-    (["cs", "spark_ev"], "needs a vehicle with an APU"),
-    (["cs", "bevx", "--mdt", "-5"], "mdt must be"),
-    (["cs", "bevx", "--cycle-dir", "/nonexistent/dir"], "does not exist"),
-    (["cs", "bevx", "--procedure", "mdt", "--strategy", "dp"], "not to dp"),
-    (["cs", "bevx", "--set", "r_dis"], "expected NAME=VALUE"),
-    (["cs", "bevx", "--set", "nope=1"], "unknown parameter 'nope'"),
-    (["cs", "bevx", "--procedure", "tables"], "invalid choice"),
-    (["cs", "bevx", "--plot", "/nonexistent/dir/x.png"], "does not exist"),
-])
+@pytest.mark.parametrize(
+    "argv, message",
+    [
+        (["cs", "spark_ev"], "needs a vehicle with an APU"),
+        (["cs", "bevx", "--mdt", "-5"], "mdt must be"),
+        (["cs", "bevx", "--cycle-dir", "/nonexistent/dir"], "does not exist"),
+        (["cs", "bevx", "--procedure", "mdt", "--strategy", "dp"], "not to dp"),
+        (["cs", "bevx", "--set", "r_dis"], "expected NAME=VALUE"),
+        (["cs", "bevx", "--set", "nope=1"], "unknown parameter 'nope'"),
+        (["cs", "bevx", "--procedure", "tables"], "invalid choice"),
+        (["cs", "bevx", "--plot", "/nonexistent/dir/x.png"], "does not exist"),
+    ],
+)
 def test_cli_cs_bad_input_is_one_line(capsys, argv, message):
     code, out, err = _run(capsys, *argv)
     assert code == 2 and out == ""
@@ -314,11 +353,13 @@ def test_cs_settings_own_the_defaults_and_check_them_once():
         sig = inspect.signature(fn).parameters
         assert sig["mdt_s"].default == s.mdt_s and sig["strategy"].default == s.strategy
     assert inspect.signature(csp.bevx_label).parameters["mdt_s"].default == csp.LABEL_MDT_S
-    for kwargs, match in [(dict(strategy="mpc"), "unknown strategy 'mpc'"),
-                          (dict(mdt_s=-1), "mdt must be a finite number of seconds >= 0"),
-                          (dict(soc_points=1), "soc_points must be an integer >= 2"),
-                          (dict(soc_initial=1.5), r"soc_initial must lie in \(0, 1\)"),
-                          (dict(params=[1.0]), "params must be a mapping")]:
+    for kwargs, match in [
+        (dict(strategy="mpc"), "unknown strategy 'mpc'"),
+        (dict(mdt_s=-1), "mdt must be a finite number of seconds >= 0"),
+        (dict(soc_points=1), "soc_points must be an integer >= 2"),
+        (dict(soc_initial=1.5), r"soc_initial must lie in \(0, 1\)"),
+        (dict(params=[1.0]), "params must be a mapping"),
+    ]:
         with pytest.raises(ParameterError, match=match):
             csp.CSSettings(**kwargs)
     with pytest.raises(ParameterError, match="soc_points must be an integer >= 2"):

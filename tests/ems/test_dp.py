@@ -36,12 +36,18 @@ def test_one_dimensional_matches_brute_force():
         (x0,), (u0,) = x, u
         return (x0 + 0.37 * u0,), w[k] * u0**2 + 0.05 * x0**2, np.zeros((), bool)
 
-    prob = DPProblem([np.linspace(0, 8, 801)], [np.array([-1.0, 0.0, 1.0, 2.0])], n, model,
-                     [(4.9, 5.1)])
+    prob = DPProblem(
+        [np.linspace(0, 8, 801)], [np.array([-1.0, 0.0, 1.0, 2.0])], n, model, [(4.9, 5.1)]
+    )
     sol = solve(prob, [1.0])
-    ref = brute_force((1.0,), [-1, 0, 1, 2], n, lambda x, u, k: (x[0] + 0.37 * u,),
-                      lambda x, u, k: w[k] * u * u + 0.05 * x[0] ** 2,
-                      lambda x: 4.9 - 1e-9 <= x[0] <= 5.1 + 1e-9)
+    ref = brute_force(
+        (1.0,),
+        [-1, 0, 1, 2],
+        n,
+        lambda x, u, k: (x[0] + 0.37 * u,),
+        lambda x, u, k: w[k] * u * u + 0.05 * x[0] ** 2,
+        lambda x: 4.9 - 1e-9 <= x[0] <= 5.1 + 1e-9,
+    )
     assert sol.total_cost == pytest.approx(ref[0], rel=1e-9)
     np.testing.assert_allclose(sol.controls[:, 0], ref[1])
     assert 4.9 <= sol.states[-1, 0] <= 5.1
@@ -65,37 +71,51 @@ def test_two_states_with_a_discrete_axis_match_brute_force():
         f = np.array([fuel[v] for v in speeds])[idx]
         return (e + (p - demand[k]), s_next), f + 0 * e, (s_next < 0) | (s_next > 3)
 
-    prob = DPProblem([np.linspace(0, 10, 201), speeds], [np.array([-1.0, 0.0, 1.0])], n, model,
-                     [(4.99, 6.01), (0, 0)], discrete=[False, True])
+    prob = DPProblem(
+        [np.linspace(0, 10, 201), speeds],
+        [np.array([-1.0, 0.0, 1.0])],
+        n,
+        model,
+        [(4.99, 6.01), (0, 0)],
+        discrete=[False, True],
+    )
     sol = solve(prob, [6.0, 0.0])
 
     def step(x, u, k):
         s = x[1] + u
         return (x[0] + power.get(s, 0.0) - demand[k], s)
 
-    ref = brute_force((6.0, 0.0), [-1, 0, 1], n, step,
-                      lambda x, u, k: fuel.get(x[1] + u, 0.0),
-                      lambda x: 4.99 <= x[0] <= 6.01 and x[1] == 0,
-                      lambda x: 0 <= x[0] <= 10 and 0 <= x[1] <= 3)
+    ref = brute_force(
+        (6.0, 0.0),
+        [-1, 0, 1],
+        n,
+        step,
+        lambda x, u, k: fuel.get(x[1] + u, 0.0),
+        lambda x: 4.99 <= x[0] <= 6.01 and x[1] == 0,
+        lambda x: 0 <= x[0] <= 10 and 0 <= x[1] <= 3,
+    )
     assert sol.total_cost == pytest.approx(ref[0], rel=1e-9)
     assert sol.states[-1, 1] == 0 and 4.99 <= sol.states[-1, 0] <= 6.01
 
 
 def test_final_window_without_a_grid_node_is_rejected():
     model = lambda x, u, k: ((x[0] + u[0],), 0 * x[0], np.zeros((), bool))  # noqa: E731
-    with pytest.raises(ParameterError, match=r"final window \[1.24, 1.26\] of state 0 contains "
-                                             r"no grid node"):
+    with pytest.raises(
+        ParameterError,
+        match=r"final window \[1.24, 1.26\] of state 0 contains "
+        r"no grid node",
+    ):
         DPProblem([np.linspace(0, 10, 11)], [np.array([0.0, 0.25])], 4, model, [(1.24, 1.26)])
 
 
 def test_final_state_between_nodes_inside_the_window():
     """The level-set interpolation accepts final states between nodes near the window."""
+
     def model(x, u, k):
         (x0,), (u0,) = x, u
         return (x0 + u0,), np.abs(u0) + 0 * x0, np.zeros((), bool)
 
-    prob = DPProblem([np.linspace(0, 10, 11)], [np.array([0.0, 0.3, 0.5])], 4, model,
-                     [(0.9, 1.1)])
+    prob = DPProblem([np.linspace(0, 10, 11)], [np.array([0.0, 0.3, 0.5])], 4, model, [(0.9, 1.1)])
     sol = solve(prob, [0.0])
     assert 0.9 - 1e-9 <= sol.states[-1, 0] <= 1.1 + 1e-9
     assert sol.total_cost == pytest.approx(sol.states[-1, 0])
@@ -106,10 +126,19 @@ def test_unreachable_final_window_raises_with_where():
         (x0,), (u0,) = x, u
         return (x0 + u0,), u0**2 + 0 * x0, np.zeros((), bool)
 
-    prob = DPProblem([np.linspace(0, 10, 101)], [np.array([-1.0, 0.0, 1.0])], 3, model,
-                     [(9.0, 10.0)], state_names=["soc"])
-    with pytest.raises(InfeasibleError, match=r"soc in \[9, 10\]\) is unreachable from x0 = "
-                                              r"\(1\).*horizon"):
+    prob = DPProblem(
+        [np.linspace(0, 10, 101)],
+        [np.array([-1.0, 0.0, 1.0])],
+        3,
+        model,
+        [(9.0, 10.0)],
+        state_names=["soc"],
+    )
+    with pytest.raises(
+        InfeasibleError,
+        match=r"soc in \[9, 10\]\) is unreachable from x0 = "
+        r"\(1\).*horizon",
+    ):
         solve(prob, [1.0])
 
 
@@ -135,6 +164,7 @@ def test_bad_problem_definitions():
 
 
 # --- backends, interpolation corners, discrete + continuous mixes --------------------------
+
 
 def _affine_problem(grids, discrete, n_steps, seed):
     """States on ``grids`` (a discrete axis cycles through its nodes); controls move the
@@ -184,8 +214,9 @@ def _affine_problem(grids, discrete, n_steps, seed):
     return prob, step, cost, state_ok
 
 
-@pytest.mark.parametrize("discrete", [[False, False], [False, False, True],
-                                      [True, False, False], [False, True]])
+@pytest.mark.parametrize(
+    "discrete", [[False, False], [False, False, True], [True, False, False], [False, True]]
+)
 def test_continuous_and_discrete_mixes_match_brute_force(discrete):
     """Multilinear corners on 2 continuous axes (non-uniform grid on one), with and without a
     discrete axis in various positions."""
@@ -222,7 +253,7 @@ def _random_problem(seed=0, discrete_axis=False, n_steps=12):
         px, py = x[0], x[1]
         nx = px + 0.13 * u1 - 0.05 * py + demand[k]
         ny = py + 0.11 * u2 * (1 + 0.3 * np.sin(3 * px))
-        cost = u1**2 + 0.5 * u2**2 + 0.2 * (px - 0.3)**2 + 0.1 * np.cos(2 * py) * u1
+        cost = u1**2 + 0.5 * u2**2 + 0.2 * (px - 0.3) ** 2 + 0.1 * np.cos(2 * py) * u1
         bad = (px + py > 1.6) & (u1 > 0)
         nxt = [nx, ny]
         if discrete_axis:
@@ -233,36 +264,70 @@ def _random_problem(seed=0, discrete_axis=False, n_steps=12):
         return tuple(nxt), cost, bad
 
     final = [(-0.2, 0.2), (-0.3, 0.25)] + ([(0.0, 1.0)] if discrete_axis else [])
-    prob = DPProblem(grids, [np.array([-1.0, 0.0, 1.0]), np.array([-1.0, -0.3, 0.4, 1.0])],
-                     n_steps, model, final, discrete=[False, False] + [True] * discrete_axis)
+    prob = DPProblem(
+        grids,
+        [np.array([-1.0, 0.0, 1.0]), np.array([-1.0, -0.3, 0.4, 1.0])],
+        n_steps,
+        model,
+        final,
+        discrete=[False, False] + [True] * discrete_axis,
+    )
     x0 = [0.55, -0.4] + ([2.0] if discrete_axis else [])
     return prob, x0
 
 
 def _backend_problems():
     out = {}
-    for name, factory in [("random", lambda: _random_problem(1)),
-                          ("random+discrete", lambda: _random_problem(2, True)),
-                          ("affine-3", lambda: (_affine_problem(
-                              [np.linspace(0, 6, 25), np.linspace(0, 5, 11),
-                               np.array([0.0, 1.0, 2.5])], [False, False, True], 5, 3)[0],
-                              [2.0, 2.0, 0.0]))]:
+    for name, factory in [
+        ("random", lambda: _random_problem(1)),
+        ("random+discrete", lambda: _random_problem(2, True)),
+        (
+            "affine-3",
+            lambda: (
+                _affine_problem(
+                    [np.linspace(0, 6, 25), np.linspace(0, 5, 11), np.array([0.0, 1.0, 2.5])],
+                    [False, False, True],
+                    5,
+                    3,
+                )[0],
+                [2.0, 2.0, 0.0],
+            ),
+        ),
+    ]:
         out[name] = factory
     return out
 
 
-@pytest.mark.parametrize("name", ["brute-1d", "brute-discrete", "nonuniform+discrete",
-                                  "random", "random+discrete", "affine-3", "generic-line",
-                                  "all-discrete"])
+@pytest.mark.parametrize(
+    "name",
+    [
+        "brute-1d",
+        "brute-discrete",
+        "nonuniform+discrete",
+        "random",
+        "random+discrete",
+        "affine-3",
+        "generic-line",
+        "all-discrete",
+    ],
+)
 def test_numba_and_numpy_backends_agree(name):
     pytest.importorskip("numba")
     problems = _backend_problems()
     if name == "brute-1d":
         rng = np.random.default_rng(3)
         w = rng.uniform(0.5, 1.5, 8)
-        prob = DPProblem([np.linspace(0, 8, 801)], [np.array([-1.0, 0.0, 1.0, 2.0])], 8,
-                         lambda x, u, k: ((x[0] + 0.37 * u[0],), w[k] * u[0]**2 + 0.05 * x[0]**2,
-                                          np.zeros((), bool)), [(4.9, 5.1)])
+        prob = DPProblem(
+            [np.linspace(0, 8, 801)],
+            [np.array([-1.0, 0.0, 1.0, 2.0])],
+            8,
+            lambda x, u, k: (
+                (x[0] + 0.37 * u[0],),
+                w[k] * u[0] ** 2 + 0.05 * x[0] ** 2,
+                np.zeros((), bool),
+            ),
+            [(4.9, 5.1)],
+        )
         x0 = [1.0]
     elif name in ("brute-discrete", "nonuniform+discrete"):
         demand = np.array([1.0, 2.0, 0.5, 1.5, 1.0, 0.0, 2.0, 1.0])
@@ -272,15 +337,23 @@ def test_numba_and_numpy_backends_agree(name):
         def model(x, u, k):
             s_next = x[1] + u[0]
             idx = np.clip(s_next, 0, 3).astype(int)
-            return ((x[0] + (power[idx] - demand[k]), s_next), fuel[idx] + 0 * x[0],
-                    (s_next < 0) | (s_next > 3))
+            return (
+                (x[0] + (power[idx] - demand[k]), s_next),
+                fuel[idx] + 0 * x[0],
+                (s_next < 0) | (s_next > 3),
+            )
 
         energy = np.linspace(0, 10, 201)
-        if name == "nonuniform+discrete":     # a non-uniform grid: the searched locate
+        if name == "nonuniform+discrete":  # a non-uniform grid: the searched locate
             energy = np.concatenate([np.linspace(0, 4, 41)[:-1], np.linspace(4, 10, 97)])
-        prob = DPProblem([energy, np.array([0.0, 1.0, 2.0, 3.0])],
-                         [np.array([-1.0, 0.0, 1.0])], 8, model, [(4.99, 6.01), (0, 0)],
-                         discrete=[False, True])
+        prob = DPProblem(
+            [energy, np.array([0.0, 1.0, 2.0, 3.0])],
+            [np.array([-1.0, 0.0, 1.0])],
+            8,
+            model,
+            [(4.99, 6.01), (0, 0)],
+            discrete=[False, True],
+        )
         x0 = [6.0, 0.0]
     elif name == "generic-line":
         # the discrete next state varies along the continuous axis: the kernel's generic path
@@ -288,23 +361,39 @@ def test_numba_and_numpy_backends_agree(name):
             e, s = x
             raw = s + u[0] - (e > 7.0)
             s_next = np.clip(raw, 0.0, 2.0)
-            return ((e + 0.6 * s_next - 0.65 + 0.05 * u[0], s_next),
-                    0.4 * s_next**2 + 0.01 * e, raw > 2.0)
+            return (
+                (e + 0.6 * s_next - 0.65 + 0.05 * u[0], s_next),
+                0.4 * s_next**2 + 0.01 * e,
+                raw > 2.0,
+            )
 
-        prob = DPProblem([np.linspace(0, 10, 101), np.array([0.0, 1.0, 2.0])],
-                         [np.array([-1.0, 0.0, 1.0])], 10, model, [(5.0, 6.0), None],
-                         discrete=[False, True])
+        prob = DPProblem(
+            [np.linspace(0, 10, 101), np.array([0.0, 1.0, 2.0])],
+            [np.array([-1.0, 0.0, 1.0])],
+            10,
+            model,
+            [(5.0, 6.0), None],
+            discrete=[False, True],
+        )
         x0 = [6.2, 1.0]
     elif name == "all-discrete":
+
         def model(x, u, k):
             a, b = x
-            return ((np.clip(a + u[0], 0, 4) + 0 * b, np.clip(b + u[1], 0, 2) + 0 * a),
-                    (a - 2) ** 2 + 0.5 * b * u[1] ** 2 + 0.1 * k * u[0] ** 2,
-                    (a + u[0] < 0) | (b + u[1] > 2))
+            return (
+                (np.clip(a + u[0], 0, 4) + 0 * b, np.clip(b + u[1], 0, 2) + 0 * a),
+                (a - 2) ** 2 + 0.5 * b * u[1] ** 2 + 0.1 * k * u[0] ** 2,
+                (a + u[0] < 0) | (b + u[1] > 2),
+            )
 
-        prob = DPProblem([np.arange(5.0), np.arange(3.0)],
-                         [np.array([-1.0, 0.0, 1.0]), np.array([-1.0, 0.0, 1.0])], 6, model,
-                         [(1.0, 3.0), (0.0, 0.0)], discrete=[True, True])
+        prob = DPProblem(
+            [np.arange(5.0), np.arange(3.0)],
+            [np.array([-1.0, 0.0, 1.0]), np.array([-1.0, 0.0, 1.0])],
+            6,
+            model,
+            [(1.0, 3.0), (0.0, 0.0)],
+            discrete=[True, True],
+        )
         x0 = [4.0, 2.0]
     else:
         prob, x0 = problems[name]()
@@ -321,6 +410,7 @@ def test_auto_backend_and_bad_backend(monkeypatch):
     prob, x0 = _random_problem(4, n_steps=4)
     ref = solve(prob, x0, backend="numpy")
     import ems.dp.problem as dp_module  # where the backend is chosen
+
     monkeypatch.setattr(dp_module, "numba_available", lambda: False)
     assert dp_module._resolve_backend("auto") == "numpy"
     np.testing.assert_array_equal(solve(prob, x0).controls, ref.controls)
@@ -334,6 +424,7 @@ def test_auto_backend_and_bad_backend(monkeypatch):
 def test_model_outputs_may_be_views_and_nan_is_outside(backend):
     """Broadcast, broadcast_to and transposed model outputs give the same solution as plain
     arrays; a NaN next state counts as out of the grid (never chosen)."""
+
     def make(kind):
         def model(x, u, k):
             e, s = x
@@ -341,25 +432,34 @@ def test_model_outputs_may_be_views_and_nan_is_outside(backend):
             full = np.broadcast_shapes(e.shape, s.shape, d.shape)
             s_next = s + d
             e_next = e + 0.5 * s_next - 0.45
-            if kind == "transposed":       # (nu, n_e, n_s) with the e axis contiguous
-                e_next = np.ascontiguousarray(np.broadcast_to(e_next, full).transpose(
-                    0, 2, 1)).transpose(0, 2, 1)
+            if kind == "transposed":  # (nu, n_e, n_s) with the e axis contiguous
+                e_next = np.ascontiguousarray(
+                    np.broadcast_to(e_next, full).transpose(0, 2, 1)
+                ).transpose(0, 2, 1)
             elif kind == "broadcast_to":
                 e_next = np.broadcast_to(e_next, full)
             if kind == "nan":
                 e_next = np.where((d > 0) & (k == 1), np.nan, e_next)
             cost = 0.5 * s_next**2 + 0 * e
             if kind != "plain":
-                cost = np.broadcast_to(0.5 * s_next**2 + 0 * d, np.broadcast_shapes(
-                    s_next.shape, d.shape))
+                cost = np.broadcast_to(
+                    0.5 * s_next**2 + 0 * d, np.broadcast_shapes(s_next.shape, d.shape)
+                )
             return (e_next, s_next), cost, (s_next < 0) | (s_next > 2)
+
         return model
 
     grids = [np.linspace(0, 6, 61), np.array([0.0, 1.0, 2.0])]
     sols = {}
     for kind in ["plain", "transposed", "broadcast_to", "nan"]:
-        prob = DPProblem(grids, [np.array([-1.0, 0.0, 1.0])], 6, make(kind), [(2.0, 3.0), (0, 0)],
-                         discrete=[False, True])
+        prob = DPProblem(
+            grids,
+            [np.array([-1.0, 0.0, 1.0])],
+            6,
+            make(kind),
+            [(2.0, 3.0), (0, 0)],
+            discrete=[False, True],
+        )
         sols[kind] = solve(prob, [2.5, 0.0], backend=backend)
     for kind in ["transposed", "broadcast_to"]:
         assert sols[kind].total_cost == pytest.approx(sols["plain"].total_cost, rel=1e-12)
@@ -370,6 +470,7 @@ def test_model_outputs_may_be_views_and_nan_is_outside(backend):
 def test_model_output_of_a_wrong_shape_is_rejected():
     def model(x, u, k):
         return (x[0][..., None] + u[0][..., None],), 0 * x[0], np.zeros((), bool)
+
     prob = DPProblem([np.linspace(0, 1, 11)], [np.array([0.0, 0.1])], 2, model, [None])
     for backend in ["auto", "numpy"]:
         with pytest.raises((ParameterError, ValueError, IndexError)):
@@ -383,8 +484,12 @@ def test_benchmark_script_runs_on_a_short_cycle():
     from pathlib import Path
 
     script = Path(__file__).resolve().parents[2] / "benchmarks" / "bench_dp.py"
-    out = subprocess.run([sys.executable, str(script), "--cycle-steps", "50", "--repeat", "1",
-                          "--json"], capture_output=True, text=True, timeout=120)
+    out = subprocess.run(
+        [sys.executable, str(script), "--cycle-steps", "50", "--repeat", "1", "--json"],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
     assert out.returncode == 0, out.stderr
     result = json.loads(out.stdout)
     assert result["fuel_agrees_0.5pct"]
@@ -402,7 +507,7 @@ def test_overlapped_model_calls_give_the_same_solution(name):
 
     def counting(x, u, k):
         if np.shape(x[0])[1:] == prob.grid_shape[:1] + (1,) * (len(prob.grid_shape) - 1):
-            seen.append(k)            # a backward-pass call (on the grid)
+            seen.append(k)  # a backward-pass call (on the grid)
         return inner(x, u, k)
 
     prob.model = counting
@@ -452,9 +557,13 @@ def test_tables_recomputed_in_segments_give_the_same_solution(backend, name):
 def test_segmented_tables_report_an_unreachable_window_alike():
     """The infeasibility message reads every stage's level set: segmented tables give the
     same one."""
-    prob = DPProblem([np.linspace(0.0, 10.0, 101)], [np.array([-0.5, 0.0, 0.5])], 6,
-                     lambda x, u, k: ((x[0] + u[0],), u[0] ** 2 + 0 * x[0], np.zeros((), bool)),
-                     [(8.0, 9.0)])
+    prob = DPProblem(
+        [np.linspace(0.0, 10.0, 101)],
+        [np.array([-0.5, 0.0, 0.5])],
+        6,
+        lambda x, u, k: ((x[0] + u[0],), u[0] ** 2 + 0 * x[0], np.zeros((), bool)),
+        [(8.0, 9.0)],
+    )
     messages = []
     for budget in (None, 3 * 2 * 101 * 4):
         with pytest.raises(InfeasibleError, match="unreachable") as err:

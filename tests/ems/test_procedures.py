@@ -34,19 +34,20 @@ def lab(spark):
 
 
 # ---- the targets met ------------------------------------------------------------------------
-@pytest.mark.parametrize("key, reference", [("mpge_city_adj", 128.0),
-                                            ("mpge_highway_adj", 109.0),
-                                            ("mpge_combined_adj", 119.0)])
+@pytest.mark.parametrize(
+    "key, reference",
+    [("mpge_city_adj", 128.0), ("mpge_highway_adj", 109.0), ("mpge_combined_adj", 119.0)],
+)
 def test_adjusted_mpge_within_3_percent_of_the_label(lab, key, reference):
     assert lab[key] == pytest.approx(reference, rel=0.03)
 
 
-@pytest.mark.parametrize("key, mpge_label", [("udds_wh_per_mi", 128.0),
-                                             ("hwfet_wh_per_mi", 109.0)])
+@pytest.mark.parametrize("key, mpge_label", [("udds_wh_per_mi", 128.0), ("hwfet_wh_per_mi", 109.0)])
 def test_unadjusted_wall_energy_within_3_percent(lab, key, mpge_label):
-    reference = WH_PER_GALLON / (mpge_label / 0.7)     # 184.3 and 216.5 Wh/mi
-    assert reference == pytest.approx({"udds_wh_per_mi": 184.3,
-                                       "hwfet_wh_per_mi": 216.5}[key], abs=0.05)
+    reference = WH_PER_GALLON / (mpge_label / 0.7)  # 184.3 and 216.5 Wh/mi
+    assert reference == pytest.approx(
+        {"udds_wh_per_mi": 184.3, "hwfet_wh_per_mi": 216.5}[key], abs=0.05
+    )
     assert lab[key] == pytest.approx(reference, rel=0.03)
 
 
@@ -58,7 +59,7 @@ def test_inl_dynamometer_within_8_percent_on_a_wall_basis(lab, key, inl):
 def test_battery_dc_figures_are_below_the_wall_figures(lab):
     for cyc in ("udds", "hwfet"):
         dc, ac = lab[f"{cyc}_wh_per_mi_dc"], lab[f"{cyc}_wh_per_mi"]
-        assert 0.70 < dc / ac < 0.86       # charger 0.86 x coulombic 0.95 x resistive
+        assert 0.70 < dc / ac < 0.86  # charger 0.86 x coulombic 0.95 x resistive
 
 
 # ---- definitions ------------------------------------------------------------------------------
@@ -120,8 +121,10 @@ def test_depletion_test_stops_at_a_shortfall(spark):
     assert t.distance_mi > 0
 
 
-@pytest.mark.parametrize("kwargs, match", [(dict(soc_end=0.0), "soc_end must lie"),
-                                           (dict(soc_end=0.99), "soc_end must lie")])
+@pytest.mark.parametrize(
+    "kwargs, match",
+    [(dict(soc_end=0.0), "soc_end must lie"), (dict(soc_end=0.99), "soc_end must lie")],
+)
 def test_depletion_test_argument_errors(spark, kwargs, match):
     with pytest.raises(ParameterError, match=match):
         depletion_test(spark, "udds", **kwargs)

@@ -44,8 +44,10 @@ def vehicle():
 
 @pytest.fixture(scope="module")
 def short_cycles():
-    return [load_cycle("udds").segment(0, 300, name="udds300"),
-            load_cycle("hwfet").segment(0, 200, name="hwfet200")]
+    return [
+        load_cycle("udds").segment(0, 300, name="udds300"),
+        load_cycle("hwfet").segment(0, 200, name="hwfet200"),
+    ]
 
 
 def _same_archives(a, b):
@@ -73,13 +75,13 @@ def test_batch_evaluation_equals_member_by_member_runs(vehicle, short_cycles, st
         single = simulate(problem, RECMS(*x) if strategy == "recms" else ECMS(*x))
         s = single.summary
         assert batch["fuel_g"][i] == pytest.approx(s["fuel_g"], rel=1e-12, abs=1e-12)
-        assert batch["soc_deviation_pct"][i] == pytest.approx(s["soc_deviation_pct"],
-                                                              abs=1e-10)
+        assert batch["soc_deviation_pct"][i] == pytest.approx(s["soc_deviation_pct"], abs=1e-10)
         assert batch["engine_starts"][i] == s["engine_starts"]
         assert batch["window_violations"][i] == s["window_violations"]
     np.testing.assert_allclose(batch["fuel_g"], reference["fuel_g"], rtol=1e-12, atol=1e-12)
-    np.testing.assert_allclose(batch["soc_deviation_pct"], reference["soc_deviation_pct"],
-                               atol=1e-10)
+    np.testing.assert_allclose(
+        batch["soc_deviation_pct"], reference["soc_deviation_pct"], atol=1e-10
+    )
 
 
 def test_tune_evaluates_each_population_in_one_batch(vehicle, short_cycles, monkeypatch):
@@ -103,22 +105,32 @@ def test_tune_evaluates_each_population_in_one_batch(vehicle, short_cycles, monk
 def _archive(rows, names=("a", "b")):
     ar = Archive.empty(names)
     X = np.array([r[0] for r in rows], float)
-    res = {"fuel_g": np.array([r[1] for r in rows], float),
-           "soc_deviation_pct": np.array([r[2] for r in rows], float),
-           "engine_starts": np.zeros(len(rows), np.int64),
-           "window_violations": np.array([r[3] if len(r) > 3 else 0 for r in rows], np.int64)}
+    res = {
+        "fuel_g": np.array([r[1] for r in rows], float),
+        "soc_deviation_pct": np.array([r[2] for r in rows], float),
+        "engine_starts": np.zeros(len(rows), np.int64),
+        "window_violations": np.array([r[3] if len(r) > 3 else 0 for r in rows], np.int64),
+    }
     ar.add(X, res, 1)
     return ar
 
 
 def test_median_selection_on_a_hand_made_archive():
-    one = _archive([([1.0, 10.0], 300.0, 0.005),       # kept
-                    ([2.0, 20.0], 310.0, -0.01),       # kept (on the tolerance)
-                    ([3.0, 30.0], 250.0, -0.5),        # outside the tolerance
-                    ([9.0, 90.0], 200.0, 0.0, 4)])     # within, but with window violations
-    two = _archive([([4.0, 40.0], 500.0, -0.002),      # kept
-                    ([5.0, 50.0], 490.0, 0.0099),      # kept
-                    ([6.0, 60.0], 480.0, 0.02)])       # outside
+    one = _archive(
+        [
+            ([1.0, 10.0], 300.0, 0.005),  # kept
+            ([2.0, 20.0], 310.0, -0.01),  # kept (on the tolerance)
+            ([3.0, 30.0], 250.0, -0.5),  # outside the tolerance
+            ([9.0, 90.0], 200.0, 0.0, 4),
+        ]
+    )  # within, but with window violations
+    two = _archive(
+        [
+            ([4.0, 40.0], 500.0, -0.002),  # kept
+            ([5.0, 50.0], 490.0, 0.0099),  # kept
+            ([6.0, 60.0], 480.0, 0.02),
+        ]
+    )  # outside
     sel = select_parameters({"one": one, "two": two}, soc_tol_pct=0.01)
     assert {c: k.tolist() for c, k in sel.kept.items()} == {"one": [0, 1], "two": [0, 1]}
     assert sel.parameters == {"a": pytest.approx(3.0), "b": pytest.approx(30.0)}  # of 1,2,4,5
@@ -133,12 +145,11 @@ def test_median_selection_on_a_hand_made_archive():
 
 def test_a_cycle_without_kept_solutions_falls_back_loudly():
     one = _archive([([1.0, 1.0], 300.0, 0.001), ([3.0, 3.0], 290.0, 0.002)])
-    bad = _archive([([7.0, 7.0], 500.0, 0.5), ([8.0, 8.0], 400.0, 1.0),
-                    ([9.0, 9.0], 600.0, 0.3)])
+    bad = _archive([([7.0, 7.0], 500.0, 0.5), ([8.0, 8.0], 400.0, 1.0), ([9.0, 9.0], 600.0, 0.3)])
     with pytest.warns(RuntimeWarning, match="bad: no solution within"):
         sel = select_parameters({"one": one, "bad": bad}, soc_tol_pct=0.01, fallback_count=2)
     assert sel.fallback == {"one": False, "bad": True}
-    assert sel.kept["bad"].tolist() == [0, 2]        # the two closest to the tolerance
+    assert sel.kept["bad"].tolist() == [0, 2]  # the two closest to the tolerance
     assert "falling back" in sel.notes[0]
     assert sel.parameters["a"] == pytest.approx(np.median([1.0, 3.0, 7.0, 9.0]))
 
@@ -161,20 +172,28 @@ def test_interrupted_run_resumes_to_the_same_result(vehicle, short_cycles, tmp_p
             raise KeyboardInterrupt
 
     with pytest.raises(KeyboardInterrupt):
-        tune("recms", vehicle, cycles=short_cycles, gens=4, seed=7, checkpoint=path,
-             callback=stop_after_two, **SMALL)
+        tune(
+            "recms",
+            vehicle,
+            cycles=short_cycles,
+            gens=4,
+            seed=7,
+            checkpoint=path,
+            callback=stop_after_two,
+            **SMALL,
+        )
     assert tuning.read_checkpoint(path)["generation"] == 2
-    assert [p.name for p in tmp_path.iterdir()] == ["ck.pkl"]      # no temp files left
-    resumed = tune("recms", vehicle, cycles=short_cycles, gens=4, seed=7, checkpoint=path,
-                   **SMALL)
+    assert [p.name for p in tmp_path.iterdir()] == ["ck.pkl"]  # no temp files left
+    resumed = tune("recms", vehicle, cycles=short_cycles, gens=4, seed=7, checkpoint=path, **SMALL)
     assert resumed.resumed_from == 2 and resumed.evaluations == 2 * 2 * 8
     _same_archives(full, resumed)
     assert resumed.results == full.results
     # a finished run extended by more generations equals the longer run
     path2 = tmp_path / "ck2.pkl"
     tune("recms", vehicle, cycles=short_cycles, gens=2, seed=7, checkpoint=path2, **SMALL)
-    _same_archives(full, tune("recms", vehicle, cycles=short_cycles, gens=4, seed=7,
-                              checkpoint=path2, **SMALL))
+    _same_archives(
+        full, tune("recms", vehicle, cycles=short_cycles, gens=4, seed=7, checkpoint=path2, **SMALL)
+    )
 
 
 def test_checkpoint_with_other_settings_is_refused(vehicle, short_cycles, tmp_path):
@@ -183,8 +202,7 @@ def test_checkpoint_with_other_settings_is_refused(vehicle, short_cycles, tmp_pa
     with pytest.raises(ParameterError, match=r"other settings: seed 0 != 1"):
         tune("ecms", vehicle, cycles=short_cycles, gens=2, seed=1, checkpoint=path, **SMALL)
     with pytest.raises(ParameterError, match="pop 8 != 10"):
-        tune("ecms", vehicle, cycles=short_cycles, gens=2, checkpoint=path,
-             **(SMALL | {"pop": 10}))
+        tune("ecms", vehicle, cycles=short_cycles, gens=2, checkpoint=path, **(SMALL | {"pop": 10}))
     with pytest.raises(ParameterError, match="strategy"):
         tune("recms", vehicle, cycles=short_cycles, gens=2, checkpoint=path, **SMALL)
     with pytest.raises(ParameterError, match="beyond the requested 1 generations"):
@@ -200,8 +218,9 @@ def test_thread_pool_gives_the_in_process_result(vehicle, short_cycles):
     local = tune("recms", vehicle, cycles=short_cycles, gens=3, **SMALL)
     with ThreadPoolExecutor(max_workers=2) as pool:
         assert tuning.executor_slots(pool) == 2
-        threaded = tune("recms", vehicle, cycles=short_cycles, gens=3, executor=pool,
-                        chunks=3, **SMALL)
+        threaded = tune(
+            "recms", vehicle, cycles=short_cycles, gens=3, executor=pool, chunks=3, **SMALL
+        )
     _same_archives(local, threaded)
 
 
@@ -209,8 +228,9 @@ def test_dask_client_gives_the_in_process_result(vehicle, short_cycles):
     local = tune("ecms", vehicle, cycles=short_cycles, gens=2, **SMALL)
     with loopback_dask_client() as client:
         assert tuning.executor_slots(client) == 2
-        remote = tune("ecms", vehicle, cycles=short_cycles, gens=2, executor=client,
-                      chunks=2, **SMALL)
+        remote = tune(
+            "ecms", vehicle, cycles=short_cycles, gens=2, executor=client, chunks=2, **SMALL
+        )
     _same_archives(local, remote)
 
 
@@ -229,20 +249,23 @@ def test_result_dict_and_saved_parameters(vehicle, short_cycles, tmp_path):
     path.write_text(json.dumps({"ecms": {"parameters": {"s_chg": 1.0, "s_dis": 5.0}}}))
     res.save_parameters(path)
     saved = json.loads(path.read_text())
-    assert saved["ecms"] == {"parameters": {"s_chg": 1.0, "s_dis": 5.0}}     # kept
+    assert saved["ecms"] == {"parameters": {"s_chg": 1.0, "s_dis": 5.0}}  # kept
     assert saved["recms"]["parameters"] == pytest.approx(res.parameters)
     assert saved["recms"]["settings"]["pop"] == 8 and "date" in saved["recms"]
 
 
-@pytest.mark.parametrize("kwargs, match", [
-    (dict(strategy_name="rule"), "cannot tune strategy 'rule'"),
-    (dict(pop=3), "pop must be an integer >= 4"),
-    (dict(gens=0), "gens must be an integer >= 1"),
-    (dict(cycles=("udds", "nope")), "unknown cycle"),
-    (dict(bounds={"r_dis": (5.0, 1.0)}), "0 <= low < high"),
-    (dict(bounds={"s_dis": (1.0, 5.0)}), "has no parameter 's_dis'"),
-    (dict(soc_tol_pct=0.0), "soc_tol_pct must be > 0"),
-])
+@pytest.mark.parametrize(
+    "kwargs, match",
+    [
+        (dict(strategy_name="rule"), "cannot tune strategy 'rule'"),
+        (dict(pop=3), "pop must be an integer >= 4"),
+        (dict(gens=0), "gens must be an integer >= 1"),
+        (dict(cycles=("udds", "nope")), "unknown cycle"),
+        (dict(bounds={"r_dis": (5.0, 1.0)}), "0 <= low < high"),
+        (dict(bounds={"s_dis": (1.0, 5.0)}), "has no parameter 's_dis'"),
+        (dict(soc_tol_pct=0.0), "soc_tol_pct must be > 0"),
+    ],
+)
 def test_bad_arguments(vehicle, kwargs, match):
     args = dict(strategy_name="recms", vehicle=vehicle, pop=8, gens=1, progress=False)
     args.update(kwargs)
@@ -260,9 +283,26 @@ def test_cli_tune_json_plot_and_save(capsys, tmp_path, short_cycles):
     save = tmp_path / "tuned.json"
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        code, out, err = _run(capsys, "tune", "bevx", "--strategy", "recms", "--pop", "8",
-                              "--gens", "1", "--cycles", str(csv), "--check-cycles", "",
-                              "--plot", str(tmp_path / "fig"), "--save", str(save), "--json")
+        code, out, err = _run(
+            capsys,
+            "tune",
+            "bevx",
+            "--strategy",
+            "recms",
+            "--pop",
+            "8",
+            "--gens",
+            "1",
+            "--cycles",
+            str(csv),
+            "--check-cycles",
+            "",
+            "--plot",
+            str(tmp_path / "fig"),
+            "--save",
+            str(save),
+            "--json",
+        )
     assert code == 0, err
     d = json.loads(out)
     for key in ("parameters", "results", "selection", "cycles", "settings", "runtime_s"):
@@ -274,13 +314,16 @@ def test_cli_tune_json_plot_and_save(capsys, tmp_path, short_cycles):
     assert json.loads(save.read_text())["recms"]["parameters"] == d["parameters"]
 
 
-@pytest.mark.parametrize("argv, match", [
-    (["--strategy", "dp"], "cannot tune strategy 'dp'"),
-    (["--pop", "3"], "pop must be an integer >= 4"),
-    (["--gens", "0"], "gens must be an integer >= 1"),
-    (["--cycles", "udds,nope"], "unknown cycle"),
-    (["--pop", "many"], "invalid int value"),
-])
+@pytest.mark.parametrize(
+    "argv, match",
+    [
+        (["--strategy", "dp"], "cannot tune strategy 'dp'"),
+        (["--pop", "3"], "pop must be an integer >= 4"),
+        (["--gens", "0"], "gens must be an integer >= 1"),
+        (["--cycles", "udds,nope"], "unknown cycle"),
+        (["--pop", "many"], "invalid int value"),
+    ],
+)
 def test_cli_tune_bad_input_is_one_line_exit_2(capsys, argv, match):
     code, out, err = _run(capsys, "tune", "bevx", *argv)
     assert code == 2 and out == ""
@@ -306,14 +349,17 @@ def test_settings_own_the_defaults_and_the_cli_help_reads_them():
     assert defaults["cycles"] == ",".join(s.cycles)
 
 
-@pytest.mark.parametrize("overrides, match", [
-    ({"popsize": 8}, r"unknown tuning setting 'popsize' \(did you mean 'pop'\?"),
-    ({"chunks": 0}, "chunks must be an integer >= 1"),
-    ({"mdt_s": -1.0}, "mdt_s must be >= 0 s"),
-    ({"kept_from": "best"}, "kept_from must be 'front' or 'all'"),
-    ({"backend": "gpu"}, "backend must be auto, numba or numpy"),
-    ({"seed": 1.5}, "seed must be an integer"),
-])
+@pytest.mark.parametrize(
+    "overrides, match",
+    [
+        ({"popsize": 8}, r"unknown tuning setting 'popsize' \(did you mean 'pop'\?"),
+        ({"chunks": 0}, "chunks must be an integer >= 1"),
+        ({"mdt_s": -1.0}, "mdt_s must be >= 0 s"),
+        ({"kept_from": "best"}, "kept_from must be 'front' or 'all'"),
+        ({"backend": "gpu"}, "backend must be auto, numba or numpy"),
+        ({"seed": 1.5}, "seed must be an integer"),
+    ],
+)
 def test_bad_settings_are_one_parameter_error(overrides, match):
     with pytest.raises(ParameterError, match=match):
         TuneSettings.from_overrides(None, overrides)
@@ -326,7 +372,7 @@ def test_call_forms_and_result_protocol(vehicle, short_cycles, tmp_path):
 
     settings = TuneSettings(cycles=tuple(short_cycles), gens=2, **SMALL)
     new = tune(vehicle, "ecms", settings)
-    old = tune("ecms", vehicle, short_cycles, gens=2, **SMALL)      # the former order
+    old = tune("ecms", vehicle, short_cycles, gens=2, **SMALL)  # the former order
     _same_archives(new, old)
     assert new.settings == old.settings
     assert isinstance(new, Result)

@@ -12,14 +12,28 @@ ROOT = Path(__file__).resolve().parents[2]
 
 def test_bevx_ems_example(tmp_path):
     png = tmp_path / "bevx.png"
-    proc = subprocess.run([sys.executable, str(ROOT / "examples" / "bevx_ems.py"),
-                           "--soc-grid", "600", "--plot", str(png)],
-                          capture_output=True, text=True, timeout=300, cwd=tmp_path)
+    proc = subprocess.run(
+        [
+            sys.executable,
+            str(ROOT / "examples" / "bevx_ems.py"),
+            "--soc-grid",
+            "600",
+            "--plot",
+            str(png),
+        ],
+        capture_output=True,
+        text=True,
+        timeout=300,
+        cwd=tmp_path,
+    )
     assert proc.returncode == 0, proc.stderr
     rows = {}
     for line in proc.stdout.splitlines():
-        m = re.match(r"(dp|recms|ecms|rule)\s+([\d.]+)\s+([\d.]+)\s+([+-][\d.]+)\s+([\d.]+)\s+"
-                     r"([\d.]+)%\s+(\d+)\s+(ok|FAIL)", line)
+        m = re.match(
+            r"(dp|recms|ecms|rule)\s+([\d.]+)\s+([\d.]+)\s+([+-][\d.]+)\s+([\d.]+)\s+"
+            r"([\d.]+)%\s+(\d+)\s+(ok|FAIL)",
+            line,
+        )
         if m:
             rows[m.group(1)] = m.groups()[1:]
     assert set(rows) == {"dp", "recms", "ecms", "rule"}, proc.stdout
@@ -27,7 +41,7 @@ def test_bevx_ems_example(tmp_path):
     assert float(rows["dp"][4]) == 100.0 and rows["dp"][6] == "ok"
     for name in ("recms", "ecms", "rule"):
         fuel, mpg, dev, corrected, vs_dp, starts, ok = rows[name]
-        assert float(corrected) >= dp_fuel          # DP is the optimum once SOC-corrected
+        assert float(corrected) >= dp_fuel  # DP is the optimum once SOC-corrected
         assert 50.0 < float(vs_dp) <= 100.0
     assert rows["recms"][6] == "ok" and abs(float(rows["recms"][2])) <= 0.01
     assert "saved" in proc.stdout and png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
@@ -35,9 +49,20 @@ def test_bevx_ems_example(tmp_path):
 
 def test_dp_custom_problem_example(tmp_path):
     png = tmp_path / "split.png"
-    proc = subprocess.run([sys.executable, str(ROOT / "examples" / "dp_custom_problem.py"),
-                           "--soc-points", "151", "--plot", str(png)],
-                          capture_output=True, text=True, timeout=300, cwd=tmp_path)
+    proc = subprocess.run(
+        [
+            sys.executable,
+            str(ROOT / "examples" / "dp_custom_problem.py"),
+            "--soc-points",
+            "151",
+            "--plot",
+            str(png),
+        ],
+        capture_output=True,
+        text=True,
+        timeout=300,
+        cwd=tmp_path,
+    )
     assert proc.returncode == 0, proc.stderr
     out = proc.stdout
     assert "both backends choose the same controls: True" in out
@@ -49,14 +74,29 @@ def test_dp_custom_problem_example(tmp_path):
 
 
 def test_tune_recms_example(tmp_path):
-    proc = subprocess.run([sys.executable, str(ROOT / "examples" / "tune_recms.py"),
-                           "--pop", "30", "--gens", "3", "--plot-prefix",
-                           str(tmp_path / "tu")],
-                          capture_output=True, text=True, timeout=300, cwd=tmp_path)
+    proc = subprocess.run(
+        [
+            sys.executable,
+            str(ROOT / "examples" / "tune_recms.py"),
+            "--pop",
+            "30",
+            "--gens",
+            "3",
+            "--plot-prefix",
+            str(tmp_path / "tu"),
+        ],
+        capture_output=True,
+        text=True,
+        timeout=300,
+        cwd=tmp_path,
+    )
     assert proc.returncode == 0, proc.stderr
     out = proc.stdout
-    assert re.search(r"chosen \(median of the kept solutions\): r_chg = [\d.]+, "
-                     r"r_dis = [\d.]+, d_ex = [\d.]+", out)
+    assert re.search(
+        r"chosen \(median of the kept solutions\): r_chg = [\d.]+, "
+        r"r_dis = [\d.]+, d_ex = [\d.]+",
+        out,
+    )
     rows = dict(re.findall(r"^(udds|hwfet|us06)\s+(yes|no)\s", out, re.M))
     assert rows == {"udds": "yes", "hwfet": "yes", "us06": "no"}
     for cycle in ("udds", "hwfet"):

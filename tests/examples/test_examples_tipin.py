@@ -25,8 +25,12 @@ def number(pattern: str, text: str) -> float:
 @pytest.fixture(scope="module")
 def run(tmp_path_factory):
     png = tmp_path_factory.mktemp("tipin") / "tipin.png"
-    proc = subprocess.run([sys.executable, str(ROOT / "examples" / "tipin_flexible.py"),
-                           "--plot", str(png)], capture_output=True, text=True, timeout=180)
+    proc = subprocess.run(
+        [sys.executable, str(ROOT / "examples" / "tipin_flexible.py"), "--plot", str(png)],
+        capture_output=True,
+        text=True,
+        timeout=180,
+    )
     assert proc.returncode == 0, proc.stderr
     return proc.stdout, png
 
@@ -50,7 +54,7 @@ def test_tip_in_figures_against_hand_checks(run):
     ratio = p["i_tr"] * p["i_fd"]
     J1 = (p["J_gm"] * p["i_tr"] ** 2 + p["J_tr"]) * p["i_fd"] ** 2 + p["J_fd"]
     J2 = p["J_wh"] + p["m"] * p["r_wh"] ** 2
-    torque = 150.0 * ratio                              # at the driveshaft, N·m
+    torque = 150.0 * ratio  # at the driveshaft, N·m
     # rigid-body split (friction neglected): shaft torque accelerates the wheel side
     twist_qs = torque * J2 / (J1 + J2) / p["k_ds"]
     accel_qs = p["r_wh"] * torque / (J1 + J2)
@@ -58,8 +62,9 @@ def test_tip_in_figures_against_hand_checks(run):
     assert number(r"\(quasi-static ([\d.]+) m/s\^2\)", out) == pytest.approx(accel_qs, rel=5e-3)
     zeta = number(r"zeta = ([\d.]+)", out)
     overshoot = number(r"overshoot ([\d.]+) %", out)
-    assert overshoot == pytest.approx(100 * math.exp(-math.pi * zeta / math.sqrt(1 - zeta ** 2)),
-                                      abs=1.0)
+    assert overshoot == pytest.approx(
+        100 * math.exp(-math.pi * zeta / math.sqrt(1 - zeta**2)), abs=1.0
+    )
     assert number(r"estimate ([\d.]+) %", out) == pytest.approx(87.99, abs=0.01)
     peak_twist = number(r"peak ([\d.]+) rad", out)
     assert peak_twist == pytest.approx(twist_qs * (1 + overshoot / 100), rel=5e-3)
@@ -71,10 +76,12 @@ def test_tip_in_figures_against_hand_checks(run):
     jerk_fd = np.abs(np.diff(accel) / np.diff(t)).max()
     peak_jerk = number(r"peak jerk: ([\d.]+) m/s\^3", out)
     assert peak_jerk == pytest.approx(jerk_fd, rel=2e-3)
-    assert peak_jerk == pytest.approx(accel_qs * 2 * math.pi * number(r"f_n = ([\d.]+)", out),
-                                      rel=0.05)   # a_qs w_n for a lightly damped 2nd order
-    assert number(r"peak vehicle acceleration: ([\d.]+)", out) == pytest.approx(accel.max(),
-                                                                               rel=1e-3)
-    assert number(r"twist reaches (-[\d.]+) rad", out) < 0          # tip-out reverses the shaft
+    assert peak_jerk == pytest.approx(
+        accel_qs * 2 * math.pi * number(r"f_n = ([\d.]+)", out), rel=0.05
+    )  # a_qs w_n for a lightly damped 2nd order
+    assert number(r"peak vehicle acceleration: ([\d.]+)", out) == pytest.approx(
+        accel.max(), rel=1e-3
+    )
+    assert number(r"twist reaches (-[\d.]+) rad", out) < 0  # tip-out reverses the shaft
     assert png.stat().st_size > 20_000
     assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"

@@ -66,7 +66,7 @@ def test_flexible_kalman_matrix_matches_eq_4_33_first_column():
     i_tr, i_fd = sp.Symbol("i_tr", positive=True), sp.Symbol("i_fd", positive=True)
     assert sp.simplify(Cm[0, 0] - model.B[0, 0]) == 0
     assert Cm[0, 0].has(i_tr) and Cm[0, 0].has(i_fd)
-    assert sp.simplify(Om[0, 1] - sp.Symbol("r_wh", positive=True)) == 0   # Eq. 4.36 row 1
+    assert sp.simplify(Om[0, 1] - sp.Symbol("r_wh", positive=True)) == 0  # Eq. 4.36 row 1
 
 
 def test_numeric_kalman_helpers_agree_with_python_control():
@@ -92,6 +92,7 @@ def test_to_control_and_discretize():
 
 def _expm(M):
     from scipy.linalg import expm
+
     return expm(M)
 
 
@@ -118,10 +119,19 @@ def test_speed_of_and_outputs_follow_the_kinematics():
     w_ice, w_wh = 250.0, 30.0
     y = nm.C @ np.array([w_ice, w_wh])
     assert y[0] == pytest.approx(nm.parameters["r_wh"] * w_wh)
-    assert y[1] == pytest.approx((1 + g) * w_ice - g * i * w_wh)       # Willis: sun speed
-    assert y[2] == pytest.approx(w_ice)                                 # carrier = engine
-    assert y[3] == pytest.approx(i * w_wh)                              # ring = motor
+    assert y[1] == pytest.approx((1 + g) * w_ice - g * i * w_wh)  # Willis: sun speed
+    assert y[2] == pytest.approx(w_ice)  # carrier = engine
+    assert y[3] == pytest.approx(i * w_wh)  # ring = motor
     expr = model.speed_of("gen")
-    assert sp.simplify(expr - ((1 + sp.Symbol("gamma_pg", positive=True)) * sp.Symbol("w_ice")
-                               - sp.Symbol("gamma_pg", positive=True)
-                               * sp.Symbol("i_fd", positive=True) * sp.Symbol("w_wh"))) == 0
+    assert (
+        sp.simplify(
+            expr
+            - (
+                (1 + sp.Symbol("gamma_pg", positive=True)) * sp.Symbol("w_ice")
+                - sp.Symbol("gamma_pg", positive=True)
+                * sp.Symbol("i_fd", positive=True)
+                * sp.Symbol("w_wh")
+            )
+        )
+        == 0
+    )

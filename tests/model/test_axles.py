@@ -31,12 +31,18 @@ RTOL = 1e-9
 def awd(*, flexible=True, rear_first=False, r_f=0.33, r_r=0.33) -> Topology:
     """The dual-motor AWD of examples/topologies/awd_dual_motor.toml in the Python DSL."""
     t = Topology("awd_dual_motor")
-    front = [Mover("motf", J=0.045, b=0.001, role="motor"), Gear("gf", ratio=9.3, J=0.03, b=0.002),
-             Shaft("hsf", k=15000.0, c=20.0) if flexible else Shaft("hsf"),
-             Wheel("whf", radius=r_f, mass=1120, J=1.6, b=0.01)]
-    rear = [Mover("motr", J=0.065, b=0.001, role="motor"), Gear("gr", ratio=9.0, J=0.03, b=0.002),
-            Shaft("hsr", k=18000.0, c=25.0) if flexible else Shaft("hsr"),
-            Wheel("whr", radius=r_r, mass=1030, J=1.6, b=0.01)]
+    front = [
+        Mover("motf", J=0.045, b=0.001, role="motor"),
+        Gear("gf", ratio=9.3, J=0.03, b=0.002),
+        Shaft("hsf", k=15000.0, c=20.0) if flexible else Shaft("hsf"),
+        Wheel("whf", radius=r_f, mass=1120, J=1.6, b=0.01),
+    ]
+    rear = [
+        Mover("motr", J=0.065, b=0.001, role="motor"),
+        Gear("gr", ratio=9.0, J=0.03, b=0.002),
+        Shaft("hsr", k=18000.0, c=25.0) if flexible else Shaft("hsr"),
+        Wheel("whr", radius=r_r, mass=1030, J=1.6, b=0.01),
+    ]
     for blk in (rear + front) if rear_first else (front + rear):
         t.add(blk)
     t.chain("motf", "gf", "hsf", "whf")
@@ -59,15 +65,21 @@ def newton_euler(p: dict[str, float]):
     (J_wf + J_wr (r_f/r_r)^2 + m r_f^2) w_f' = T_f + (r_f/r_r) T_r
         - (b_wf + b_wr (r_f/r_r)^2) w_f - r_f F_road.
     """
-    q = {ax: dict(J=p[f"J_mot{ax}"] + p[f"J_g{ax}"] / p[f"i_g{ax}"] ** 2,
-                  b=p[f"b_mot{ax}"] + p[f"b_g{ax}"] / p[f"i_g{ax}"] ** 2,
-                  i=p[f"i_g{ax}"], k=p[f"k_hs{ax}"], c=p[f"c_hs{ax}"]) for ax in "fr"}
-    rho = p["r_whf"] / p["r_whr"]                       # w_r = rho * w_f
-    Jw = p["J_whf"] + p["J_whr"] * rho ** 2 + (p["m_whf"] + p["m_whr"]) * p["r_whf"] ** 2
-    bw = p["b_whf"] + p["b_whr"] * rho ** 2
+    q = {
+        ax: dict(
+            J=p[f"J_mot{ax}"] + p[f"J_g{ax}"] / p[f"i_g{ax}"] ** 2,
+            b=p[f"b_mot{ax}"] + p[f"b_g{ax}"] / p[f"i_g{ax}"] ** 2,
+            i=p[f"i_g{ax}"],
+            k=p[f"k_hs{ax}"],
+            c=p[f"c_hs{ax}"],
+        )
+        for ax in "fr"
+    }
+    rho = p["r_whf"] / p["r_whr"]  # w_r = rho * w_f
+    Jw = p["J_whf"] + p["J_whr"] * rho**2 + (p["m_whf"] + p["m_whr"]) * p["r_whf"] ** 2
+    bw = p["b_whf"] + p["b_whr"] * rho**2
     # th' rows over (w_motf, w_whf, w_motr)
-    dth = {"f": np.array([1 / q["f"]["i"], -1.0, 0.0]),
-           "r": np.array([0.0, -rho, 1 / q["r"]["i"]])}
+    dth = {"f": np.array([1 / q["f"]["i"], -1.0, 0.0]), "r": np.array([0.0, -rho, 1 / q["r"]["i"]])}
     A, B, H = np.zeros((5, 5)), np.zeros((5, 2)), np.zeros((5, 1))
     # T = k th + c th' acts on the motor as -T/i and on the first wheel's speed as T (front) or
     # rho T (rear, by virtual power: T w_r = rho T w_f)
@@ -120,7 +132,7 @@ def test_parameters_states_and_wheels():
     # the vehicle's translational inertia is the whole mass on the body, at the first wheel
     nm = model.numeric()
     w = model.states.index("w_whf")
-    assert nm.mass_matrix[1, 1] == pytest.approx(1.6 + 1.6 + 2150 * 0.33 ** 2, rel=RTOL)
+    assert nm.mass_matrix[1, 1] == pytest.approx(1.6 + 1.6 + 2150 * 0.33**2, rel=RTOL)
     assert nm.C[0, w] == pytest.approx(0.33)
 
 
@@ -139,11 +151,15 @@ def test_splitting_one_wheel_block_gives_the_same_model(flexible):
     """One wheel (J, b, m) fed by both axles == front + rear blocks with shares summing up."""
     split = awd(flexible=flexible).compile()
     t = Topology("lumped")
-    for blk in (Mover("motf", J=0.045, b=0.001), Gear("gf", ratio=9.3, J=0.03, b=0.002),
-                Shaft("hsf", k=15000.0, c=20.0) if flexible else Shaft("hsf"),
-                Mover("motr", J=0.065, b=0.001), Gear("gr", ratio=9.0, J=0.03, b=0.002),
-                Shaft("hsr", k=18000.0, c=25.0) if flexible else Shaft("hsr"),
-                Wheel("wh", radius=0.33, mass=2150, J=3.2, b=0.02)):
+    for blk in (
+        Mover("motf", J=0.045, b=0.001),
+        Gear("gf", ratio=9.3, J=0.03, b=0.002),
+        Shaft("hsf", k=15000.0, c=20.0) if flexible else Shaft("hsf"),
+        Mover("motr", J=0.065, b=0.001),
+        Gear("gr", ratio=9.0, J=0.03, b=0.002),
+        Shaft("hsr", k=18000.0, c=25.0) if flexible else Shaft("hsr"),
+        Wheel("wh", radius=0.33, mass=2150, J=3.2, b=0.02),
+    ):
         t.add(blk)
     lumped = t.chain("motf", "gf", "hsf", "wh").chain("motr", "gr", "hsr", "wh").compile()
     assert len(lumped.states) == len(split.states) == (5 if flexible else 1)
@@ -154,11 +170,19 @@ def test_splitting_one_wheel_block_gives_the_same_model(flexible):
         p = random_point(split, rng)
         p["r_whr"] = p["r_whf"]
         q = {k: v for k, v in p.items() if not k.endswith(("_whf", "_whr"))}
-        q.update(r_wh=p["r_whf"], m=p["m_whf"] + p["m_whr"], J_wh=p["J_whf"] + p["J_whr"],
-                 b_wh=p["b_whf"] + p["b_whr"])
+        q.update(
+            r_wh=p["r_whf"],
+            m=p["m_whf"] + p["m_whr"],
+            J_wh=p["J_whf"] + p["J_whr"],
+            b_wh=p["b_whf"] + p["b_whr"],
+        )
         a, b = split.numeric(p), lumped.numeric(q)
-        for X, Y in ((a.A[np.ix_(idx, idx)], b.A), (a.B[idx], b.B), (a.H[idx], b.H),
-                     (a.C[:, idx], b.C)):
+        for X, Y in (
+            (a.A[np.ix_(idx, idx)], b.A),
+            (a.B[idx], b.B),
+            (a.H[idx], b.H),
+            (a.C[:, idx], b.C),
+        ):
             np.testing.assert_allclose(X, Y, rtol=RTOL, atol=1e-12)
 
 
@@ -187,8 +211,12 @@ def test_road_load_does_not_depend_on_the_wheel_it_is_attached_to(flexible):
         assert diff == sp.zeros(*diff.shape)
     a, b = front.numeric(), rear.numeric()
     scale = np.abs(markov(a, len(front.states))).max(axis=(1, 2), keepdims=True)
-    np.testing.assert_allclose(markov(a, len(front.states)) / scale,
-                               markov(b, len(rear.states)) / scale, rtol=1e-9, atol=1e-12)
+    np.testing.assert_allclose(
+        markov(a, len(front.states)) / scale,
+        markov(b, len(rear.states)) / scale,
+        rtol=1e-9,
+        atol=1e-12,
+    )
 
 
 def test_unequal_radii_give_one_vehicle_speed():
@@ -222,8 +250,9 @@ def test_power_balance():
         wwf = x[i["w_whf"]]
         ww = {"f": wwf, "r": p["r_whf"] / p["r_whr"] * wwf}
         v = p["r_whf"] * wwf
-        speeds = {f"mot{ax}": wm[ax] for ax in "fr"} | {f"g{ax}": wm[ax] / p[f"i_g{ax}"]
-                                                        for ax in "fr"}
+        speeds = {f"mot{ax}": wm[ax] for ax in "fr"} | {
+            f"g{ax}": wm[ax] / p[f"i_g{ax}"] for ax in "fr"
+        }
         speeds |= {f"wh{ax}": ww[ax] for ax in "fr"}
         rates = dict(zip(model.states, xd, strict=True))
         accel = {f"mot{ax}": rates[f"w_mot{ax}"] for ax in "fr"}
@@ -240,12 +269,14 @@ def test_power_balance():
 
 def exact_ranks(model):
     """Kalman ranks in exact rational arithmetic at the model's default point."""
-    subs = {model.symbols[k]: sp.Rational(Fraction(v).limit_denominator(10 ** 6))
-            for k, v in model.parameters.items()}
+    subs = {
+        model.symbols[k]: sp.Rational(Fraction(v).limit_denominator(10**6))
+        for k, v in model.parameters.items()
+    }
     A, B, C = (X.subs(subs) for X in (model.A, model.B, model.C))
     n = A.shape[0]
-    ctrb = sp.Matrix.hstack(*[A ** k * B for k in range(n)])
-    obsv = sp.Matrix.vstack(*[C * A ** k for k in range(n)])
+    ctrb = sp.Matrix.hstack(*[A**k * B for k in range(n)])
+    obsv = sp.Matrix.vstack(*[C * A**k for k in range(n)])
     return n, ctrb.rank(), obsv.rank()
 
 
@@ -257,8 +288,12 @@ def test_toml_awd_file_is_controllable_and_observable_exactly():
 
 def test_toml_and_dsl_give_the_same_model():
     a, b = load_topology(AWD_FILE).compile(), awd().compile()
-    assert (a.states, a.inputs, a.outputs, a.parameters) == (b.states, b.inputs, b.outputs,
-                                                             b.parameters)
+    assert (a.states, a.inputs, a.outputs, a.parameters) == (
+        b.states,
+        b.inputs,
+        b.outputs,
+        b.parameters,
+    )
     for X, Y in ((a.A, b.A), (a.B, b.B), (a.H, b.H), (a.C, b.C)):
         assert (X - Y).applyfunc(sp.simplify) == sp.zeros(*X.shape)
 
@@ -271,8 +306,9 @@ def test_cli_show_prints_the_awd_model(capsys):
 
 
 def test_cli_rejects_a_non_positive_mass_share(capsys):
-    code, _, err = run_cli(capsys, "show", str(AWD_FILE), "--param", "m_whr=0",
-                           main=drivelines_main)
+    code, _, err = run_cli(
+        capsys, "show", str(AWD_FILE), "--param", "m_whr=0", main=drivelines_main
+    )
     assert code == 2 and "parameter 'm_whr': must be > 0" in err
 
 
@@ -280,9 +316,13 @@ def test_cli_rejects_a_non_positive_mass_share(capsys):
 def transfer_case(i_r=3.0, r_r=0.30) -> Topology:
     """One engine drives both axles through two gears (a locked centre, no differential)."""
     t = Topology("4wd")
-    for blk in (Mover("ice", J=0.2), Gear("gf", ratio=3.0, J=0.05), Gear("gr", ratio=i_r, J=0.05),
-                Wheel("whf", radius=0.30, mass=900, J=1.0), Wheel("whr", radius=r_r, mass=700,
-                                                                   J=1.0)):
+    for blk in (
+        Mover("ice", J=0.2),
+        Gear("gf", ratio=3.0, J=0.05),
+        Gear("gr", ratio=i_r, J=0.05),
+        Wheel("whf", radius=0.30, mass=900, J=1.0),
+        Wheel("whr", radius=r_r, mass=700, J=1.0),
+    ):
         t.add(blk)
     return t.chain("ice", "gf", "whf").chain("ice", "gr", "whr")
 
@@ -291,7 +331,8 @@ def test_consistent_transfer_case_is_one_rigid_body():
     model = transfer_case().compile()
     assert model.states == ("w_whf",)
     assert model.numeric().mass_matrix[0, 0] == pytest.approx(
-        0.2 * 9 + 0.05 + 0.05 + 1.0 + 1.0 + 1600 * 0.09, rel=RTOL)
+        0.2 * 9 + 0.05 + 0.05 + 1.0 + 1.0 + 1600 * 0.09, rel=RTOL
+    )
     # changing a radius alone breaks the loop; changing the gear with it keeps it
     with pytest.raises(ParameterError, match=r"parameters break a kinematic loop"):
         model.numeric({"r_whr": 0.36})
@@ -299,8 +340,11 @@ def test_consistent_transfer_case_is_one_rigid_body():
 
 
 def test_inconsistent_transfer_case_is_over_constrained():
-    with pytest.raises(TopologyError, match=r"over-constrained kinematics at the rolling "
-                                            r"constraint of wheels 'whf' and 'whr'"):
+    with pytest.raises(
+        TopologyError,
+        match=r"over-constrained kinematics at the rolling "
+        r"constraint of wheels 'whf' and 'whr'",
+    ):
         transfer_case(r_r=0.33).compile()
 
 
@@ -317,12 +361,20 @@ def test_wheel_connected_to_nothing_is_named():
 
 def test_wheel_without_a_driven_path_is_named():
     t = Topology("awd_undriven")
-    for blk in (Mover("motf", J=0.05), Gear("gf", ratio=9.0), Shaft("hsr", J=0.1),
-                Wheel("whf", radius=0.33, mass=1100, J=1.6), Wheel("whr", radius=0.33, mass=1000)):
+    for blk in (
+        Mover("motf", J=0.05),
+        Gear("gf", ratio=9.0),
+        Shaft("hsr", J=0.1),
+        Wheel("whf", radius=0.33, mass=1100, J=1.6),
+        Wheel("whr", radius=0.33, mass=1000),
+    ):
         t.add(blk)
     t.chain("motf", "gf", "whf").connect("hsr", "whr")
-    with pytest.raises(TopologyError, match=r"wheel 'whr' has no driven path: no mover reaches "
-                                            r"it \(its group: hsr, whr\)"):
+    with pytest.raises(
+        TopologyError,
+        match=r"wheel 'whr' has no driven path: no mover reaches "
+        r"it \(its group: hsr, whr\)",
+    ):
         t.compile()
 
 
@@ -362,8 +414,12 @@ def test_symmetric_awd_hides_the_antisymmetric_shuffle_from_the_vehicle_speed():
     so v_veh observes 3 of 5 directions (exact rank); the asymmetric example observes all 5."""
     t = awd()
     sym = Topology("awd_symmetric")
-    same = {"motr": {"J": 0.045}, "gr": {"ratio": 9.3}, "hsr": {"k": 15000.0, "c": 20.0},
-            "whr": {"mass": 1120}}
+    same = {
+        "motr": {"J": 0.045},
+        "gr": {"ratio": 9.3},
+        "hsr": {"k": 15000.0, "c": 20.0},
+        "whr": {"mass": 1120},
+    }
     for name, blk in t.blocks.items():
         sym.add(dataclasses.replace(blk, **same.get(name, {})))
     for c in t.connections:
@@ -374,20 +430,25 @@ def test_symmetric_awd_hides_the_antisymmetric_shuffle_from_the_vehicle_speed():
 def test_p4_hybrid_rear_motor_drives_the_body_through_the_rear_radius():
     """Through-the-road (P4): engine on the front axle, a motor on the rear one."""
     t = Topology("p4")
-    for blk in (Mover("ice", J=0.15, b=0.01, role="engine"), Clutch("cl"),
-                Transmission("tr", ratios=(3.5, 2.0, 1.3, 1.0), J=0.05),
-                Gear("fd", ratio=3.9, J=0.05), Shaft("ds", k=12000.0, c=15.0),
-                Wheel("whf", radius=0.31, mass=900, J=1.2),
-                Mover("p4", J=0.03, role="motor"), Gear("g4", ratio=10.0, J=0.01),
-                Wheel("whr", radius=0.32, mass=700, J=1.1)):
+    for blk in (
+        Mover("ice", J=0.15, b=0.01, role="engine"),
+        Clutch("cl"),
+        Transmission("tr", ratios=(3.5, 2.0, 1.3, 1.0), J=0.05),
+        Gear("fd", ratio=3.9, J=0.05),
+        Shaft("ds", k=12000.0, c=15.0),
+        Wheel("whf", radius=0.31, mass=900, J=1.2),
+        Mover("p4", J=0.03, role="motor"),
+        Gear("g4", ratio=10.0, J=0.01),
+        Wheel("whr", radius=0.32, mass=700, J=1.1),
+    ):
         t.add(blk)
     t.chain("ice", "cl", "tr", "fd", "ds", "whf").chain("p4", "g4", "whr")
     assert t.compile().states == ("w_ice", "w_whf", "dtheta_ds")
     model = t.compile({"cl": "open"})
     assert model.states == ("w_ice", "w_cl", "w_whf", "dtheta_ds")
     nm = model.numeric()
-    rho = 0.31 / 0.32                                  # w_whr = rho * w_whf
-    M = 1.2 + 1.1 * rho ** 2 + 1600 * 0.31 ** 2 + (0.03 * 10.0 ** 2 + 0.01) * rho ** 2
+    rho = 0.31 / 0.32  # w_whr = rho * w_whf
+    M = 1.2 + 1.1 * rho**2 + 1600 * 0.31**2 + (0.03 * 10.0**2 + 0.01) * rho**2
     w, u = model.states.index("w_whf"), model.inputs.index("U_p4")
     assert nm.B[w, u] == pytest.approx(10.0 * rho / M, rel=RTOL)
     assert nm.H[w, 0] == pytest.approx(-0.31 / M, rel=RTOL)

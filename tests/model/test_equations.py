@@ -32,8 +32,11 @@ def _load_file(path: Path):
     data = tomllib.loads(path.read_text(encoding="utf-8"))
     named = data.pop("modes", {}) or {}
     topo = topology_from_mapping(data, name=path.stem)
-    modes = [{}] + [{k: v for k, v in table.items() if k in topo.blocks}
-                    for table in named.values() if isinstance(table, dict)]
+    modes = [{}] + [
+        {k: v for k, v in table.items() if k in topo.blocks}
+        for table in named.values()
+        if isinstance(table, dict)
+    ]
     return topo, modes
 
 
@@ -41,15 +44,19 @@ def _cases():
     out = []
     for name in templates.TEMPLATES:
         out.append(pytest.param(name, {}, None, id=name))
-    out += [pytest.param("generic", {"cl": "open", "tr": 3}, None, id="generic-open"),
-            pytest.param("generic_flexible", {"tr": 5}, None, id="generic_flexible-tr5"),
-            pytest.param("split", {}, "beta", id="split-beta"),
-            pytest.param("split", {"cl": "open"}, None, id="split-open")]
+    out += [
+        pytest.param("generic", {"cl": "open", "tr": 3}, None, id="generic-open"),
+        pytest.param("generic_flexible", {"tr": 5}, None, id="generic_flexible-tr5"),
+        pytest.param("split", {}, "beta", id="split-beta"),
+        pytest.param("split", {"cl": "open"}, None, id="split-open"),
+    ]
     for path in TOPOLOGY_FILES:
         out.append(pytest.param(path, {}, None, id=path.stem))
         _, modes = _load_file(path)
-        out += [pytest.param(path, m, None, id=f"{path.stem}-{k}", marks=pytest.mark.slow)
-                for k, m in enumerate(modes[1:], 1)]
+        out += [
+            pytest.param(path, m, None, id=f"{path.stem}-{k}", marks=pytest.mark.slow)
+            for k, m in enumerate(modes[1:], 1)
+        ]
     return out
 
 
@@ -68,8 +75,12 @@ def _random_params(model, rng):
     """Every parameter scaled by a random factor in [0.5, 2] (defaults where loops tie them)."""
     if model.loop_constraints:
         return dict(model.parameters)
-    return model.resolve_parameters({k: v * rng.uniform(0.5, 2.0) if v else rng.uniform(0, 1)
-                                     for k, v in model.parameters.items()})
+    return model.resolve_parameters(
+        {
+            k: v * rng.uniform(0.5, 2.0) if v else rng.uniform(0, 1)
+            for k, v in model.parameters.items()
+        }
+    )
 
 
 def _rebuild_from_strings(s: dict, params: dict[str, float]) -> dict[str, np.ndarray]:
@@ -83,8 +94,9 @@ def _rebuild_from_strings(s: dict, params: dict[str, float]) -> dict[str, np.nda
         rows = s[key]
         if not rows or not rows[0]:
             return np.zeros(shape)
-        return np.array([[float(sp.sympify(e, locals=local).xreplace(env)) for e in r]
-                         for r in rows])
+        return np.array(
+            [[float(sp.sympify(e, locals=local).xreplace(env)) for e in r] for r in rows]
+        )
 
     d, nf, nu = len(s["q"]), len(s["theta"]), len(s["u"])
     M, D, K = mat("M", (d, d)), mat("D", (d, d)), mat("K", (d, nf))
@@ -104,9 +116,15 @@ def test_structured_form_is_exactly_the_model(target, mode, reduction):
     st = model.structured_equations()
     # symbolically: M, D, K, G, h, E, C with the quantities substituted are the model's own
     full = st.expanded_matrices()
-    for key, ref in (("M", model.mass_matrix), ("D", model.damping_matrix),
-                     ("K", model.stiffness_matrix), ("G", model.input_matrix),
-                     ("h", model.road_vector), ("E", model.twist_matrix), ("C", model.C)):
+    for key, ref in (
+        ("M", model.mass_matrix),
+        ("D", model.damping_matrix),
+        ("K", model.stiffness_matrix),
+        ("G", model.input_matrix),
+        ("h", model.road_vector),
+        ("E", model.twist_matrix),
+        ("C", model.C),
+    ):
         diff = (full[key] - ref).applyfunc(sp.cancel)
         assert diff == sp.zeros(*ref.shape), (key, diff)
     # numerically, at random parameters, from the JSON strings and from the objects
@@ -117,8 +135,9 @@ def test_structured_form_is_exactly_the_model(target, mode, reduction):
         for got in (_rebuild_from_strings(data, params), st.matrices(params)):
             for key in ("A", "B", "H"):
                 ref = getattr(nm, key)
-                np.testing.assert_allclose(got[key], ref, rtol=1e-9,
-                                           atol=1e-12 * max(1.0, abs(ref).max()))
+                np.testing.assert_allclose(
+                    got[key], ref, rtol=1e-9, atol=1e-12 * max(1.0, abs(ref).max())
+                )
 
 
 @fast(10)
@@ -128,8 +147,12 @@ def test_structured_form_of_random_chains(chain, wheel):
     model = build_chain(chain, wheel).compile()
     st = model.structured_equations()
     full = st.expanded_matrices()
-    for key, ref in (("M", model.mass_matrix), ("D", model.damping_matrix),
-                     ("K", model.stiffness_matrix), ("E", model.twist_matrix)):
+    for key, ref in (
+        ("M", model.mass_matrix),
+        ("D", model.damping_matrix),
+        ("K", model.stiffness_matrix),
+        ("E", model.twist_matrix),
+    ):
         assert (full[key] - ref).applyfunc(sp.cancel) == sp.zeros(*ref.shape), key
     got, nm = st.matrices(dict(model.parameters)), model.numeric()
     for key in ("A", "B", "H"):
@@ -154,11 +177,12 @@ def test_bev_reads_like_the_thesis():
 
 
 def test_prius_names_its_couplings_and_common_ratio():
-    st = structured_equations(_model(ROOT / "examples/topologies/prius_two_planetary.toml", {},
-                                     None))
+    st = structured_equations(
+        _model(ROOT / "examples/topologies/prius_two_planetary.toml", {}, None)
+    )
     q = st.quantities
-    assert sp.sstr(q["n_rg_wh"]) == "i_cg*i_fd"                # common factor, named after rg
-    assert sp.sstr(q["n_mg2_wh"]) == "-gamma_mrd*n_rg_wh"      # mg2 sun, carrier held
+    assert sp.sstr(q["n_rg_wh"]) == "i_cg*i_fd"  # common factor, named after rg
+    assert sp.sstr(q["n_mg2_wh"]) == "-gamma_mrd*n_rg_wh"  # mg2 sun, carrier held
     assert sp.sstr(q["J_ice_wh"]) == "J_mg1*n_mg1_ice*n_mg1_wh"
     assert st.M[0, 1] == st.M[1, 0] == sp.Symbol("J_ice_wh", real=True)
 
@@ -166,10 +190,12 @@ def test_prius_names_its_couplings_and_common_ratio():
 def test_reduced_split_is_the_full_form_combined_by_p_and_v():
     """The thesis' one-state split (w_ice = beta w_mot, U_gen reacting) as P (full) V."""
     lines = _model("split", {}, "beta").equations()
-    assert "J_red_wh*w_wh' = -b_red_wh*w_wh + U_ice + n_mot_wh*p_ice_wh*U_mot " \
-           "- p_ice_wh*r_wh*F_road" in lines
+    assert (
+        "J_red_wh*w_wh' = -b_red_wh*w_wh + U_ice + n_mot_wh*p_ice_wh*U_mot "
+        "- p_ice_wh*r_wh*F_road" in lines
+    )
     assert "  v_ice_wh = beta*i_fd" in lines and "  p_ice_wh = -n_gen_ice/n_gen_wh" in lines
-    assert "  J_eq_ice = J_gen*n_gen_ice**2 + J_ice" in lines      # the full model's
+    assert "  J_eq_ice = J_gen*n_gen_ice**2 + J_ice" in lines  # the full model's
 
 
 @pytest.mark.parametrize("name, reduction", [("split", "beta"), ("generic_flexible", None)])
@@ -177,11 +203,15 @@ def test_models_without_loads_name_matrix_entries_with_cse(name, reduction):
     """A model built without its loads (hand-made) still gets an exact structured form."""
     model = dataclasses.replace(_model(name, {}, reduction), loads=(), reduction_maps=None)
     st = structured_equations(model)
-    assert any(re.fullmatch(r"s\d+", k) for k in st.quantities)       # sympy.cse names
+    assert any(re.fullmatch(r"s\d+", k) for k in st.quantities)  # sympy.cse names
     assert "J_eq_wh" in st.quantities and not any(k.startswith("n_") for k in st.quantities)
     full = st.expanded_matrices()
-    for key, ref in (("M", model.mass_matrix), ("D", model.damping_matrix),
-                     ("G", model.input_matrix), ("h", model.road_vector)):
+    for key, ref in (
+        ("M", model.mass_matrix),
+        ("D", model.damping_matrix),
+        ("G", model.input_matrix),
+        ("h", model.road_vector),
+    ):
         assert (full[key] - ref).applyfunc(sp.cancel) == sp.zeros(*ref.shape), key
     got, nm = st.matrices(dict(model.parameters)), model.numeric()
     for key in ("A", "B", "H"):
@@ -203,7 +233,7 @@ def test_quantity_names_never_clash_with_parameters():
     from drivelines.model.topology import Topology
 
     t = Topology("clash")
-    t.add(Mover("n", J=0.1))                   # its speed ratio would be called n_n ...
+    t.add(Mover("n", J=0.1))  # its speed ratio would be called n_n ...
     t.add(Gear("g", ratio=2.0))
     t.add(Wheel("wh", radius=0.3, mass=1000.0, J=0.5))
     t.chain("n", "g", "wh")
@@ -216,8 +246,10 @@ def test_quantity_names_never_clash_with_parameters():
 _PRIUS = ROOT / "examples/topologies/prius_two_planetary.toml"
 
 
-@pytest.mark.parametrize("target, reduction", [(n, None) for n in templates.TEMPLATES]
-                         + [("split", "beta"), (_PRIUS, None)])
+@pytest.mark.parametrize(
+    "target, reduction",
+    [(n, None) for n in templates.TEMPLATES] + [("split", "beta"), (_PRIUS, None)],
+)
 def test_latex_fragment_is_balanced(target, reduction):
     st = _model(target, {}, reduction).structured_equations()
     body = "\n".join(line for line in st.latex().splitlines() if not line.startswith("%"))
@@ -244,11 +276,17 @@ def test_latex_uses_the_names():
     assert r"\dot{\Delta\theta}_{\mathrm{ds}} &= n_{\mathrm{ds,in,tr}}\,\omega_{\mathrm{tr}}" in tex
 
 
-@pytest.mark.parametrize("name, expected", [("w_wh", r"\omega_{\mathrm{wh}}"),
-                                            ("dtheta_ds", r"\Delta\theta_{\mathrm{ds}}"),
-                                            ("gamma_psd", r"\gamma_{\mathrm{psd}}"),
-                                            ("J_carrier_psd", r"J_{\mathrm{carrier,psd}}"),
-                                            ("beta", r"\beta"), ("m", "m")])
+@pytest.mark.parametrize(
+    "name, expected",
+    [
+        ("w_wh", r"\omega_{\mathrm{wh}}"),
+        ("dtheta_ds", r"\Delta\theta_{\mathrm{ds}}"),
+        ("gamma_psd", r"\gamma_{\mathrm{psd}}"),
+        ("J_carrier_psd", r"J_{\mathrm{carrier,psd}}"),
+        ("beta", r"\beta"),
+        ("m", "m"),
+    ],
+)
 def test_latex_names(name, expected):
     assert latex_name(name) == expected
 
@@ -256,7 +294,7 @@ def test_latex_names(name, expected):
 def test_cli_show_prius_is_short_and_structured(capsys):
     code, out, err = cli(capsys, "show", str(ROOT / "examples/topologies/prius_two_planetary.toml"))
     assert code == 0, err
-    assert len(out.encode()) < 20_000           # it was 90 kB multiplied out
+    assert len(out.encode()) < 20_000  # it was 90 kB multiplied out
     assert "J_eq_ice*w_ice' + J_ice_wh*w_wh' = " in out
     assert "controllable: yes (rank 2 of 2)" in out
     assert max(len(line) for line in out.splitlines()) < 200
@@ -282,9 +320,14 @@ def test_cli_show_latex(capsys):
     assert r"\begin{align}" in out and "controllable" not in out
 
 
-@pytest.mark.parametrize("extra, match", [(["--json"], "drop --json"),
-                                          (["--expanded"], "drop --expanded"),
-                                          (["--param", "nope=1"], "unknown parameter 'nope'")])
+@pytest.mark.parametrize(
+    "extra, match",
+    [
+        (["--json"], "drop --json"),
+        (["--expanded"], "drop --expanded"),
+        (["--param", "nope=1"], "unknown parameter 'nope'"),
+    ],
+)
 def test_cli_show_latex_errors(capsys, extra, match):
     code, out, err = cli(capsys, "show", "bev", "--latex", *extra)
     assert code == 2 and out == "" and re.search(match, err)

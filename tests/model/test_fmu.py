@@ -21,11 +21,12 @@ from drivelines.model.fmu import FmuBuildError, export_fmu, fmi_platform
 HAVE_CC = shutil.which("cc") is not None
 HAVE_FMPY = importlib.util.find_spec("fmpy") is not None
 needs_cc = pytest.mark.skipif(not HAVE_CC, reason="no C compiler 'cc' on PATH")
-needs_fmpy = pytest.mark.skipif(not HAVE_FMPY, reason="fmpy (simulator and FMI 3 headers) is "
-                                "not installed: pip install fmpy")
+needs_fmpy = pytest.mark.skipif(
+    not HAVE_FMPY, reason="fmpy (simulator and FMI 3 headers) is not installed: pip install fmpy"
+)
 
 DT, T_END = 0.01, 1.0
-TOL = 1e-6      # absolute, in the outputs' units; CVode at rtol 1e-12 gets ~1e-8
+TOL = 1e-6  # absolute, in the outputs' units; CVode at rtol 1e-12 gets ~1e-8
 
 
 def _reference(model, params, x0, steps):
@@ -61,10 +62,18 @@ def _reference(model, params, x0, steps):
 def _simulate(path, outputs, start_values=None, input=None):
     import fmpy
 
-    res = fmpy.simulate_fmu(str(path), fmi_type="ModelExchange", stop_time=T_END,
-                            output_interval=DT, relative_tolerance=1e-12,
-                            validate=False, record_events=False,
-                            start_values=start_values or {}, input=input, output=outputs)
+    res = fmpy.simulate_fmu(
+        str(path),
+        fmi_type="ModelExchange",
+        stop_time=T_END,
+        output_interval=DT,
+        relative_tolerance=1e-12,
+        validate=False,
+        record_events=False,
+        start_values=start_values or {},
+        input=input,
+        output=outputs,
+    )
     assert np.allclose(res["time"], np.arange(len(res)) * DT)
     return np.column_stack([res[n] for n in outputs])
 
@@ -103,9 +112,8 @@ def test_flexible_step_response_matches_model(flexible):
     model, info = flexible
     start = {"U_gm": 120.0, "F_road": 250.0, "dtheta_ds": 0.005, "w_tr": 2.0}
     got = _simulate(info.path, _names(info), start)
-    want = _reference(model, None, [2.0, 0.0, 0.005],
-                      [(0.0, {"U_gm": 120.0, "F_road": 250.0})])
-    assert np.abs(want[:, 0]).max() > 0.1          # the vehicle really moves
+    want = _reference(model, None, [2.0, 0.0, 0.005], [(0.0, {"U_gm": 120.0, "F_road": 250.0})])
+    assert np.abs(want[:, 0]).max() > 0.1  # the vehicle really moves
     np.testing.assert_allclose(got, want, rtol=0, atol=TOL)
 
 
@@ -116,8 +124,11 @@ def test_flexible_step_response_matches_driveline_simulate(flexible):
     model, info = flexible
     t = np.arange(int(round(T_END / DT)) + 1) * DT
     sim = model.simulate(t, u=120.0, l=250.0, x0={"w_tr": 2.0, "dtheta_ds": 0.005})
-    got = _simulate(info.path, list(model.outputs),
-                    {"U_gm": 120.0, "F_road": 250.0, "dtheta_ds": 0.005, "w_tr": 2.0})
+    got = _simulate(
+        info.path,
+        list(model.outputs),
+        {"U_gm": 120.0, "F_road": 250.0, "dtheta_ds": 0.005, "w_tr": 2.0},
+    )
     assert np.abs(sim.y[:, 0]).max() > 0.1
     np.testing.assert_allclose(got, sim.y, rtol=0, atol=TOL)
 
@@ -131,8 +142,8 @@ def test_parameter_set_through_start_values_changes_response_like_model(flexible
     got = _simulate(info.path, _names(info), {**start, **changed})
     want = _reference(model, changed, [0.0, 0.0, 0.005], [(0.0, {"U_gm": 120.0})])
     default = _reference(model, None, [0.0, 0.0, 0.005], [(0.0, {"U_gm": 120.0})])
-    assert np.abs(want - default).max() > 1.0       # the change matters ...
-    np.testing.assert_allclose(got, want, rtol=0, atol=TOL)   # ... and the FMU follows it
+    assert np.abs(want - default).max() > 1.0  # the change matters ...
+    np.testing.assert_allclose(got, want, rtol=0, atol=TOL)  # ... and the FMU follows it
 
 
 @needs_cc
@@ -150,14 +161,19 @@ def test_bev_exported_with_params_uses_them_as_defaults(bev):
 @needs_fmpy
 def test_two_inputs_with_steps_in_time(split2):
     model, info = split2
-    signal = np.array([(0.0, 80.0, 0.0, 0.0), (0.3, 80.0, 0.0, 0.0), (0.3, 80.0, -150.0, 0.0),
-                       (T_END, 80.0, -150.0, 0.0)],
-                      dtype=[("time", float), ("U_ice", float), ("U_mot", float),
-                             ("F_road", float)])
+    signal = np.array(
+        [
+            (0.0, 80.0, 0.0, 0.0),
+            (0.3, 80.0, 0.0, 0.0),
+            (0.3, 80.0, -150.0, 0.0),
+            (T_END, 80.0, -150.0, 0.0),
+        ],
+        dtype=[("time", float), ("U_ice", float), ("U_mot", float), ("F_road", float)],
+    )
     got = _simulate(info.path, _names(info), input=signal)
     want = _reference(model, None, [0.0], [(0.0, {"U_ice": 80.0}), (0.3, {"U_mot": -150.0})])
     k = int(round(0.3 / DT))
-    assert want[k + 10, 0] < want[k, 0]            # the motor step reverses the acceleration
+    assert want[k + 10, 0] < want[k, 0]  # the motor step reverses the acceleration
     np.testing.assert_allclose(got, want, rtol=0, atol=TOL)
 
 
@@ -173,8 +189,11 @@ def test_fmu_content_and_model_description(flexible):
         names = set(zf.namelist())
         root = ET.fromstring(zf.read("modelDescription.xml"))
     assert f"binaries/{fmi_platform()}/generic_flexible.so" in names
-    assert {"sources/generic_flexible.c", "sources/generic_flexible_wrap.c",
-            "sources/buildDescription.xml"} <= names
+    assert {
+        "sources/generic_flexible.c",
+        "sources/generic_flexible_wrap.c",
+        "sources/buildDescription.xml",
+    } <= names
     assert root.get("fmiVersion") == "3.0"
     assert root.find("ModelExchange").get("modelIdentifier") == "generic_flexible"
     assert root.find("CoSimulation") is None
@@ -184,11 +203,13 @@ def test_fmu_content_and_model_description(flexible):
         assert var[name].get("variability") == "tunable"
         assert float(var[name].get("start")) == value
     assert var["J_gm"].get("unit") == "kg.m2" and var["k_ds"].get("unit") == "N.m/rad"
-    assert [v.get("name") for v in var.values() if v.get("causality") == "input"] == \
-        ["U_gm", "F_road"]
+    assert [v.get("name") for v in var.values() if v.get("causality") == "input"] == [
+        "U_gm",
+        "F_road",
+    ]
     assert var["U_gm"].get("unit") == "N.m" and var["F_road"].get("unit") == "N"
     outputs = [v.get("name") for v in var.values() if v.get("causality") == "output"]
-    assert outputs == ["v_veh", "w_gm", "w_wh_out"]      # an output named like a state: _out
+    assert outputs == ["v_veh", "w_gm", "w_wh_out"]  # an output named like a state: _out
     assert var["v_veh"].get("unit") == "m/s" and var["w_gm"].get("unit") == "rad/s"
     derivs = {v.get("derivative") for v in var.values() if v.get("derivative")}
     states = [n for n, v in var.items() if v.get("valueReference") in derivs]
@@ -211,7 +232,7 @@ def test_binary_exports_only_the_fmi3_functions(flexible, tmp_path):
     lib.fmi3GetVersion.restype = ctypes.c_char_p
     assert lib.fmi3GetVersion() == b"3.0"
     assert hasattr(lib, "fmi3InstantiateModelExchange")
-    for internal in ("evaluate", "start", "generic_flexible"):   # CasADi's globals stay hidden
+    for internal in ("evaluate", "start", "generic_flexible"):  # CasADi's globals stay hidden
         assert not hasattr(lib, internal)
 
 
@@ -230,8 +251,12 @@ def test_directional_derivatives_are_the_state_space_matrices(flexible, tmp_path
     vr = {v.name: v.valueReference for v in md.modelVariables}
     params = {"k_ds": 3000.0, "m": 1600.0}
     nm = model.numeric(params)
-    fmu = FMU3Model(guid=md.guid, unzipDirectory=extract(str(info.path), str(tmp_path)),
-                    modelIdentifier=md.modelExchange.modelIdentifier, instanceName="jac")
+    fmu = FMU3Model(
+        guid=md.guid,
+        unzipDirectory=extract(str(info.path), str(tmp_path)),
+        modelIdentifier=md.modelExchange.modelIdentifier,
+        instanceName="jac",
+    )
     fmu.instantiate()
     try:
         fmu.setFloat64([vr[k] for k in params], list(params.values()))
@@ -273,22 +298,29 @@ def test_unwritable_directory_refused_before_compiling(tmp_path, monkeypatch):
     # Root may write anywhere, so the permission answer is simulated.
     monkeypatch.setattr(fmu.os, "access", lambda *a, **k: False)
     with pytest.raises(InputFileError, match="not writable"):
-        export_fmu(templates.get("bev").compile(), tmp_path / "bev.fmu",
-                   compiler="no-such-compiler-xyz")
+        export_fmu(
+            templates.get("bev").compile(), tmp_path / "bev.fmu", compiler="no-such-compiler-xyz"
+        )
 
 
 def test_no_c_compiler_is_one_clear_error(tmp_path):
-    with pytest.raises(FmuBuildError, match="needs a C compiler: 'no-such-compiler-xyz' not "
-                                            "found on PATH"):
-        export_fmu(templates.get("bev").compile(), tmp_path / "bev.fmu",
-                   compiler="no-such-compiler-xyz")
+    with pytest.raises(
+        FmuBuildError, match="needs a C compiler: 'no-such-compiler-xyz' not found on PATH"
+    ):
+        export_fmu(
+            templates.get("bev").compile(), tmp_path / "bev.fmu", compiler="no-such-compiler-xyz"
+        )
     assert list(tmp_path.iterdir()) == []
 
 
 def test_missing_fmi_headers(tmp_path):
     with pytest.raises(FmuBuildError, match="no fmi3Functions.h"):
-        export_fmu(templates.get("bev").compile(), tmp_path / "bev.fmu",
-                   compiler=sys.executable, fmi_include=tmp_path)
+        export_fmu(
+            templates.get("bev").compile(),
+            tmp_path / "bev.fmu",
+            compiler=sys.executable,
+            fmi_include=tmp_path,
+        )
 
 
 @pytest.fixture
@@ -302,8 +334,9 @@ def fake_headers(tmp_path):
 
 def test_unknown_parameter(tmp_path, fake_headers):
     with pytest.raises(ParameterError, match="unknown parameter 'mm'.*did you mean 'm'"):
-        templates.get("bev").compile().to_fmu(tmp_path / "bev.fmu", {"mm": 1.0},
-                                              compiler=sys.executable, fmi_include=fake_headers)
+        templates.get("bev").compile().to_fmu(
+            tmp_path / "bev.fmu", {"mm": 1.0}, compiler=sys.executable, fmi_include=fake_headers
+        )
     assert [p.name for p in tmp_path.iterdir()] == ["include"]
 
 
@@ -315,25 +348,38 @@ def test_casadi_failure_is_a_build_error(tmp_path, fake_headers, monkeypatch):
 
     monkeypatch.setattr(casadi.DaeBuilder, "export_fmu", broken)
     with pytest.raises(FmuBuildError, match="'bev': CasADi code generation failed: .*disk full"):
-        export_fmu(templates.get("bev").compile(), tmp_path / "bev.fmu", compiler=sys.executable,
-                   fmi_include=fake_headers)
+        export_fmu(
+            templates.get("bev").compile(),
+            tmp_path / "bev.fmu",
+            compiler=sys.executable,
+            fmi_include=fake_headers,
+        )
     assert not (tmp_path / "bev.fmu").exists()
 
 
 def _fake_compiler(folder, exit_code, message):
     script = folder / "fakecc"
-    script.write_text(f"#!{sys.executable}\nimport sys\nsys.stderr.write({message!r})\n"
-                      f"sys.exit({exit_code})\n")
+    script.write_text(
+        f"#!{sys.executable}\nimport sys\nsys.stderr.write({message!r})\nsys.exit({exit_code})\n"
+    )
     script.chmod(0o755)
     return str(script)
 
 
-@pytest.mark.parametrize("exit_code, message, match", [
-    (1, "note: x\nbev.c:3: error: boom\n", r"compiling the model with .* failed: bev.c:3: error"),
-    (0, "", "exited without error but wrote no bev.so"),
-])
-def test_failed_compile_leaves_old_file_untouched(tmp_path, fake_headers, exit_code, message,
-                                                  match):
+@pytest.mark.parametrize(
+    "exit_code, message, match",
+    [
+        (
+            1,
+            "note: x\nbev.c:3: error: boom\n",
+            r"compiling the model with .* failed: bev.c:3: error",
+        ),
+        (0, "", "exited without error but wrote no bev.so"),
+    ],
+)
+def test_failed_compile_leaves_old_file_untouched(
+    tmp_path, fake_headers, exit_code, message, match
+):
     target = tmp_path / "bev.fmu"
     target.write_bytes(b"old")
     cc = _fake_compiler(fake_headers, exit_code, message)
@@ -377,20 +423,36 @@ def test_cli_export_toml_with_mode_param_and_odd_names(tmp_path, capsys):
     toml = tmp_path / "ev2.toml"
     toml.write_text(TWO_SPEED_TOML)
     out = tmp_path / "ev2.fmu"
-    code, stdout, err = run_cli(capsys, "export", str(toml), "--fmu", str(out),
-                                "--mode", "tr=2", "--param", "m=1500", "--output", "e-mot",
-                                main=main)
+    code, stdout, err = run_cli(
+        capsys,
+        "export",
+        str(toml),
+        "--fmu",
+        str(out),
+        "--mode",
+        "tr=2",
+        "--param",
+        "m=1500",
+        "--output",
+        "e-mot",
+        main=main,
+    )
     assert (code, err) == (0, "")
     assert "FMI 3.0 model exchange" in stdout and "w_e-mot" in stdout
     assert validate_fmu(str(out)) == []
     md = fmpy.read_model_description(str(out))
-    assert md.variableNamingConvention == "flat"      # 'U_e-mot' is no structured name
+    assert md.variableNamingConvention == "flat"  # 'U_e-mot' is no structured name
     start = {v.name: v.start for v in md.modelVariables}
-    assert float(start["m"]) == 1500.0 and float(start["i_tr"]) == 1.2   # 2nd gear
+    assert float(start["m"]) == 1500.0 and float(start["i_tr"]) == 1.2  # 2nd gear
     assert "tr=2" in md.description
-    res = fmpy.simulate_fmu(str(out), fmi_type="ModelExchange", stop_time=0.5,
-                            validate=False, start_values={"U_e-mot": 50.0},
-                            output=["v_veh", "w_e-mot"])
+    res = fmpy.simulate_fmu(
+        str(out),
+        fmi_type="ModelExchange",
+        stop_time=0.5,
+        validate=False,
+        start_values={"U_e-mot": 50.0},
+        output=["v_veh", "w_e-mot"],
+    )
     # rigid chain: motor speed = i_tr * wheel speed = i_tr * v / r
     np.testing.assert_allclose(res["w_e-mot"][-1], 1.2 * res["v_veh"][-1] / 0.3, rtol=1e-9)
     assert res["v_veh"][-1] > 0
@@ -412,12 +474,20 @@ def test_fixed_step_euler_runs_without_event_indicators(bev):
     import fmpy
 
     model, info = bev
-    res = fmpy.simulate_fmu(str(info.path), fmi_type="ModelExchange", solver="Euler",
-                            step_size=1e-3, stop_time=T_END, output_interval=DT,
-                            validate=False, start_values={"U_mot": 200.0}, output=["v_veh"])
+    res = fmpy.simulate_fmu(
+        str(info.path),
+        fmi_type="ModelExchange",
+        solver="Euler",
+        step_size=1e-3,
+        stop_time=T_END,
+        output_interval=DT,
+        validate=False,
+        start_values={"U_mot": 200.0},
+        output=["v_veh"],
+    )
     want = _reference(model, {"m": 1500.0}, [0.0], [(0.0, {"U_mot": 200.0})])[:, 0]
     assert want[-1] > 0.5
-    np.testing.assert_allclose(res["v_veh"], want, rtol=1e-3, atol=1e-6)   # Euler's error
+    np.testing.assert_allclose(res["v_veh"], want, rtol=1e-3, atol=1e-6)  # Euler's error
 
 
 @needs_cc
@@ -430,8 +500,12 @@ def test_unknown_value_reference_is_an_error_not_a_crash(bev, tmp_path):
     _, info = bev
     md = read_model_description(str(info.path), validate=False)
     vr = {v.name: v.valueReference for v in md.modelVariables}
-    fmu = FMU3Model(guid=md.guid, unzipDirectory=extract(str(info.path), str(tmp_path)),
-                    modelIdentifier=md.modelExchange.modelIdentifier, instanceName="probe")
+    fmu = FMU3Model(
+        guid=md.guid,
+        unzipDirectory=extract(str(info.path), str(tmp_path)),
+        modelIdentifier=md.modelExchange.modelIdentifier,
+        instanceName="probe",
+    )
     fmu.instantiate()
     try:
         fmu.enterInitializationMode()

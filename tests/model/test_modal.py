@@ -53,13 +53,13 @@ def test_shuffle_matches_two_inertia_hand_calculation():
     assert shuffle.omega_n_rad_s == pytest.approx(w, rel=1e-10)
     assert shuffle.frequency_hz == pytest.approx(w / (2 * math.pi), rel=1e-10)
     assert shuffle.damping_ratio == pytest.approx(zeta, rel=1e-10)
-    assert shuffle.omega_d_rad_s == pytest.approx(w * math.sqrt(1 - zeta ** 2), rel=1e-10)
+    assert shuffle.omega_d_rad_s == pytest.approx(w * math.sqrt(1 - zeta**2), rel=1e-10)
     assert shuffle.name == "shuffle: w_tr against w_wh (shaft ds)"
     assert shuffle.shafts == ("ds",)
     # zero net momentum in the oscillation: J1 w_fd + J2 w_wh = 0 (wheel swings against fd)
     assert shuffle.shape["wh"] / shuffle.shape["fd"] == pytest.approx(-J1 / J2, rel=1e-9)
     assert max(abs(z) for z in shuffle.shape.values()) == pytest.approx(1.0)
-    assert shuffle.shape["gm"] == pytest.approx(1.0)        # the fastest block is the reference
+    assert shuffle.shape["gm"] == pytest.approx(1.0)  # the fastest block is the reference
     assert shuffle.shape["tr"] == pytest.approx(1 / p["i_tr"], rel=1e-9)
     # the rigid body without friction is a pure integrator, reported apart
     (rigid,) = modes.real_modes
@@ -72,7 +72,7 @@ def test_default_parameters_close_to_hand_calculation_and_coast_down_pole():
     modes = model.modal()
     J1, J2 = generic_inertias(model.parameters)
     w, zeta = two_inertia(J1, J2, 6000.0, 30.0)
-    assert modes.shuffle.omega_n_rad_s == pytest.approx(w, rel=1e-3)   # friction b = 0.001
+    assert modes.shuffle.omega_n_rad_s == pytest.approx(w, rel=1e-3)  # friction b = 0.001
     assert modes.shuffle.damping_ratio == pytest.approx(zeta, rel=2e-2)
     (coast,) = modes.real_modes
     assert coast.label == "rigid-body" and coast.name.startswith("rigid-body: w_tr, w_wh together")
@@ -92,8 +92,9 @@ def test_frequencies_invariant_under_state_choice_and_block_order():
         modes = model.modal()
         assert modes[0].eigenvalue == pytest.approx(reference[0].eigenvalue, rel=1e-10)
         assert modes.real_modes[0].eigenvalue == pytest.approx(
-            reference.real_modes[0].eigenvalue, rel=1e-8)
-        for block, z in reference[0].shape.items():       # shapes live on blocks, not states
+            reference.real_modes[0].eigenvalue, rel=1e-8
+        )
+        for block, z in reference[0].shape.items():  # shapes live on blocks, not states
             assert modes[0].shape[block] == pytest.approx(z, rel=1e-8, abs=1e-12)
     # the same driveline with the blocks declared wheel first: other state order
     t = Topology("reordered")
@@ -118,7 +119,7 @@ def test_undamped_shafts_have_zero_damping_ratio():
     assert all(m.damping_ratio == 0.0 for m in modes)
     assert all(m.time_constant_s == math.inf for m in modes)
     assert [m.kind for m in modes.real_modes] == ["integrator"]
-    assert modes.to_dict()["real_modes"][0]["damping_ratio"] is None   # NaN -> null in JSON
+    assert modes.to_dict()["real_modes"][0]["damping_ratio"] is None  # NaN -> null in JSON
 
 
 def test_two_shafts_give_two_oscillatory_modes_named_by_shaft():
@@ -130,8 +131,8 @@ def test_two_shafts_give_two_oscillatory_modes_named_by_shaft():
     assert "against w_wh (shaft ds)" in shuffle.name
     assert dmf.label == "torsional" and dmf.shafts[0] == "dmf"
     assert dmf.name == "torsional: w_tr against w_ice (shaft dmf)"
-    assert dmf.real_shape["ice"] * dmf.real_shape["em"] < 0     # engine against the P2 machine
-    assert abs(dmf.shape["wh"]) < 0.01                           # the wheel hardly moves
+    assert dmf.real_shape["ice"] * dmf.real_shape["em"] < 0  # engine against the P2 machine
+    assert abs(dmf.shape["wh"]) < 0.01  # the wheel hardly moves
     # the same poles as python-control's damp(), independent pairing and sorting
     wn, zeta, poles = control.damp(model.to_control(), doprint=False)
     osc = sorted((w, z) for w, z, p in zip(wn, zeta, poles, strict=True) if p.imag > 0)
@@ -165,7 +166,7 @@ def test_overdamped_shaft_and_rigid_model_have_real_modes_only():
     assert len(rigid) == 0
     names = [m.name for m in rigid.real_modes]
     assert names[0].startswith("rigid-body: w_wh, tau =")
-    assert names[1].startswith("rigid-body: w_ice, tau =")       # the decoupled APU
+    assert names[1].startswith("rigid-body: w_ice, tau =")  # the decoupled APU
     assert rigid.real_modes[1].shape["gen"] == pytest.approx(rigid.real_modes[1].shape["ice"])
     assert rigid.real_modes[1].shape["wh"] == 0
 
@@ -179,14 +180,21 @@ def test_modal_bad_parameters():
 
 
 def test_cli_show_modal_text_and_json(capsys):
-    code, out, err = run_cli(capsys, "show", "generic_flexible", "--modal",
-                             main=drivelines_main)
+    code, out, err = run_cli(capsys, "show", "generic_flexible", "--modal", main=drivelines_main)
     assert code == 0, err
     assert "shuffle: w_tr against w_wh (shaft ds)" in out
     assert re.search(r"^\s+1\s+2\.5801\s+16\.2113\s+0\.04070\s+2\.5780", out, re.M)
     assert "rigid-body: w_tr, w_wh together, tau = 724.3 s" in out
-    code, out, err = run_cli(capsys, "show", "generic_flexible", "--modal", "--json",
-                             "--param", "k_ds=12000", main=drivelines_main)
+    code, out, err = run_cli(
+        capsys,
+        "show",
+        "generic_flexible",
+        "--modal",
+        "--json",
+        "--param",
+        "k_ds=12000",
+        main=drivelines_main,
+    )
     assert code == 0, err
     report = json.loads(out)
     expected = templates.get("generic_flexible").compile().modal({"k_ds": 12000})
@@ -195,12 +203,13 @@ def test_cli_show_modal_text_and_json(capsys):
     assert shape["wh"] < 0 < shape["tr"]
     assert report["modal"]["real_modes"][0]["label"] == "rigid-body"
     code, out, _ = run_cli(capsys, "show", "generic_flexible", "--json", main=drivelines_main)
-    assert "modal" not in json.loads(out)                 # only on request
+    assert "modal" not in json.loads(out)  # only on request
 
 
 def test_cli_show_modal_bad_parameter_is_one_line(capsys):
-    code, out, err = run_cli(capsys, "show", "generic_flexible", "--modal", "--param",
-                             "k_dz=1", main=drivelines_main)
+    code, out, err = run_cli(
+        capsys, "show", "generic_flexible", "--modal", "--param", "k_dz=1", main=drivelines_main
+    )
     assert code == 2
     assert "unknown parameter 'k_dz'" in err and "Traceback" not in err
     assert len(err.strip().splitlines()) == 1

@@ -63,20 +63,26 @@ def test_dsl_add_mode_and_override():
     assert t.mode_mapping("coast", {"tr": 2}) == {"cl": "open", "tr": 2}
     model = t.compile("coast")
     assert model.mode == {"cl": "open", "tr": 4}
-    assert model.parameters["i_tr"] == 1.0          # fourth gear of the five-speed box
+    assert model.parameters["i_tr"] == 1.0  # fourth gear of the five-speed box
     assert model.states == ("w_gm", "w_wh")
 
 
 def test_named_mode_plus_pairs(volt):
     assert mode_from_arguments(volt, ["ev1", "c3=engaged"]) == {
-        "c1": "engaged", "c2": "open", "c3": "engaged"}
+        "c1": "engaged",
+        "c2": "open",
+        "c3": "engaged",
+    }
     assert mode_from_arguments(volt, ["c2=open"]) == {"c2": "open"}
 
 
 # -- errors --------------------------------------------------------------------------------------
 def test_unknown_mode_name_has_close_match(volt):
-    with pytest.raises(TopologyError, match=r"unknown mode 'ev3' \(did you mean 'ev(1|2)'\? "
-                                            r"valid: ev1, ev2, series, split\)"):
+    with pytest.raises(
+        TopologyError,
+        match=r"unknown mode 'ev3' \(did you mean 'ev(1|2)'\? "
+        r"valid: ev1, ev2, series, split\)",
+    ):
         volt.compile("ev3")
 
 
@@ -111,18 +117,33 @@ def write(tmp_path, text, name="t.toml"):
     return p
 
 
-@pytest.mark.parametrize("table, pattern", [
-    ('[modes.ev]\nkl = "open"\n', r"mode 'ev', key 'kl': unknown block 'kl' "
-                                   r"\(did you mean 'cl'\?"),
-    ('[modes.ev]\nmot = "open"\n', r"mode 'ev', key 'mot': mover 'mot' has no modes "
-                                    r"\(blocks with modes: cl, tr\)"),
-    ('[modes.ev]\ncl = "opne"\n', r"mode 'ev', key 'cl': clutch 'cl': mode must be engaged or "
-                                   r"open, got 'opne' \(did you mean 'open'\?"),
-    ('[modes.ev]\ntr = 3\n', r"mode 'ev', key 'tr': transmission 'tr': gear must be 1\.\.2, "
-                              r"got 3"),
-    ('modes = 3\n', r"'modes' must be tables \[modes.<name>\]"),
-    ('[modes]\nev = "open"\n', r"mode 'ev': expected a table \[modes.ev\]"),
-])
+@pytest.mark.parametrize(
+    "table, pattern",
+    [
+        (
+            '[modes.ev]\nkl = "open"\n',
+            r"mode 'ev', key 'kl': unknown block 'kl' "
+            r"\(did you mean 'cl'\?",
+        ),
+        (
+            '[modes.ev]\nmot = "open"\n',
+            r"mode 'ev', key 'mot': mover 'mot' has no modes "
+            r"\(blocks with modes: cl, tr\)",
+        ),
+        (
+            '[modes.ev]\ncl = "opne"\n',
+            r"mode 'ev', key 'cl': clutch 'cl': mode must be engaged or "
+            r"open, got 'opne' \(did you mean 'open'\?",
+        ),
+        (
+            "[modes.ev]\ntr = 3\n",
+            r"mode 'ev', key 'tr': transmission 'tr': gear must be 1\.\.2, "
+            r"got 3",
+        ),
+        ("modes = 3\n", r"'modes' must be tables \[modes.<name>\]"),
+        ('[modes]\nev = "open"\n', r"mode 'ev': expected a table \[modes.ev\]"),
+    ],
+)
 def test_bad_named_modes_in_toml(tmp_path, table, pattern):
     text = table + BASE if table.startswith("modes =") else BASE + table
     with pytest.raises(TopologyError, match=pattern):
@@ -147,8 +168,9 @@ def test_dsl_bad_mode_definitions():
 
 
 def test_cli_mode_errors(capsys, volt):
-    code, out, err = cli(capsys, "show", str(EXAMPLES / "volt_like.toml"), "--mode", "ev1",
-                         "--mode", "series")
+    code, out, err = cli(
+        capsys, "show", str(EXAMPLES / "volt_like.toml"), "--mode", "ev1", "--mode", "series"
+    )
     assert code == 2 and out == "" and "at most one named mode, got ev1, series" in err
     code, _, err = cli(capsys, "show", str(EXAMPLES / "volt_like.toml"), "--mode", "evv1")
     assert code == 2 and "unknown named mode of topology 'volt_like' (did you mean 'ev1'?" in err
@@ -159,8 +181,16 @@ def test_cli_mode_errors(capsys, volt):
 
 # -- drivelines show --mode NAME -----------------------------------------------------------------
 def test_show_named_mode_with_override(capsys):
-    code, out, err = cli(capsys, "show", str(EXAMPLES / "p2_six_speed.toml"), "--mode", "ev",
-                         "--mode", "tr=3", "--json")
+    code, out, err = cli(
+        capsys,
+        "show",
+        str(EXAMPLES / "p2_six_speed.toml"),
+        "--mode",
+        "ev",
+        "--mode",
+        "tr=3",
+        "--json",
+    )
     assert code == 0, err
     data = json.loads(out)
     assert data["mode"] == {"cl": "open", "tr": 3}
@@ -216,8 +246,13 @@ def test_failing_combinations_name_the_reason():
     assert [c.ok for c in combos] == [True, False]
     assert "over-constrained kinematics" in combos[1].error
     s = Topology("massless")
-    for b in (Mover("mot", J=0.1), Clutch("c1"), Shaft("sh"), Clutch("c2"),
-              Wheel("wh", radius=0.3, mass=1000)):
+    for b in (
+        Mover("mot", J=0.1),
+        Clutch("c1"),
+        Shaft("sh"),
+        Clutch("c2"),
+        Wheel("wh", radius=0.3, mass=1000),
+    ):
         s.add(b)
     s.chain("mot", "c1", "sh", "c2", "wh")
     failed = [c for c in mode_combinations(s) if not c.ok]
@@ -244,9 +279,12 @@ def test_six_speed_three_clutches_and_the_limit():
     t = big_box()
     combos = mode_combinations(t)
     assert len(combos) == 48 and all(c.ok for c in combos)
-    assert max(len(c.states) for c in combos) == 4       # every clutch open
-    with pytest.raises(TopologyError, match=r"48 mode combinations \(k0 \(2\) x k1 \(2\) x "
-                                            r"tr \(6\) x k2 \(2\)\) exceed the limit of 40"):
+    assert max(len(c.states) for c in combos) == 4  # every clutch open
+    with pytest.raises(
+        TopologyError,
+        match=r"48 mode combinations \(k0 \(2\) x k1 \(2\) x "
+        r"tr \(6\) x k2 \(2\)\) exceed the limit of 40",
+    ):
         mode_combinations(t, limit=40)
     assert len(mode_combinations(t, {"tr": 3, "k0": "open"})) == 4
 
@@ -262,7 +300,8 @@ def test_cli_modes_text_json_and_pins(capsys):
     code, out, _ = cli(capsys, "modes", path, "--json", "--mode", "c3=open")
     data = json.loads(out)
     assert data["n_combinations"] == 4 and {c["mode"]["c3"] for c in data["combinations"]} == {
-        "open"}
+        "open"
+    }
     code, out, err = cli(capsys, "modes", path, "--limit", "0")
     assert code == 2 and out == "" and "--limit: must be >= 1, got 0" in err
     code, out, err = cli(capsys, "modes", path, "--limit", "5")

@@ -30,8 +30,9 @@ from drivelines.errors import ParameterError, TopologyError
 from drivelines.model.blocks import Clutch, Gear, Ground, Mover, Planetary, Shaft, Wheel
 from drivelines.model.topology import Topology
 
-SETTINGS = dict(deadline=None, suppress_health_check=[HealthCheck.too_slow,
-                                                      HealthCheck.data_too_large])
+SETTINGS = dict(
+    deadline=None, suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large]
+)
 RTOL = 1e-9
 
 
@@ -42,6 +43,7 @@ def fast(n):
 # ---------------------------------------------------------------------------------------------
 # chain description and independent bookkeeping
 # ---------------------------------------------------------------------------------------------
+
 
 @dataclasses.dataclass(frozen=True)
 class El:
@@ -151,6 +153,7 @@ def build_chain(chain, wheel, *, add_order=None, conn_order=None, extra=(), extr
 # strategies
 # ---------------------------------------------------------------------------------------------
 
+
 def num(lo, hi):
     return st.floats(lo, hi, allow_nan=False, allow_infinity=False)
 
@@ -171,17 +174,24 @@ def rigid_element(draw, kinds=("gear", "gear", "shaft", "mover", "clutch")):
 
 @st.composite
 def flex_element(draw):
-    return El("flex", k=draw(num(200.0, 3000.0)), c=draw(st.one_of(st.none(), num(0.0, 10.0))),
-              J=draw(num(0.05, 1.0)), b=draw(opt(0.0, 0.3)))
+    return El(
+        "flex",
+        k=draw(num(200.0, 3000.0)),
+        c=draw(st.one_of(st.none(), num(0.0, 10.0))),
+        J=draw(num(0.05, 1.0)),
+        b=draw(opt(0.0, 0.3)),
+    )
 
 
-wheels = st.builds(WheelSpec, radius=num(0.2, 0.4), mass=num(800.0, 2500.0),
-                   J=opt(0.1, 2.0), b=opt(0.0, 1.0))
+wheels = st.builds(
+    WheelSpec, radius=num(0.2, 0.4), mass=num(800.0, 2500.0), J=opt(0.1, 2.0), b=opt(0.0, 1.0)
+)
 
 
 def name_chain(elements, top):
     return [dataclasses.replace(top, name="top")] + [
-        dataclasses.replace(e, name=f"n{k}") for k, e in enumerate(elements)]
+        dataclasses.replace(e, name=f"n{k}") for k, e in enumerate(elements)
+    ]
 
 
 #: Default inertia strategy of the top mover (module level: strategies are immutable values).
@@ -212,6 +222,7 @@ def flexible_chains(draw, max_flex=2, max_rigid=6):
 # ---------------------------------------------------------------------------------------------
 # 1. rigid chains reduce to one state with the reflected inertia / friction
 # ---------------------------------------------------------------------------------------------
+
 
 def reflected(chain, wheel):
     out, _ = chain_ratios(chain)
@@ -246,10 +257,14 @@ def test_rigid_chain_symbolic_form_holds_at_other_parameter_values(chain, wheel,
     parameters must match the hand formula for those values."""
     model = build_chain(chain, wheel).compile()
     scale = lambda x: None if x is None else x * data.draw(num(0.3, 3.0))  # noqa: E731
-    new = [dataclasses.replace(e, ratio=scale(e.ratio), J=scale(e.J), b=scale(e.b))
-           for e in chain]
-    new_wheel = dataclasses.replace(wheel, radius=scale(wheel.radius), mass=scale(wheel.mass),
-                                    J=scale(wheel.J), b=scale(wheel.b))
+    new = [dataclasses.replace(e, ratio=scale(e.ratio), J=scale(e.J), b=scale(e.b)) for e in chain]
+    new_wheel = dataclasses.replace(
+        wheel,
+        radius=scale(wheel.radius),
+        mass=scale(wheel.mass),
+        J=scale(wheel.J),
+        b=scale(wheel.b),
+    )
     params = {}
     for e in new:
         for sym, x in (("i", e.ratio), ("J", e.J), ("b", e.b)):
@@ -273,13 +288,22 @@ def test_rigid_chain_symbolic_form_holds_at_other_parameter_values(chain, wheel,
 # 2. two gears in series = one gear with the product ratio
 # ---------------------------------------------------------------------------------------------
 
+
 @fast(30)
-@given(up=st.lists(rigid_element(), max_size=3),
-       down=st.lists(st.one_of(rigid_element(), flex_element()), max_size=3),
-       r1=num(0.2, 6.0), r2=num(0.2, 6.0), J=opt(0.01, 2.0), b=opt(0.0, 0.5),
-       J1=st.sampled_from([None, 0.0]), top_J=num(0.01, 1.0), wheel=wheels)
-def test_two_gears_in_series_equal_one_gear_with_product_ratio(up, down, r1, r2, J, b, J1,
-                                                               top_J, wheel):
+@given(
+    up=st.lists(rigid_element(), max_size=3),
+    down=st.lists(st.one_of(rigid_element(), flex_element()), max_size=3),
+    r1=num(0.2, 6.0),
+    r2=num(0.2, 6.0),
+    J=opt(0.01, 2.0),
+    b=opt(0.0, 0.5),
+    J1=st.sampled_from([None, 0.0]),
+    top_J=num(0.01, 1.0),
+    wheel=wheels,
+)
+def test_two_gears_in_series_equal_one_gear_with_product_ratio(
+    up, down, r1, r2, J, b, J1, top_J, wheel
+):
     top = El("mover", J=top_J, b=0.01)
     pair = [El("gear", name="ga", ratio=r1, J=J1), El("gear", name="gb", ratio=r2, J=J, b=b)]
     single = [El("gear", name="ga", ratio=r1 * r2, J=J, b=b)]
@@ -302,13 +326,19 @@ WILLIS = {"sun": lambda g: 1.0, "ring": lambda g: g, "carrier": lambda g: -(1.0 
 
 
 @fast(30)
-@given(members=st.permutations(["sun", "carrier", "ring"]), gamma=num(1.2, 4.0),
-       Jm=opt(0.01, 1.0), bm=opt(0.0, 0.5), Jpg=st.tuples(opt(0.005, 0.2), opt(0.005, 0.2),
-                                                          opt(0.005, 0.2)),
-       down=st.lists(rigid_element(kinds=("gear", "shaft")), max_size=2),
-       ground_first=st.booleans(), wheel=wheels)
-def test_planetary_with_a_locked_member_is_a_fixed_ratio(members, gamma, Jm, bm, Jpg, down,
-                                                         ground_first, wheel):
+@given(
+    members=st.permutations(["sun", "carrier", "ring"]),
+    gamma=num(1.2, 4.0),
+    Jm=opt(0.01, 1.0),
+    bm=opt(0.0, 0.5),
+    Jpg=st.tuples(opt(0.005, 0.2), opt(0.005, 0.2), opt(0.005, 0.2)),
+    down=st.lists(rigid_element(kinds=("gear", "shaft")), max_size=2),
+    ground_first=st.booleans(),
+    wheel=wheels,
+)
+def test_planetary_with_a_locked_member_is_a_fixed_ratio(
+    members, gamma, Jm, bm, Jpg, down, ground_first, wheel
+):
     """Lock member L, drive member I from a mover, take member O to the wheel: Willis gives
     ``w_I = q * w_O`` with ``q = -c_O / c_I`` (ring locked, sun->carrier: 1+gamma; carrier
     locked, sun->ring: -gamma; ...)."""
@@ -319,8 +349,15 @@ def test_planetary_with_a_locked_member_is_a_fixed_ratio(members, gamma, Jm, bm,
 
     t = Topology("pg_locked")
     t.add(Mover("top", J=Jm, b=bm))
-    t.add(Planetary("pg", gamma=gamma, J_sun=J_member["sun"], J_carrier=J_member["carrier"],
-                    J_ring=J_member["ring"]))
+    t.add(
+        Planetary(
+            "pg",
+            gamma=gamma,
+            J_sun=J_member["sun"],
+            J_carrier=J_member["carrier"],
+            J_ring=J_member["ring"],
+        )
+    )
     t.add(Ground("gnd"))
     for e in down_:
         t.add(e.block())
@@ -338,16 +375,26 @@ def test_planetary_with_a_locked_member_is_a_fixed_ratio(members, gamma, Jm, bm,
     out, _ = chain_ratios(down_)
     rho_O = math.prod(e.ratio for e in down_ if e.kind == "gear")
     rho_I = q * rho_O
-    M = ((val(Jm) + val(J_member[inp])) * rho_I**2 + val(J_member[outp]) * rho_O**2
-         + sum(val(e.J) * out[e.name] ** 2 for e in down_) + wheel.rotational)
+    M = (
+        (val(Jm) + val(J_member[inp])) * rho_I**2
+        + val(J_member[outp]) * rho_O**2
+        + sum(val(e.J) * out[e.name] ** 2 for e in down_)
+        + wheel.rotational
+    )
     D = val(bm) * rho_I**2 + sum(val(e.b) * out[e.name] ** 2 for e in down_) + val(wheel.b)
     assert nm.mass_matrix[0, 0] == pytest.approx(M, rel=RTOL)
     assert nm.A[0, 0] == pytest.approx(-D / M, rel=RTOL, abs=1e-15)
     assert nm.B[0, 0] == pytest.approx(rho_I / M, rel=RTOL)
     assert nm.H[0, 0] == pytest.approx(-wheel.radius / M, rel=RTOL)
     assert nm.speed_ratio("top") == pytest.approx(rho_I, rel=RTOL)
-    rows = {m: float(model.port_rows[f"pg.{m}"].subs(
-        {model.symbols[k]: v for k, v in nm.parameters.items()})[0]) for m in WILLIS}
+    rows = {
+        m: float(
+            model.port_rows[f"pg.{m}"].subs(
+                {model.symbols[k]: v for k, v in nm.parameters.items()}
+            )[0]
+        )
+        for m in WILLIS
+    }
     assert rows[lock] == 0
     assert rows[inp] == pytest.approx(rho_I, rel=RTOL)
     assert rows[outp] == pytest.approx(rho_O, rel=RTOL)
@@ -370,8 +417,10 @@ def test_planetary_with_a_locked_member_is_a_fixed_ratio(members, gamma, Jm, bm,
 def test_planetary_sign_conventions_on_the_thesis_cases():
     """Explicit anchors of the convention: ring locked sun->carrier = 1+gamma, carrier locked
     w_sun = -gamma w_ring."""
-    for lock, inp, outp, expected in (("ring", "sun", "carrier", 1 + 2.5),
-                                      ("carrier", "sun", "ring", -2.5)):
+    for lock, inp, outp, expected in (
+        ("ring", "sun", "carrier", 1 + 2.5),
+        ("carrier", "sun", "ring", -2.5),
+    ):
         t = Topology("pg")
         t.add(Mover("top", J=0.1))
         t.add(Planetary("pg", gamma=2.5))
@@ -388,6 +437,7 @@ def test_planetary_sign_conventions_on_the_thesis_cases():
 # 4. clutches
 # ---------------------------------------------------------------------------------------------
 
+
 @fast(30)
 @given(chain=flexible_chains(max_flex=1, max_rigid=5), wheel=wheels, data=st.data())
 def test_engaged_clutch_equals_rigid_shaft(chain, wheel, data):
@@ -395,7 +445,8 @@ def test_engaged_clutch_equals_rigid_shaft(chain, wheel, data):
     with_clutch = chain[:pos] + [El("clutch", name="cl")] + chain[pos:]
     with_shaft = chain[:pos] + [El("shaft", name="cl")] + chain[pos:]
     mc = build_chain(with_clutch, wheel).compile(
-        {"cl": data.draw(st.sampled_from(["engaged", "closed", True]), label="mode")})
+        {"cl": data.draw(st.sampled_from(["engaged", "closed", True]), label="mode")}
+    )
     ms = build_chain(with_shaft, wheel).compile()
     assert mc.states == ms.states and mc.inputs == ms.inputs
     assert mc.parameters.keys() == ms.parameters.keys()
@@ -404,9 +455,13 @@ def test_engaged_clutch_equals_rigid_shaft(chain, wheel, data):
 
 
 @fast(30)
-@given(upper=st.lists(rigid_element(kinds=("gear", "shaft", "mover")), max_size=3),
-       lower=st.lists(rigid_element(kinds=("gear", "shaft", "mover")), max_size=4),
-       top_J=num(0.01, 1.0), top_b=opt(0.0, 0.5), wheel=wheels)
+@given(
+    upper=st.lists(rigid_element(kinds=("gear", "shaft", "mover")), max_size=3),
+    lower=st.lists(rigid_element(kinds=("gear", "shaft", "mover")), max_size=4),
+    top_J=num(0.01, 1.0),
+    top_b=opt(0.0, 0.5),
+    wheel=wheels,
+)
 def test_open_clutch_splits_off_the_upstream_group(upper, lower, top_J, top_b, wheel):
     top = El("mover", name="top", J=top_J, b=top_b)
     upper = [dataclasses.replace(e, name=f"u{k}") for k, e in enumerate(upper)]
@@ -451,16 +506,17 @@ def test_open_clutch_splits_off_the_upstream_group(upper, lower, top_J, top_b, w
 # 5. power balance along trajectories
 # ---------------------------------------------------------------------------------------------
 
+
 @dataclasses.dataclass
 class EnergyBook:
     """Stored energy and supplied power built from the block description (not from the
     compiler's matrices): inertia and friction sites on speed variables, mover torques,
     springs with their two ends, the vehicle mass on the wheel."""
 
-    inertia: list          # (var, J)
-    friction: list         # (var, b)
-    movers: list           # mover names (their torque acts on their own speed)
-    springs: list          # (name, k, c): twist = angle(name.in) - angle(name)
+    inertia: list  # (var, J)
+    friction: list  # (var, b)
+    movers: list  # mover names (their torque acts on their own speed)
+    springs: list  # (name, k, c): twist = angle(name.in) - angle(name)
     wheel: WheelSpec
 
     @classmethod
@@ -495,8 +551,9 @@ class EnergyBook:
         self.d = d
         self.rows = row
         wh = row("wh")
-        self.QM = sum((J * np.outer(row(v), row(v)) for v, J in self.inertia),
-                      np.zeros((d, d))) + self.wheel.mass * self.wheel.radius**2 * np.outer(wh, wh)
+        self.QM = sum(
+            (J * np.outer(row(v), row(v)) for v, J in self.inertia), np.zeros((d, d))
+        ) + self.wheel.mass * self.wheel.radius**2 * np.outer(wh, wh)
         self.QD = sum((b * np.outer(row(v), row(v)) for v, b in self.friction), np.zeros((d, d)))
         self.Gm = np.array([row(m) for m in self.movers]).reshape(len(self.movers), d)
         self.road = self.wheel.radius * wh
@@ -504,27 +561,29 @@ class EnergyBook:
         self.k = np.array([k for _, k, _ in self.springs])
         self.c = np.array([c for _, _, c in self.springs])
         self.E = np.array([row(f"{n}.in") - row(n) for n, _, _ in self.springs]).reshape(
-            len(self.springs), d)
+            len(self.springs), d
+        )
         return self
 
     def energy(self, x):
-        q, th = x[:self.d], x[self.tw]
+        q, th = x[: self.d], x[self.tw]
         return 0.5 * q @ self.QM @ q + 0.5 * self.k @ th**2
 
     def power(self, x, u, F):
         """Mover power minus friction, shaft-damping and road-load power."""
-        q = x[:self.d]
+        q = x[: self.d]
         rate = self.E @ q
         return u @ (self.Gm @ q) - q @ self.QD @ q - self.c @ rate**2 - F * (self.road @ q)
 
     def power_terms(self, x, u, F):
-        q = x[:self.d]
+        q = x[: self.d]
         rate = self.E @ q
-        return np.concatenate([u * (self.Gm @ q), [q @ self.QD @ q], self.c * rate**2,
-                               [F * (self.road @ q)]])
+        return np.concatenate(
+            [u * (self.Gm @ q), [q @ self.QD @ q], self.c * rate**2, [F * (self.road @ q)]]
+        )
 
     def denergy(self, x, xdot):
-        q, qd, th, thd = x[:self.d], xdot[:self.d], x[self.tw], xdot[self.tw]
+        q, qd, th, thd = x[: self.d], xdot[: self.d], x[self.tw], xdot[self.tw]
         return q @ self.QM @ qd + self.k @ (th * thd)
 
 
@@ -542,7 +601,7 @@ def check_power_balance(model, nm, book, seed, T=0.2):
     for _ in range(3):
         x, u, F = draw_state(), rng.uniform(-150, 150, len(model.inputs)), rng.uniform(-1500, 1500)
         xdot = nm.derivative(x, u, F)
-        np.testing.assert_allclose(xdot[book.tw], book.E @ x[:book.d], rtol=1e-9, atol=1e-9)
+        np.testing.assert_allclose(xdot[book.tw], book.E @ x[: book.d], rtol=1e-9, atol=1e-9)
         # instantaneous balance dE/dt = P
         scale = np.abs(book.power_terms(x, u, F)).sum() + 1e-9
         assert abs(book.denergy(x, xdot) - book.power(x, u, F)) <= 1e-8 * scale
@@ -556,8 +615,9 @@ def check_power_balance(model, nm, book, seed, T=0.2):
         return np.append(nm.A @ x + bu, book.power(x, u, F))
 
     t_eval = np.linspace(0.0, T, 5)
-    sol = solve_ivp(rhs, (0.0, T), np.append(x0, 0.0), method="DOP853", rtol=1e-11,
-                    atol=1e-10, t_eval=t_eval)
+    sol = solve_ivp(
+        rhs, (0.0, T), np.append(x0, 0.0), method="DOP853", rtol=1e-11, atol=1e-10, t_eval=t_eval
+    )
     assert sol.success, sol.message
     E0 = book.energy(x0)
     for k in range(len(t_eval)):
@@ -576,8 +636,9 @@ def check_kinematics(model, nm, pairs, gears, planetary_gamma=None):
     for a, b in pairs:
         np.testing.assert_allclose(row(a), row(b), rtol=1e-12, atol=1e-12)
     for g in gears:
-        np.testing.assert_allclose(row(f"{g.name}.in"), g.ratio * row(g.name), rtol=1e-12,
-                                   atol=1e-12)
+        np.testing.assert_allclose(
+            row(f"{g.name}.in"), g.ratio * row(g.name), rtol=1e-12, atol=1e-12
+        )
     if planetary_gamma is not None:
         g = planetary_gamma
         res = row("pg.sun") + g * row("pg.ring") - (1 + g) * row("pg.carrier")
@@ -593,8 +654,9 @@ def two_mover_chains(draw):
     if draw(st.booleans()):
         pos = draw(st.integers(1, len(chain)))
         return chain[:pos] + [mb] + chain[pos:], None
-    gear = El("gear", name="gs", ratio=draw(num(0.3, 4.0)), J=draw(opt(0.01, 0.3)),
-              b=draw(opt(0.0, 0.2)))
+    gear = El(
+        "gear", name="gs", ratio=draw(num(0.3, 4.0)), J=draw(opt(0.01, 0.3)), b=draw(opt(0.0, 0.2))
+    )
     target = draw(st.sampled_from([e.name for e in chain[1:]] + ["wh"]))
     return chain, (mb, gear, target)
 
@@ -636,16 +698,21 @@ def planetary_topology(members, flex, v):
     """top -> ga [-> fa] -> pg.<a>;  mb -> pg.<b>;  pg.<c> -> gc -> wh, every parameter given."""
     a, b, c = members
     t = Topology("pg_power")
-    els = [El("mover", "top", J=v["J_top"], b=v["b_top"]),
-           El("gear", "ga", ratio=v["i_ga"], J=v["J_ga"], b=v["b_ga"])]
+    els = [
+        El("mover", "top", J=v["J_top"], b=v["b_top"]),
+        El("gear", "ga", ratio=v["i_ga"], J=v["J_ga"], b=v["b_ga"]),
+    ]
     if flex:
         els.append(El("flex", "fa", k=v["k_fa"], c=v["c_fa"], J=v["J_fa"], b=v["b_fa"]))
     mb = El("mover", "mb", J=v["J_mb"], b=v["b_mb"])
     gc = El("gear", "gc", ratio=v["i_gc"], J=v["J_gc"], b=v["b_gc"])
     for e in [*els, mb, gc]:
         t.add(e.block())
-    t.add(Planetary("pg", gamma=v["gamma"], J_sun=v["J_sun"], J_carrier=v["J_carrier"],
-                    J_ring=v["J_ring"]))
+    t.add(
+        Planetary(
+            "pg", gamma=v["gamma"], J_sun=v["J_sun"], J_carrier=v["J_carrier"], J_ring=v["J_ring"]
+        )
+    )
     t.add(v["wheel"].block())
     t.chain(*[e.name for e in els], f"pg.{a}")
     t.connect("mb", f"pg.{b}")
@@ -655,26 +722,53 @@ def planetary_topology(members, flex, v):
     return t, [*els, mb, gc], pairs
 
 
-planetary_values = st.fixed_dictionaries({
-    "J_top": num(0.05, 1.0), "b_top": num(0.0, 0.3), "i_ga": num(0.3, 4.0),
-    "J_ga": num(0.0, 0.3), "b_ga": num(0.0, 0.2), "k_fa": num(200.0, 3000.0),
-    "c_fa": num(0.0, 10.0), "J_fa": num(0.05, 0.5), "b_fa": num(0.0, 0.2),
-    "J_mb": num(0.01, 0.5), "b_mb": num(0.0, 0.2), "i_gc": num(0.3, 5.0), "J_gc": num(0.0, 0.3),
-    "b_gc": num(0.0, 0.2), "gamma": num(1.2, 4.0), "J_sun": num(0.0, 0.1),
-    "J_carrier": num(0.0, 0.1), "J_ring": num(0.0, 0.1),
-    "wheel": st.builds(WheelSpec, radius=num(0.2, 0.4), mass=num(800.0, 2500.0),
-                       J=num(0.1, 2.0), b=num(0.0, 1.0))})
+planetary_values = st.fixed_dictionaries(
+    {
+        "J_top": num(0.05, 1.0),
+        "b_top": num(0.0, 0.3),
+        "i_ga": num(0.3, 4.0),
+        "J_ga": num(0.0, 0.3),
+        "b_ga": num(0.0, 0.2),
+        "k_fa": num(200.0, 3000.0),
+        "c_fa": num(0.0, 10.0),
+        "J_fa": num(0.05, 0.5),
+        "b_fa": num(0.0, 0.2),
+        "J_mb": num(0.01, 0.5),
+        "b_mb": num(0.0, 0.2),
+        "i_gc": num(0.3, 5.0),
+        "J_gc": num(0.0, 0.3),
+        "b_gc": num(0.0, 0.2),
+        "gamma": num(1.2, 4.0),
+        "J_sun": num(0.0, 0.1),
+        "J_carrier": num(0.0, 0.1),
+        "J_ring": num(0.0, 0.1),
+        "wheel": st.builds(
+            WheelSpec,
+            radius=num(0.2, 0.4),
+            mass=num(800.0, 2500.0),
+            J=num(0.1, 2.0),
+            b=num(0.0, 1.0),
+        ),
+    }
+)
 
 
 #: Each member takes each role once (upstream chain, second mover, wheel side); the symbolic
 #: compile of a planetary model takes ~0.5 s, so the structures are few and cached.
-PLANETARY_ROLES = (("carrier", "sun", "ring"), ("sun", "ring", "carrier"),
-                   ("ring", "carrier", "sun"))
+PLANETARY_ROLES = (
+    ("carrier", "sun", "ring"),
+    ("sun", "ring", "carrier"),
+    ("ring", "carrier", "sun"),
+)
 
 
 @fast(15)
-@given(members=st.sampled_from(PLANETARY_ROLES), flex=st.booleans(),
-       v=planetary_values, seed=st.integers(0, 2**32 - 1))
+@given(
+    members=st.sampled_from(PLANETARY_ROLES),
+    flex=st.booleans(),
+    v=planetary_values,
+    seed=st.integers(0, 2**32 - 1),
+)
 def test_power_balance_planetary_with_member_inertias(members, flex, v, seed):
     t, elements, pairs = planetary_topology(members, flex, v)
     # compile once per structure (slow symbolic inverse); evaluate at the drawn values
@@ -686,14 +780,16 @@ def test_power_balance_planetary_with_member_inertias(members, flex, v, seed):
     nm = model.numeric(params)
     assert len(model.states) == 2 + 2 * flex
     check_kinematics(model, nm, pairs, [e for e in elements if e.kind == "gear"], v["gamma"])
-    book = EnergyBook.of(elements, v["wheel"], {"sun": v["J_sun"], "carrier": v["J_carrier"],
-                                                "ring": v["J_ring"]})
+    book = EnergyBook.of(
+        elements, v["wheel"], {"sun": v["J_sun"], "carrier": v["J_carrier"], "ring": v["J_ring"]}
+    )
     check_power_balance(model, nm, book, seed)
 
 
 # ---------------------------------------------------------------------------------------------
 # 6. declaration order and dangling inertia-free shafts do not matter
 # ---------------------------------------------------------------------------------------------
+
 
 def frequency_response(nm, inputs, rows, s):
     """rows @ (sI - A)^-1 [B (columns in ``inputs`` order), H] at complex frequency s."""
@@ -715,17 +811,27 @@ def test_declaration_order_and_dangling_shaft_do_not_change_the_model(chain, whe
             extra_conns = (("dg", data.draw(st.sampled_from([e.name for e in chain] + ["wh"]))),)
     n_blocks, n_conns = len(chain) + 1 + len(extra), len(chain) + len(extra_conns)
     # reversed declaration (wheel first, gears bottom-up) exercises the union-find ratios most
-    add_order = data.draw(st.one_of(st.just(list(range(n_blocks))[::-1]),
-                                    st.permutations(range(n_blocks))), label="declaration order")
-    conn_order = data.draw(st.one_of(st.just(list(range(n_conns))[::-1]),
-                                     st.permutations(range(n_conns))), label="connection order")
-    other = build_chain(chain, wheel, add_order=add_order, conn_order=conn_order, extra=extra,
-                        extra_conns=extra_conns).compile()
+    add_order = data.draw(
+        st.one_of(st.just(list(range(n_blocks))[::-1]), st.permutations(range(n_blocks))),
+        label="declaration order",
+    )
+    conn_order = data.draw(
+        st.one_of(st.just(list(range(n_conns))[::-1]), st.permutations(range(n_conns))),
+        label="connection order",
+    )
+    other = build_chain(
+        chain,
+        wheel,
+        add_order=add_order,
+        conn_order=conn_order,
+        extra=extra,
+        extra_conns=extra_conns,
+    ).compile()
     assert sorted(other.inputs) == sorted(base.inputs)
     assert len(other.states) == len(base.states)
     nb, no = base.numeric(), other.numeric()
 
-    if sorted(base.states) == sorted(other.states):   # same coordinates: compare entrywise
+    if sorted(base.states) == sorted(other.states):  # same coordinates: compare entrywise
         p = [other.states.index(s) for s in base.states]
         q = [other.inputs.index(u) for u in base.inputs]
         np.testing.assert_allclose(no.A[np.ix_(p, p)], nb.A, rtol=1e-9, atol=1e-12)
@@ -743,14 +849,18 @@ def test_declaration_order_and_dangling_shaft_do_not_change_the_model(chain, whe
     rows_o = np.array([no.C[0]] + [pad(no.speed_map[n], len(other.states)) for n in names])
     assert d_b == d_o
     for s in (0.7j, 3.0 + 5.0j, 40.0j):
-        np.testing.assert_allclose(frequency_response(no, base.inputs, rows_o, s),
-                                   frequency_response(nb, base.inputs, rows_b, s),
-                                   rtol=1e-8, atol=1e-14)
+        np.testing.assert_allclose(
+            frequency_response(no, base.inputs, rows_o, s),
+            frequency_response(nb, base.inputs, rows_b, s),
+            rtol=1e-8,
+            atol=1e-14,
+        )
 
 
 # ---------------------------------------------------------------------------------------------
 # 7. output rows are the independent speed ratios
 # ---------------------------------------------------------------------------------------------
+
 
 def state_var(state):
     var = state[2:]
@@ -764,8 +874,7 @@ def test_output_rows_are_the_speed_ratios(chain, wheel, data):
     ports = [e.in_var for e in chain if e.kind in ("gear", "flex")]
     twists = [f"dtheta_{e.name}" for e in chain if e.kind == "flex"]
     model = build_chain(chain, wheel).compile(outputs=names + ports + twists)
-    assert model.outputs == ("v_veh", *[f"w_{v.replace('.', '_')}" for v in names + ports],
-                             *twists)
+    assert model.outputs == ("v_veh", *[f"w_{v.replace('.', '_')}" for v in names + ports], *twists)
     nm = model.numeric()
     d, n = nm.mass_matrix.shape[0], len(model.states)
     seg = segments(chain)
@@ -797,6 +906,7 @@ def test_output_rows_are_the_speed_ratios(chain, wheel, data):
 # library bugs found while writing these properties
 # ---------------------------------------------------------------------------------------------
 
+
 def test_parameter_names_of_different_blocks_do_not_collide():
     """A block named 'sun_pg' would own J_sun_pg, the sun inertia of planetary 'pg'."""
     t = Topology("collision")
@@ -807,8 +917,11 @@ def test_parameter_names_of_different_blocks_do_not_collide():
     t.connect("sun_pg", "pg.sun")
     t.connect("pg.ring", "gnd")
     t.connect("pg.carrier", "wh")
-    with pytest.raises(TopologyError, match=r"parameter 'J_sun_pg' would belong to both "
-                                            r"mover 'sun_pg' and planetary 'pg'"):
+    with pytest.raises(
+        TopologyError,
+        match=r"parameter 'J_sun_pg' would belong to both "
+        r"mover 'sun_pg' and planetary 'pg'",
+    ):
         t.compile()
 
 
@@ -835,7 +948,7 @@ def test_explicit_zero_inertia_is_reported_by_name():
     t.chain("m1", "cl", "wh")
     with pytest.raises(TopologyError, match=r"degree of freedom without inertia: w_m1"):
         t.compile({"cl": "open"})
-    model = t.compile()          # engaged: the wheel carries the mover, fine
+    model = t.compile()  # engaged: the wheel carries the mover, fine
     with pytest.raises(ParameterError, match=r"without inertia|non-finite"):
         _open = Topology("massless2")
         _open.add(Mover("m1", J=1.0))

@@ -32,7 +32,8 @@ KINDS = list(BLOCK_KINDS)
 def test_docs_reference_is_up_to_date():
     text = (ROOT / "docs" / "reference.md").read_text(encoding="utf-8")
     assert text == reference_markdown(), (
-        "docs/reference.md is stale: python -m drivelines.model.reference > docs/reference.md")
+        "docs/reference.md is stale: python -m drivelines.model.reference > docs/reference.md"
+    )
 
 
 @pytest.mark.parametrize("kind", KINDS)
@@ -51,18 +52,18 @@ def test_documented_keys_equal_accepted_keys(kind):
 def test_every_documented_key_is_accepted(kind):
     cls = BLOCK_KINDS[kind]
     example = tomllib.loads(KIND_EXAMPLES[kind])["blocks"]
-    (name, table), = example.items()
+    ((name, table),) = example.items()
     assert table["kind"] == kind
     # the example shows every key of the kind
     assert set(table) - {"kind"} == set(cls.fields)
     kwargs = {k: tuple(v) if isinstance(v, list) else v for k, v in table.items() if k != "kind"}
-    block = cls(name, **kwargs)                     # the DSL accepts every documented key
+    block = cls(name, **kwargs)  # the DSL accepts every documented key
     assert block.problems() == []
     defaults = {f.name: f.default for f in dataclasses.fields(cls)}
     for key in documented_keys(cls):
         assert getattr(block, key) == kwargs.get(key, defaults.get(key))
     loaded = topology_from_mapping(tomllib.loads(minimal_topology(kind))).blocks[name]
-    assert loaded == block                          # and so does TOML, to the same block
+    assert loaded == block  # and so does TOML, to the same block
 
 
 @pytest.mark.parametrize("kind", KINDS)
@@ -111,9 +112,11 @@ def test_parse_parameters_numpydoc():
     x : int
         Not a parameter.
     """
-    assert parse_parameters(doc) == {"a": ("float, optional", "Two numbers [m], on two lines."),
-                                     "b": ("float, optional", "Two numbers [m], on two lines."),
-                                     "c": ("str", "A name.")}
+    assert parse_parameters(doc) == {
+        "a": ("float, optional", "Two numbers [m], on two lines."),
+        "b": ("float, optional", "Two numbers [m], on two lines."),
+        "c": ("str", "A name."),
+    }
     assert parse_parameters("No sections.") == {}
 
 

@@ -26,9 +26,9 @@ def test_zoh_matches_control_forced_response_on_a_step(flexible):
     t = np.linspace(0.0, 3.0, 3001)
     res = flexible.simulate(t, 150.0 * np.ones_like(t), l=200.0)
     sys_c = flexible.to_control()
-    ref = control.forced_response(sys_c, t, U=np.vstack([150.0 * np.ones_like(t),
-                                                          200.0 * np.ones_like(t)]),
-                                  return_x=True)
+    ref = control.forced_response(
+        sys_c, t, U=np.vstack([150.0 * np.ones_like(t), 200.0 * np.ones_like(t)]), return_x=True
+    )
     scale = np.abs(ref.states).max(axis=1)
     assert np.allclose(res.x.T, ref.states, rtol=0, atol=1e-9 * scale.max())
     assert np.allclose(res.y[:, 0], ref.outputs, rtol=1e-9, atol=1e-12)
@@ -43,7 +43,7 @@ def test_zoh_matches_control_forced_response_on_a_step(flexible):
 
 
 def test_zoh_and_ode_match_an_independent_solve_ivp(flexible):
-    t = np.linspace(0.0, 2.0, 801)          # the step at 0.5 s falls on a sample
+    t = np.linspace(0.0, 2.0, 801)  # the step at 0.5 s falls on a sample
     u = step(t, 0.5)
     nm = flexible.numeric()
     x0 = np.array([10.0, 10.0 / 3.87, 0.0])
@@ -51,10 +51,26 @@ def test_zoh_and_ode_match_an_independent_solve_ivp(flexible):
     def rhs(_, x, torque):
         return nm.A @ x + nm.B[:, 0] * torque
 
-    first = solve_ivp(rhs, (0.0, 0.5), x0, args=(0.0,), method="DOP853", rtol=1e-12,
-                      atol=1e-14, t_eval=t[t <= 0.5])
-    second = solve_ivp(rhs, (0.5, 2.0), first.y[:, -1], args=(150.0,), method="DOP853",
-                       rtol=1e-12, atol=1e-14, t_eval=t[t >= 0.5])
+    first = solve_ivp(
+        rhs,
+        (0.0, 0.5),
+        x0,
+        args=(0.0,),
+        method="DOP853",
+        rtol=1e-12,
+        atol=1e-14,
+        t_eval=t[t <= 0.5],
+    )
+    second = solve_ivp(
+        rhs,
+        (0.5, 2.0),
+        first.y[:, -1],
+        args=(150.0,),
+        method="DOP853",
+        rtol=1e-12,
+        atol=1e-14,
+        t_eval=t[t >= 0.5],
+    )
     ref = np.hstack([first.y, second.y[:, 1:]]).T
     scale = np.abs(ref).max(axis=0)
     zoh = flexible.simulate(t, u, x0=x0)
@@ -66,8 +82,8 @@ def test_zoh_and_ode_match_an_independent_solve_ivp(flexible):
 
 def test_callable_inputs_equal_sampled_arrays(flexible):
     t = np.linspace(0.0, 1.0, 201)
-    u_fun = lambda tt: 100.0 * np.sin(5 * tt)       # noqa: E731
-    l_fun = lambda tt: 50.0 * tt                    # noqa: E731
+    u_fun = lambda tt: 100.0 * np.sin(5 * tt)  # noqa: E731
+    l_fun = lambda tt: 50.0 * tt  # noqa: E731
     a = flexible.simulate(t, u_fun, l_fun)
     b = flexible.simulate(t, 100.0 * np.sin(5 * t)[:, None], 50.0 * t)
     assert np.array_equal(a.x, b.x)
@@ -86,8 +102,10 @@ def test_energy_balance_undamped(flexible):
     res = flexible.simulate(t, torque, force, params=params)
     d = nm.mass_matrix.shape[0]
     q, theta = res.x[:, :d], res.x[:, d:]
-    energy = 0.5 * np.einsum("ti,ij,tj->t", q, nm.mass_matrix, q) \
+    energy = (
+        0.5 * np.einsum("ti,ij,tj->t", q, nm.mass_matrix, q)
         + 0.5 * nm.parameters["k_ds"] * theta[:, 0] ** 2
+    )
     power = torque * q @ nm.input_matrix[:, 0] + force * q @ nm.road_vector[:, 0]
     work = simpson(power, x=t)
     assert energy[-1] > 100.0
@@ -97,7 +115,7 @@ def test_energy_balance_undamped(flexible):
 
 
 def test_step_steady_state_equals_dc_gain(flexible):
-    t = np.linspace(0.0, 2e4, 2001)                     # many slow-pole time constants (724 s)
+    t = np.linspace(0.0, 2e4, 2001)  # many slow-pole time constants (724 s)
     res = flexible.simulate(t, 20.0, 100.0)
     nm = flexible.numeric()
     x_ss = -np.linalg.solve(nm.A, nm.B[:, 0] * 20.0 + nm.H[:, 0] * 100.0)
@@ -128,25 +146,28 @@ def test_named_columns_speeds_and_json(flexible, tmp_path):
         res.speed("whl")
 
 
-@pytest.mark.parametrize(("kwargs", "match"), [
-    (dict(t=[0.0, 0.2, 0.1]), r"t must be strictly increasing; t\[2\] = 0.1 s follows"),
-    (dict(t=[0.0, 0.1, 0.1]), r"strictly increasing; t\[2\] = 0.1"),
-    (dict(t=[0.0]), "at least 2 times"),
-    (dict(t=[[0.0, 1.0]]), "1-D array"),
-    (dict(t=[0.0, float("nan")]), r"t\[1\] is nan"),
-    (dict(u=np.ones((3, 2))), r"u has shape \(3, 2\); expected \(3, 1\).*U_gm"),
-    (dict(u=[1.0, float("nan"), 1.0]), r"u\[1\] \(U_gm\) is nan at t = 0.1 s"),
-    (dict(u="abc"), "u must be numbers"),
-    (dict(u=lambda tt: [1.0, 2.0]), r"u\(t\) returned 2 value\(s\)"),
-    (dict(l=np.ones(4)), r"l has shape \(4,\); expected \(3, 1\)"),
-    (dict(l=[0.0, 0.0, float("inf")]), r"l\[2\] \(F_road\) is inf"),
-    (dict(x0=[1.0, 2.0]), r"x0 has shape \(2,\); expected \(3,\)"),
-    (dict(x0={"w_wx": 1.0}), "unknown state 'w_wx'.*did you mean 'w_wh'"),
-    (dict(x0=[0.0, float("nan"), 0.0]), r"x0 \(w_wh\) is nan"),
-    (dict(method="rk4"), "unknown method 'rk4'"),
-    (dict(rtol=0.0), "rtol must be > 0"),
-    (dict(params={"k_dz": 1.0}), "unknown parameter 'k_dz'"),
-])
+@pytest.mark.parametrize(
+    ("kwargs", "match"),
+    [
+        (dict(t=[0.0, 0.2, 0.1]), r"t must be strictly increasing; t\[2\] = 0.1 s follows"),
+        (dict(t=[0.0, 0.1, 0.1]), r"strictly increasing; t\[2\] = 0.1"),
+        (dict(t=[0.0]), "at least 2 times"),
+        (dict(t=[[0.0, 1.0]]), "1-D array"),
+        (dict(t=[0.0, float("nan")]), r"t\[1\] is nan"),
+        (dict(u=np.ones((3, 2))), r"u has shape \(3, 2\); expected \(3, 1\).*U_gm"),
+        (dict(u=[1.0, float("nan"), 1.0]), r"u\[1\] \(U_gm\) is nan at t = 0.1 s"),
+        (dict(u="abc"), "u must be numbers"),
+        (dict(u=lambda tt: [1.0, 2.0]), r"u\(t\) returned 2 value\(s\)"),
+        (dict(l=np.ones(4)), r"l has shape \(4,\); expected \(3, 1\)"),
+        (dict(l=[0.0, 0.0, float("inf")]), r"l\[2\] \(F_road\) is inf"),
+        (dict(x0=[1.0, 2.0]), r"x0 has shape \(2,\); expected \(3,\)"),
+        (dict(x0={"w_wx": 1.0}), "unknown state 'w_wx'.*did you mean 'w_wh'"),
+        (dict(x0=[0.0, float("nan"), 0.0]), r"x0 \(w_wh\) is nan"),
+        (dict(method="rk4"), "unknown method 'rk4'"),
+        (dict(rtol=0.0), "rtol must be > 0"),
+        (dict(params={"k_dz": 1.0}), "unknown parameter 'k_dz'"),
+    ],
+)
 def test_bad_input_names_what_is_wrong(flexible, kwargs, match):
     args = dict(t=[0.0, 0.1, 0.2], u=None)
     args.update(kwargs)

@@ -40,7 +40,7 @@ def reload(topo: Topology) -> Topology:
 def assert_same_topology(a: Topology, b: Topology) -> None:
     assert b.name == a.name and b.description == a.description
     assert b.blocks == a.blocks
-    assert list(b.blocks) == list(a.blocks)                 # order decides state order
+    assert list(b.blocks) == list(a.blocks)  # order decides state order
     assert b.connections == a.connections
     assert b.reductions == a.reductions
     assert b.modes == a.modes
@@ -52,11 +52,14 @@ def assert_same_model(a: Topology, b: Topology, mode=None, reduction=None) -> No
     assert (mb.states, mb.inputs, mb.outputs) == (ma.states, ma.inputs, ma.outputs)
     assert mb.parameters == ma.parameters
     for key in ("A", "B", "H", "C"):
-        assert getattr(mb, key) == getattr(ma, key), key          # identical expressions
+        assert getattr(mb, key) == getattr(ma, key), key  # identical expressions
     rng = np.random.default_rng(8)
     for _ in range(2):
-        params = {k: v * rng.uniform(0.5, 2.0) for k, v in ma.parameters.items()
-                  if k.startswith(("J", "b_", "m", "k_", "c_"))}
+        params = {
+            k: v * rng.uniform(0.5, 2.0)
+            for k, v in ma.parameters.items()
+            if k.startswith(("J", "b_", "m", "k_", "c_"))
+        }
         na, nb = ma.numeric(params), mb.numeric(params)
         for key in ("A", "B", "H", "C"):
             np.testing.assert_array_equal(getattr(nb, key), getattr(na, key))
@@ -99,17 +102,21 @@ def test_round_trip_named_modes_and_reduction(tmp_path):
 def test_only_given_keys_are_written():
     text = templates.generic().to_toml()
     data = tomllib.loads(text)
-    assert data["blocks"]["cl"] == {"kind": "clutch"}              # engaged = true is default
+    assert data["blocks"]["cl"] == {"kind": "clutch"}  # engaged = true is default
     assert data["blocks"]["ps"] == {"kind": "shaft"}
-    assert data["blocks"]["tr"] == {"kind": "transmission", "ratios": [3.5, 2.1, 1.4, 1.0, 0.8],
-                                    "J": 0.05, "b": 0.001}
+    assert data["blocks"]["tr"] == {
+        "kind": "transmission",
+        "ratios": [3.5, 2.1, 1.4, 1.0, 0.8],
+        "J": 0.05,
+        "b": 0.001,
+    }
     assert data["prefer"] == ["tr"]
     assert [c["from"] for c in data["connect"]] == ["gm", "cl", "tr", "ps", "fd", "ds"]
 
 
 def test_unwritable_value_is_reported():
     t = Topology("bad")
-    t.add(Mover("mot", J=object()))    # invalid, but to_toml must say what it cannot write
+    t.add(Mover("mot", J=object()))  # invalid, but to_toml must say what it cannot write
     with pytest.raises(ParameterError, match=r"mover 'mot'.J: cannot write"):
         t.to_toml()
 
@@ -124,12 +131,20 @@ pos = st.floats(min_value=1e-6, max_value=1e6, allow_nan=False, allow_infinity=F
 
 
 @settings(max_examples=40, deadline=None)
-@given(description=text_st, J=pos, ratio=pos, k=pos, ratios=st.lists(pos, min_size=1, max_size=6),
-       engaged=st.booleans(), role=st.sampled_from(["generic", "engine", "motor", "generator"]),
-       mode_name=st.from_regex(r"[a-z][a-z0-9_]{0,8}", fullmatch=True))
-def test_random_dsl_topologies_round_trip(description, J, ratio, k, ratios, engaged, role,
-                                          mode_name):
-    t = Topology("rand \"q\" \\", description)
+@given(
+    description=text_st,
+    J=pos,
+    ratio=pos,
+    k=pos,
+    ratios=st.lists(pos, min_size=1, max_size=6),
+    engaged=st.booleans(),
+    role=st.sampled_from(["generic", "engine", "motor", "generator"]),
+    mode_name=st.from_regex(r"[a-z][a-z0-9_]{0,8}", fullmatch=True),
+)
+def test_random_dsl_topologies_round_trip(
+    description, J, ratio, k, ratios, engaged, role, mode_name
+):
+    t = Topology('rand "q" \\', description)
     t.add(Mover("mot", J=J, role=role))
     t.add(Clutch("cl", engaged=engaged))
     t.add(Transmission("tr", ratios=tuple(ratios), gear=len(ratios)))

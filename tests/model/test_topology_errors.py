@@ -43,8 +43,11 @@ def test_unknown_port_suggests_close_match():
     for b in (Mover("gen", J=0.1), Mover("mot", J=0.1), Planetary("pg", gamma=2.6), wheel()):
         t.add(b)
     t.connect("gen", "pg.sunn").connect("pg.ring", "mot").connect("mot", "wh")
-    with pytest.raises(TopologyError, match=r"planetary 'pg' has no port 'sunn' "
-                                            r"\(did you mean 'sun'\?"):
+    with pytest.raises(
+        TopologyError,
+        match=r"planetary 'pg' has no port 'sunn' "
+        r"\(did you mean 'sun'\?",
+    ):
         t.compile()
 
 
@@ -57,30 +60,36 @@ def test_planetary_needs_a_port():
         t.compile()
 
 
-@pytest.mark.parametrize("block, pattern", [
-    (Gear("fd", ratio=-3.87), r"gear 'fd': ratio must be > 0, got -3.87"),
-    (Gear("fd", ratio=0.0), r"gear 'fd': ratio must be > 0, got 0"),
-    (Gear("fd"), r"gear 'fd': ratio is required"),
-    (Gear("fd", ratio="x"), r"gear 'fd': ratio must be a number, got 'x'"),
-    (Gear("fd", ratio=2.0, J=-0.2), r"gear 'fd': J must be >= 0, got -0.2"),
-    (Transmission("fd", ratios=(3.0, -1.0)), r"ratio of gear 2 must be > 0"),
-    (Transmission("fd", ratios=(3.0, 2.0), gear=3), r"gear must be an integer 1..2"),
-    (Transmission("fd", ratios=()), r"ratios must be a non-empty list"),
-    (Shaft("fd", k=-5.0), r"shaft 'fd': k must be > 0"),
-    (Shaft("fd", c=5.0), r"shaft 'fd': damping c given without stiffness k"),
-])
+@pytest.mark.parametrize(
+    "block, pattern",
+    [
+        (Gear("fd", ratio=-3.87), r"gear 'fd': ratio must be > 0, got -3.87"),
+        (Gear("fd", ratio=0.0), r"gear 'fd': ratio must be > 0, got 0"),
+        (Gear("fd"), r"gear 'fd': ratio is required"),
+        (Gear("fd", ratio="x"), r"gear 'fd': ratio must be a number, got 'x'"),
+        (Gear("fd", ratio=2.0, J=-0.2), r"gear 'fd': J must be >= 0, got -0.2"),
+        (Transmission("fd", ratios=(3.0, -1.0)), r"ratio of gear 2 must be > 0"),
+        (Transmission("fd", ratios=(3.0, 2.0), gear=3), r"gear must be an integer 1..2"),
+        (Transmission("fd", ratios=()), r"ratios must be a non-empty list"),
+        (Shaft("fd", k=-5.0), r"shaft 'fd': k must be > 0"),
+        (Shaft("fd", c=5.0), r"shaft 'fd': damping c given without stiffness k"),
+    ],
+)
 def test_bad_block_values(block, pattern):
     t = chain(Mover("mot", J=0.2), block, wheel())
     with pytest.raises(TopologyError, match=pattern):
         t.compile()
 
 
-@pytest.mark.parametrize("kwargs, pattern", [
-    (dict(radius=-0.3, mass=1200), r"wheel 'wh': radius must be > 0, got -0.3"),
-    (dict(radius=0.0, mass=1200), r"wheel 'wh': radius must be > 0, got 0"),
-    (dict(radius=0.3, mass=0), r"wheel 'wh': mass must be > 0"),
-    (dict(radius=0.3, mass=1200, J=-1), r"wheel 'wh': J must be >= 0, got -1"),
-])
+@pytest.mark.parametrize(
+    "kwargs, pattern",
+    [
+        (dict(radius=-0.3, mass=1200), r"wheel 'wh': radius must be > 0, got -0.3"),
+        (dict(radius=0.0, mass=1200), r"wheel 'wh': radius must be > 0, got 0"),
+        (dict(radius=0.3, mass=0), r"wheel 'wh': mass must be > 0"),
+        (dict(radius=0.3, mass=1200, J=-1), r"wheel 'wh': J must be >= 0, got -1"),
+    ],
+)
 def test_bad_wheel(kwargs, pattern):
     with pytest.raises(TopologyError, match=pattern):
         chain(Mover("mot", J=0.2), Wheel("wh", **kwargs)).compile()
@@ -147,8 +156,11 @@ def test_planetary_with_one_member():
     for b in (Mover("mot", J=0.2), Planetary("pg", gamma=2.6), wheel()):
         t.add(b)
     t.connect("mot", "pg.sun").connect("mot", "wh")
-    with pytest.raises(TopologyError, match=r"planetary 'pg' needs at least two connected "
-                                            r"members \(sun, carrier, ring\), got sun"):
+    with pytest.raises(
+        TopologyError,
+        match=r"planetary 'pg' needs at least two connected "
+        r"members \(sun, carrier, ring\), got sun",
+    ):
         t.compile()
 
 
@@ -180,13 +192,21 @@ def test_unconnected_block_and_duplicate_name():
 
 
 def test_all_problems_reported_together():
-    t = chain(Mover("mot", J=-1), Gear("fd", ratio=-2), Wheel("wh", radius=-1, mass=1),
-              links=["mot", "fd", "whh"])
+    t = chain(
+        Mover("mot", J=-1),
+        Gear("fd", ratio=-2),
+        Wheel("wh", radius=-1, mass=1),
+        links=["mot", "fd", "whh"],
+    )
     with pytest.raises(TopologyError) as err:
         t.compile()
     text = str(err.value)
-    for expected in ("mover 'mot': J must be >= 0, got -1", "gear 'fd': ratio must be > 0",
-                     "wheel 'wh': radius must be > 0", "unknown block 'whh' (did you mean 'wh'?"):
+    for expected in (
+        "mover 'mot': J must be >= 0, got -1",
+        "gear 'fd': ratio must be > 0",
+        "wheel 'wh': radius must be > 0",
+        "unknown block 'whh' (did you mean 'wh'?",
+    ):
         assert expected in text
     assert text.startswith(f"{len(err.value.problems)} problems: ")
 
@@ -208,6 +228,7 @@ def test_self_connection():
 
 
 # -- modes and parameters ----------------------------------------------------------------------
+
 
 def test_bad_modes_listed_together_with_suggestion():
     with pytest.raises(TopologyError) as err:
@@ -232,12 +253,15 @@ def test_unknown_parameter_suggests():
         get("generic").compile().numeric({"J_gn": 1.0})
 
 
-@pytest.mark.parametrize("name, value, pattern", [
-    ("J_gm", -1, r"'J_gm': must be >= 0, got -1"),
-    ("i_fd", 0, r"'i_fd': must be > 0, got 0"),
-    ("m", "heavy", r"'m': must be a number, got 'heavy'"),
-    ("r_wh", float("nan"), r"'r_wh': must be finite"),
-])
+@pytest.mark.parametrize(
+    "name, value, pattern",
+    [
+        ("J_gm", -1, r"'J_gm': must be >= 0, got -1"),
+        ("i_fd", 0, r"'i_fd': must be > 0, got 0"),
+        ("m", "heavy", r"'m': must be a number, got 'heavy'"),
+        ("r_wh", float("nan"), r"'r_wh': must be finite"),
+    ],
+)
 def test_bad_parameter_values(name, value, pattern):
     with pytest.raises(ParameterError, match=pattern):
         get("generic").compile().numeric({name: value})
@@ -383,14 +407,20 @@ from tests._shared import run_cli  # noqa: E402
 
 def test_transmission_refuses_ratio_next_to_ratios():
     """It used to use 2.0 silently (``ratio`` is Gear's field, inherited)."""
-    with pytest.raises(BlockArgumentError, match=r"transmission 'tr': unknown keyword 'ratio' "
-                                                 r"\(a transmission takes ratios = \[\.\.\.\]"):
+    with pytest.raises(
+        BlockArgumentError,
+        match=r"transmission 'tr': unknown keyword 'ratio' "
+        r"\(a transmission takes ratios = \[\.\.\.\]",
+    ):
         Transmission("tr", ratio=3.0, ratios=(2.0,))
 
 
 def test_transmission_refuses_ratio_alone_naming_it():
-    with pytest.raises(TopologyError, match=r"transmission 'tr': unknown keyword 'ratio'.*"
-                                            r"did you mean 'ratios'\?"):
+    with pytest.raises(
+        TopologyError,
+        match=r"transmission 'tr': unknown keyword 'ratio'.*"
+        r"did you mean 'ratios'\?",
+    ):
         Transmission("tr", ratio=3.0)
 
 
@@ -409,13 +439,19 @@ def test_every_block_kind_checks_its_keywords(kind):
         cls("x", bogus=1)
 
 
-@pytest.mark.parametrize("call, pattern", [
-    (lambda: Gear("fd", 3.87), r"gear 'fd': only the name is positional, got 1 more \(3.87\); "
-                               r"give the others as keywords: ratio, J, b"),
-    (lambda: Transmission("tr", (3.0, 2.0)), r"transmission 'tr': only the name is positional"),
-    (lambda: Mover(), r"mover: missing the block name \(Mover\('name', \.\.\.\)\)"),
-    (lambda: Mover("a", name="b"), r"mover 'a': name given twice"),
-])
+@pytest.mark.parametrize(
+    "call, pattern",
+    [
+        (
+            lambda: Gear("fd", 3.87),
+            r"gear 'fd': only the name is positional, got 1 more \(3.87\); "
+            r"give the others as keywords: ratio, J, b",
+        ),
+        (lambda: Transmission("tr", (3.0, 2.0)), r"transmission 'tr': only the name is positional"),
+        (lambda: Mover(), r"mover: missing the block name \(Mover\('name', \.\.\.\)\)"),
+        (lambda: Mover("a", name="b"), r"mover 'a': name given twice"),
+    ],
+)
 def test_positional_misuse(call, pattern):
     with pytest.raises(BlockArgumentError, match=pattern):
         call()
@@ -432,7 +468,8 @@ def test_dsl_misspelt_port_is_the_only_problem():
         t.compile()
     assert err.value.problems == [
         "connections 'mot -> fd.inn', 'fd.inn -> wh': gear 'fd' has no port 'inn' "
-        "(did you mean 'in'? valid: in, out)"]
+        "(did you mean 'in'? valid: in, out)"
+    ]
 
 
 def test_dsl_unknown_block_reported_once_for_all_its_connections():
@@ -441,7 +478,8 @@ def test_dsl_unknown_block_reported_once_for_all_its_connections():
         t.compile()
     assert err.value.problems == [
         "connections 'mot -> fdd', 'fdd -> wh': unknown block 'fdd' (did you mean 'fd'? "
-        "valid: fd, mot, wh)"]
+        "valid: fd, mot, wh)"
+    ]
 
 
 def test_dsl_planetary_port_typo_has_no_follow_on():
@@ -451,16 +489,24 @@ def test_dsl_planetary_port_typo_has_no_follow_on():
     t.connect("gen", "pg.sunn").connect("pg.ring", "mot").connect("mot", "wh")
     with pytest.raises(TopologyError) as err:
         t.compile()
-    assert len(err.value.problems) == 1   # no "needs two members", no "gen not connected"
+    assert len(err.value.problems) == 1  # no "needs two members", no "gen not connected"
 
 
-@pytest.mark.parametrize("links, pattern", [
-    ([("mot", "fd"), ("fd", "wh"), ("mot", "fd")],
-     r"connection 'mot -> fd' repeats connection 'mot -> fd' \(both join mot.out and fd.in\)"),
-    ([("mot", "fd"), ("fd", "wh"), ("mot.out", "fd.in")], r"'mot.out -> fd.in' repeats"),
-    ([("mot", "fd"), ("fd", "wh"), ("fd.in", "mot.out")],
-     r"connection 'fd.in -> mot.out' reverses connection 'mot -> fd'"),
-])
+@pytest.mark.parametrize(
+    "links, pattern",
+    [
+        (
+            [("mot", "fd"), ("fd", "wh"), ("mot", "fd")],
+            r"connection 'mot -> fd' repeats connection 'mot -> fd' "
+            r"\(both join mot.out and fd.in\)",
+        ),
+        ([("mot", "fd"), ("fd", "wh"), ("mot.out", "fd.in")], r"'mot.out -> fd.in' repeats"),
+        (
+            [("mot", "fd"), ("fd", "wh"), ("fd.in", "mot.out")],
+            r"connection 'fd.in -> mot.out' reverses connection 'mot -> fd'",
+        ),
+    ],
+)
 def test_duplicated_connection_refused(links, pattern):
     t = Topology("t")
     for b in (Mover("mot", J=0.2), Gear("fd", ratio=3.0), wheel()):
@@ -474,35 +520,40 @@ def test_duplicated_connection_refused(links, pattern):
 
 def split(**pg):
     t = Topology("t")
-    for b in (Mover("gen", J=0.1), Mover("mot", J=0.1), Planetary("pg", gamma=2.6, **pg),
-              wheel()):
+    for b in (Mover("gen", J=0.1), Mover("mot", J=0.1), Planetary("pg", gamma=2.6, **pg), wheel()):
         t.add(b)
     t.connect("gen", "pg.sun").connect("pg.carrier", "mot").connect("mot", "wh")
     return t
 
 
 def test_planetary_with_free_massless_member_refused():
-    with pytest.raises(TopologyError, match=r"planetary 'pg': ring is free and massless.*"
-                                            r"connect pg.ring, ground it, or give J_ring > 0"):
+    with pytest.raises(
+        TopologyError,
+        match=r"planetary 'pg': ring is free and massless.*"
+        r"connect pg.ring, ground it, or give J_ring > 0",
+    ):
         split().compile()
     with pytest.raises(TopologyError, match=r"ring is free and massless"):
         split(J_ring=0.0).compile()
 
 
 def test_planetary_free_member_with_inertia_or_ground_is_fine():
-    assert split(J_ring=0.01).compile().states == ("w_gen", "w_wh")   # the ring couples them
+    assert split(J_ring=0.01).compile().states == ("w_gen", "w_wh")  # the ring couples them
     t = split()
     t.add(Ground("gnd"))
     t.connect("pg.ring", "gnd")
     model = t.compile()
     assert model.states == ("w_wh",)
-    assert model.numeric().speed_ratio("gen") == pytest.approx(3.6)   # sun = (1 + gamma) carrier
+    assert model.numeric().speed_ratio("gen") == pytest.approx(3.6)  # sun = (1 + gamma) carrier
 
 
 def test_decoupled_on_a_connected_mover_refused():
     t = chain(Mover("mot", J=0.2, decoupled=True), Clutch("cl"), wheel())
-    with pytest.raises(TopologyError, match=r"mover 'mot': decoupled = true, but it is "
-                                            r"connected to the wheel 'wh'; remove decoupled"):
+    with pytest.raises(
+        TopologyError,
+        match=r"mover 'mot': decoupled = true, but it is "
+        r"connected to the wheel 'wh'; remove decoupled",
+    ):
         t.compile()
 
 
@@ -510,9 +561,12 @@ def test_ground_on_the_wheel_path_names_the_connection():
     t = chain(Mover("mot", J=0.2), Gear("fd", ratio=3.0), wheel())
     t.add(Ground("gnd"))
     t.connect("fd", "gnd")
-    with pytest.raises(TopologyError, match=r"wheel 'wh' is held still by the ground: "
-                                            r"connection 'fd -> gnd' \(ground 'gnd'\) ties the "
-                                            r"rigidly linked blocks mot, fd, wh to the frame"):
+    with pytest.raises(
+        TopologyError,
+        match=r"wheel 'wh' is held still by the ground: "
+        r"connection 'fd -> gnd' \(ground 'gnd'\) ties the "
+        r"rigidly linked blocks mot, fd, wh to the frame",
+    ):
         t.compile()
 
 
@@ -531,19 +585,25 @@ def test_planetary_held_still_names_the_ground_connections():
         t.add(b)
     t.connect("pg.sun", "gnd").connect("pg.ring", "gnd")
     t.connect("mot", "pg.carrier").connect("mot", "wh")
-    with pytest.raises(TopologyError, match=r"through the ground connections 'pg.sun -> gnd', "
-                                            r"'pg.ring -> gnd'"):
+    with pytest.raises(
+        TopologyError,
+        match=r"through the ground connections 'pg.sun -> gnd', "
+        r"'pg.ring -> gnd'",
+    ):
         t.compile()
 
 
-@pytest.mark.parametrize("name, pattern", [
-    ("front motor", r"mover 'front motor': the name must not contain spaces, dots or '='"),
-    ("tr=2", r"mover 'tr=2': the name must not contain"),
-    ("__ground__", r"mover '__ground__': names starting with '__' are reserved"),
-    ("m.1", r"mover 'm.1': the name must not contain spaces, dots"),
-    ("", r"mover '': the name must be a non-empty string"),
-    (3, r"mover 3: the name must be a non-empty string, got 3"),
-])
+@pytest.mark.parametrize(
+    "name, pattern",
+    [
+        ("front motor", r"mover 'front motor': the name must not contain spaces, dots or '='"),
+        ("tr=2", r"mover 'tr=2': the name must not contain"),
+        ("__ground__", r"mover '__ground__': names starting with '__' are reserved"),
+        ("m.1", r"mover 'm.1': the name must not contain spaces, dots"),
+        ("", r"mover '': the name must be a non-empty string"),
+        (3, r"mover 3: the name must be a non-empty string, got 3"),
+    ],
+)
 def test_bad_block_names(name, pattern):
     t = chain(Mover("mot", J=0.2), wheel())
     t.add(Mover(name, J=0.1))
@@ -625,25 +685,39 @@ def _number_cases():
     }
     for kind, (base, numeric) in keys.items():
         for key, positive in numeric.items():
-            for value, fragment in (("-1.5", "must be > 0, got -1.5" if positive
-                                     else "must be >= 0, got -1.5"),
-                                    ("nan", "must be finite, got nan"),
-                                    ("-inf", "must be finite, got -inf"),
-                                    ("true", "must be a number, got True")):
-                lines = [f'kind = "{kind}"'] + [ln for ln in base.splitlines()
-                                                if not ln.startswith(f"{key} ")]
+            for value, fragment in (
+                ("-1.5", "must be > 0, got -1.5" if positive else "must be >= 0, got -1.5"),
+                ("nan", "must be finite, got nan"),
+                ("-inf", "must be finite, got -inf"),
+                ("true", "must be a number, got True"),
+            ):
+                lines = [f'kind = "{kind}"'] + [
+                    ln for ln in base.splitlines() if not ln.startswith(f"{key} ")
+                ]
                 lines.append(f"{key} = {value}")
-                yield pytest.param(toml("\n".join(lines)), f"{kind} 'x': {key} {fragment}",
-                                   id=f"{kind}-{key}={value}")
-    for value, fragment in (("[3.0, -1.0]", "ratio of gear 2 must be > 0, got -1"),
-                            ("[3.0, nan]", "ratio of gear 2 must be finite"),
-                            ("[inf]", "ratio of gear 1 must be finite"),
-                            ("[true]", "ratio of gear 1 must be a number, got True")):
-        yield pytest.param(toml(f'kind = "transmission"\nratios = {value}'),
-                           f"transmission 'x': {fragment}", id=f"ratios={value}")
+                yield pytest.param(
+                    toml("\n".join(lines)),
+                    f"{kind} 'x': {key} {fragment}",
+                    id=f"{kind}-{key}={value}",
+                )
+    for value, fragment in (
+        ("[3.0, -1.0]", "ratio of gear 2 must be > 0, got -1"),
+        ("[3.0, nan]", "ratio of gear 2 must be finite"),
+        ("[inf]", "ratio of gear 1 must be finite"),
+        ("[true]", "ratio of gear 1 must be a number, got True"),
+    ):
+        yield pytest.param(
+            toml(f'kind = "transmission"\nratios = {value}'),
+            f"transmission 'x': {fragment}",
+            id=f"ratios={value}",
+        )
     for key in ("gamma", "J_sun", "J_carrier", "J_ring"):
-        for value, fragment in (("-2.0", "must be"), ("nan", "must be finite"),
-                                ("inf", "must be finite"), ('"big"', "must be a number")):
+        for value, fragment in (
+            ("-2.0", "must be"),
+            ("nan", "must be finite"),
+            ("inf", "must be finite"),
+            ('"big"', "must be a number"),
+        ):
             pg = (f"{key} = {value}" if key != "gamma" else "").strip()
             text = SPLIT.format(pg=pg + "\nJ_ring = 0.01" * (key != "J_ring"), extra="")
             if key == "gamma":
@@ -660,123 +734,228 @@ def _number_cases():
 
 TOML_CASES = [
     # kinds: the root cause once, never "unknown block 'x'" or "mot is not connected" after it
-    pytest.param(toml('kind = "gaer"\nratio = 3.0'),
-                 "block 'x': unknown kind 'gaer' (did you mean 'gear'?", id="kind-misspelt"),
-    pytest.param(toml("ratio = 3.0"),
-                 "block 'x': missing 'kind' (one of clutch, gear, ground, mover, planetary,",
-                 id="kind-missing"),
-    pytest.param(toml('knd = "gear"\nratio = 3.0'),
-                 "block 'x': missing 'kind' (one of clutch, gear, ground, mover, planetary, shaft, "
-                 "transmission, wheel); is 'knd' a misspelt 'kind'?", id="kind-key-misspelt"),
-    pytest.param(toml("kind = 3"), "block 'x': kind must be a string (one of clutch,",
-                 id="kind-not-a-string"),
-    pytest.param(toml('kind = "gear"\nraito = 3.0'),
-                 "gear 'x': unknown key 'raito' (did you mean 'ratio'?", id="key-typo"),
-    pytest.param(toml('kind = "transmission"\nratio = 3.0'),
-                 "transmission 'x': unknown key 'ratio' (a transmission takes ratios = [...]",
-                 id="transmission-ratio"),
-    pytest.param(toml('kind = "transmission"\nratio = 3.0\nratios = [2.0]'),
-                 "transmission 'x': unknown key 'ratio'", id="transmission-ratio-and-ratios"),
+    pytest.param(
+        toml('kind = "gaer"\nratio = 3.0'),
+        "block 'x': unknown kind 'gaer' (did you mean 'gear'?",
+        id="kind-misspelt",
+    ),
+    pytest.param(
+        toml("ratio = 3.0"),
+        "block 'x': missing 'kind' (one of clutch, gear, ground, mover, planetary,",
+        id="kind-missing",
+    ),
+    pytest.param(
+        toml('knd = "gear"\nratio = 3.0'),
+        "block 'x': missing 'kind' (one of clutch, gear, ground, mover, planetary, shaft, "
+        "transmission, wheel); is 'knd' a misspelt 'kind'?",
+        id="kind-key-misspelt",
+    ),
+    pytest.param(
+        toml("kind = 3"), "block 'x': kind must be a string (one of clutch,", id="kind-not-a-string"
+    ),
+    pytest.param(
+        toml('kind = "gear"\nraito = 3.0'),
+        "gear 'x': unknown key 'raito' (did you mean 'ratio'?",
+        id="key-typo",
+    ),
+    pytest.param(
+        toml('kind = "transmission"\nratio = 3.0'),
+        "transmission 'x': unknown key 'ratio' (a transmission takes ratios = [...]",
+        id="transmission-ratio",
+    ),
+    pytest.param(
+        toml('kind = "transmission"\nratio = 3.0\nratios = [2.0]'),
+        "transmission 'x': unknown key 'ratio'",
+        id="transmission-ratio-and-ratios",
+    ),
     # ports and connections
-    pytest.param(toml(connect=CHAIN.replace('to = "x"', 'to = "x.inn"')),
-                 "connection 'mot -> x.inn': gear 'x' has no port 'inn' (did you mean 'in'?",
-                 id="port-misspelt"),
-    pytest.param(toml(connect=CHAIN.replace('"x"', '"xx"')),
-                 "connections 'mot -> xx', 'xx -> wh': unknown block 'xx' (did you mean 'x'?",
-                 id="block-misspelt-in-connections"),
-    pytest.param(toml(connect=CHAIN + '[[connect]]\nfrom = "mot"\nto = "x"\n'),
-                 "connection 'mot -> x' repeats connection 'mot -> x'", id="duplicate"),
-    pytest.param(toml(connect=CHAIN + '[[connect]]\nfrom = "x.in"\nto = "mot.out"\n'),
-                 "connection 'x.in -> mot.out' reverses connection 'mot -> x'",
-                 id="duplicate-reversed"),
-    pytest.param(toml(connect="", top="connect = [1]"),
-                 "connection #1: needs a table with 'from' and 'to' ([[connect]]), got 1",
-                 id="connect-not-tables"),
-    pytest.param(toml(connect="", top='connect = "mot"'),
-                 "'connect' must be an array of tables ([[connect]] with from and to), got 'mot'",
-                 id="connect-a-string"),
-    pytest.param(toml(connect=CHAIN.replace('to = "wh"', 'too = "wh"')),
-                 "connection #2: needs 'from' and 'to': missing 'to'; unknown key 'too' "
-                 "(did you mean 'to'?", id="connect-key-typo"),
-    pytest.param(toml(connect=CHAIN.replace('to = "wh"', "to = 2")),
-                 "connection #2: 'to' must be a block name", id="connect-not-a-name"),
-    pytest.param(toml(connect=CHAIN.replace("[[connect]]", "[[conect]]")),
-                 "unknown top-level key 'conect' (did you mean 'connect'?",
-                 id="connect-misspelt"),
+    pytest.param(
+        toml(connect=CHAIN.replace('to = "x"', 'to = "x.inn"')),
+        "connection 'mot -> x.inn': gear 'x' has no port 'inn' (did you mean 'in'?",
+        id="port-misspelt",
+    ),
+    pytest.param(
+        toml(connect=CHAIN.replace('"x"', '"xx"')),
+        "connections 'mot -> xx', 'xx -> wh': unknown block 'xx' (did you mean 'x'?",
+        id="block-misspelt-in-connections",
+    ),
+    pytest.param(
+        toml(connect=CHAIN + '[[connect]]\nfrom = "mot"\nto = "x"\n'),
+        "connection 'mot -> x' repeats connection 'mot -> x'",
+        id="duplicate",
+    ),
+    pytest.param(
+        toml(connect=CHAIN + '[[connect]]\nfrom = "x.in"\nto = "mot.out"\n'),
+        "connection 'x.in -> mot.out' reverses connection 'mot -> x'",
+        id="duplicate-reversed",
+    ),
+    pytest.param(
+        toml(connect="", top="connect = [1]"),
+        "connection #1: needs a table with 'from' and 'to' ([[connect]]), got 1",
+        id="connect-not-tables",
+    ),
+    pytest.param(
+        toml(connect="", top='connect = "mot"'),
+        "'connect' must be an array of tables ([[connect]] with from and to), got 'mot'",
+        id="connect-a-string",
+    ),
+    pytest.param(
+        toml(connect=CHAIN.replace('to = "wh"', 'too = "wh"')),
+        "connection #2: needs 'from' and 'to': missing 'to'; unknown key 'too' (did you mean 'to'?",
+        id="connect-key-typo",
+    ),
+    pytest.param(
+        toml(connect=CHAIN.replace('to = "wh"', "to = 2")),
+        "connection #2: 'to' must be a block name",
+        id="connect-not-a-name",
+    ),
+    pytest.param(
+        toml(connect=CHAIN.replace("[[connect]]", "[[conect]]")),
+        "unknown top-level key 'conect' (did you mean 'connect'?",
+        id="connect-misspelt",
+    ),
     # the semantic slips
-    pytest.param(toml(mot="decoupled = true"),
-                 "mover 'mot': decoupled = true, but it is connected to the wheel 'wh'",
-                 id="decoupled-but-connected"),
-    pytest.param(SPLIT.format(pg="", extra=""), "planetary 'pg': ring is free and massless",
-                 id="planetary-free-member"),
-    pytest.param(toml(connect=CHAIN + '[[connect]]\nfrom = "x"\nto = "gnd"\n',
-                      top='[blocks.gnd]\nkind = "ground"'),
-                 "wheel 'wh' is held still by the ground: connection 'x -> gnd' (ground 'gnd')",
-                 id="ground-on-wheel-path"),
+    pytest.param(
+        toml(mot="decoupled = true"),
+        "mover 'mot': decoupled = true, but it is connected to the wheel 'wh'",
+        id="decoupled-but-connected",
+    ),
+    pytest.param(
+        SPLIT.format(pg="", extra=""),
+        "planetary 'pg': ring is free and massless",
+        id="planetary-free-member",
+    ),
+    pytest.param(
+        toml(
+            connect=CHAIN + '[[connect]]\nfrom = "x"\nto = "gnd"\n',
+            top='[blocks.gnd]\nkind = "ground"',
+        ),
+        "wheel 'wh' is held still by the ground: connection 'x -> gnd' (ground 'gnd')",
+        id="ground-on-wheel-path",
+    ),
     # value types
-    pytest.param(toml('kind = "transmission"\nratios = "abc"'),
-                 "transmission 'x': ratios must be a non-empty list, got 'abc'",
-                 id="ratios-a-string"),
-    pytest.param(toml('kind = "transmission"\nratios = 5'),
-                 "transmission 'x': ratios must be a non-empty list, got 5", id="ratios-number"),
-    pytest.param(toml('kind = "transmission"\nratios = []'),
-                 "transmission 'x': ratios must be a non-empty list, got []", id="ratios-empty"),
-    pytest.param(toml('kind = "transmission"\nratios = [3.0, 2.0]\ngear = 2.5'),
-                 "transmission 'x': gear must be an integer 1..2, got 2.5", id="gear-float"),
-    pytest.param(toml('kind = "transmission"\nratios = [3.0, 2.0]\ngear = true'),
-                 "transmission 'x': gear must be an integer 1..2, got True", id="gear-bool"),
-    pytest.param(toml('kind = "gear"\nratio = "3.0"'),
-                 "gear 'x': ratio must be a number, got '3.0'", id="ratio-a-string"),
-    pytest.param(toml('kind = "gear"\nratio = 0'), "gear 'x': ratio must be > 0, got 0",
-                 id="ratio-zero"),
-    pytest.param(toml('kind = "clutch"\nengaged = "yes"'),
-                 "clutch 'x': engaged must be true or false, got 'yes'", id="engaged-string"),
-    pytest.param(toml('kind = "shaft"\nflexible = "yes"'),
-                 "shaft 'x': flexible must be true or false, got 'yes'", id="flexible-string"),
-    pytest.param(toml('kind = "shaft"\nflexible = false\nk = 500.0'),
-                 "shaft 'x': flexible = false contradicts k = 500.0", id="flexible-false-k"),
-    pytest.param(toml(mot='role = "engien"'), "mover 'mot': role must be one of",
-                 id="role"),
-    pytest.param(toml(mot='decoupled = "no"'),
-                 "mover 'mot': decoupled must be true or false, got 'no'", id="decoupled-str"),
-    pytest.param(toml(top="prefer = 5"),
-                 "'prefer' must be an array of block names (prefer = [\"tr\"]), got 5",
-                 id="prefer-number"),
-    pytest.param(toml(top='prefer = "x"'), "'prefer' must be an array of block names",
-                 id="prefer-string"),
-    pytest.param(toml(top='prefer = ["xx"]'), "prefer: unknown block 'xx' (did you mean 'x'?",
-                 id="prefer-unknown"),
-    pytest.param(toml(top="reductions = 5"),
-                 "'reductions' must be a table of [reductions.<name>] tables, got 5",
-                 id="reductions-number"),
-    pytest.param(toml(top="[reductions]\nb = 5"),
-                 "reduction 'b': expected a table with fast, slow and reaction, got 5",
-                 id="reduction-not-a-table"),
-    pytest.param(toml(top='[reductions.b]\nfast = "mot"'),
-                 "reduction 'b': missing slow, reaction (block names)", id="reduction-missing"),
-    pytest.param(toml(top='[reductions.b]\nfast = "mot"\nslow = "x"\nreaction = "mot"\n'
-                          'defualt = 2.0'),
-                 "reduction 'b': unknown key 'defualt' (did you mean 'default'?",
-                 id="reduction-key-typo"),
-    pytest.param(toml(top='[reductions.b]\nfast = "mot"\nslow = "x"\nreaction = "mot"\n'
-                          "default = nan"),
-                 "reduction 'b': default must be finite and > 0, got nan",
-                 id="reduction-default-nan"),
-    pytest.param(toml(top='[reductions.b]\nfast = "mot"\nslow = "x"\nreaction = 1'),
-                 "reduction 'b': reaction must be a block name, got 1", id="reduction-type"),
-    pytest.param(toml(top="description = 3"), "'description' must be a string, got 3",
-                 id="description"),
-    pytest.param("blocks = 5\n",
-                 "'blocks' must be a table of [blocks.<name>] tables, got 5", id="blocks-number"),
+    pytest.param(
+        toml('kind = "transmission"\nratios = "abc"'),
+        "transmission 'x': ratios must be a non-empty list, got 'abc'",
+        id="ratios-a-string",
+    ),
+    pytest.param(
+        toml('kind = "transmission"\nratios = 5'),
+        "transmission 'x': ratios must be a non-empty list, got 5",
+        id="ratios-number",
+    ),
+    pytest.param(
+        toml('kind = "transmission"\nratios = []'),
+        "transmission 'x': ratios must be a non-empty list, got []",
+        id="ratios-empty",
+    ),
+    pytest.param(
+        toml('kind = "transmission"\nratios = [3.0, 2.0]\ngear = 2.5'),
+        "transmission 'x': gear must be an integer 1..2, got 2.5",
+        id="gear-float",
+    ),
+    pytest.param(
+        toml('kind = "transmission"\nratios = [3.0, 2.0]\ngear = true'),
+        "transmission 'x': gear must be an integer 1..2, got True",
+        id="gear-bool",
+    ),
+    pytest.param(
+        toml('kind = "gear"\nratio = "3.0"'),
+        "gear 'x': ratio must be a number, got '3.0'",
+        id="ratio-a-string",
+    ),
+    pytest.param(
+        toml('kind = "gear"\nratio = 0'), "gear 'x': ratio must be > 0, got 0", id="ratio-zero"
+    ),
+    pytest.param(
+        toml('kind = "clutch"\nengaged = "yes"'),
+        "clutch 'x': engaged must be true or false, got 'yes'",
+        id="engaged-string",
+    ),
+    pytest.param(
+        toml('kind = "shaft"\nflexible = "yes"'),
+        "shaft 'x': flexible must be true or false, got 'yes'",
+        id="flexible-string",
+    ),
+    pytest.param(
+        toml('kind = "shaft"\nflexible = false\nk = 500.0'),
+        "shaft 'x': flexible = false contradicts k = 500.0",
+        id="flexible-false-k",
+    ),
+    pytest.param(toml(mot='role = "engien"'), "mover 'mot': role must be one of", id="role"),
+    pytest.param(
+        toml(mot='decoupled = "no"'),
+        "mover 'mot': decoupled must be true or false, got 'no'",
+        id="decoupled-str",
+    ),
+    pytest.param(
+        toml(top="prefer = 5"),
+        "'prefer' must be an array of block names (prefer = [\"tr\"]), got 5",
+        id="prefer-number",
+    ),
+    pytest.param(
+        toml(top='prefer = "x"'), "'prefer' must be an array of block names", id="prefer-string"
+    ),
+    pytest.param(
+        toml(top='prefer = ["xx"]'),
+        "prefer: unknown block 'xx' (did you mean 'x'?",
+        id="prefer-unknown",
+    ),
+    pytest.param(
+        toml(top="reductions = 5"),
+        "'reductions' must be a table of [reductions.<name>] tables, got 5",
+        id="reductions-number",
+    ),
+    pytest.param(
+        toml(top="[reductions]\nb = 5"),
+        "reduction 'b': expected a table with fast, slow and reaction, got 5",
+        id="reduction-not-a-table",
+    ),
+    pytest.param(
+        toml(top='[reductions.b]\nfast = "mot"'),
+        "reduction 'b': missing slow, reaction (block names)",
+        id="reduction-missing",
+    ),
+    pytest.param(
+        toml(top='[reductions.b]\nfast = "mot"\nslow = "x"\nreaction = "mot"\ndefualt = 2.0'),
+        "reduction 'b': unknown key 'defualt' (did you mean 'default'?",
+        id="reduction-key-typo",
+    ),
+    pytest.param(
+        toml(top='[reductions.b]\nfast = "mot"\nslow = "x"\nreaction = "mot"\ndefault = nan'),
+        "reduction 'b': default must be finite and > 0, got nan",
+        id="reduction-default-nan",
+    ),
+    pytest.param(
+        toml(top='[reductions.b]\nfast = "mot"\nslow = "x"\nreaction = 1'),
+        "reduction 'b': reaction must be a block name, got 1",
+        id="reduction-type",
+    ),
+    pytest.param(
+        toml(top="description = 3"), "'description' must be a string, got 3", id="description"
+    ),
+    pytest.param(
+        "blocks = 5\n",
+        "'blocks' must be a table of [blocks.<name>] tables, got 5",
+        id="blocks-number",
+    ),
     # names
-    pytest.param(toml(top='[blocks."front motor"]\nkind = "mover"\nJ = 0.1\n'
-                          '[[connect]]\nfrom = "front motor"\nto = "wh"'),
-                 "mover 'front motor': the name must not contain spaces, dots or '='",
-                 id="name-spaces"),
-    pytest.param(toml(top='[blocks.__ground__]\nkind = "mover"\nJ = 0.1\n'
-                          '[[connect]]\nfrom = "__ground__"\nto = "wh"'),
-                 "mover '__ground__': names starting with '__' are reserved",
-                 id="name-reserved"),
+    pytest.param(
+        toml(
+            top='[blocks."front motor"]\nkind = "mover"\nJ = 0.1\n'
+            '[[connect]]\nfrom = "front motor"\nto = "wh"'
+        ),
+        "mover 'front motor': the name must not contain spaces, dots or '='",
+        id="name-spaces",
+    ),
+    pytest.param(
+        toml(
+            top='[blocks.__ground__]\nkind = "mover"\nJ = 0.1\n'
+            '[[connect]]\nfrom = "__ground__"\nto = "wh"'
+        ),
+        "mover '__ground__': names starting with '__' are reserved",
+        id="name-reserved",
+    ),
     *_number_cases(),
 ]
 
@@ -784,7 +963,7 @@ TOML_CASES = [
 @pytest.mark.parametrize("text, fragment", TOML_CASES)
 def test_toml_bad_input_is_one_problem(tmp_path, text, fragment):
     with pytest.raises(TopologyError) as err:
-        load_topology(write(tmp_path, text)).compile()   # a grounded wheel shows at compile
+        load_topology(write(tmp_path, text)).compile()  # a grounded wheel shows at compile
     assert len(err.value.problems) == 1, err.value.problems
     assert fragment in err.value.problems[0]
 
@@ -802,8 +981,7 @@ def test_toml_all_problems_of_a_file_together(tmp_path, capsys):
     with pytest.raises(TopologyError) as err:
         load_topology(write(tmp_path, text))
     assert len(err.value.problems) == 3
-    code, out, err_text = run_cli(capsys, "show", str(write(tmp_path, text)),
-                                  main=drivelines_main)
+    code, out, err_text = run_cli(capsys, "show", str(write(tmp_path, text)), main=drivelines_main)
     assert code == 2 and out == "" and err_text.count("\n") == 1
     assert err_text.startswith("drivelines: error: 3 problems: t.toml: ")
 

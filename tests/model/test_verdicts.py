@@ -52,6 +52,7 @@ def stripped(name: str, tmp_path: Path) -> Path:
 # random topologies and parameters: numeric == exact
 # ---------------------------------------------------------------------------------------------
 
+
 def stiff_value(name: str):
     if name.startswith("J"):
         return num(1e-3, 2.0)
@@ -63,15 +64,21 @@ def stiff_value(name: str):
         return num(0.3, 6.0)
     if name == "r_wh":
         return num(0.2, 0.4)
-    return num(800.0, 2500.0)   # m
+    return num(800.0, 2500.0)  # m
 
 
 @settings(max_examples=25, **SETTINGS)
-@given(chain=flexible_chains(max_flex=4, max_rigid=4), wheel=wheels,
-       branch=st.one_of(st.none(), st.tuples(st.integers(0, 20), num(200.0, 3000.0))),
-       open_clutches=st.booleans(), stiff=st.booleans(), data=st.data())
-def test_numeric_equals_exact_on_random_chains_and_trees(chain, wheel, branch, open_clutches,
-                                                         stiff, data):
+@given(
+    chain=flexible_chains(max_flex=4, max_rigid=4),
+    wheel=wheels,
+    branch=st.one_of(st.none(), st.tuples(st.integers(0, 20), num(200.0, 3000.0))),
+    open_clutches=st.booleans(),
+    stiff=st.booleans(),
+    data=st.data(),
+)
+def test_numeric_equals_exact_on_random_chains_and_trees(
+    chain, wheel, branch, open_clutches, stiff, data
+):
     """Chains of gears, shafts, movers, clutches (engaged or open) and up to four flexible
     shafts, optionally with a second mover joined to one element through its own flexible shaft
     (a tree); half of them with every parameter redrawn from the stiff ranges."""
@@ -112,17 +119,17 @@ STIFF = stiff_model().compile()
 @given(data=st.data())
 def test_numeric_equals_exact_on_stiff_flexible_models(data):
     """Stiffness up to 1e6 N·m/rad, inertias down to 1e-3 kg·m², friction 0 or 1e-3."""
-    assert STIFF.states == ("w_ice", "w_em", "w_ps", "w_wh", "dtheta_dmf", "dtheta_ps",
-                            "dtheta_hs")
+    assert STIFF.states == ("w_ice", "w_em", "w_ps", "w_wh", "dtheta_dmf", "dtheta_ps", "dtheta_hs")
     params = {k: data.draw(stiff_value(k), label=k) for k in STIFF.parameters}
     numeric = analyse(STIFF, params)
     assert_same(numeric, analyse_exact(STIFF, params))
-    assert numeric.controllable and numeric.observable   # two inputs, a stiff chain: full rank
+    assert numeric.controllable and numeric.observable  # two inputs, a stiff chain: full rank
 
 
 # ---------------------------------------------------------------------------------------------
 # known-deficient structures keep their deficiency and name it
 # ---------------------------------------------------------------------------------------------
+
 
 def twin_shafts(k1: float = 3000.0, k2: float = 3000.0) -> Topology:
     """One motor driving one wheel through two parallel flexible shafts."""
@@ -163,7 +170,6 @@ def test_parallel_shafts_stay_deficient_at_any_parameters(k1, k2, c, J):
     assert numeric.uncontrollable == exact.uncontrollable == ["dtheta_s1 - dtheta_s2"]
 
 
-
 def test_mover_behind_an_open_clutch_is_unobservable_and_named():
     t = Topology("open")
     t.add(Mover("ice", J=0.15, b=0.002))
@@ -176,7 +182,7 @@ def test_mover_behind_an_open_clutch_is_unobservable_and_named():
     t.chain("ice", "dmf", "cl", "em", "fd", "hs", "wh")
     model = t.compile()
     for verdict in (analyse(model), analyse_exact(model), analyse_symbolic(model)):
-        assert verdict.controllable            # each side has its own mover
+        assert verdict.controllable  # each side has its own mover
         assert verdict.observability_rank == 3, verdict.summary()
         assert verdict.unobservable == ["w_ice", "w_dmf", "dtheta_dmf"]
     assert "w_ice (blocks ice, dmf)" in analyse(model).summary()
@@ -192,6 +198,7 @@ def test_bevx_apu_is_unobservable_from_vehicle_speed_by_every_method():
 # ---------------------------------------------------------------------------------------------
 # regressions: the example topologies the unscaled SVD got wrong
 # ---------------------------------------------------------------------------------------------
+
 
 def test_p2_six_speed_is_controllable_and_observable(tmp_path):
     model = load_topology(stripped("p2_six_speed.toml", tmp_path)).compile()
@@ -220,9 +227,10 @@ def test_symmetric_awd_loses_the_axles_twisting_against_each_other():
     exact, numeric = analyse_exact(model, same), analyse(model, same)
     assert ranks(exact) == (5, 3)
     assert_same(numeric, exact)
-    assert numeric.unobservable == exact.unobservable == ["w_motf - w_motr",
-                                                          "dtheta_hsf - dtheta_hsr"]
-    assert ranks(analyse_symbolic(model)) == (5, 5)     # generically observable
+    assert (
+        numeric.unobservable == exact.unobservable == ["w_motf - w_motr", "dtheta_hsf - dtheta_hsr"]
+    )
+    assert ranks(analyse_symbolic(model)) == (5, 5)  # generically observable
 
 
 def test_volt_like_default_mode_loses_only_the_decoupled_machines(tmp_path):
@@ -243,12 +251,13 @@ def test_volt_like_ev2_planetary_mode_hangs_on_an_exact_symmetry(tmp_path):
     symmetry) and agrees with the numeric one; breaking the symmetry makes the mode observable,
     but only through friction, which the weak flag says."""
     model = load_topology(stripped("volt_like.toml", tmp_path)).compile(
-        {"c1": "open", "c2": "engaged", "c3": "open"})
+        {"c1": "open", "c2": "engaged", "c3": "open"}
+    )
     assert model.states == ("w_ice", "w_mg1", "w_mg2", "w_wh", "dtheta_hs")
     numeric, exact = analyse(model), analyse_exact(model)
     assert_same(numeric, exact)
     assert exact.unobservable == numeric.unobservable == ["w_ice", "-0.4464*w_mg1 + w_mg2"]
-    assert ranks(analyse_symbolic(model)) == (5, 4)        # generically observable
+    assert ranks(analyse_symbolic(model)) == (5, 4)  # generically observable
     skewed = {"J_mg2": 0.061}
     numeric, exact = analyse(model, skewed), analyse_exact(model, skewed)
     assert_same(numeric, exact)
@@ -261,6 +270,7 @@ def test_volt_like_ev2_planetary_mode_hangs_on_an_exact_symmetry(tmp_path):
 # ---------------------------------------------------------------------------------------------
 # margins and weak flags
 # ---------------------------------------------------------------------------------------------
+
 
 def test_engine_speed_of_a_rigid_split_is_observable_only_through_friction():
     """In the rigid power split w_ice reaches v_veh only through friction (A = -M^-1 D): the
@@ -310,6 +320,7 @@ def test_exact_verdict_uses_the_exact_value_of_each_float():
 # command line and errors
 # ---------------------------------------------------------------------------------------------
 
+
 def test_show_exact_json_and_text(capsys, tmp_path):
     path = str(stripped("volt_like.toml", tmp_path))
     code, out, err = run_cli(capsys, "show", path, "--exact", "--json", main=main)
@@ -347,4 +358,3 @@ def test_parameters_without_inertia_are_refused_by_name():
             fn(model, {"J_mot": 0.0})
     with pytest.raises(ParameterError, match="unknown parameter 'J_mott'"):
         analyse_exact(model, {"J_mott": 1.0})
-

@@ -80,8 +80,9 @@ def test_backward_electrical_balances(spark, udds):
     dsoc = -np.sum(eta * i * dt) / (3600 * spark.battery.capacity_ah)
     assert s["soc"][-1] - s["soc"][0] == pytest.approx(dsoc, rel=1e-9)
     # terminal power = V I
-    np.testing.assert_allclose(s["battery_voltage_v"] * s["battery_current_a"],
-                               s["battery_power_w"], rtol=1e-9, atol=1e-6)
+    np.testing.assert_allclose(
+        s["battery_voltage_v"] * s["battery_current_a"], s["battery_power_w"], rtol=1e-9, atol=1e-6
+    )
     summ = r.summary()
     assert summ["soc_final"] < summ["soc_initial"]
     assert summ["wh_per_mi_ac"] > summ["wh_per_mi"] > 0
@@ -96,8 +97,9 @@ def test_backward_reads_ratios_from_the_compiled_model(spark, udds):
     np.testing.assert_allclose(ratio, 4.5 / 3.87, rtol=1e-12)
     # and the motor speed is the wheel speed times speed_map['mot']
     w_wh = 0.5 * (udds.speed_mps[1:] + udds.speed_mps[:-1]) / spark.numeric.parameters["r_wh"]
-    np.testing.assert_allclose(base.series["motor_speed_radps"][1:],
-                               spark.numeric.speed_map["mot"][0] * w_wh, rtol=1e-12)
+    np.testing.assert_allclose(
+        base.series["motor_speed_radps"][1:], spark.numeric.speed_map["mot"][0] * w_wh, rtol=1e-12
+    )
 
 
 def test_standing_vehicle_has_no_road_load_or_power(spark, udds):
@@ -183,15 +185,15 @@ def test_forward_from_full_battery_respects_charge_limit(spark, udds):
     assert not [i for i in r.issues if i.kind == "battery_charge"]
     b = backward(spark, udds, soc_initial=spark.battery.soc_max)
     assert r.summary()["battery_energy_wh"] == pytest.approx(
-        b.summary()["battery_energy_wh"], rel=0.03)
+        b.summary()["battery_energy_wh"], rel=0.03
+    )
 
 
 def test_forward_integrates_a_flexible_driveline(spark, udds):
     # the generic driveline with a flexible driveshaft, gearbox in 4th (1:1): 3 states
     model = templates.get("generic_flexible").compile({"tr": "4"})
     nm = model.numeric({"m": spark.mass_kg})
-    flex = dataclasses.replace(spark, model=model, numeric=nm,
-                               motors={"U_gm": ("gm", spark.motor)})
+    flex = dataclasses.replace(spark, model=model, numeric=nm, motors={"U_gm": ("gm", spark.motor)})
     with pytest.raises(ParameterError, match="needs the wheel speed as a rigid degree of freedom"):
         backward(flex, udds)
     r = forward(flex, udds)
@@ -223,16 +225,19 @@ def test_pedal_run_holds_at_standstill_and_brakes_to_zero(spark):
     assert v.max() > 15.0
     assert v[-1] == 0.0 and np.all(v >= 0)
     assert np.any(r.series["friction_brake_force_n"] > 0)
-    assert np.any(r.series["motor_torque_nm"] < 0)   # regenerative share
+    assert np.any(r.series["motor_torque_nm"] < 0)  # regenerative share
 
 
-@pytest.mark.parametrize("kwargs, match", [
-    (dict(), "either a cycle or a pedal"),
-    (dict(pedal=1.0), "needs duration_s"),
-    (dict(pedal=2.0, duration_s=1.0), r"pedal must lie in \[-1, 1\]"),
-    (dict(pedal=1.0, duration_s=1.0, dt_s=0.0), "dt_s must be in"),
-    (dict(pedal=1.0, duration_s=1.0, soc_initial=1.5), "soc_initial: must lie"),
-])
+@pytest.mark.parametrize(
+    "kwargs, match",
+    [
+        (dict(), "either a cycle or a pedal"),
+        (dict(pedal=1.0), "needs duration_s"),
+        (dict(pedal=2.0, duration_s=1.0), r"pedal must lie in \[-1, 1\]"),
+        (dict(pedal=1.0, duration_s=1.0, dt_s=0.0), "dt_s must be in"),
+        (dict(pedal=1.0, duration_s=1.0, soc_initial=1.5), "soc_initial: must lie"),
+    ],
+)
 def test_forward_argument_errors(spark, kwargs, match):
     with pytest.raises(ParameterError, match=match):
         forward(spark, **kwargs)
@@ -261,7 +266,7 @@ def test_top_speed_within_2_percent_of_145_kph(perf, spark):
 
 def test_0_96_within_5_percent_of_7_2_s(perf):
     assert perf["t_0_96_s"] == pytest.approx(7.2, rel=0.05)
-    assert perf["mass_kg"] == pytest.approx(1375.0)   # curb + one driver
+    assert perf["mass_kg"] == pytest.approx(1375.0)  # curb + one driver
 
 
 def test_0_48_is_bounded_by_the_wheel_torque(perf, spark):
@@ -271,16 +276,16 @@ def test_0_48_is_bounded_by_the_wheel_torque(perf, spark):
     f_max = 444.0 * nm.input_matrix[0, 0] / nm.C[0, 0]
     t_bound = (48 / 3.6) * m_eff / f_max
     assert perf["t_0_48_s"] > t_bound
-    assert perf["t_0_48_s"] < 1.15 * t_bound + 0.2   # road load and the adhesion limit
+    assert perf["t_0_48_s"] < 1.15 * t_bound + 0.2  # road load and the adhesion limit
     assert perf["t_0_48_rollout_s"] < perf["t_0_48_s"]
-    assert perf["traction_limited_s"] > 0     # mu = 0.7 binds at launch
+    assert perf["traction_limited_s"] > 0  # mu = 0.7 binds at launch
     for key in ("t_0_100_s", "t_60_100_s", "t_80_120_s"):
         assert perf[key] is not None and perf[key] > 0
 
 
 def test_performance_monotone_in_mass_and_friction(spark, perf):
     heavy = performance(spark.with_params(m=1600))
-    assert heavy["mass_kg"] == 1600.0   # an explicit m is kept
+    assert heavy["mass_kg"] == 1600.0  # an explicit m is kept
     assert heavy["t_0_96_s"] > perf["t_0_96_s"]
     grippy = performance(spark.with_params(mu=1.0))
     assert grippy["t_0_48_s"] <= perf["t_0_48_s"]
@@ -292,24 +297,30 @@ def _wh(vehicle, cycle, key="wh_per_mi"):
     return backward(vehicle, cycle).summary()[key]
 
 
-@pytest.mark.parametrize("param, low, high, cycles", [
-    ("m", 1300.0, 1700.0, ("udds", "hwfet")),
-    ("road_a_lbf", 20.0, 30.0, ("udds", "hwfet")),
-    ("road_b_lbf_per_mph", 0.2, 0.6, ("udds", "hwfet")),
-    ("road_c_lbf_per_mph2", 0.010, 0.016, ("udds", "hwfet")),
-    ("aux_w", 0.0, 1000.0, ("udds", "hwfet")),
-    ("max_regen", 0.98, 0.5, ("udds", "hwfet")),
-])
+@pytest.mark.parametrize(
+    "param, low, high, cycles",
+    [
+        ("m", 1300.0, 1700.0, ("udds", "hwfet")),
+        ("road_a_lbf", 20.0, 30.0, ("udds", "hwfet")),
+        ("road_b_lbf_per_mph", 0.2, 0.6, ("udds", "hwfet")),
+        ("road_c_lbf_per_mph2", 0.010, 0.016, ("udds", "hwfet")),
+        ("aux_w", 0.0, 1000.0, ("udds", "hwfet")),
+        ("max_regen", 0.98, 0.5, ("udds", "hwfet")),
+    ],
+)
 def test_more_load_costs_more_energy(spark, udds, hwfet, param, low, high, cycles):
     cyc = {"udds": udds, "hwfet": hwfet}
     for name in cycles:
         assert _wh(spark.with_params({param: high}), cyc[name]) > _wh(
-            spark.with_params({param: low}), cyc[name])
+            spark.with_params({param: low}), cyc[name]
+        )
 
 
 def test_aerodynamic_term_matters_more_on_the_highway(spark, udds, hwfet):
-    lo, hi = spark.with_params(road_c_lbf_per_mph2=0.010), spark.with_params(
-        road_c_lbf_per_mph2=0.016)
+    lo, hi = (
+        spark.with_params(road_c_lbf_per_mph2=0.010),
+        spark.with_params(road_c_lbf_per_mph2=0.016),
+    )
     d_hwy = _wh(hi, hwfet) / _wh(lo, hwfet)
     d_city = _wh(hi, udds) / _wh(lo, udds)
     assert d_hwy > d_city > 1
@@ -377,8 +388,14 @@ def test_summary_is_finite_json(spark, udds, fwd_udds):
         assert isinstance(res, SimResult)
         s = res.summary()
         json.dumps(s)
-        for key in ("distance_mi", "wh_per_mi", "wh_per_mi_ac", "soc_initial", "soc_final",
-                    "max_speed_error_mph"):
+        for key in (
+            "distance_mi",
+            "wh_per_mi",
+            "wh_per_mi_ac",
+            "soc_initial",
+            "soc_final",
+            "max_speed_error_mph",
+        ):
             assert math.isfinite(s[key]), key
         assert s["distance_mi"] == pytest.approx(udds.distance_mi, rel=0.005)
 

@@ -21,11 +21,12 @@ CF, CR = 80_000.0, 80_000.0
 
 def test_matrices_match_an_independent_symbolic_derivation():
     vy, r, delta, vx, m, izz, a1, a2, cf, cr = sp.symbols(
-        "v_y r delta v_x m I_zz a_1 a_2 C_f C_r", real=True)
+        "v_y r delta v_x m I_zz a_1 a_2 C_f C_r", real=True
+    )
     alpha_f = (vy + a1 * r) / vx - delta
     alpha_r = (vy - a2 * r) / vx
     fyf, fyr = -cf * alpha_f, -cr * alpha_r
-    vy_dot = (fyf + fyr) / m - vx * r          # m (dv_y/dt + vx r) = sum F_y
+    vy_dot = (fyf + fyr) / m - vx * r  # m (dv_y/dt + vx r) = sum F_y
     r_dot = (a1 * fyf - a2 * fyr) / izz
     f = sp.Matrix([vy_dot, r_dot])
     a_sym = f.jacobian([vy, r])
@@ -41,10 +42,12 @@ def test_matrices_match_an_independent_symbolic_derivation():
 def test_thesis_eq_4_98_differs_only_by_the_missing_vx_r_term():
     vx = 20.0
     a, _ = bicycle_matrices(vx, M, IZZ, A1, A2, CF, CR)
-    thesis = np.array([
-        [-(CF + CR) / (M * vx), (-A1 * CF + A2 * CR) / (M * vx)],
-        [-(A1 * CF - A2 * CR) / (IZZ * vx), -(A1**2 * CF + A2**2 * CR) / (IZZ * vx)],
-    ])
+    thesis = np.array(
+        [
+            [-(CF + CR) / (M * vx), (-A1 * CF + A2 * CR) / (M * vx)],
+            [-(A1 * CF - A2 * CR) / (IZZ * vx), -(A1**2 * CF + A2**2 * CR) / (IZZ * vx)],
+        ]
+    )
     diff = a - thesis
     np.testing.assert_allclose(diff, [[0.0, -vx], [0.0, 0.0]], atol=1e-12)
 
@@ -98,11 +101,14 @@ def test_oversteer_critical_speed():
     assert np.linalg.det(a_at) == pytest.approx(0.0, abs=1e-9)
 
 
-@pytest.mark.parametrize(("args", "match"), [
-    ((0.0, M, IZZ, A1, A2, CF, CR), "vx_mps must be finite and > 0, got 0.0"),
-    ((10.0, -1.0, IZZ, A1, A2, CF, CR), "mass_kg must be finite and > 0"),
-    ((10.0, M, IZZ, A1, A2, float("nan"), CR), "c_alpha_front must be finite"),
-])
+@pytest.mark.parametrize(
+    ("args", "match"),
+    [
+        ((0.0, M, IZZ, A1, A2, CF, CR), "vx_mps must be finite and > 0, got 0.0"),
+        ((10.0, -1.0, IZZ, A1, A2, CF, CR), "mass_kg must be finite and > 0"),
+        ((10.0, M, IZZ, A1, A2, float("nan"), CR), "c_alpha_front must be finite"),
+    ],
+)
 def test_errors(args, match):
     with pytest.raises(ParameterError, match=match):
         bicycle_matrices(*args)

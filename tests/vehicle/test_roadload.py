@@ -45,8 +45,9 @@ def test_epa_conversion_matches_hand_computation():
 def test_coastdown_grade_term_and_sign_for_reverse():
     rl = CoastdownRoadLoad(100.0, 2.0, 0.3, mass_kg=1000.0, g=10.0)
     assert float(rl.force(10.0)) == pytest.approx(100 + 20 + 30)
-    assert float(rl.force(10.0, grade=0.1)) == pytest.approx(150 + 1000 * 10 * math.sin(
-        math.atan(0.1)))
+    assert float(rl.force(10.0, grade=0.1)) == pytest.approx(
+        150 + 1000 * 10 * math.sin(math.atan(0.1))
+    )
     assert float(rl.force(-10.0)) == pytest.approx(-150.0)
     assert float(rl.force(0.0)) == pytest.approx(100.0)
     assert rl.force(np.zeros((3, 4)), np.zeros((3, 1))).shape == (3, 4)
@@ -73,8 +74,8 @@ def test_physical_roadload_speed_dependent_rolling():
 def test_wind_sign_convention():
     base = dict(mass_kg=1000.0, f0=0.0, fs=0.0, cd=0.3, frontal_area_m2=2.0, rho=1.2)
     still = PhysicalRoadLoad(**base)
-    head = PhysicalRoadLoad(**base, wind_mps=-5.0)   # headwind
-    tail = PhysicalRoadLoad(**base, wind_mps=15.0)   # tailwind faster than the car
+    head = PhysicalRoadLoad(**base, wind_mps=-5.0)  # headwind
+    tail = PhysicalRoadLoad(**base, wind_mps=15.0)  # tailwind faster than the car
     assert float(still.force(10.0)) == pytest.approx(36.0)
     assert float(head.force(10.0)) == pytest.approx(0.36 * 15**2)
     assert float(tail.force(10.0)) == pytest.approx(-0.36 * 5**2)  # pushes the car
@@ -147,8 +148,7 @@ def test_rls_with_forgetting_tracks_a_change():
     tracker = RoadLoadRLS(m, forgetting=0.995)
     tracker.update_many(np.r_[v1, v2], np.r_[a1, a2])
     speeds = np.linspace(5, 30, 6)
-    np.testing.assert_allclose(tracker.to_roadload().force(speeds), after.force(speeds),
-                               rtol=0.03)
+    np.testing.assert_allclose(tracker.to_roadload().force(speeds), after.force(speeds), rtol=0.03)
     growing = RoadLoadRLS(m, forgetting=1.0)
     growing.update_many(np.r_[v1, v2], np.r_[a1, a2])
     assert abs(growing.coefficients[0] - 160.0) > abs(tracker.coefficients[0] - 160.0)
@@ -162,12 +162,18 @@ def test_generic_rls_exact_data():
     assert rls.n_updates == 20
 
 
-@pytest.mark.parametrize(("kwargs", "match"), [
-    (dict(mass_kg=-5, f0=0.01, fs=0, cd=0.3, frontal_area_m2=2), "mass_kg must be > 0, got -5"),
-    (dict(mass_kg=1000, f0=-0.01, fs=0, cd=0.3, frontal_area_m2=2), "f0 must be >= 0"),
-    (dict(mass_kg=1000, f0=0.01, fs=0, cd=float("nan"), frontal_area_m2=2), "cd must be finite"),
-    (dict(mass_kg=1000, f0=0.01, fs=0, cd=0.3, frontal_area_m2="big"), "must be a number"),
-])
+@pytest.mark.parametrize(
+    ("kwargs", "match"),
+    [
+        (dict(mass_kg=-5, f0=0.01, fs=0, cd=0.3, frontal_area_m2=2), "mass_kg must be > 0, got -5"),
+        (dict(mass_kg=1000, f0=-0.01, fs=0, cd=0.3, frontal_area_m2=2), "f0 must be >= 0"),
+        (
+            dict(mass_kg=1000, f0=0.01, fs=0, cd=float("nan"), frontal_area_m2=2),
+            "cd must be finite",
+        ),
+        (dict(mass_kg=1000, f0=0.01, fs=0, cd=0.3, frontal_area_m2="big"), "must be a number"),
+    ],
+)
 def test_physical_roadload_errors(kwargs, match):
     with pytest.raises(ParameterError, match=match):
         PhysicalRoadLoad(**kwargs)

@@ -63,8 +63,17 @@ def test_spark_ev_assembles_thesis_parameters(spark):
 
 
 def test_overrides_reach_driveline_and_components(spark):
-    v = get_vehicle("spark_ev", {"m": "1500", "aux_w": 500, "charger_eff": 0.9, "i_fd": 4.2,
-                                 "road_c_lbf_per_mph2": 0.02, "mu": 0.9})
+    v = get_vehicle(
+        "spark_ev",
+        {
+            "m": "1500",
+            "aux_w": 500,
+            "charger_eff": 0.9,
+            "i_fd": 4.2,
+            "road_c_lbf_per_mph2": 0.02,
+            "mu": 0.9,
+        },
+    )
     assert v.mass_kg == 1500.0
     assert v.road_load.mass_kg == 1500.0
     assert v.aux.power_w == 500.0
@@ -72,8 +81,9 @@ def test_overrides_reach_driveline_and_components(spark):
     assert v.numeric.speed_ratio("mot") == pytest.approx(4.2)
     assert v.road_load.coefficients[2] == pytest.approx(0.02 * LBF / MPH**2)
     assert v.axle.mu == 0.9
-    assert v.overridden == frozenset({"m", "aux_w", "charger_eff", "i_fd",
-                                      "road_c_lbf_per_mph2", "mu"})
+    assert v.overridden == frozenset(
+        {"m", "aux_w", "charger_eff", "i_fd", "road_c_lbf_per_mph2", "mu"}
+    )
     # with_params keeps the earlier overrides
     w = v.with_params(aux_w=300)
     assert w.aux.power_w == 300.0 and w.mass_kg == 1500.0 and w.charger_eff == 0.9
@@ -81,43 +91,55 @@ def test_overrides_reach_driveline_and_components(spark):
 
 def test_mass_follows_curb_and_load_unless_given():
     assert get_vehicle("spark_ev", {"curb_kg": 1400}).mass_kg == pytest.approx(
-        1400 + EPA_TEST_LOAD_KG)
+        1400 + EPA_TEST_LOAD_KG
+    )
     assert get_vehicle("spark_ev", {"load_kg": DRIVER_KG}).mass_kg == pytest.approx(1375.0)
     assert get_vehicle("spark_ev", {"load_kg": 0, "m": 1600}).mass_kg == 1600.0
 
 
 def test_component_overrides_change_components():
-    v = get_vehicle("spark_ev", {"battery_capacity_ah": 52, "motor_max_torque_nm": 400,
-                                 "motor_max_power_w": 90e3, "motor_max_speed_rpm": 6000})
+    v = get_vehicle(
+        "spark_ev",
+        {
+            "battery_capacity_ah": 52,
+            "motor_max_torque_nm": 400,
+            "motor_max_power_w": 90e3,
+            "motor_max_speed_rpm": 6000,
+        },
+    )
     assert v.battery.capacity_ah == 52
     assert float(v.motor.max_torque(1.0)) == pytest.approx(400.0)
     assert float(v.motor.max_torque(600.0)) == pytest.approx(90e3 / 600.0)
     assert v.motor.max_speed_radps == pytest.approx(6000 * 2 * math.pi / 60)
 
 
-@pytest.mark.parametrize("name, hint", [("spark", "did you mean 'spark_ev'"),
-                                        ("bolt", "valid: bevx, spark_ev")])
+@pytest.mark.parametrize(
+    "name, hint", [("spark", "did you mean 'spark_ev'"), ("bolt", "valid: bevx, spark_ev")]
+)
 def test_unknown_vehicle_lists_valid_names(name, hint):
     with pytest.raises(ParameterError, match=hint):
         get_vehicle(name)
 
 
-@pytest.mark.parametrize("params, match", [
-    ({"mm": 1}, r"unknown parameter 'mm' \(did you mean 'm'\?"),
-    ({"aux": 1}, r"did you mean 'aux_w'\?"),
-    ({"charger_efficiency": 0.9}, r"did you mean 'charger_eff'\?"),
-    ({"m": "heavy"}, r"parameter 'm': must be a number, got 'heavy'"),
-    ({"m": float("nan")}, r"parameter 'm': must be finite"),
-    ({"m": -5}, r"'m': must be > 0"),
-    ({"i_fd": 0}, r"'i_fd': must be > 0"),
-    ({"charger_eff": 1.5}, r"'charger_eff': must be in \(0, 1\]"),
-    ({"coulombic_eff": 0}, r"'coulombic_eff': must be in \(0, 1\]"),
-    ({"mu": 0}, r"'mu': must be > 0"),
-    ({"aux_w": -1}, r"'aux_w': must be >= 0"),
-    ({"curb_kg": 0}, r"'curb_kg': must be > 0"),
-    ({"cg_to_front_m": 3.0}, r"cg_to_front_m must be < wheelbase_m"),
-    ({"m": True}, r"must be a number"),
-])
+@pytest.mark.parametrize(
+    "params, match",
+    [
+        ({"mm": 1}, r"unknown parameter 'mm' \(did you mean 'm'\?"),
+        ({"aux": 1}, r"did you mean 'aux_w'\?"),
+        ({"charger_efficiency": 0.9}, r"did you mean 'charger_eff'\?"),
+        ({"m": "heavy"}, r"parameter 'm': must be a number, got 'heavy'"),
+        ({"m": float("nan")}, r"parameter 'm': must be finite"),
+        ({"m": -5}, r"'m': must be > 0"),
+        ({"i_fd": 0}, r"'i_fd': must be > 0"),
+        ({"charger_eff": 1.5}, r"'charger_eff': must be in \(0, 1\]"),
+        ({"coulombic_eff": 0}, r"'coulombic_eff': must be in \(0, 1\]"),
+        ({"mu": 0}, r"'mu': must be > 0"),
+        ({"aux_w": -1}, r"'aux_w': must be >= 0"),
+        ({"curb_kg": 0}, r"'curb_kg': must be > 0"),
+        ({"cg_to_front_m": 3.0}, r"cg_to_front_m must be < wheelbase_m"),
+        ({"m": True}, r"must be a number"),
+    ],
+)
 def test_bad_parameters_raise_parameter_error(params, match):
     with pytest.raises(ParameterError, match=match) as info:
         get_vehicle("spark_ev", params)
@@ -162,17 +184,25 @@ def test_axle_loads_balance_and_transfer():
     c0, c1 = ax.traction_coefficients(m, 0.05)
     for acc in (-2.0, 0.0, 3.0):
         assert float(c0 + c1 * acc) == pytest.approx(
-            0.8 * float(ax.driven_normal_force(m, acc, 0.05)))
+            0.8 * float(ax.driven_normal_force(m, acc, 0.05))
+        )
 
 
-@pytest.mark.parametrize("kwargs, match", [
-    (dict(wheelbase_m=0.0, cg_to_front_m=0.5, cg_height_m=0.5), "wheelbase_m must be"),
-    (dict(wheelbase_m=2.0, cg_to_front_m=2.5, cg_height_m=0.5), "must be < wheelbase_m"),
-    (dict(wheelbase_m=2.0, cg_to_front_m=1.0, cg_height_m=0.5, driven_axle="middle"),
-     "driven_axle must be 'front' or 'rear'"),
-    (dict(wheelbase_m=2.0, cg_to_front_m=1.0, cg_height_m=0.5, mu=float("nan")),
-     "mu must be a finite number"),
-])
+@pytest.mark.parametrize(
+    "kwargs, match",
+    [
+        (dict(wheelbase_m=0.0, cg_to_front_m=0.5, cg_height_m=0.5), "wheelbase_m must be"),
+        (dict(wheelbase_m=2.0, cg_to_front_m=2.5, cg_height_m=0.5), "must be < wheelbase_m"),
+        (
+            dict(wheelbase_m=2.0, cg_to_front_m=1.0, cg_height_m=0.5, driven_axle="middle"),
+            "driven_axle must be 'front' or 'rear'",
+        ),
+        (
+            dict(wheelbase_m=2.0, cg_to_front_m=1.0, cg_height_m=0.5, mu=float("nan")),
+            "mu must be a finite number",
+        ),
+    ],
+)
 def test_axle_geometry_validation(kwargs, match):
     with pytest.raises(ParameterError, match=match):
         AxleGeometry(**kwargs)
