@@ -233,6 +233,19 @@ def build_parser() -> argparse.ArgumentParser:
     """The argument parser of the ``drivelines`` command."""
     p = OneLineParser(prog="drivelines", description=__doc__.splitlines()[0])
     sub = p.add_subparsers(dest="command", required=True, parser_class=OneLineParser)
+    _add_show(sub)
+    _add_modes(sub)
+    _add_draw(sub)
+    _add_reference(sub)
+    _add_templates(sub)
+    _add_cycles(sub)
+    _add_perf(sub)
+    _add_export(sub)
+    return p
+
+
+def _add_show(sub) -> None:
+    """``drivelines show``."""
     s = sub.add_parser("show", help="compile a template or TOML topology and print its model")
     s.add_argument("target", help="template name (see 'drivelines templates') or a .toml file")
     s.add_argument(
@@ -287,6 +300,10 @@ def build_parser() -> argparse.ArgumentParser:
         help="also the exact verdict in rational arithmetic at the parameters",
     )
     s.set_defaults(func=_cmd_show)
+
+
+def _add_modes(sub) -> None:
+    """``drivelines modes``."""
     m = sub.add_parser(
         "modes", help="list the mode combinations (clutch states x gears) and what each compiles to"
     )
@@ -306,6 +323,10 @@ def build_parser() -> argparse.ArgumentParser:
     )
     m.add_argument("--json", action="store_true", help="print one JSON object")
     m.set_defaults(func=_cmd_modes)
+
+
+def _add_draw(sub) -> None:
+    """``drivelines draw``."""
     dr = sub.add_parser("draw", help="draw the topology (matplotlib) to .svg, .png or .pdf")
     dr.add_argument("target", help="template name or a .toml file")
     dr.add_argument(
@@ -319,15 +340,31 @@ def build_parser() -> argparse.ArgumentParser:
         help="draw clutches and gears in this mode (repeatable)",
     )
     dr.set_defaults(func=_cmd_draw)
+
+
+def _add_reference(sub) -> None:
+    """``drivelines reference``."""
     r = sub.add_parser("reference", help="print the DSL/TOML vocabulary reference (markdown)")
     r.set_defaults(func=_cmd_reference)
+
+
+def _add_templates(sub) -> None:
+    """``drivelines templates``."""
     t = sub.add_parser("templates", help="list the templates")
     t.add_argument("--json", action="store_true")
     t.set_defaults(func=_cmd_templates)
+
+
+def _add_cycles(sub) -> None:
+    """``drivelines cycles``."""
     c = sub.add_parser("cycles", help="list the bundled drive cycles")
     c.add_argument("--json", action="store_true")
     c.add_argument("--cycle-dir", default=None, help="also a directory of user cycles")
     c.set_defaults(func=_cmd_cycles)
+
+
+def _add_perf(sub) -> None:
+    """``drivelines perf``."""
     pf = sub.add_parser("perf", help="full-pedal acceleration and top speed of a vehicle")
     pf.add_argument("vehicle", help="bundled vehicle name (spark_ev, bevx) or a .toml vehicle file")
     pf.add_argument(
@@ -357,6 +394,10 @@ def build_parser() -> argparse.ArgumentParser:
     )
     pf.add_argument("--json", action="store_true", help="print one JSON object")
     pf.set_defaults(func=_cmd_perf)
+
+
+def _add_export(sub) -> None:
+    """``drivelines export``."""
     ex = sub.add_parser("export", help="export a compiled model as an FMI 3.0 FMU")
     ex.add_argument("target", help="template name or a .toml file")
     ex.add_argument("--fmu", required=True, metavar="OUT.fmu", help="FMU file to write")
@@ -383,7 +424,6 @@ def build_parser() -> argparse.ArgumentParser:
     )
     ex.add_argument("--reduce", default=None, metavar="NAME", help="apply a named reduction")
     ex.set_defaults(func=_cmd_export)
-    return p
 
 
 def main(argv: Sequence[str] | None = None) -> int:

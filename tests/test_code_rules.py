@@ -4,7 +4,8 @@
   deliberate way to break one and are not counted);
 * only ``drivelines/model/`` imports SymPy;
 * modules under 700 lines and functions under 100 lines, unless the function says why with a
-  ``# long: <reason>`` comment in its first lines (or the module in its first 30 lines).
+  ``# long: <reason>`` comment just above it or in its first lines (a module: in its first 30
+  lines).
 """
 
 from __future__ import annotations
@@ -123,6 +124,6 @@ def test_module_and_function_sizes(name):
         if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef)):
             n = node.end_lineno - node.lineno + 1
             first = min([node.lineno, *(d.lineno for d in node.decorator_list)]) - 1
-            if n > FUNCTION_LINES and not _reason(lines, first, 8):
+            if n > FUNCTION_LINES and not _reason(lines, max(first - 3, 0), 11):
                 problems.append(f"{node.name}() at line {node.lineno}: {n} lines")
     assert not problems, f"{path.relative_to(ROOT)}: " + "; ".join(problems)

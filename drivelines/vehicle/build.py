@@ -14,13 +14,8 @@ from pathlib import Path
 import numpy as np
 
 from drivelines.errors import TopologyError
-from drivelines.vehicle.spec import (
-    ROAD_LOADS,
-    VehicleSpec,
-    check_value,
-    derived_mass_kg,
-    driveline_parameter_check,
-)
+from drivelines.vehicle.schema import ROAD_LOADS, check_value, derived_mass_kg
+from drivelines.vehicle.spec import VehicleSpec, driveline_parameter_check
 
 __all__ = ["build_vehicle"]
 

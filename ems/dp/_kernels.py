@@ -29,79 +29,20 @@ import os
 os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
 
 import numpy as np  # noqa: E402
-from numba import carray, njit, prange, types  # noqa: E402
-from numba.extending import intrinsic  # noqa: E402
+from numba import njit, prange  # noqa: E402
 
-#: Level-set values at or below this count as feasible (grid units); as in ems.dp.grid.
-_FEASIBLE = 1e-6
-#: Level-set value of states from which no control is admissible at all; as in ems.dp.grid.
-_UNREACHABLE = 1e9
-_TOL = 1e-9
-#: Unsigned index cast: numba skips the negative-index wrap-around for unsigned indices.
-_U = np.uint64
-
-
-def _pointer_intrinsic(dtype):
-    @intrinsic
-    def address_as_pointer(typingctx, address):
-        """``(dtype *) address``: the model's buffers reach the kernels as addresses, so one
-        compiled signature serves any number of states and any array flags."""
-        if not isinstance(address, types.Integer):
-            return None
-        sig = types.CPointer(dtype)(address)
-
-        def codegen(context, builder, signature, args):
-            return builder.inttoptr(args[0], context.get_value_type(signature.return_type))
-
-        return sig, codegen
-
-    return address_as_pointer
-
-
-_as_f64 = _pointer_intrinsic(types.float64)
-_as_u8 = _pointer_intrinsic(types.uint8)
-
-
-@njit(cache=True, fastmath=False, nogil=True)
-def _buffer(ptrs, spans, q):
-    """Model buffer ``q`` (a state's next values, or the cost) as a flat float64 array."""
-    return carray(_as_f64(ptrs[q]), (spans[q],))
-
-
-@njit(cache=True, fastmath=False, nogil=True)
-def _flags(ptrs, spans, q):
-    """Model buffer ``q`` (the infeasible flags, one byte each) as a flat uint8 array."""
-    return carray(_as_u8(ptrs[q]), (spans[q],))
-
-
-@njit(cache=True, fastmath=False, nogil=True)
-def _search(gpts, o, n, v):
-    """Fractional position of ``v`` on a non-uniform grid ``gpts[o:o + n]``.
-
-    As ``_GridInterpolator.locate``: ``searchsorted(side="right") - 1`` clipped to
-    ``[0, n - 2]``, then the fraction within that cell.
-    """
-    lo, hi = 0, n
-    while lo < hi:
-        mid = (lo + hi) >> 1
-        if gpts[o + mid] <= v:
-            lo = mid + 1
-        else:
-            hi = mid
-    idx = lo - 1
-    if idx < 0:
-        idx = 0
-    elif idx > n - 2:
-        idx = n - 2
-    return idx + (v - gpts[o + idx]) / (gpts[o + idx + 1] - gpts[o + idx])
-
-
-@njit(cache=True, fastmath=False, nogil=True, inline="always")
-def _clip(v, hi):
-    """``fmax(fmin(v, hi), 0)``: NaN maps to ``hi`` (as numpy's fmin/fmax), never an index
-    outside the grid."""
-    v = v if v < hi else hi
-    return v if v > 0.0 else 0.0
+from ems.dp._kernel_common import (  # noqa: E402
+    _FEASIBLE,
+    _TOL,
+    _U,
+    _UNREACHABLE,
+    _buffer,
+    _clip,
+    _extend_line,
+    _flags,
+    _search,
+)
+from ems.dp._kernels_forward import extend_axis, forward_candidates  # noqa: E402
 
 
 @njit(cache=True, fastmath=False, nogil=True)
@@ -293,6 +234,7 @@ def _line_one_axis(
         J_min[_U(t)] = total if total < jm else jm
 
 
+# long: the phase loop of a general line (numba); the arguments take a line each
 @njit(cache=True, fastmath=False, nogil=True)
 def _line_generic(
     ptrs,
@@ -446,6 +388,8 @@ def _line_start(line, ax, gsize, tstride, strides, idx, roff):
     return p0
 
 
+# long: one numba prange loop nest (parallel chunks of lines); its 22 buffer/grid arguments
+# take a line each and the docstring 25, the code itself is under 100 lines
 @njit(parallel=True, fastmath=False, cache=True, nogil=True)
 def backward_step(
     ptrs,
@@ -682,153 +626,4 @@ def _finish_line(L_min, J_min, nxt, T, p0, tst, L_out, J_out, J_ext, L_store, J_
     _extend_line(L_out, J_min, nxt, T, p0, tst, J_ext, f_first, f_last, count)
 
 
-@njit(cache=True, fastmath=False, nogil=True)
-def _extend_line(L_out, J_line, nxt, T, p0, tst, J_ext, f_first, f_last, count):
-    """``J_ext`` along a line: the cost-to-go ``J_line`` extended from the nearest feasible node
-    (``L_out <= _FEASIBLE``; ties to the lower index, a line without feasible node unchanged;
-    as ``ems.dp.grid._extend_from_feasible``). ``f_first``, ``f_last``, ``count``: first and last
-    feasible node and their number."""
-    if count == 0:
-        f_first, f_last = 0, T - 1
-    if count == 0 or count == f_last - f_first + 1:
-        # no holes (the usual case): nodes outside [first, last] take the nearest end
-        for t in range(T):
-            src = t if t > f_first else f_first
-            src = src if src < f_last else f_last
-            J_ext[_U(p0 + t * tst)] = J_line[_U(src)]
-        return
-    k = T
-    for t in range(T - 1, -1, -1):
-        k = t if L_out[_U(p0 + t * tst)] <= _FEASIBLE else k
-        nxt[_U(t)] = k
-    lastf = -1
-    for t in range(T):
-        nx = nxt[_U(t)]
-        lastf = t if nx == t else lastf  # nx == t: node t is feasible
-        up = nx if nx < T else t
-        src = lastf if lastf >= 0 and (nx >= T or t - lastf <= nx - t) else up
-        J_ext[_U(p0 + t * tst)] = J_line[_U(src)]
-
-
-@njit(parallel=True, fastmath=False, cache=True, nogil=True)
-def extend_axis(J_in, F_in, J_out, F_out, outer, n, inner, threads):
-    """Nearest-feasible extension along one axis (as ``ems.dp.grid._extend_from_feasible``).
-
-    The tables are flat views of C-ordered arrays shaped ``(outer, n, inner)``; every node takes
-    ``J_in`` of the nearest node with ``F_in`` set along its line (ties to the lower index, its
-    own value if the line has none); ``F_out`` is ``F_in`` gathered the same way. Lines are
-    processed in blocks of adjacent columns (contiguous inner loops), in parallel.
-    """
-    per_outer = max(1, min(inner, (2 * threads + outer - 1) // outer))
-    width = (inner + per_outer - 1) // per_outer
-    for item in prange(outer * per_outer):
-        o = item // per_outer
-        c0 = (item - o * per_outer) * width
-        c1 = min(inner, c0 + width)
-        if c0 >= c1:
-            continue
-        w = c1 - c0
-        nxt = np.empty((n, w), np.int64)
-        lastf = np.empty(w, np.int64)
-        k = np.empty(w, np.int64)
-        first = o * n * inner + c0
-        for i in range(w):
-            k[i] = n
-            lastf[i] = -1
-        for t in range(n - 1, -1, -1):
-            row = first + t * inner
-            for i in range(w):
-                if F_in[row + i]:
-                    k[i] = t
-                nxt[t, i] = k[i]
-        for t in range(n):
-            row = first + t * inner
-            for i in range(w):
-                if F_in[row + i]:
-                    lastf[i] = t
-                la = lastf[i]
-                nx = nxt[t, i]
-                if la >= 0 and (nx >= n or t - la <= nx - t):
-                    src = la
-                elif nx < n:
-                    src = nx
-                else:
-                    src = t
-                J_out[row + i] = J_in[first + src * inner + i]
-                F_out[row + i] = F_in[first + src * inner + i]
-
-
-@njit(cache=True, fastmath=False, nogil=True)
-def _interpolate(table, base, cstride, cweight, m):
-    """Multilinear interpolation of a flat table at one point (as
-    ``_GridInterpolator.interpolate``): ``m`` continuous corners with strides ``cstride[:m]``
-    and upper-node weights ``cweight[:m]``, in ``itertools.product((0, 1), repeat=m)`` order."""
-    if m == 1:
-        lo = table[base]
-        return lo + cweight[0] * (table[base + cstride[0]] - lo)
-    result = 0.0
-    for c in range(1 << m):
-        offset = 0
-        weight = 1.0
-        for r in range(m):
-            if (c >> (m - 1 - r)) & 1:
-                offset += cstride[r]
-                weight = weight * cweight[r]
-            else:
-                weight = weight * (1.0 - cweight[r])
-        result = result + weight * table[base + offset]
-    return result
-
-
-@njit(cache=True, fastmath=False, nogil=True)
-def forward_candidates(
-    xs, cost, bad, gsize, uniform, discrete, g0, inv_h, gpts, goff, tstride, L_table, J_table
-):
-    """Pick the forward-pass control among ``len(cost)`` candidates (as ``ems.dp.grid._forward``).
-
-    ``xs[a, j]``: next value of state ``a`` for candidate ``j``; ``L_table`` and ``J_table`` are
-    the flat float32 tables of the next stage. Returns ``(j, any_feasible)`` where ``j`` is the
-    first minimiser of the cost over the level-feasible candidates (numpy ``argmin``).
-    """
-    n = gsize.shape[0]
-    nu = cost.shape[0]
-    cstride = np.empty(n, np.int64)
-    cweight = np.empty(n, np.float64)
-    best = 0
-    best_val = np.inf
-    any_ok = False
-    for j in range(nu):
-        cj = cost[j]
-        val = np.inf
-        if not bad[j] and np.isfinite(cj):
-            base = 0
-            m = 0
-            outside = False
-            for a in range(n):
-                v = xs[a, j]
-                if uniform[a]:
-                    pos = (v - g0[a]) * inv_h[a]
-                else:
-                    pos = _search(gpts, goff[a], gsize[a], v)
-                na = gsize[a]
-                if not (pos >= -_TOL and pos <= na - 1 + _TOL):
-                    outside = True
-                    break
-                if discrete[a]:
-                    i = np.int64(_clip(np.rint(pos), na - 1.0))
-                else:
-                    pos = _clip(pos, na - 1.0)
-                    i = min(np.int64(pos), na - 2)
-                    cstride[m] = tstride[a]
-                    cweight[m] = pos - i
-                    m += 1
-                base += i * tstride[a]
-            if not outside:
-                Lj = _interpolate(L_table, base, cstride, cweight, m)
-                if Lj <= _FEASIBLE:
-                    any_ok = True
-                    val = cj + _interpolate(J_table, base, cstride, cweight, m)
-        if j == 0 or val < best_val:
-            best = j
-            best_val = val
-    return best, any_ok
+__all__ = ["backward_step", "extend_axis", "forward_candidates"]

@@ -33,13 +33,22 @@ def _fast_kernels():
 def _one_state(soc, spd, shift, shifts) -> bool:
     """Whether the model is asked for every control from one state (the DP forward pass)."""
     shape = (shifts.size, 1, 1)
-    return (soc.shape == shape and spd.shape == shape and shift.shape == shape
-            and np.all(soc == soc.flat[0]) and np.all(spd == spd.flat[0])
-            and np.array_equal(shift.reshape(-1), shifts))
+    return (
+        soc.shape == shape
+        and spd.shape == shape
+        and shift.shape == shape
+        and np.all(soc == soc.flat[0])
+        and np.all(spd == spd.flat[0])
+        and np.array_equal(shift.reshape(-1), shifts)
+    )
 
 
-def build_dp(problem: EnergyProblem, soc_points: int = THESIS_SOC_POINTS,
-             final_tol: float = 1.0e-4, backend: str = "auto") -> DPProblem:
+def build_dp(
+    problem: EnergyProblem,
+    soc_points: int = THESIS_SOC_POINTS,
+    final_tol: float = 1.0e-4,
+    backend: str = "auto",
+) -> DPProblem:
     """The DP problem of a BEVx energy problem (see module docstring).
 
     ``backend="auto"`` evaluates the battery over the SOC grid with the compiled kernel of
@@ -54,8 +63,7 @@ def build_dp(problem: EnergyProblem, soc_points: int = THESIS_SOC_POINTS,
     if fast is not None:
         battery = problem.vehicle.battery
         _, _, _, _, lim, eta_c, cap = fast.battery_arrays(battery)
-        tables = (battery.ocv(soc_grid), battery.r_discharge(soc_grid),
-                  battery.r_charge(soc_grid))
+        tables = (battery.ocv(soc_grid), battery.r_discharge(soc_grid), battery.r_charge(soc_grid))
         limits = (lim, eta_c, cap)
         soc_lo, soc_hi = float(problem.soc_min), float(problem.soc_max)
 
@@ -63,30 +71,43 @@ def build_dp(problem: EnergyProblem, soc_points: int = THESIS_SOC_POINTS,
     # APU power, and the few distinct powers the battery sees
     grid_index = np.arange(speed.size)[None, None, :]
     grid_shift = shifts.astype(np.intp)[:, None, None]
-    grid_next = apu.next_index(grid_index, grid_shift)                 # (n_shift, 1, n_speed)
+    grid_next = apu.next_index(grid_index, grid_shift)  # (n_shift, 1, n_speed)
     grid_fuel, grid_power, _ = apu.stage(grid_index, grid_next)
     powers, which = np.unique(grid_power, return_inverse=True)
     which = which.reshape(grid_power.shape[0], grid_power.shape[2]).astype(np.int64)
     grid_speed_next = speed[grid_next]
 
     def model(x, u, k):
-        soc, spd = x                     # (1, n_soc, 1), (1, 1, n_speed) on the grid
-        (shift,) = u                     # (n_shift, 1, 1)
-        on_grid = (soc.shape == (1, soc_grid.size, 1) and spd.shape == (1, 1, speed.size)
-                   and shift.shape == (shifts.size, 1, 1))
+        soc, spd = x  # (1, n_soc, 1), (1, 1, n_speed) on the grid
+        (shift,) = u  # (n_shift, 1, 1)
+        on_grid = (
+            soc.shape == (1, soc_grid.size, 1)
+            and spd.shape == (1, 1, speed.size)
+            and shift.shape == (shifts.size, 1, 1)
+        )
         if not on_grid and fast is not None and _one_state(soc, spd, shift, shifts):
             # the forward pass: every control from one state, through the compiled battery
             e = int(np.rint(spd.flat[0] / step))
             s = np.array([float(soc.flat[0])])
             soc_next, ok = fast.advance_grid(
-                s, battery.ocv(s), battery.r_discharge(s), battery.r_charge(s),
-                grid_power[:, 0, e], float(problem.demand_w[k]), float(problem.dt_s[k]),
-                *limits, soc_lo, soc_hi)
+                s,
+                battery.ocv(s),
+                battery.r_discharge(s),
+                battery.r_charge(s),
+                grid_power[:, 0, e],
+                float(problem.demand_w[k]),
+                float(problem.dt_s[k]),
+                *limits,
+                soc_lo,
+                soc_hi,
+            )
             shape = soc.shape
-            return ((soc_next.reshape(shape), grid_speed_next[:, 0, e].reshape(shape)),
-                    grid_fuel[:, 0, e].reshape(shape) * float(problem.dt_s[k]),
-                    ~ok.reshape(shape))
-        if not on_grid:                  # any other shapes: the numpy energy model
+            return (
+                (soc_next.reshape(shape), grid_speed_next[:, 0, e].reshape(shape)),
+                grid_fuel[:, 0, e].reshape(shape) * float(problem.dt_s[k]),
+                ~ok.reshape(shape),
+            )
+        if not on_grid:  # any other shapes: the numpy energy model
             index = np.rint(spd / step).astype(np.intp)
             nxt = apu.next_index(index, shift.astype(np.intp))
             out = problem.step(k, soc, index, nxt)
@@ -94,25 +115,44 @@ def build_dp(problem: EnergyProblem, soc_points: int = THESIS_SOC_POINTS,
         dt = float(problem.dt_s[k])
         if fast is not None:
             soc_next = fast.advance_transitions(
-                soc_grid, *tables, powers, which, float(problem.demand_w[k]), dt, *limits,
-                soc_lo, soc_hi).transpose(0, 2, 1)             # (n_shift, n_soc, n_speed)
+                soc_grid,
+                *tables,
+                powers,
+                which,
+                float(problem.demand_w[k]),
+                dt,
+                *limits,
+                soc_lo,
+                soc_hi,
+            ).transpose(0, 2, 1)  # (n_shift, n_soc, n_speed)
         else:
             soc_u, _, ok_u, _ = problem.advance(k, soc.reshape(-1, 1), powers[None, :])
             soc_u = np.where(ok_u, soc_u, np.nan)
-            soc_next = np.moveaxis(soc_u[:, which], 0, 1)      # (n_shift, n_soc, n_speed)
+            soc_next = np.moveaxis(soc_u[:, which], 0, 1)  # (n_shift, n_soc, n_speed)
         # infeasible steps are NaN next states: the feasibility flags stay one broadcast
         # value, which keeps the DP kernel on its fused line loop
         return (soc_next, grid_speed_next), grid_fuel * dt, _FEASIBLE_EVERYWHERE
 
     lo = max(problem.soc_target - final_tol, problem.soc_min)
     hi = min(problem.soc_target + final_tol, problem.soc_max)
-    return DPProblem([soc_grid, speed], [shifts * 1.0], problem.n_steps, model,
-                     [(lo, hi), (0.0, 0.0)], discrete=[False, True],
-                     state_names=["soc", "engine_speed_rpm"], control_names=["shift"])
+    return DPProblem(
+        [soc_grid, speed],
+        [shifts * 1.0],
+        problem.n_steps,
+        model,
+        [(lo, hi), (0.0, 0.0)],
+        discrete=[False, True],
+        state_names=["soc", "engine_speed_rpm"],
+        control_names=["shift"],
+    )
 
 
-def run_dp(problem: EnergyProblem, soc_points: int = THESIS_SOC_POINTS,
-           final_tol: float = 1.0e-4, progress: bool = False) -> EmsResult:
+def run_dp(
+    problem: EnergyProblem,
+    soc_points: int = THESIS_SOC_POINTS,
+    final_tol: float = 1.0e-4,
+    progress: bool = False,
+) -> EmsResult:
     """Solve the DP and replay its plan; the summary adds the DP's own figures."""
     t0 = time.perf_counter()
     dp = build_dp(problem, soc_points, final_tol)
@@ -121,24 +161,28 @@ def run_dp(problem: EnergyProblem, soc_points: int = THESIS_SOC_POINTS,
     except InfeasibleError as exc:
         step = (problem.soc_max - problem.soc_min) / (soc_points - 1)
         # the SOC change of a typical step on the battery alone
-        typical = float(np.median(np.abs(problem.demand_w) * problem.dt_s)
-                        / problem.battery_energy_per_soc_j)
+        typical = float(
+            np.median(np.abs(problem.demand_w) * problem.dt_s) / problem.battery_energy_per_soc_j
+        )
         if soc_points >= THESIS_SOC_POINTS or step <= typical:
             raise
         raise InfeasibleError(
             f"{exc} (with {soc_points} SOC points the grid step, {step * 100:.3g} % SOC, is "
             f"larger than the median one-step SOC change on the battery, {typical * 100:.3g} %; "
-            f"a finer SOC grid, e.g. {THESIS_SOC_POINTS}, may solve it)") from None
+            f"a finer SOC grid, e.g. {THESIS_SOC_POINTS}, may solve it)"
+        ) from None
     t_solve = time.perf_counter() - t0
     plan = np.rint(sol.states[:, 1] / float(np.min(np.diff(problem.speed_grid_rpm))))
     res = simulate(problem, PlannedStrategy("dp", plan.astype(np.intp)))
-    res.summary.update({
-        "dp_cost_g": float(sol.total_cost),
-        "dp_soc_points": int(soc_points),
-        "dp_evaluations": int(sol.evaluations),
-        "dp_solve_s": t_solve,
-        "runtime_s": t_solve + res.summary["runtime_s"],
-    })
+    res.summary.update(
+        {
+            "dp_cost_g": float(sol.total_cost),
+            "dp_soc_points": int(soc_points),
+            "dp_evaluations": int(sol.evaluations),
+            "dp_solve_s": t_solve,
+            "runtime_s": t_solve + res.summary["runtime_s"],
+        }
+    )
     return res
 
 

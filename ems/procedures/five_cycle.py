@@ -240,6 +240,7 @@ def five_cycle(
     return ProcedureReport(out)
 
 
+# long: a 25-line docstring and the label's ~35 result fields written out flat, one per line
 def bevx_label(
     vehicle,
     strategy: str = _D.strategy,
