@@ -86,9 +86,13 @@ def _run_ems(args, vehicle, cycle) -> int:
     if getattr(vehicle, "apu", None) is None:
         raise ParameterError(f"--strategy needs a vehicle with an APU (bevx); "
                              f"'{vehicle.name}' has none")
+    from ems.strategies.settings import SETTINGS
+
     name = args.strategy or "recms"
+    overrides = parse_pairs(args.set, "--set")
+    SETTINGS[name].from_overrides(overrides)       # bad --set: fail before the simulation
     problem = EnergyProblem(vehicle, cycle, soc_initial=args.soc0, soc_target=args.target_soc)
-    res = run_strategy(problem, name, parse_pairs(args.set, "--set"), mdt_s=args.mdt or 0.0,
+    res = run_strategy(problem, name, overrides, mdt_s=args.mdt or 0.0,
                        soc_points=args.soc_grid, progress=args.progress)
     summary = dict(res.summary)
     summary["vehicle"] = vehicle.name
@@ -338,10 +342,17 @@ def _add_executor_arguments(parser, what: str) -> None:
                         help=f"{what} on an existing dask cluster (tcp://host:8786)")
 
 
-def build_parser() -> argparse.ArgumentParser:
-    """The argument parser of the ``ems`` command."""
-    p = OneLineParser(prog="ems", description=__doc__.splitlines()[0])
-    sub = p.add_subparsers(dest="command", required=True, parser_class=OneLineParser)
+def _set_help() -> str:
+    """The ``--set`` help, read from the strategies' settings classes (one definition)."""
+    from ems.strategies.settings import settings_help
+
+    return ("strategy parameter NAME=VALUE (repeatable; validated against its domain; the "
+            "defaults shown are the thesis values, the shipped tuned_parameters.json overrides "
+            "recms/ecms). " + settings_help().replace("%", "%%"))
+
+
+def _add_run(sub) -> None:
+    """``ems run``."""
     r = sub.add_parser("run", help="simulate one cycle (backward energy + forward trace)",
                        description=_UNIT_NOTE)
     r.add_argument("vehicle", help=_VEHICLE_HELP)
@@ -361,7 +372,7 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--strategy", choices=("dp", "ecms", "recms", "rule"), default=None,
                    help="energy management of a vehicle with an APU (bevx; default recms)")
     r.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
-                   help="strategy parameter, e.g. r_dis=6.0 (repeatable)")
+                   help=_set_help())
     r.add_argument("--mdt", type=float, default=None, metavar="S",
                    help="minimum engine on/off dwell time, s (default 0)")
     r.add_argument("--target-soc", type=float, default=None, metavar="X",
@@ -370,6 +381,10 @@ def build_parser() -> argparse.ArgumentParser:
                    help="DP SOC grid points (default 2600)")
     r.add_argument("--progress", action="store_true", help="show a progress bar")
     r.set_defaults(func=_cmd_run)
+
+
+def _add_label(sub) -> None:
+    """``ems label``."""
     lb = sub.add_parser("label", help="EPA 2-cycle label (MPGe, range)")
     lb.add_argument("vehicle", help=_VEHICLE_HELP)
     lb.add_argument("--param", action="append", default=[], metavar="NAME=VALUE")
@@ -377,9 +392,17 @@ def build_parser() -> argparse.ArgumentParser:
                     help="end-of-test SOC of the full-depletion tests (default 0.05)")
     lb.add_argument("--json", action="store_true")
     lb.set_defaults(func=_cmd_label)
+
+
+def _add_vehicles(sub) -> None:
+    """``ems vehicles``."""
     vs = sub.add_parser("vehicles", help="list the bundled vehicle files")
     vs.add_argument("--json", action="store_true")
     vs.set_defaults(func=_cmd_vehicles)
+
+
+def _add_tune(sub) -> None:
+    """``ems tune`` (owned with :mod:`ems.tuning`; lines kept as they were)."""
     tu = sub.add_parser("tune", help="tune ECMS / R-ECMS parameters with NSGA-II (thesis "
                         "§5.3.5)")
     tu.add_argument("vehicle", help="vehicle with an APU: bevx or a .toml vehicle file")
@@ -415,6 +438,10 @@ def build_parser() -> argparse.ArgumentParser:
                     help="progress bar over generations (default: on a terminal)")
     tu.add_argument("--json", action="store_true", help="print one JSON object")
     tu.set_defaults(func=_cmd_tune)
+
+
+def _add_cs(sub) -> None:
+    """``ems cs``."""
     cs = sub.add_parser("cs", help="charge-sustaining procedures of a BEVx (CS tests, 5-cycle, "
                         "MDT sweep, label)")
     cs.add_argument("vehicle", help="vehicle with an APU: bevx or a .toml vehicle file")
@@ -431,7 +458,7 @@ def build_parser() -> argparse.ArgumentParser:
     cs.add_argument("--param", action="append", default=[], metavar="NAME=VALUE",
                     help="vehicle parameter override (repeatable)")
     cs.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
-                    help="strategy parameter, e.g. r_dis=6.0 (repeatable)")
+                    help=_set_help())
     cs.add_argument("--soc-grid", type=int, default=None, metavar="N",
                     help="DP SOC grid points (default 2600)")
     cs.add_argument("--no-dp", action="store_true",
@@ -442,6 +469,14 @@ def build_parser() -> argparse.ArgumentParser:
                     help="show progress bars (default: on a terminal)")
     cs.add_argument("--json", action="store_true", help="print one JSON object")
     cs.set_defaults(func=_cmd_cs)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The argument parser of the ``ems`` command."""
+    p = OneLineParser(prog="ems", description=__doc__.splitlines()[0])
+    sub = p.add_subparsers(dest="command", required=True, parser_class=OneLineParser)
+    for add in (_add_run, _add_label, _add_vehicles, _add_tune, _add_cs):
+        add(sub)
     return p
 
 

@@ -63,12 +63,13 @@ class ApuTable:
         return apu_rules.next_index(np.asarray(index), np.asarray(shift), self.idle_index,
                                     self.speed_rpm.size)
 
-    def command_candidates(self, command: NDArray[np.intp], shifts: NDArray[np.intp]
-                           ) -> NDArray[np.intp]:
+    def command_candidates(self, command: NDArray[np.intp], shifts: NDArray[np.intp],
+                           stop_any: bool = True) -> NDArray[np.intp]:
         """Candidate speed commands around the previous command (thesis §5.3.2).
 
         While running, ``command + shifts`` (commands below idle mean "off") and "off" itself
-        (fuel can always be cut). From off, the reference is idle: off, or a start towards
+        (fuel can always be cut; with ``stop_any=False`` the command itself instead, so the
+        engine stops only below idle). From off, the reference is idle: off, or a start towards
         idle ... idle + window, so that a start can be judged by the running point it leads to.
         ``command`` broadcasts against ``shifts`` along the last axis (one command per row).
         Returns one more column than ``shifts``.
@@ -80,7 +81,8 @@ class ApuTable:
         rows = rows.reshape(-1)
         out = np.empty((rows.size, sh.size + 1), dtype=np.intp)
         for k in range(rows.size):
-            apu_rules.candidates(int(rows[k]), sh, self.idle_index, self.speed_rpm.size, out[k])
+            apu_rules.candidates(int(rows[k]), sh, self.idle_index, self.speed_rpm.size, out[k],
+                                 stop_any)
         return out.reshape(shape + (sh.size + 1,))
 
     def follow(self, index: NDArray[np.intp], command: NDArray[np.intp]) -> NDArray[np.intp]:

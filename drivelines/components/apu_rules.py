@@ -36,11 +36,12 @@ def stage(index, nxt, fuel_g_per_s, power_w, crank_w):
 
 
 @jitable(inline="never")
-def candidates(command, shifts, idle, n, out):
+def candidates(command, shifts, idle, n, out, stop_any=True):
     """Candidate commands around the previous ``command`` (a scalar) into ``out``
     (``shifts.size + 1`` entries).
 
-    Running: ``command + shift`` (below idle = off) and, last, off. From off: off, then a start
+    Running: ``command + shift`` (below idle = off) and, last, off when the engine may stop
+    from any speed (``stop_any``), else the command itself again. From off: off, then a start
     towards idle + each non-negative shift (as many as fit), the rest off.
     """
     ns = shifts.size
@@ -56,3 +57,5 @@ def candidates(command, shifts, idle, n, out):
         for j in range(ns):
             c = min(max(command + shifts[j], 0), n - 1)
             out[j] = 0 if c < idle else c
+        if not stop_any:
+            out[ns] = min(max(command, 0), n - 1)

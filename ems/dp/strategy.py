@@ -1,9 +1,11 @@
 """Dynamic programming for the BEVx: the thesis configuration (Table 5.5) on :mod:`ems.dp.grid`.
 
 States: SOC on ``soc_points`` points over the problem's SOC window, engine speed on the APU
-grid (a discrete axis: shifts land on grid points). Control: engine-speed shift of
-``-1, 0, +1`` grid steps (±500 rpm), through the same APU start/stop rules as every other
-strategy (:meth:`ApuTable.next_index`). Stage cost: fuel [g]. Final state: SOC within
+grid (a discrete axis: shifts land on grid points). Control: engine-speed shift within the DP's
+plant options (:meth:`drivelines.sim.plant.PlantOptions.thesis_dp`: ``-1, 0, +1`` grid steps,
+±500 rpm, stopping only through idle; the causal strategies keep ±1000 rpm and may stop from
+any speed — both kept so no figure moves, to be unified in issue 10), through the same APU
+start/stop rules as every other strategy (:meth:`ApuTable.next_index`). Stage cost: fuel [g]. Final state: SOC within
 ``±final_tol`` of the target (6.49-6.51 %), engine off. The optimal plan is then replayed through
 :func:`ems.strategies.loop.simulate` so DP is accounted exactly like the causal strategies.
 """
@@ -15,6 +17,7 @@ import time
 import numpy as np
 
 from drivelines.errors import InfeasibleError
+from drivelines.sim.plant import PlantOptions
 from ems.dp.grid import DPProblem, solve
 from ems.strategies.loop import EmsResult, PlannedStrategy, simulate
 from ems.strategies.problem import EnergyProblem
@@ -38,18 +41,32 @@ def _one_state(soc, spd, shift, shifts) -> bool:
             and np.array_equal(shift.reshape(-1), shifts))
 
 
+def dp_shifts(problem: EnergyProblem, options: PlantOptions | None = None) -> np.ndarray:
+    """The DP's controls: grid-index shifts of the options' moves (default
+    :meth:`PlantOptions.thesis_dp` on the problem's grid), plus a shift to "off" when the
+    engine may stop from any speed."""
+    opts = PlantOptions.thesis_dp(problem.speed_grid_rpm) if options is None else options
+    shifts = opts.shifts()
+    if opts.stop_from_any_speed:        # a command below idle from every node: off
+        shifts = np.concatenate(([-(problem.speed_grid_rpm.size - 1)], shifts))
+    return shifts.astype(float)
+
+
 def build_dp(problem: EnergyProblem, soc_points: int = THESIS_SOC_POINTS,
-             final_tol: float = 1.0e-4, backend: str = "auto") -> DPProblem:
+             final_tol: float = 1.0e-4, backend: str = "auto",
+             options: PlantOptions | None = None) -> DPProblem:
     """The DP problem of a BEVx energy problem (see module docstring).
 
     ``backend="auto"`` evaluates the battery over the SOC grid with the compiled kernel of
     :mod:`ems.strategies._fast_loop` when numba is available (same results as ``"numpy"``).
+    ``options`` sets the engine-speed moves (default: :meth:`PlantOptions.thesis_dp`).
     """
+    problem.require_apu("the DP")
     apu = problem.apu
     speed = problem.speed_grid_rpm
     step = float(np.min(np.diff(speed)))
     soc_grid = np.linspace(problem.soc_min, problem.soc_max, int(soc_points))
-    shifts = np.array([-1.0, 0.0, 1.0])
+    shifts = dp_shifts(problem, options)
     fast = _fast_kernels() if backend != "numpy" else None
     if fast is not None:
         battery = problem.vehicle.battery
@@ -112,10 +129,15 @@ def build_dp(problem: EnergyProblem, soc_points: int = THESIS_SOC_POINTS,
 
 
 def run_dp(problem: EnergyProblem, soc_points: int = THESIS_SOC_POINTS,
-           final_tol: float = 1.0e-4, progress: bool = False) -> EmsResult:
-    """Solve the DP and replay its plan; the summary adds the DP's own figures."""
+           final_tol: float = 1.0e-4, progress: bool = False,
+           options: PlantOptions | None = None) -> EmsResult:
+    """Solve the DP and replay its plan; the summary adds the DP's own figures.
+
+    ``options``: the DP's engine-speed moves (default :meth:`PlantOptions.thesis_dp`); the
+    replay runs through :func:`ems.strategies.loop.simulate` with the problem's own options.
+    """
     t0 = time.perf_counter()
-    dp = build_dp(problem, soc_points, final_tol)
+    dp = build_dp(problem, soc_points, final_tol, options=options)
     try:
         sol = solve(dp, [problem.soc_initial, 0.0], progress=progress)
     except InfeasibleError as exc:
@@ -144,6 +166,7 @@ def run_dp(problem: EnergyProblem, soc_points: int = THESIS_SOC_POINTS,
 
 __all__ = [
     "THESIS_SOC_POINTS",
+    "dp_shifts",
     "build_dp",
     "run_dp",
 ]

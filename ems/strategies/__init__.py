@@ -8,7 +8,7 @@ from typing import TYPE_CHECKING
 
 from drivelines._exports import lazy_exports
 
-_MODULES = ("problem", "loop", "ecms", "recms", "rule_based", "registry", "costs")
+_MODULES = ("problem", "loop", "ecms", "recms", "rule_based", "registry", "costs", "settings")
 __getattr__, __dir__ = lazy_exports(__name__, _MODULES)
 
 if TYPE_CHECKING:
@@ -19,3 +19,4 @@ if TYPE_CHECKING:
     from ems.strategies.recms import *  # noqa: F403
     from ems.strategies.registry import *  # noqa: F403
     from ems.strategies.rule_based import *  # noqa: F403
+    from ems.strategies.settings import *  # noqa: F403

@@ -65,64 +65,61 @@ if AVAILABLE:
             soc_max)
         return sn, pb, fe
 
+    @njit(cache=True, inline="always")
+    def _step(pl, k, soc, index, nxt):
+        """The plant's step (:meth:`Plant.step`): APU rules, then the battery."""
+        rate, pa, start = apu_rules.stage(index, nxt, pl.fuel_g_per_s, pl.power_w, pl.crank_w)
+        sn, pb, fe = _advance(soc, pa, pl.demand_w[k], pl.dt_s[k], pl.b_soc, pl.b_ocv,
+                              pl.b_rdis, pl.b_rchg, pl.lim, pl.eta_c, pl.cap_ah, pl.soc_min,
+                              pl.soc_max)
+        return sn, pb, fe, rate * pl.dt_s[k], pa, start
+
+    @njit(cache=True, inline="always")
+    def _cost(kind, pl, k, b, params, regen, best, half, soc, index, on, c, c_fuel, c_pbat,
+              c_soc):
+        """The cost of candidate ``c`` for the strategy ``kind`` (:mod:`ems.strategies.costs`)."""
+        dt = pl.dt_s[k]
+        if kind == ECMS_KIND:
+            return costs.ecms_cost(c_fuel, dt, c_pbat, soc, pl.soc_target, half, params[b, 0],
+                                   params[b, 1], pl.q_lhv, index == 0 and c > 0, params[b, 2])
+        if kind == RECMS_KIND:
+            return costs.recms_cost(c_fuel, dt, c_soc, regen[k, b], pl.soc_target,
+                                    pl.e_per_soc, params[b, 0], params[b, 1], pl.q_lhv)
+        if kind == PLAN_KIND:          # a plan: regen[k, b] holds the planned index
+            return costs.plan_cost(c, int(regen[k, b]))
+        return costs.thermostat_cost(c, on, soc, params[b, 2], int(params[b, 3]), best)
+
     @njit(cache=True, parallel=True)
-    def run(kind, params, regen, demand, dt, fuel_rate, power, crank_w, idle, shifts,
-            b_soc, b_ocv, b_rdis, b_rchg, lim, eta_c, cap_ah, soc0, soc_min, soc_max,
-            soc_target, q_lhv, e_per_soc, mdt, best, keep):
-        """Advance every batch member over the cycle.
+    def run(kind, params, regen, pl, mdt, best, keep):
+        """Advance every batch member over the cycle on the plant ``pl`` (:class:`PlantArrays`).
 
         Returns fuel (B,), soc_final (B,), starts (B,), violations (B,) and, for member 0 when
         ``keep``, the series soc (n+1), index (n+1), fuel (n), apu power (n), battery power (n).
         """
-        n = demand.size
-        nb = params.shape[0]
-        m = fuel_rate.size
-        ns = shifts.size
-        nc = ns + 1
-        fuel_out = np.zeros(nb)
-        soc_out = np.zeros(nb)
-        starts_out = np.zeros(nb, dtype=np.int64)
-        viol_out = np.zeros(nb, dtype=np.int64)
-        ls = n + 1 if keep else 1
-        lk = n if keep else 1
-        s_soc = np.zeros(ls)
-        s_idx = np.zeros(ls, dtype=np.int64)
-        s_fuel = np.zeros(lk)
-        s_papu = np.zeros(lk)
-        s_pbat = np.zeros(lk)
-        half = 0.5 * (soc_max - soc_min)
+        n, nb, nc = pl.demand_w.size, params.shape[0], pl.shifts.size + 1
+        m = pl.fuel_g_per_s.size
+        fuel_out, soc_out = np.zeros(nb), np.zeros(nb)
+        starts_out, viol_out = np.zeros(nb, dtype=np.int64), np.zeros(nb, dtype=np.int64)
+        ls, lk = (n + 1, n) if keep else (1, 1)
+        s_soc, s_idx = np.zeros(ls), np.zeros(ls, dtype=np.int64)
+        s_fuel, s_papu, s_pbat = np.zeros(lk), np.zeros(lk), np.zeros(lk)
+        half = 0.5 * (pl.soc_max - pl.soc_min)
         for b in prange(nb):
-            soc = soc0
-            index = 0
-            command = 0
-            since = np.inf
-            on = False
-            fuel_tot = 0.0
-            starts = 0
-            viol = 0
+            soc, index, command, since, on = pl.soc0, 0, 0, np.inf, False
+            fuel_tot, starts, viol = 0.0, 0, 0
             cand = np.zeros(nc, dtype=np.int64)
-            c_soc = np.zeros(nc)
-            c_fuel = np.zeros(nc)
-            c_pbat = np.zeros(nc)
+            c_soc, c_fuel, c_pbat = np.zeros(nc), np.zeros(nc), np.zeros(nc)
             c_ok = np.zeros(nc, dtype=np.bool_)
             if keep and b == 0:
-                s_soc[0] = soc0
+                s_soc[0] = pl.soc0
             for k in range(n):
-                # candidates around the previous command (ApuTable.command_candidates)
-                apu_rules.candidates(command, shifts, idle, m, cand)
-                # steady-state prediction of each command
-                any_ok = False
+                # candidates around the previous command (ApuTable.command_candidates), each
+                # predicted at its steady running point
+                apu_rules.candidates(command, pl.shifts, pl.idle, m, cand, pl.stop_any)
                 for j in range(nc):
-                    c = cand[j]
-                    rate, pa, _ = apu_rules.stage(c, c, fuel_rate, power, crank_w)
-                    sn, pb, fe = _advance(soc, pa, demand[k], dt[k], b_soc, b_ocv,
-                                          b_rdis, b_rchg, lim, eta_c, cap_ah, soc_min, soc_max)
-                    c_soc[j] = sn
-                    c_pbat[j] = pb
-                    c_fuel[j] = rate * dt[k]
-                    c_ok[j] = fe
-                    any_ok = any_ok or fe
-                if mdt > 0 and since < mdt:
+                    c_soc[j], c_pbat[j], c_ok[j], c_fuel[j], _, _ = _step(pl, k, soc, cand[j],
+                                                                          cand[j])
+                if mdt > 0 and since < mdt:   # the dwell rule yields to the SOC floor
                     dwell_any = False
                     for j in range(nc):
                         if c_ok[j] and ((cand[j] > 0) == (index > 0)):
@@ -132,62 +129,33 @@ if AVAILABLE:
                             if (cand[j] > 0) != (index > 0):
                                 c_ok[j] = False
                 # the strategy's choice
-                if kind == 2:
+                if kind == RULE_KIND:
                     on = costs.thermostat_on(on, soc, params[b, 0], params[b, 1])
-                best_cost = np.inf
-                col = 0
+                best_cost, col = np.inf, 0
                 for j in range(nc):
-                    if not c_ok[j]:
-                        continue
-                    if kind == 0:
-                        cost = costs.ecms_cost(c_fuel[j], dt[k], c_pbat[j], soc, soc_target,
-                                               half, params[b, 0], params[b, 1], q_lhv,
-                                               index == 0 and cand[j] > 0, params[b, 2])
-                    elif kind == 1:
-                        cost = costs.recms_cost(c_fuel[j], dt[k], c_soc[j], regen[k, b],
-                                                soc_target, e_per_soc, params[b, 0],
-                                                params[b, 1], q_lhv)
-                    elif kind == 3:     # a plan: regen[k, b] holds the planned index
-                        cost = costs.plan_cost(cand[j], int(regen[k, b]))
-                    else:
-                        cost = costs.thermostat_cost(cand[j], on, soc, params[b, 2],
-                                                     int(params[b, 3]), best)
-                    if cost < best_cost:
-                        best_cost = cost
-                        col = j
+                    if c_ok[j]:
+                        cost = _cost(kind, pl, k, b, params, regen, best, half, soc, index, on,
+                                     cand[j], c_fuel[j], c_pbat[j], c_soc[j])
+                        if cost < best_cost:
+                            best_cost, col = cost, j
                 if not c_ok[col]:      # nothing feasible: the command that charges most
                     col = 0
                     for j in range(1, nc):
                         if c_soc[j] > c_soc[col]:
                             col = j
                 command = cand[col]
-                # plant: ApuTable.follow, then the actual step
-                nxt = apu_rules.follow(index, command, idle)
-                rate, p_apu, start = apu_rules.stage(index, nxt, fuel_rate, power, crank_w)
-                f = rate * dt[k]
-                sn, pb, fe = _advance(soc, p_apu, demand[k], dt[k], b_soc, b_ocv, b_rdis,
-                                      b_rchg, lim, eta_c, cap_ah, soc_min, soc_max)
-                if not fe:
-                    viol += 1
+                # the plant: ApuTable.follow, then the actual step
+                nxt = apu_rules.follow(index, command, pl.idle)
+                sn, pb, fe, f, p_apu, start = _step(pl, k, soc, index, nxt)
+                viol += 0 if fe else 1
                 fuel_tot += f
-                if start:
-                    starts += 1
-                if (nxt > 0) != (index > 0):
-                    since = 0.0
-                else:
-                    since += dt[k]
+                starts += 1 if start else 0
+                since = 0.0 if (nxt > 0) != (index > 0) else since + pl.dt_s[k]
                 if keep and b == 0:
-                    s_fuel[k] = f
-                    s_papu[k] = p_apu
-                    s_pbat[k] = pb
-                    s_soc[k + 1] = sn
-                    s_idx[k + 1] = nxt
-                soc = sn
-                index = nxt
-            fuel_out[b] = fuel_tot
-            soc_out[b] = soc
-            starts_out[b] = starts
-            viol_out[b] = viol
+                    s_fuel[k], s_papu[k], s_pbat[k] = f, p_apu, pb
+                    s_soc[k + 1], s_idx[k + 1] = sn, nxt
+                soc, index = sn, nxt
+            fuel_out[b], soc_out[b], starts_out[b], viol_out[b] = fuel_tot, soc, starts, viol
         return fuel_out, soc_out, starts_out, viol_out, s_soc, s_idx, s_fuel, s_papu, s_pbat
 
 
@@ -242,7 +210,7 @@ if AVAILABLE:
 
 
 def battery_arrays(bat):
-    """The battery tables and limits in the kernel's layout."""
-    return (np.asarray(bat.soc_points, float), np.asarray(bat.ocv_table, float),
-            np.asarray(bat.r_dis_table, float), np.asarray(bat.r_chg_table, float),
-            bat.kernel_limits(), float(bat.coulombic_efficiency), float(bat.capacity_ah))
+    """The battery tables and limits in the kernel's layout (:func:`drivelines.sim.plant.battery_arrays`)."""
+    from drivelines.sim.plant import battery_arrays as arrays
+
+    return arrays(bat)

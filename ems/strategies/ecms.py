@@ -17,12 +17,13 @@ import numpy as np
 
 from ems.strategies.costs import ecms_cost
 from ems.strategies.problem import EnergyProblem
+from ems.strategies.settings import ECMSSettings
 
 
 class ECMS:
     """ECMS over candidate engine speeds.
 
-    Parameters
+    Parameters (defaults, domains and help: :class:`~ems.strategies.settings.ECMSSettings`)
     ----------
     s_chg, s_dis : float or array
         Equivalence factors for charging and discharging [-].
@@ -32,7 +33,8 @@ class ECMS:
 
     name = "ecms"
 
-    def __init__(self, s_chg=0.94, s_dis=5.70, start_penalty_g: float = 1.0e3):
+    def __init__(self, s_chg=ECMSSettings.s_chg, s_dis=ECMSSettings.s_dis,
+                 start_penalty_g: float = ECMSSettings.start_penalty_g):
         self.s_chg = np.atleast_1d(np.asarray(s_chg, float))
         self.s_dis = np.atleast_1d(np.asarray(s_dis, float))
         self.start_penalty_g = float(start_penalty_g)

@@ -12,8 +12,9 @@ same energy model, same fuel, same SOC.
 Shared rules applied by the loop, not by the strategies:
 
 * candidates: engine-speed commands within ``window_rpm`` of the previous command at
-  ``resolution_rpm`` (thesis §5.3.2: 1000 / 500 rpm); from off: off or a start towards idle ...
-  idle + window (:meth:`ApuTable.command_candidates`);
+  ``resolution_rpm`` (default: the plant's options, :class:`~drivelines.sim.plant.PlantOptions`;
+  thesis §5.3.2: 1000 / 500 rpm), and off when the engine may stop from any speed; from off: off
+  or a start towards idle ... idle + window (:meth:`ApuTable.command_candidates`);
 * mean dwell time (MDT, §5.4.4): after an engine start or stop the engine keeps that state for
   at least ``mdt_s`` seconds;
 * the hard SOC window: infeasible candidates are never chosen while a feasible one exists; when
@@ -24,12 +25,18 @@ Shared rules applied by the loop, not by the strategies:
 
 from __future__ import annotations
 
+import json
+import os
 import time
 from dataclasses import dataclass, field
-from typing import Protocol
+from pathlib import Path
+from typing import Any, Protocol
 
 import numpy as np
 
+from drivelines.errors import ParameterError
+from drivelines.results import jsonable
+from drivelines.sim.plant import Plant, speed_shifts
 from ems.strategies.problem import EnergyProblem
 
 
@@ -44,9 +51,26 @@ class Strategy(Protocol):
                predicted, ok: np.ndarray, starting: np.ndarray) -> np.ndarray: ...
 
 
+class Summary(dict):
+    """The summary of a run: a dict (``res.summary["fuel_g"]``, as always) that is also the
+    :class:`drivelines.results.Result` method (``res.summary()`` gives the JSON-ready copy)."""
+
+    def __call__(self) -> dict[str, Any]:
+        return jsonable(dict(self))
+
+
+def _write_json(path: str | os.PathLike, data: dict) -> Path:
+    from drivelines.fileio import write_atomic
+
+    return write_atomic(path, lambda fh: json.dump(jsonable(data), fh, indent=2))
+
+
 @dataclass
 class EmsResult:
     """Time series and summary of one strategy on one problem (one batch member).
+
+    Follows :class:`drivelines.results.Result`: ``summary()`` (JSON-ready, no live objects)
+    and ``to_json(path)`` (summary and series).
 
     Attributes
     ----------
@@ -55,7 +79,7 @@ class EmsResult:
         Engine speed at each sample.
     fuel_g : ndarray (n_steps,)
     apu_power_w, battery_power_w : ndarray (n_steps,)
-    summary : dict
+    summary : Summary
         ``fuel_g``, ``mpg``, ``soc_initial``, ``soc_final``, ``soc_deviation_pct``,
         ``engine_starts``, ``runtime_s``, ``window_violations``, ...
     """
@@ -69,12 +93,30 @@ class EmsResult:
     apu_power_w: np.ndarray
     battery_power_w: np.ndarray
     engine_torque_nm: np.ndarray
-    summary: dict = field(default_factory=dict)
+    summary: Summary = field(default_factory=Summary)
+
+    def __setattr__(self, name: str, value: Any) -> None:
+        if name == "summary" and not isinstance(value, Summary):
+            value = Summary(value)
+        super().__setattr__(name, value)
+
+    def series(self) -> dict[str, np.ndarray]:
+        """The time series by column name (per-step columns start at the second sample)."""
+        return {"time_s": self.time_s, "soc": self.soc, "engine_speed_rpm": self.speed_rpm,
+                "engine_torque_nm": self.engine_torque_nm, "fuel_g": self.fuel_g,
+                "apu_power_w": self.apu_power_w, "battery_power_w": self.battery_power_w}
+
+    def to_json(self, path: str | os.PathLike) -> Path:
+        """Write ``{"summary": ..., "series": ...}`` atomically; returns the path."""
+        return _write_json(path, {"summary": self.summary(), "series": self.series()})
 
 
 @dataclass
 class BatchResult:
-    """Per-member summaries of a batch run (parameter sweeps, tuning populations)."""
+    """Per-member summaries of a batch run (parameter sweeps, tuning populations).
+
+    Follows :class:`drivelines.results.Result` (``summary()`` lists one value per member).
+    """
 
     fuel_g: np.ndarray
     soc_final: np.ndarray
@@ -83,38 +125,43 @@ class BatchResult:
     window_violations: np.ndarray
     runtime_s: float
 
+    def summary(self) -> dict[str, Any]:
+        """JSON-ready per-member values and the batch size and runtime."""
+        return jsonable({"batch": int(np.size(self.fuel_g)), "fuel_g": self.fuel_g,
+                         "soc_final": self.soc_final,
+                         "soc_deviation_pct": self.soc_deviation_pct,
+                         "engine_starts": self.engine_starts,
+                         "window_violations": self.window_violations,
+                         "runtime_s": self.runtime_s})
 
-def candidate_shifts(problem: EnergyProblem, window_rpm: float, resolution_rpm: float
+    def to_json(self, path: str | os.PathLike) -> Path:
+        """Write :meth:`summary` atomically; returns the path."""
+        return _write_json(path, self.summary())
+
+
+def candidate_shifts(problem: Plant, window_rpm: float, resolution_rpm: float
                      ) -> np.ndarray:
     """Grid-index shifts for a speed window and resolution (e.g. 1000/500 -> -2..2)."""
-    grid = problem.speed_grid_rpm
-    step = float(np.min(np.diff(grid)))
-    if resolution_rpm < step - 1e-9 or abs(resolution_rpm / step - round(resolution_rpm / step)
-                                           ) > 1e-9:
-        from drivelines.errors import ParameterError
-        raise ParameterError(f"resolution_rpm must be a multiple of the speed-grid step "
-                             f"{step:g} rpm, got {resolution_rpm:g}")
-    n = int(round(window_rpm / resolution_rpm))
-    r = int(round(resolution_rpm / step))
-    return np.arange(-n, n + 1) * r
+    return speed_shifts(problem.speed_grid_rpm, window_rpm, resolution_rpm)
 
 
-def simulate(problem: EnergyProblem, strategy, *, batch: int = 1, mdt_s: float = 0.0,
-             window_rpm: float = 1000.0, resolution_rpm: float = 500.0,
+def simulate(problem: Plant, strategy, *, batch: int = 1, mdt_s: float = 0.0,
+             window_rpm: float | None = None, resolution_rpm: float | None = None,
              keep_series: bool = True, progress: bool = False, backend: str = "auto"):
     """Run a strategy over the problem's cycle.
 
     Parameters
     ----------
-    problem : EnergyProblem
+    problem : Plant
+        The plant (an :class:`EnergyProblem`); its vehicle needs an APU.
     strategy : Strategy
     batch : int
         Number of parameter sets the strategy carries (its parameters are arrays of this
         length); the loop advances all of them together.
     mdt_s : float
         Mean (minimum) dwell time of engine on/off states [s].
-    window_rpm, resolution_rpm : float
-        Candidate engine-speed window and resolution [rpm].
+    window_rpm, resolution_rpm : float, optional
+        Candidate engine-speed window and resolution [rpm] (default: the plant's options).
     keep_series : bool
         Return an :class:`EmsResult` (batch must be 1) instead of a :class:`BatchResult`.
     progress : bool
@@ -129,18 +176,22 @@ def simulate(problem: EnergyProblem, strategy, *, batch: int = 1, mdt_s: float =
     EmsResult or BatchResult
     """
     t0 = time.perf_counter()
+    problem.require_apu(f"strategy '{getattr(strategy, 'name', strategy)}'")
     n = problem.n_steps
-    shifts = candidate_shifts(problem, window_rpm, resolution_rpm)
+    opts = problem.options
+    shifts = candidate_shifts(problem,
+                              opts.speed_move_rpm if window_rpm is None else window_rpm,
+                              opts.speed_resolution_rpm if resolution_rpm is None
+                              else resolution_rpm)
+    stop_any = opts.stop_from_any_speed
     strategy.reset(problem, batch)
     if backend not in ("auto", "numpy", "numba"):
-        from drivelines.errors import ParameterError
         raise ParameterError(f"backend must be auto, numpy or numba, got {backend!r}")
     if backend != "numpy" and hasattr(strategy, "fast_spec"):
         from ems.strategies import _fast_loop
         if _fast_loop.AVAILABLE:
             return _simulate_fast(problem, strategy, batch, mdt_s, shifts, keep_series, t0)
         if backend == "numba":
-            from drivelines.errors import ParameterError
             raise ParameterError("backend 'numba' needs numba (the 'ems' extra)")
     soc = np.full(batch, problem.soc_initial)
     index = np.zeros(batch, dtype=np.intp)
@@ -161,7 +212,7 @@ def simulate(problem: EnergyProblem, strategy, *, batch: int = 1, mdt_s: float =
     apu = problem.apu
     command = np.zeros(batch, dtype=np.intp)
     for k in steps:
-        cand = apu.command_candidates(command[:, None], shifts[None, :])    # (B, C)
+        cand = apu.command_candidates(command[:, None], shifts[None, :], stop_any)  # (B, C)
         # the strategies' view: each command at its steady running point
         pred = problem.step(k, soc[:, None], cand, cand)
         ok = pred.feasible
@@ -196,7 +247,6 @@ def simulate(problem: EnergyProblem, strategy, *, batch: int = 1, mdt_s: float =
     if not keep_series:
         return BatchResult(fuel_total, soc, dev, starts, violations, runtime)
     if batch != 1:
-        from drivelines.errors import ParameterError
         raise ParameterError("keep_series needs batch == 1")
     t = np.concatenate(([0.0], np.cumsum(dt)))
     res = EmsResult(strategy.name, problem.cycle.name, t, soc_s,
@@ -212,23 +262,14 @@ def _simulate_fast(problem, strategy, batch, mdt_s, shifts, keep_series, t0):
     from ems.strategies import _fast_loop
 
     kind, params, regen, best = strategy.fast_spec(batch)
-    apu = problem.apu
-    b_soc, b_ocv, b_rdis, b_rchg, lim, eta_c, cap = _fast_loop.battery_arrays(
-        problem.vehicle.battery)
-    out = _fast_loop.run(
-        kind, params, regen, np.ascontiguousarray(problem.demand_w, float),
-        np.ascontiguousarray(problem.dt_s, float), apu.fuel_g_per_s, apu.power_w,
-        float(apu.crank_power_w), int(apu.idle_index), shifts.astype(np.int64), b_soc, b_ocv,
-        b_rdis, b_rchg, lim, eta_c, cap, float(problem.soc_initial), float(problem.soc_min),
-        float(problem.soc_max), float(problem.soc_target), problem.q_lhv_j_per_g,
-        problem.battery_energy_per_soc_j, float(mdt_s), int(best), bool(keep_series))
+    out = _fast_loop.run(kind, params, regen, problem.arrays(shifts), float(mdt_s), int(best),
+                         bool(keep_series))
     fuel, soc, starts, viol, s_soc, s_idx, s_fuel, s_papu, s_pbat = out
     runtime = time.perf_counter() - t0
     if not keep_series:
         return BatchResult(fuel, soc, (soc - problem.soc_initial) * 100.0, starts, viol,
                            runtime)
     if batch != 1:
-        from drivelines.errors import ParameterError
         raise ParameterError("keep_series needs batch == 1")
     t = np.concatenate(([0.0], np.cumsum(problem.dt_s)))
     idx = s_idx.astype(np.intp)
@@ -239,7 +280,7 @@ def _simulate_fast(problem, strategy, batch, mdt_s, shifts, keep_series, t0):
 
 
 def summarize(problem: EnergyProblem, res: EmsResult, starts: int, violations: int,
-              runtime: float, mdt_s: float = 0.0) -> dict:
+              runtime: float, mdt_s: float = 0.0) -> Summary:
     """The JSON-ready summary of one run."""
     fuel = float(res.fuel_g.sum())
     soc0, soc1 = float(res.soc[0]), float(res.soc[-1])
@@ -247,7 +288,7 @@ def summarize(problem: EnergyProblem, res: EmsResult, starts: int, violations: i
     fuel_energy = fuel * problem.q_lhv_j_per_g
     nec = (soc1 - soc0) * e_soc
     cranking_j = float(-np.sum(np.minimum(res.apu_power_w, 0.0) * problem.dt_s))
-    return {
+    return Summary({
         "strategy": res.strategy,
         "cycle": res.cycle,
         "fuel_g": fuel,
@@ -269,19 +310,18 @@ def summarize(problem: EnergyProblem, res: EmsResult, starts: int, violations: i
         "spilled_regen_wh": spilled_regen_j(problem, res) / 3600.0,
         "mdt_s": mdt_s,
         "runtime_s": runtime,
-    }
+    })
 
 
 def spilled_regen_j(problem: EnergyProblem, res: EmsResult) -> float:
     """Regeneration sent to the friction brakes because the SOC was at its ceiling [J].
 
-    The battery step of :meth:`EnergyProblem.advance` replayed along the run (all steps at
+    The plant's battery step (:meth:`Plant.advance`) replayed along the run (all steps at
     once): the charge that would have taken the SOC above ``soc_max``.
     """
-    _, _, _, spilled = problem.vehicle.battery.advance(
-        res.soc[:-1], res.apu_power_w, problem.demand_w, problem.dt_s, problem.soc_min,
-        problem.soc_max)
-    return float(np.sum(spilled * problem.battery_energy_per_soc_j))
+    _, _, _, spilled = problem.advance(np.arange(problem.n_steps), res.soc[:-1],
+                                       res.apu_power_w)
+    return float(np.sum(spilled))
 
 
 class PlannedStrategy:
@@ -297,7 +337,6 @@ class PlannedStrategy:
 
     def reset(self, problem: EnergyProblem, batch: int) -> None:
         if self.plan.size != problem.n_steps + 1:
-            from drivelines.errors import ParameterError
             raise ParameterError(f"plan has {self.plan.size} samples, the problem needs "
                                  f"{problem.n_steps + 1}")
 
@@ -317,6 +356,7 @@ class PlannedStrategy:
 
 __all__ = [
     "Strategy",
+    "Summary",
     "EmsResult",
     "BatchResult",
     "candidate_shifts",

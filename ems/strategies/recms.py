@@ -27,6 +27,7 @@ import numpy as np
 from drivelines.cycles.cycles import Cycle
 from ems.strategies.costs import recms_cost
 from ems.strategies.problem import EnergyProblem
+from ems.strategies.settings import RECMSSettings
 
 #: Drive-off acceleration assumed before the first launch of a cycle [m/s²].
 DEFAULT_DRIVE_OFF_MPS2 = 1.0
@@ -149,7 +150,8 @@ class RECMS:
 
     name = "recms"
 
-    def __init__(self, r_chg=1.5577, r_dis=5.9779, d_ex=0.4118):
+    def __init__(self, r_chg=RECMSSettings.r_chg, r_dis=RECMSSettings.r_dis,
+                 d_ex=RECMSSettings.d_ex):
         self.r_chg = np.atleast_1d(np.asarray(r_chg, float))
         self.r_dis = np.atleast_1d(np.asarray(r_dis, float))
         self.d_ex = np.atleast_1d(np.asarray(d_ex, float))

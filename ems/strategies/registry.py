@@ -17,13 +17,15 @@ from ems.strategies.loop import EmsResult, simulate
 from ems.strategies.problem import EnergyProblem
 from ems.strategies.recms import RECMS
 from ems.strategies.rule_based import Thermostat
+from ems.strategies.settings import SETTINGS, ECMSSettings, RECMSSettings
 
 #: Strategy names accepted by :func:`run_strategy` and the CLI.
 STRATEGIES = ("dp", "ecms", "recms", "rule")
-#: Thesis parameters (Table 5.1 R-ECMS, Table 5.3 ECMS medians).
+#: Thesis parameters (Table 5.1 R-ECMS, Table 5.3 ECMS medians): the settings' defaults of
+#: the tunable parameters (:mod:`ems.strategies.settings`).
 THESIS_PARAMETERS = {
-    "recms": {"r_chg": 1.5577, "r_dis": 5.9779, "d_ex": 0.4118},
-    "ecms": {"s_chg": 0.9368, "s_dis": 5.7046},
+    "recms": RECMSSettings().as_dict(),
+    "ecms": {k: v for k, v in ECMSSettings().as_dict().items() if k in ("s_chg", "s_dis")},
     "rule": {},
     "dp": {},
 }
@@ -49,26 +51,17 @@ def check_name(name: str) -> None:
 
 
 def make_strategy(name: str, params: dict | None = None):
-    """A strategy object with default parameters overridden by ``params``."""
+    """A strategy object with default parameters overridden by ``params``.
+
+    The overrides are validated by the strategy's settings class (:data:`SETTINGS`): known
+    name, a number, inside the domain.
+    """
     check_name(name)
-    merged = default_parameters(name)
-    for key, value in (params or {}).items():
-        if key not in merged and not (name == "rule" and key in ("soc_on", "soc_off", "soc_boost")) and not (
-                name == "ecms" and key == "start_penalty_g"):
-            raise ParameterError(f"strategy '{name}': unknown parameter '{key}' "
-                                 f"({suggest(key, merged)})")
-        try:
-            merged[key] = float(value)
-        except (TypeError, ValueError):
-            raise ParameterError(f"strategy '{name}': parameter '{key}' must be a number, "
-                                 f"got {value!r}") from None
-    if name == "recms":
-        return RECMS(**merged)
-    if name == "ecms":
-        return ECMS(**merged)
-    if name == "rule":
-        return Thermostat(**merged)
-    raise ParameterError("dp is not a causal strategy; use run_strategy(problem, 'dp')")
+    if name == "dp":
+        SETTINGS[name].from_overrides(params)
+        raise ParameterError("dp is not a causal strategy; use run_strategy(problem, 'dp')")
+    values = SETTINGS[name].from_overrides(params, base=default_parameters(name)).as_dict()
+    return {"recms": RECMS, "ecms": ECMS, "rule": Thermostat}[name](**values)
 
 
 def run_strategy(problem: EnergyProblem, name: str, params: dict | None = None, *,
@@ -97,7 +90,8 @@ def run_strategy(problem: EnergyProblem, name: str, params: dict | None = None, 
         from ems.dp.strategy import THESIS_SOC_POINTS, run_dp
 
         if params:
-            raise ParameterError("strategy 'dp' takes no parameters")
+            raise ParameterError("strategy 'dp' takes no parameters (the SOC grid is "
+                                 "soc_points / --soc-grid)")
         points = THESIS_SOC_POINTS if soc_points is None else int(soc_points)
         if points < 10:
             raise ParameterError(f"soc grid must have at least 10 points, got {points}")

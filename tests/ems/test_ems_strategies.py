@@ -217,10 +217,18 @@ def test_cycle_beyond_the_powertrain_scaled_us06(bevx):
         EnergyProblem(bevx, fast)
 
 
-def test_bev_has_no_energy_problem():
-    with pytest.raises(ParameterError, match="has no APU; energy management needs a range "
-                                             "extender such as 'bevx'"):
-        EnergyProblem(get_vehicle("spark_ev"), "udds")
+def test_bev_problem_has_nothing_to_decide():
+    """A BEV is a plant (battery-only steps); a strategy that needs an engine says so."""
+    problem = EnergyProblem(get_vehicle("spark_ev"), "udds")
+    assert not problem.has_apu and problem.n_steps == 1369
+    with pytest.raises(ParameterError, match="vehicle 'spark_ev' has no APU; energy management "
+                                             "needs a range extender such as 'bevx'"):
+        problem.apu
+    with pytest.raises(ParameterError, match="vehicle 'spark_ev' has no APU; strategy 'recms' "
+                                             "needs a range extender"):
+        run_strategy(problem, "recms")
+    with pytest.raises(ParameterError, match="vehicle 'spark_ev' has no APU; the DP needs"):
+        run_strategy(problem, "dp", soc_points=50)
 
 
 # ---- R-ECMS modes of operation without extra rules (thesis §5.5.5) -------------------------

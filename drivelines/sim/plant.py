@@ -1,0 +1,419 @@
+"""The plant: one vehicle on one cycle as every energy-management consumer sees it.
+
+:class:`Plant` is built from any vehicle and a cycle and holds, once, what the simulation loop,
+every strategy, the DP and the tuning batch share:
+
+* the exogenous demand (:func:`drivelines.sim.demand.traction_demand`, from the compiled
+  driveline) plus the auxiliary load;
+* the battery step (:func:`drivelines.components.battery_step.advance` through
+  ``vehicle.battery``) on the SOC window of the run;
+* for a vehicle with an APU (range extender): the APU table on the engine-speed grid, its
+  start/stop rules (:mod:`drivelines.components.apu_rules`) and the cranking energy of a start
+  (the APU's inertia is read from the compiled driveline by the vehicle);
+* the options a controller chooses from (:class:`PlantOptions`).
+
+A vehicle without an APU (``spark_ev``, ``examples/vehicles/two_speed_bev.toml``) has nothing to
+decide: :meth:`Plant.step` with engine index 0 is the battery-only step, and asking for the APU
+raises a :class:`ParameterError` naming the vehicle.
+
+Conventions: SOC values are fractions (0.065 = 6.5 %); powers in W, positive = out of the
+battery; fuel in g; the control is the engine-speed grid index of the APU table (0 = off).
+
+Regeneration spill: the battery management keeps the SOC at or below ``soc_max`` (the CS level,
+or the initial SOC if higher); braking energy that would push it higher goes to the friction
+brakes (``spilled_j``). The engine may not charge above ``soc_max`` (BEVx requirement #2).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import NamedTuple
+
+import numpy as np
+from numpy.typing import NDArray
+
+from drivelines.errors import ParameterError
+from drivelines.sim.demand import TractionDemand, traction_demand
+from drivelines.units import LITRES_PER_GALLON, M_PER_MI
+
+__all__ = [
+    "THESIS_SPEED_GRID_RPM",
+    "PlantOptions",
+    "PlantArrays",
+    "StepResult",
+    "Plant",
+    "battery_arrays",
+    "speed_shifts",
+]
+
+#: Engine-speed grid of the thesis configuration (Table 5.5): 10 points over 0-4500 rpm.
+THESIS_SPEED_GRID_RPM = np.linspace(0.0, 4500.0, 10)
+
+
+def speed_shifts(grid_rpm: NDArray[np.float64], move_rpm: float, resolution_rpm: float
+                 ) -> NDArray[np.int64]:
+    """Grid-index shifts for an engine-speed move and resolution (1000/500 rpm -> -2..2).
+
+    Parameters
+    ----------
+    grid_rpm : ndarray
+        Engine-speed grid, rpm (uniform step).
+    move_rpm, resolution_rpm : float
+        Largest speed move per step and its resolution, rpm.
+
+    Returns
+    -------
+    ndarray of int64
+    """
+    step = float(np.min(np.diff(grid_rpm)))
+    if resolution_rpm < step - 1e-9 or abs(resolution_rpm / step - round(resolution_rpm / step)
+                                           ) > 1e-9:
+        raise ParameterError(f"resolution_rpm must be a multiple of the speed-grid step "
+                             f"{step:g} rpm, got {resolution_rpm:g}")
+    n = int(round(move_rpm / resolution_rpm))
+    r = int(round(resolution_rpm / step))
+    return np.arange(-n, n + 1, dtype=np.int64) * r
+
+
+@dataclass(frozen=True)
+class PlantOptions:
+    """What a controller may choose from at each step (engine-speed moves, on/off rules).
+
+    Two configurations are in use, and each consumer keeps its own so that no figure moves
+    (issue 10 will unify them):
+
+    * ``PlantOptions()`` — the causal strategies and the replay loop
+      (:func:`ems.strategies.loop.simulate`): moves of up to ±1000 rpm at 500 rpm resolution,
+      and the engine may stop from any speed ("off" is always a candidate);
+    * ``PlantOptions.thesis_dp()`` — the DP (:mod:`ems.dp.strategy`, thesis Table 5.5): moves of
+      ±500 rpm and no direct stop: the engine stops only when a move takes it below idle, so it
+      must pass through idle.
+
+    Parameters
+    ----------
+    speed_grid_rpm : tuple of float
+        Engine-speed grid, rpm: starts at 0, uniform, contains idle (default: the thesis' 10
+        points over 0-4500 rpm).
+    speed_move_rpm : float
+        Largest engine-speed change per step, rpm (> 0).
+    speed_resolution_rpm : float
+        Resolution of the moves, rpm (a multiple of the grid step).
+    stop_from_any_speed : bool
+        Whether "off" is a choice at every running speed (else only below idle).
+    """
+
+    speed_grid_rpm: tuple[float, ...] = tuple(float(x) for x in THESIS_SPEED_GRID_RPM)
+    speed_move_rpm: float = 1000.0
+    speed_resolution_rpm: float = 500.0
+    stop_from_any_speed: bool = True
+
+    def __post_init__(self) -> None:
+        grid = np.asarray(self.speed_grid_rpm, float)
+        if grid.ndim != 1 or grid.size < 2 or not np.all(np.isfinite(grid)):
+            raise ParameterError("plant options: speed_grid_rpm must be a list of at least two "
+                                 "finite speeds, rpm")
+        object.__setattr__(self, "speed_grid_rpm", tuple(float(x) for x in grid))
+        for name in ("speed_move_rpm", "speed_resolution_rpm"):
+            value = getattr(self, name)
+            if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
+                raise ParameterError(f"plant options: {name} must be a number > 0 rpm, got "
+                                     f"{value!r}")
+
+    @classmethod
+    def thesis_dp(cls, speed_grid_rpm=None) -> PlantOptions:
+        """The DP's configuration: one grid step per step (±500 rpm on the thesis grid), stop
+        only through idle."""
+        grid = np.asarray(THESIS_SPEED_GRID_RPM if speed_grid_rpm is None else speed_grid_rpm,
+                          float)
+        step = float(np.min(np.diff(grid))) if grid.size > 1 else 1.0
+        return cls(tuple(float(x) for x in grid), step, step, False)
+
+    @property
+    def grid(self) -> NDArray[np.float64]:
+        """The engine-speed grid as an array, rpm."""
+        return np.asarray(self.speed_grid_rpm, float)
+
+    def shifts(self) -> NDArray[np.int64]:
+        """Grid-index shifts of the allowed moves (``-2..2`` for ±1000 rpm at 500 rpm)."""
+        return speed_shifts(self.grid, self.speed_move_rpm, self.speed_resolution_rpm)
+
+
+@dataclass(frozen=True)
+class StepResult:
+    """Outcome of one step for arrays of candidates (all arrays broadcast together)."""
+
+    soc_next: np.ndarray
+    fuel_g: np.ndarray
+    apu_power_w: np.ndarray
+    battery_power_w: np.ndarray
+    start: np.ndarray
+    feasible: np.ndarray
+    spilled_j: np.ndarray
+
+
+class PlantArrays(NamedTuple):
+    """The plant in the layout of the compiled strategy loop (:mod:`ems.strategies._fast_loop`).
+
+    One structure instead of twenty positional arguments; built by :meth:`Plant.arrays`.
+    """
+
+    demand_w: NDArray[np.float64]
+    dt_s: NDArray[np.float64]
+    fuel_g_per_s: NDArray[np.float64]
+    power_w: NDArray[np.float64]
+    crank_w: float
+    idle: int
+    shifts: NDArray[np.int64]
+    stop_any: bool
+    b_soc: NDArray[np.float64]
+    b_ocv: NDArray[np.float64]
+    b_rdis: NDArray[np.float64]
+    b_rchg: NDArray[np.float64]
+    lim: NDArray[np.float64]
+    eta_c: float
+    cap_ah: float
+    soc0: float
+    soc_min: float
+    soc_max: float
+    soc_target: float
+    q_lhv: float
+    e_per_soc: float
+
+
+def battery_arrays(bat) -> tuple:
+    """The battery tables and limits in the compiled kernels' layout:
+    ``(soc, ocv, r_dis, r_chg, limits, coulombic efficiency, capacity_ah)``."""
+    return (np.asarray(bat.soc_points, float), np.asarray(bat.ocv_table, float),
+            np.asarray(bat.r_dis_table, float), np.asarray(bat.r_chg_table, float),
+            bat.kernel_limits(), float(bat.coulombic_efficiency), float(bat.capacity_ah))
+
+
+@dataclass(eq=False)
+class Plant:
+    """One vehicle on one cycle: demand, battery step, APU rules and the controller's options.
+
+    Parameters
+    ----------
+    vehicle : Vehicle
+        Any vehicle; with an APU (``bevx``) the engine speed is the control.
+    cycle : Cycle or str
+        The drive cycle (a bundled name, a CSV path or a :class:`Cycle`).
+    soc_initial : float, optional
+        Initial SOC (default: the vehicle's CS level ``soc_cs``, else the backward simulation's
+        default :data:`drivelines.sim.DEFAULT_SOC_INITIAL`).
+    soc_target : float, optional
+        Target SOC (default: the CS level, else the initial SOC).
+    soc_min, soc_max : float, optional
+        Hard SOC window (defaults: ``soc_cs_min`` and ``max(soc_cs, soc_initial, target)``;
+        without a CS level the battery's window).
+    aux_w : float or array, optional
+        Auxiliary electrical load [W], constant or one value per step; default: the vehicle's.
+    options : PlantOptions, optional
+        The controller's choices (default ``PlantOptions()``, the strategies' configuration).
+    """
+
+    vehicle: object
+    cycle: object
+    soc_initial: float | None = None
+    soc_target: float | None = None
+    soc_min: float | None = None
+    soc_max: float | None = None
+    aux_w: float | np.ndarray | None = None
+    options: PlantOptions = field(default_factory=PlantOptions)
+    demand: TractionDemand = field(init=False, repr=False)
+
+    def __post_init__(self) -> None:
+        from drivelines.cycles import load_cycle
+
+        if isinstance(self.cycle, str):
+            self.cycle = load_cycle(self.cycle)
+        if not isinstance(self.options, PlantOptions):
+            raise ParameterError(f"options must be a PlantOptions, got "
+                                 f"{type(self.options).__name__}")
+        self._soc_window()
+        v = self.vehicle
+        self._apu = None
+        if getattr(v, "apu", None) is not None:
+            self._apu = v.apu.table(self.options.grid)
+        self.demand = traction_demand(v, self.cycle, self.soc_initial)
+        if self.aux_w is None:
+            aux = np.asarray(float(v.parameters["aux_w"]) if "aux_w" in v.parameters
+                             else v.aux.power_w, float)
+        else:
+            aux = np.asarray(self.aux_w, float)
+        if aux.ndim == 0:
+            aux = np.full(self.n_steps, float(aux))
+        if aux.shape != (self.n_steps,):
+            raise ParameterError(f"aux_w must be a number or one value per step "
+                                 f"({self.n_steps}), got shape {aux.shape}")
+        if not np.all(np.isfinite(aux) & (aux >= 0)):
+            raise ParameterError("aux_w must be finite and >= 0 W")
+        self.aux_w = aux
+        self.demand_w = self.traction_w + self.aux_w
+
+    def _soc_window(self) -> None:
+        """Resolve and check the SOC defaults and window (module docstring)."""
+        from drivelines.sim import DEFAULT_SOC_INITIAL
+
+        p, bat = self.vehicle.parameters, self.vehicle.battery
+        cs = float(p["soc_cs"]) if "soc_cs" in p else None
+        start = cs if cs is not None else DEFAULT_SOC_INITIAL
+        self.soc_initial = start if self.soc_initial is None else _fraction(
+            "soc_initial", self.soc_initial)
+        target = cs if cs is not None else self.soc_initial
+        self.soc_target = target if self.soc_target is None else _fraction(
+            "soc_target", self.soc_target)
+        if self.soc_min is None:
+            self.soc_min = float(p["soc_cs_min"]) if "soc_cs_min" in p else float(bat.soc_min)
+        else:
+            self.soc_min = _fraction("soc_min", self.soc_min)
+        if self.soc_max is None:
+            self.soc_max = (max(cs, self.soc_initial, self.soc_target) if cs is not None
+                            else float(bat.soc_max))
+        self.soc_max = _fraction("soc_max", self.soc_max)
+        if not bat.soc_min <= self.soc_min < self.soc_max <= bat.soc_max:
+            raise ParameterError(f"SOC window [{self.soc_min:g}, {self.soc_max:g}] must lie in "
+                                 f"the battery window [{bat.soc_min:g}, {bat.soc_max:g}]")
+        for name in ("soc_initial", "soc_target"):
+            value = getattr(self, name)
+            if not self.soc_min <= value <= self.soc_max:
+                raise ParameterError(f"{name} = {value:g} is outside the SOC window "
+                                     f"[{self.soc_min:g}, {self.soc_max:g}]")
+
+    # -- the demand ------------------------------------------------------------------------
+    @property
+    def traction_w(self) -> NDArray[np.float64]:
+        return self.demand.traction_w
+
+    @property
+    def speed_mps(self) -> NDArray[np.float64]:
+        return self.demand.speed_mps
+
+    @property
+    def accel_mps2(self) -> NDArray[np.float64]:
+        return self.demand.accel_mps2
+
+    @property
+    def dt_s(self) -> NDArray[np.float64]:
+        return self.demand.dt_s
+
+    @property
+    def n_steps(self) -> int:
+        return self.demand.n_steps
+
+    @property
+    def distance_m(self) -> float:
+        return self.demand.distance_m
+
+    @property
+    def trace_note(self) -> str:
+        return self.demand.trace_note
+
+    # -- the APU ---------------------------------------------------------------------------
+    @property
+    def has_apu(self) -> bool:
+        """Whether the vehicle has an engine to manage."""
+        return self._apu is not None
+
+    def require_apu(self, who: str = "energy management") -> None:
+        """Raise :class:`ParameterError` naming the vehicle when it has no APU."""
+        if self._apu is None:
+            raise ParameterError(f"vehicle '{getattr(self.vehicle, 'name', self.vehicle)}' has "
+                                 f"no APU; {who} needs a range extender such as 'bevx'")
+
+    @property
+    def apu(self):
+        """The APU table on the engine-speed grid (:class:`ApuTable`); an error without APU."""
+        self.require_apu()
+        return self._apu
+
+    @property
+    def speed_grid_rpm(self) -> NDArray[np.float64]:
+        """The engine-speed grid of the options, rpm."""
+        return self.options.grid
+
+    @property
+    def start_energy_j(self) -> float:
+        """Battery energy of one engine start (the APU's kinetic energy at idle), J."""
+        return float(self.apu.crank_power_w * self.vehicle.apu.start_time_s)
+
+    # -- the one-step energy model ---------------------------------------------------------
+    def step(self, k: int, soc, index, next_index) -> StepResult:
+        """Advance the SOC by step ``k`` for the APU transition ``index -> next_index``.
+
+        All arguments broadcast (candidates x batch). Feasible when the battery can deliver
+        the power, the engine does not charge above ``soc_max`` and the SOC stays at or above
+        ``soc_min``; regeneration above ``soc_max`` is spilled to the friction brakes. Without
+        an APU the indices must be 0 and the step is the battery's alone.
+        """
+        if self._apu is None:
+            if np.any(np.asarray(index) != 0) or np.any(np.asarray(next_index) != 0):
+                self.require_apu("an engine-speed index other than 0")
+            shape = np.broadcast_shapes(np.shape(index), np.shape(next_index))
+            fuel_rate, p_apu = np.zeros(shape), np.zeros(shape)
+            start = np.zeros(shape, bool)
+        else:
+            fuel_rate, p_apu, start = self._apu.stage(index, next_index)
+        soc_next, p_batt, feasible, spilled = self.advance(k, soc, p_apu)
+        return StepResult(soc_next, fuel_rate * float(self.dt_s[k]), p_apu, p_batt, start,
+                          feasible, spilled)
+
+    def advance(self, k, soc, p_apu):
+        """Battery side of step ``k`` for an APU electrical output ``p_apu`` [W].
+
+        ``k`` may be an index array (one step per element, e.g. a whole run replayed).
+
+        Returns
+        -------
+        soc_next, battery_power_w, feasible, spilled_j
+        """
+        soc_next, p_batt, feasible, spilled = self.vehicle.battery.advance(
+            soc, p_apu, self.demand_w[k], self.dt_s[k], self.soc_min, self.soc_max)
+        return soc_next, p_batt, feasible, spilled * self.battery_energy_per_soc_j
+
+    def arrays(self, shifts=None) -> PlantArrays:
+        """The plant in the compiled loop's layout (``shifts`` default: the options')."""
+        apu = self.apu
+        sh = self.options.shifts() if shifts is None else np.asarray(shifts)
+        b_soc, b_ocv, b_rdis, b_rchg, lim, eta_c, cap = battery_arrays(self.vehicle.battery)
+        return PlantArrays(
+            np.ascontiguousarray(self.demand_w, float), np.ascontiguousarray(self.dt_s, float),
+            apu.fuel_g_per_s, apu.power_w, float(apu.crank_power_w), int(apu.idle_index),
+            sh.astype(np.int64), bool(self.options.stop_from_any_speed), b_soc, b_ocv, b_rdis,
+            b_rchg, lim, eta_c, cap, float(self.soc_initial), float(self.soc_min),
+            float(self.soc_max), float(self.soc_target), self.q_lhv_j_per_g,
+            self.battery_energy_per_soc_j)
+
+    # -- reporting helpers -----------------------------------------------------------------
+    @property
+    def fuel_density_g_per_l(self) -> float:
+        return 1000.0 * float(self.vehicle.parameters["fuel_density_kg_per_l"])
+
+    def mpg(self, fuel_g: float) -> float:
+        """Miles per US gallon for a fuel mass over this cycle (inf when no fuel)."""
+        if fuel_g <= 0:
+            return float("inf")
+        gallons = fuel_g / self.fuel_density_g_per_l / LITRES_PER_GALLON
+        return (self.distance_m / M_PER_MI) / gallons
+
+    @property
+    def q_lhv_j_per_g(self) -> float:
+        return float(self.vehicle.parameters["q_lhv_j_per_kg"]) / 1000.0
+
+    @property
+    def battery_energy_per_soc_j(self) -> float:
+        """Battery energy per unit SOC at the target [J] (capacity times OCV)."""
+        bat = self.vehicle.battery
+        return float(bat.capacity_ah * 3600.0 * bat.ocv(self.soc_target))
+
+
+def _fraction(name: str, value) -> float:
+    try:
+        x = float(value)
+    except (TypeError, ValueError):
+        raise ParameterError(f"{name} must be a number (a fraction, 0.065 = 6.5 %), "
+                             f"got {value!r}") from None
+    if not (math.isfinite(x) and 0 <= x <= 1):
+        raise ParameterError(f"{name} must be a fraction in [0, 1] (0.065 = 6.5 %), got {x:g}")
+    return x

@@ -1,0 +1,154 @@
+"""Each strategy's parameters, stated once: default, domain (bounds) and a one-line help.
+
+A settings class is a frozen dataclass; every field is declared with :func:`setting`. The
+strategy classes take their defaults from it, :func:`ems.strategies.registry.make_strategy`
+validates ``--set`` overrides against it (unknown name with a close-match hint, not a number,
+outside the domain: one :class:`~drivelines.errors.ParameterError` line), and ``ems run --help``
+prints its help lines. The domain is what the strategy accepts, not a tuning search box
+(:data:`ems.tuning.nsga.DEFAULT_BOUNDS` lies inside it).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import MISSING, dataclass, field, fields
+from typing import Any, ClassVar
+
+from drivelines.errors import ParameterError, suggest
+
+__all__ = [
+    "Setting",
+    "setting",
+    "StrategySettings",
+    "RECMSSettings",
+    "ECMSSettings",
+    "ThermostatSettings",
+    "DPSettings",
+    "SETTINGS",
+    "settings_help",
+]
+
+
+@dataclass(frozen=True)
+class Setting:
+    """One parameter: name, default (``None``: derived from the problem), domain, help."""
+
+    name: str
+    default: float | None
+    low: float
+    high: float
+    help: str
+
+    def describe(self) -> str:
+        """``name=default in [low, high]: help`` (one line)."""
+        default = "auto" if self.default is None else f"{self.default:g}"
+        return f"{self.name}={default} in [{self.low:g}, {self.high:g}]: {self.help}"
+
+
+def setting(default: float | None, low: float, high: float, help: str) -> Any:
+    """A settings field with its default, domain ``[low, high]`` and one-line help."""
+    return field(default=default, metadata={"low": low, "high": high, "help": help})
+
+
+class StrategySettings:
+    """Base of the settings dataclasses (the methods read the fields' metadata)."""
+
+    strategy: ClassVar[str] = ""
+
+    @classmethod
+    def settings(cls) -> tuple[Setting, ...]:
+        """The parameters in declaration order."""
+        return tuple(Setting(f.name, None if f.default is MISSING else f.default,
+                             f.metadata["low"], f.metadata["high"], f.metadata["help"])
+                     for f in fields(cls))  # type: ignore[arg-type]
+
+    @classmethod
+    def from_overrides(cls, overrides: dict | None = None, base: dict | None = None
+                       ) -> StrategySettings:
+        """Settings from ``base`` values (e.g. the tuned ones) and validated ``overrides``.
+
+        Raises
+        ------
+        ParameterError
+            Unknown parameter (with a close-match hint), not a number, or outside the domain.
+        """
+        known = {s.name: s for s in cls.settings()}
+        values: dict[str, float | None] = dict(base or {})
+        for key, value in (overrides or {}).items():
+            if key not in known:
+                raise ParameterError(f"strategy '{cls.strategy}': unknown parameter '{key}' "
+                                     f"({suggest(key, known)})")
+            try:
+                x = float(value)
+            except (TypeError, ValueError):
+                raise ParameterError(f"strategy '{cls.strategy}': parameter '{key}' must be a "
+                                     f"number, got {value!r}") from None
+            s = known[key]
+            if not (math.isfinite(x) and s.low <= x <= s.high):
+                raise ParameterError(f"strategy '{cls.strategy}': parameter '{key}' = {x:g} is "
+                                     f"outside its domain [{s.low:g}, {s.high:g}] ({s.help})")
+            values[key] = x
+        return cls(**values)
+
+    def as_dict(self) -> dict[str, float | None]:
+        """The values by name."""
+        return {f.name: getattr(self, f.name) for f in fields(self)}  # type: ignore[arg-type]
+
+
+@dataclass(frozen=True)
+class RECMSSettings(StrategySettings):
+    """R-ECMS (thesis Table 5.1 medians)."""
+
+    strategy: ClassVar[str] = "recms"
+    r_chg: float = setting(1.5577, 0.0, 100.0,
+                           "regen-equivalence factor for a predicted SOC surplus [-]")
+    r_dis: float = setting(5.9779, 0.0, 100.0,
+                           "regen-equivalence factor for a predicted SOC deficit [-]")
+    d_ex: float = setting(0.4118, 0.0, 10.0,
+                          "expected braking deceleration per unit drive-off acceleration [-]")
+
+
+@dataclass(frozen=True)
+class ECMSSettings(StrategySettings):
+    """ECMS (thesis Table 5.3 medians)."""
+
+    strategy: ClassVar[str] = "ecms"
+    s_chg: float = setting(0.9368, 0.0, 100.0, "equivalence factor when charging [-]")
+    s_dis: float = setting(5.7046, 0.0, 100.0, "equivalence factor when discharging [-]")
+    start_penalty_g: float = setting(1.0e3, 0.0, 1.0e6,
+                                     "extra cost of an engine start above the target SOC [g]")
+
+
+@dataclass(frozen=True)
+class ThermostatSettings(StrategySettings):
+    """Thermostat rule (defaults derived from the SOC window of the problem)."""
+
+    strategy: ClassVar[str] = "rule"
+    soc_on: float | None = setting(None, 0.0, 1.0, "start below this SOC (auto: window "
+                                   "bottom + 30 % of window to target) [-]")
+    soc_off: float | None = setting(None, 0.0, 1.0, "stop at or above this SOC (auto: the "
+                                    "target) [-]")
+    soc_boost: float | None = setting(None, 0.0, 1.0, "full APU power below this SOC (auto: "
+                                      "bottom + 20 %) [-]")
+
+
+@dataclass(frozen=True)
+class DPSettings(StrategySettings):
+    """Dynamic programming: no strategy parameters (the SOC grid is ``--soc-grid``)."""
+
+    strategy: ClassVar[str] = "dp"
+
+
+#: Settings class of each strategy name.
+SETTINGS: dict[str, type[StrategySettings]] = {
+    "recms": RECMSSettings, "ecms": ECMSSettings, "rule": ThermostatSettings, "dp": DPSettings}
+
+
+def settings_help() -> str:
+    """The ``--set`` help: every strategy's parameters, one ``strategy: name=default ...``
+    group each."""
+    parts = []
+    for name, cls in SETTINGS.items():
+        items = "; ".join(s.describe() for s in cls.settings())
+        parts.append(f"{name}: {items or 'none'}")
+    return " | ".join(parts)
