@@ -18,7 +18,7 @@ from numpy.typing import NDArray
 
 from drivelines.errors import InfeasibleError, ParameterError
 
-__all__ = ["TractionDemand", "traction_demand"]
+__all__ = ["TractionDemand", "traction_demand", "manoeuvre_power"]
 
 #: Issues of the backward run that concern the battery only: the demand is the drive's, the
 #: battery side is the plant's (its own step and SOC window).
@@ -120,3 +120,50 @@ def traction_demand(vehicle, cycle, soc_initial: float) -> TractionDemand:
     distance = float(np.sum(0.5 * (speed[1:] + speed[:-1]) * dt))
     return TractionDemand(cycle.name, t, speed, dt, np.diff(speed) / dt, traction, distance,
                           note)
+
+
+class _HeldSoc:
+    """The vehicle's own battery seen at one SOC: every table, limit and method is the
+    battery's, only Coulomb counting returns 0, so the SOC stays where the run starts."""
+
+    def __init__(self, battery) -> None:
+        self._battery = battery
+
+    def __getattr__(self, name: str):
+        return getattr(self._battery, name)
+
+    def soc_derivative(self, current_a) -> NDArray[np.float64]:
+        return np.zeros(np.shape(current_a))
+
+
+def manoeuvre_power(vehicle, cycle, soc: float) -> NDArray[np.float64]:
+    """Traction electrical power at every sample of a cycle of independent manoeuvres, W.
+
+    A synthetic cycle stitched from separate manoeuvres (R-ECMS's constant-deceleration stops,
+    :class:`ems.strategies.recms.RegenPredictor`) jumps between them, and those jumps are
+    neither driveable nor part of the question: each manoeuvre starts at ``soc``. The backward
+    run therefore sees the vehicle's own battery held at ``soc`` (its charge and discharge
+    limits at that SOC, no SOC drift from one manoeuvre to the next), no auxiliary load, and
+    no shortfall check. Works for any battery (bundled pack or cell parameters).
+
+    Parameters
+    ----------
+    vehicle : Vehicle
+    cycle : Cycle
+        The stitched manoeuvres.
+    soc : float
+        SOC at which the battery-side limits act, fraction.
+
+    Returns
+    -------
+    ndarray
+        Motor-side electrical power per sample (first sample 0), W, positive = drawn.
+    """
+    from dataclasses import replace
+
+    from drivelines.sim import backward
+
+    drive = vehicle.with_params(aux_w=0.0)
+    held = replace(drive, battery=_HeldSoc(drive.battery))
+    res = backward(held, cycle, soc_initial=soc, strict=False)
+    return np.asarray(res["motor_elec_power_w"], float)

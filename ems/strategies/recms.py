@@ -37,8 +37,10 @@ class RegenPredictor:
     """ΔSOC recovered when braking from ``v`` to rest at constant deceleration ``d``.
 
     Tabulated on a (speed, deceleration) grid by one backward simulation of the vehicle over a
-    synthetic cycle made of those stops (battery capacity made huge so the SOC does not drift
-    between stops; the ΔSOC is then evaluated with the real battery at ``soc_ref``).
+    synthetic cycle made of those stops, each starting at ``soc_ref``
+    (:func:`drivelines.sim.demand.manoeuvre_power`: the vehicle's own battery, its limits at
+    ``soc_ref``); the ΔSOC of the braking samples is the battery's current and Coulomb
+    counting at ``soc_ref``.
 
     Parameters
     ----------
@@ -53,7 +55,7 @@ class RegenPredictor:
 
     def __init__(self, vehicle, soc_ref: float, v_grid_mps=None, d_grid_mps2=None,
                  dt_s: float = 0.5):
-        from drivelines.sim.simulate import backward
+        from drivelines.sim.demand import manoeuvre_power
 
         self.v_grid = np.linspace(0.0, 40.0, 41) if v_grid_mps is None else np.asarray(
             v_grid_mps, float)
@@ -75,9 +77,7 @@ class RegenPredictor:
                 t0 += tt[-1] + dt_s
         t = np.concatenate(pieces_t)
         cycle = Cycle("regen_stops", t, np.concatenate(pieces_v), source="R-ECMS regen table")
-        big = vehicle.with_params(aux_w=0.0, battery_capacity_ah=1.0e6)
-        res = backward(big, cycle, soc_initial=soc_ref, strict=False)
-        p = np.asarray(res["motor_elec_power_w"], float)
+        p = manoeuvre_power(vehicle, cycle, soc_ref)
         bat = vehicle.battery
         i_batt, _ = bat.current(np.full(p.shape, soc_ref), p)
         dsoc = bat.soc_derivative(i_batt) * np.concatenate(([0.0], np.diff(t)))
