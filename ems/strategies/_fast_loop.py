@@ -38,8 +38,10 @@ ECMS_KIND, RECMS_KIND, RULE_KIND, PLAN_KIND = 0, 1, 2, 3
 if AVAILABLE:
     @njit(cache=True, inline="always")
     def _interp(x, xp, fp):
-        """np.interp for one scalar (clamped ends), without array allocation (a table read,
-        not physics: the battery step itself is battery_step)."""
+        """np.interp for one scalar (clamped ends), without array allocation, with numpy's
+        own arithmetic (slope times offset plus the left value; a node returns its value) so
+        the compiled loop reads the battery tables bit for bit as the numpy side does (a
+        table read, not physics: the battery step itself is battery_step)."""
         n = xp.size
         if x <= xp[0]:
             return fp[0]
@@ -52,8 +54,10 @@ if AVAILABLE:
                 lo = mid
             else:
                 hi = mid
-        w = (x - xp[lo]) / (xp[hi] - xp[lo])
-        return fp[lo] + w * (fp[hi] - fp[lo])
+        if x == xp[lo]:
+            return fp[lo]
+        slope = (fp[hi] - fp[lo]) / (xp[hi] - xp[lo])
+        return slope * (x - xp[lo]) + fp[lo]
 
     @njit(cache=True, inline="always")
     def _advance(soc, p_apu, demand, dt, b_soc, b_ocv, b_rdis, b_rchg, lim, eta_c, cap_ah,

@@ -313,3 +313,83 @@ def test_strategy_costs_numpy_and_compiled_are_one_function():
     np.testing.assert_array_equal(on, state_c)
     np.testing.assert_array_equal(dist, dist_c)
     assert on.any() and (~on).any()
+
+
+def _plant_path(pr, res) -> np.ndarray:
+    """The run's engine-speed indices, after checking every step is the plant's step."""
+    idx = np.rint(res.speed_rpm / 500.0).astype(np.intp)
+    for k in range(pr.n_steps):
+        out = pr.step(k, res.soc[k], idx[k], idx[k + 1])
+        assert out.soc_next == res.soc[k + 1] and out.fuel_g == res.fuel_g[k]
+        assert out.apu_power_w == res.apu_power_w[k]
+        assert out.battery_power_w == res.battery_power_w[k]
+    return idx
+
+
+def test_every_consumer_takes_the_plants_steps(bevx_udds):
+    """One R-ECMS run on UDDS, replayed by every consumer of the plant: the numpy loop, the
+    compiled loop, the DP plan replay (both loops) and the DP's stage model, the tuning batch
+    evaluation, and the backward simulation that gives the demand — identical numbers."""
+    from ems.dp.strategy import build_dp, dp_shifts
+    from ems.strategies.recms import RECMS
+    from ems.tuning.nsga import evaluate_population
+
+    pr = bevx_udds
+    ref = simulate(pr, RECMS(), backend="numpy")
+    idx = _plant_path(pr, ref)
+    assert ref.summary["engine_starts"] > 5
+    series = ("soc", "speed_rpm", "fuel_g", "apu_power_w", "battery_power_w")
+    # the compiled loop (PlantArrays) takes the very same steps
+    fast = simulate(pr, RECMS(), backend="numba")
+    for name in series:
+        np.testing.assert_array_equal(getattr(fast, name), getattr(ref, name), err_msg=name)
+    # the DP's plan replay: both loops, each step the plant's (the replay moves around its own
+    # command, so it may lag a strategy's path by a step after a start)
+    replays = [simulate(pr, PlannedStrategy("dp", idx), backend=b) for b in ("numpy", "numba")]
+    for name in series:
+        np.testing.assert_array_equal(getattr(replays[1], name), getattr(replays[0], name),
+                                      err_msg=name)
+    replayed = _plant_path(pr, replays[0])
+    assert np.mean(replayed == idx) > 0.9
+    # the DP's stage model from states on the path (the compiled one-state forward pass)
+    dp = build_dp(pr, soc_points=50)
+    shifts = dp_shifts(pr)
+    u = (shifts.reshape(-1, 1, 1),)
+    for k in range(0, pr.n_steps, 37):
+        x = (np.full((shifts.size, 1, 1), ref.soc[k]),
+             np.full((shifts.size, 1, 1), pr.speed_grid_rpm[idx[k]]))
+        (soc_next, speed_next), fuel, infeasible = dp.model(x, u, k)
+        nxt = pr.apu.next_index(np.full(shifts.size, idx[k]), shifts.astype(np.intp))
+        out = pr.step(k, ref.soc[k], idx[k], nxt)
+        np.testing.assert_array_equal(soc_next.ravel(), out.soc_next)
+        np.testing.assert_array_equal(fuel.ravel(), out.fuel_g)
+        np.testing.assert_array_equal(~infeasible.ravel(), out.feasible)
+        np.testing.assert_array_equal(speed_next.ravel(), pr.speed_grid_rpm[nxt])
+    # the tuning batch (two identical members)
+    thesis = [RECMS().r_chg[0], RECMS().r_dis[0], RECMS().d_ex[0]]
+    batch = evaluate_population(pr, "recms", np.array([thesis, thesis]))
+    # (the batch accumulates the fuel step by step; the summary sums the series pairwise)
+    assert list(batch["fuel_g"]) == [float(np.cumsum(ref.fuel_g)[-1])] * 2
+    assert batch["fuel_g"][0] == pytest.approx(ref.summary["fuel_g"], rel=1e-14)
+    assert list(batch["soc_deviation_pct"]) == [ref.summary["soc_deviation_pct"]] * 2
+    # the demand is the backward simulation's (battery-side issues are the plant's)
+    bw = backward(pr.vehicle.with_params(aux_w=0.0), pr.cycle, soc_initial=pr.soc_initial,
+                  strict=False)
+    np.testing.assert_array_equal(pr.demand_w, bw["motor_elec_power_w"][1:] + 300.0)
+
+
+def test_loop_option_stop_through_idle_same_in_both_loops(bevx):
+    """The DP's on/off rule as a plant option: both loops take the same steps with it."""
+    from drivelines.sim import PlantOptions
+    from ems.strategies.ecms import ECMS
+
+    pr = EnergyProblem(bevx, "udds", options=PlantOptions(stop_from_any_speed=False))
+    a = simulate(pr, ECMS(), backend="numpy")
+    b = simulate(pr, ECMS(), backend="numba")
+    for name in ("soc", "speed_rpm", "fuel_g"):
+        np.testing.assert_array_equal(a.soc, b.soc, err_msg=name)
+    # the engine never stops from above idle in one step
+    idx = np.rint(a.speed_rpm / 500.0).astype(int)
+    idle = pr.apu.idle_index
+    stops = np.flatnonzero((idx[:-1] > 0) & (idx[1:] == 0))
+    assert stops.size > 0 and np.all(idx[stops] <= idle + 2)
