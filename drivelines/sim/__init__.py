@@ -11,6 +11,6 @@ _MODULES = ("simulate", "demand", "plant")
 __getattr__, __dir__ = lazy_exports(__name__, _MODULES)
 
 if TYPE_CHECKING:
-    from drivelines.sim.simulate import *  # noqa: F403
     from drivelines.sim.demand import *  # noqa: F403
     from drivelines.sim.plant import *  # noqa: F403
+    from drivelines.sim.simulate import *  # noqa: F403

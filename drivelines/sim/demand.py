@@ -104,22 +104,25 @@ def traction_demand(vehicle, cycle, soc_initial: float) -> TractionDemand:
         trace = check_trace(cycle, fwd["time_s"], fwd["speed_mps"])
         shortfall = "; ".join(i.describe() for i in serious)
         if not trace.ok:
-            raise InfeasibleError(f"cycle '{cycle.name}' is beyond the powertrain: "
-                                  f"{shortfall}; the driven trace leaves the EPA tolerance "
-                                  f"({trace.summary()})")
+            raise InfeasibleError(
+                f"cycle '{cycle.name}' is beyond the powertrain: "
+                f"{shortfall}; the driven trace leaves the EPA tolerance "
+                f"({trace.summary()})"
+            )
         tf = np.asarray(fwd["time_s"], float)
         p = fwd["motor_elec_power_w"]
         energy = np.concatenate(([0.0], np.cumsum(0.5 * (p[1:] + p[:-1]) * np.diff(tf))))
         traction = np.diff(np.interp(t, tf, energy)) / np.diff(t)
         speed = np.interp(t, tf, np.asarray(fwd["speed_mps"], float))
-        note = (f"schedule not followable exactly ({shortfall}); driven within the EPA "
-                f"tolerance, max error {trace.max_error_mph:.2f} mph")
+        note = (
+            f"schedule not followable exactly ({shortfall}); driven within the EPA "
+            f"tolerance, max error {trace.max_error_mph:.2f} mph"
+        )
     dt = np.diff(t)
     if np.any(dt <= 0):
         raise ParameterError("cycle time must increase strictly")
     distance = float(np.sum(0.5 * (speed[1:] + speed[:-1]) * dt))
-    return TractionDemand(cycle.name, t, speed, dt, np.diff(speed) / dt, traction, distance,
-                          note)
+    return TractionDemand(cycle.name, t, speed, dt, np.diff(speed) / dt, traction, distance, note)
 
 
 class _HeldSoc:

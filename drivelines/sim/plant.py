@@ -27,11 +27,11 @@ brakes (``spilled_j``). The engine may not charge above ``soc_max`` (BEVx requir
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
-from typing import NamedTuple
+from dataclasses import dataclass
+from typing import Any, NamedTuple
 
 import numpy as np
-from numpy.typing import NDArray
+from numpy.typing import ArrayLike, NDArray
 
 from drivelines.errors import ParameterError
 from drivelines.sim.demand import TractionDemand, traction_demand
@@ -51,8 +51,9 @@ __all__ = [
 THESIS_SPEED_GRID_RPM = np.linspace(0.0, 4500.0, 10)
 
 
-def speed_shifts(grid_rpm: NDArray[np.float64], move_rpm: float, resolution_rpm: float
-                 ) -> NDArray[np.int64]:
+def speed_shifts(
+    grid_rpm: NDArray[np.float64], move_rpm: float, resolution_rpm: float
+) -> NDArray[np.int64]:
     """Grid-index shifts for an engine-speed move and resolution (1000/500 rpm -> -2..2).
 
     Parameters
@@ -67,10 +68,14 @@ def speed_shifts(grid_rpm: NDArray[np.float64], move_rpm: float, resolution_rpm:
     ndarray of int64
     """
     step = float(np.min(np.diff(grid_rpm)))
-    if resolution_rpm < step - 1e-9 or abs(resolution_rpm / step - round(resolution_rpm / step)
-                                           ) > 1e-9:
-        raise ParameterError(f"resolution_rpm must be a multiple of the speed-grid step "
-                             f"{step:g} rpm, got {resolution_rpm:g}")
+    if (
+        resolution_rpm < step - 1e-9
+        or abs(resolution_rpm / step - round(resolution_rpm / step)) > 1e-9
+    ):
+        raise ParameterError(
+            f"resolution_rpm must be a multiple of the speed-grid step "
+            f"{step:g} rpm, got {resolution_rpm:g}"
+        )
     n = int(round(move_rpm / resolution_rpm))
     r = int(round(resolution_rpm / step))
     return np.arange(-n, n + 1, dtype=np.int64) * r
@@ -111,21 +116,24 @@ class PlantOptions:
     def __post_init__(self) -> None:
         grid = np.asarray(self.speed_grid_rpm, float)
         if grid.ndim != 1 or grid.size < 2 or not np.all(np.isfinite(grid)):
-            raise ParameterError("plant options: speed_grid_rpm must be a list of at least two "
-                                 "finite speeds, rpm")
+            raise ParameterError(
+                "plant options: speed_grid_rpm must be a list of at least two finite speeds, rpm"
+            )
         object.__setattr__(self, "speed_grid_rpm", tuple(float(x) for x in grid))
         for name in ("speed_move_rpm", "speed_resolution_rpm"):
             value = getattr(self, name)
             if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
-                raise ParameterError(f"plant options: {name} must be a number > 0 rpm, got "
-                                     f"{value!r}")
+                raise ParameterError(
+                    f"plant options: {name} must be a number > 0 rpm, got {value!r}"
+                )
 
     @classmethod
     def thesis_dp(cls, speed_grid_rpm=None) -> PlantOptions:
         """The DP's configuration: one grid step per step (±500 rpm on the thesis grid), stop
         only through idle."""
-        grid = np.asarray(THESIS_SPEED_GRID_RPM if speed_grid_rpm is None else speed_grid_rpm,
-                          float)
+        grid = np.asarray(
+            THESIS_SPEED_GRID_RPM if speed_grid_rpm is None else speed_grid_rpm, float
+        )
         step = float(np.min(np.diff(grid))) if grid.size > 1 else 1.0
         return cls(tuple(float(x) for x in grid), step, step, False)
 
@@ -184,12 +192,17 @@ class PlantArrays(NamedTuple):
 def battery_arrays(bat) -> tuple:
     """The battery tables and limits in the compiled kernels' layout:
     ``(soc, ocv, r_dis, r_chg, limits, coulombic efficiency, capacity_ah)``."""
-    return (np.asarray(bat.soc_points, float), np.asarray(bat.ocv_table, float),
-            np.asarray(bat.r_dis_table, float), np.asarray(bat.r_chg_table, float),
-            bat.kernel_limits(), float(bat.coulombic_efficiency), float(bat.capacity_ah))
+    return (
+        np.asarray(bat.soc_points, float),
+        np.asarray(bat.ocv_table, float),
+        np.asarray(bat.r_dis_table, float),
+        np.asarray(bat.r_chg_table, float),
+        bat.kernel_limits(),
+        float(bat.coulombic_efficiency),
+        float(bat.capacity_ah),
+    )
 
 
-@dataclass(eq=False)
 class Plant:
     """One vehicle on one cycle: demand, battery step, APU rules and the controller's options.
 
@@ -213,73 +226,55 @@ class Plant:
         The controller's choices (default ``PlantOptions()``, the strategies' configuration).
     """
 
-    vehicle: object
-    cycle: object
-    soc_initial: float | None = None
-    soc_target: float | None = None
-    soc_min: float | None = None
-    soc_max: float | None = None
-    aux_w: float | np.ndarray | None = None
-    options: PlantOptions = field(default_factory=PlantOptions)
-    demand: TractionDemand = field(init=False, repr=False)
-
-    def __post_init__(self) -> None:
+    def __init__(
+        self,
+        vehicle: Any,
+        cycle: Any,
+        *,
+        soc_initial: float | None = None,
+        soc_target: float | None = None,
+        soc_min: float | None = None,
+        soc_max: float | None = None,
+        aux_w: float | ArrayLike | None = None,
+        options: PlantOptions | None = None,
+    ) -> None:
         from drivelines.cycles import load_cycle
 
-        if isinstance(self.cycle, str):
-            self.cycle = load_cycle(self.cycle)
-        if not isinstance(self.options, PlantOptions):
-            raise ParameterError(f"options must be a PlantOptions, got "
-                                 f"{type(self.options).__name__}")
-        self._soc_window()
-        v = self.vehicle
+        options = PlantOptions() if options is None else options
+        if not isinstance(options, PlantOptions):
+            raise ParameterError(f"options must be a PlantOptions, got {type(options).__name__}")
+        self.vehicle = vehicle
+        self.cycle = load_cycle(cycle) if isinstance(cycle, str) else cycle
+        self.options = options
+        self.soc_initial, self.soc_target, self.soc_min, self.soc_max = _soc_window(
+            vehicle, soc_initial, soc_target, soc_min, soc_max
+        )
         self._apu = None
-        if getattr(v, "apu", None) is not None:
-            self._apu = v.apu.table(self.options.grid)
-        self.demand = traction_demand(v, self.cycle, self.soc_initial)
-        if self.aux_w is None:
-            aux = np.asarray(float(v.parameters["aux_w"]) if "aux_w" in v.parameters
-                             else v.aux.power_w, float)
-        else:
-            aux = np.asarray(self.aux_w, float)
+        if getattr(vehicle, "apu", None) is not None:
+            self._apu = vehicle.apu.table(options.grid)
+        self.demand: TractionDemand = traction_demand(vehicle, self.cycle, self.soc_initial)
+        if aux_w is None:
+            p = vehicle.parameters
+            aux_w = float(p["aux_w"]) if "aux_w" in p else vehicle.aux.power_w
+        aux = np.asarray(aux_w, float)
         if aux.ndim == 0:
             aux = np.full(self.n_steps, float(aux))
         if aux.shape != (self.n_steps,):
-            raise ParameterError(f"aux_w must be a number or one value per step "
-                                 f"({self.n_steps}), got shape {aux.shape}")
+            raise ParameterError(
+                f"aux_w must be a number or one value per step "
+                f"({self.n_steps}), got shape {aux.shape}"
+            )
         if not np.all(np.isfinite(aux) & (aux >= 0)):
             raise ParameterError("aux_w must be finite and >= 0 W")
-        self.aux_w = aux
-        self.demand_w = self.traction_w + self.aux_w
+        self.aux_w: NDArray[np.float64] = aux
+        self.demand_w: NDArray[np.float64] = self.traction_w + self.aux_w
 
-    def _soc_window(self) -> None:
-        """Resolve and check the SOC defaults and window (module docstring)."""
-        from drivelines.sim import DEFAULT_SOC_INITIAL
-
-        p, bat = self.vehicle.parameters, self.vehicle.battery
-        cs = float(p["soc_cs"]) if "soc_cs" in p else None
-        start = cs if cs is not None else DEFAULT_SOC_INITIAL
-        self.soc_initial = start if self.soc_initial is None else _fraction(
-            "soc_initial", self.soc_initial)
-        target = cs if cs is not None else self.soc_initial
-        self.soc_target = target if self.soc_target is None else _fraction(
-            "soc_target", self.soc_target)
-        if self.soc_min is None:
-            self.soc_min = float(p["soc_cs_min"]) if "soc_cs_min" in p else float(bat.soc_min)
-        else:
-            self.soc_min = _fraction("soc_min", self.soc_min)
-        if self.soc_max is None:
-            self.soc_max = (max(cs, self.soc_initial, self.soc_target) if cs is not None
-                            else float(bat.soc_max))
-        self.soc_max = _fraction("soc_max", self.soc_max)
-        if not bat.soc_min <= self.soc_min < self.soc_max <= bat.soc_max:
-            raise ParameterError(f"SOC window [{self.soc_min:g}, {self.soc_max:g}] must lie in "
-                                 f"the battery window [{bat.soc_min:g}, {bat.soc_max:g}]")
-        for name in ("soc_initial", "soc_target"):
-            value = getattr(self, name)
-            if not self.soc_min <= value <= self.soc_max:
-                raise ParameterError(f"{name} = {value:g} is outside the SOC window "
-                                     f"[{self.soc_min:g}, {self.soc_max:g}]")
+    def __repr__(self) -> str:
+        return (
+            f"Plant({getattr(self.vehicle, 'name', self.vehicle)!r}, "
+            f"{getattr(self.cycle, 'name', self.cycle)!r}, soc {self.soc_initial:g} "
+            f"in [{self.soc_min:g}, {self.soc_max:g}], {self.n_steps} steps)"
+        )
 
     # -- the demand ------------------------------------------------------------------------
     @property
@@ -319,8 +314,10 @@ class Plant:
     def require_apu(self, who: str = "energy management") -> None:
         """Raise :class:`ParameterError` naming the vehicle when it has no APU."""
         if self._apu is None:
-            raise ParameterError(f"vehicle '{getattr(self.vehicle, 'name', self.vehicle)}' has "
-                                 f"no APU; {who} needs a range extender such as 'bevx'")
+            raise ParameterError(
+                f"vehicle '{getattr(self.vehicle, 'name', self.vehicle)}' has "
+                f"no APU; {who} needs a range extender such as 'bevx'"
+            )
 
     @property
     def apu(self):
@@ -356,8 +353,9 @@ class Plant:
         else:
             fuel_rate, p_apu, start = self._apu.stage(index, next_index)
         soc_next, p_batt, feasible, spilled = self.advance(k, soc, p_apu)
-        return StepResult(soc_next, fuel_rate * float(self.dt_s[k]), p_apu, p_batt, start,
-                          feasible, spilled)
+        return StepResult(
+            soc_next, fuel_rate * float(self.dt_s[k]), p_apu, p_batt, start, feasible, spilled
+        )
 
     def advance(self, k, soc, p_apu):
         """Battery side of step ``k`` for an APU electrical output ``p_apu`` [W].
@@ -369,7 +367,8 @@ class Plant:
         soc_next, battery_power_w, feasible, spilled_j
         """
         soc_next, p_batt, feasible, spilled = self.vehicle.battery.advance(
-            soc, p_apu, self.demand_w[k], self.dt_s[k], self.soc_min, self.soc_max)
+            soc, p_apu, self.demand_w[k], self.dt_s[k], self.soc_min, self.soc_max
+        )
         return soc_next, p_batt, feasible, spilled * self.battery_energy_per_soc_j
 
     def arrays(self, shifts=None) -> PlantArrays:
@@ -378,12 +377,28 @@ class Plant:
         sh = self.options.shifts() if shifts is None else np.asarray(shifts)
         b_soc, b_ocv, b_rdis, b_rchg, lim, eta_c, cap = battery_arrays(self.vehicle.battery)
         return PlantArrays(
-            np.ascontiguousarray(self.demand_w, float), np.ascontiguousarray(self.dt_s, float),
-            apu.fuel_g_per_s, apu.power_w, float(apu.crank_power_w), int(apu.idle_index),
-            sh.astype(np.int64), bool(self.options.stop_from_any_speed), b_soc, b_ocv, b_rdis,
-            b_rchg, lim, eta_c, cap, float(self.soc_initial), float(self.soc_min),
-            float(self.soc_max), float(self.soc_target), self.q_lhv_j_per_g,
-            self.battery_energy_per_soc_j)
+            np.ascontiguousarray(self.demand_w, float),
+            np.ascontiguousarray(self.dt_s, float),
+            apu.fuel_g_per_s,
+            apu.power_w,
+            float(apu.crank_power_w),
+            int(apu.idle_index),
+            sh.astype(np.int64),
+            bool(self.options.stop_from_any_speed),
+            b_soc,
+            b_ocv,
+            b_rdis,
+            b_rchg,
+            lim,
+            eta_c,
+            cap,
+            float(self.soc_initial),
+            float(self.soc_min),
+            float(self.soc_max),
+            float(self.soc_target),
+            self.q_lhv_j_per_g,
+            self.battery_energy_per_soc_j,
+        )
 
     # -- reporting helpers -----------------------------------------------------------------
     @property
@@ -408,12 +423,54 @@ class Plant:
         return float(bat.capacity_ah * 3600.0 * bat.ocv(self.soc_target))
 
 
-def _fraction(name: str, value) -> float:
+def _soc_window(
+    vehicle: Any,
+    soc_initial: float | None,
+    soc_target: float | None,
+    soc_min: float | None,
+    soc_max: float | None,
+) -> tuple[float, float, float, float]:
+    """Resolve and check the SOC defaults and window (see :class:`Plant`)."""
+    from drivelines.sim import DEFAULT_SOC_INITIAL
+
+    p, bat = vehicle.parameters, vehicle.battery
+    cs = float(p["soc_cs"]) if "soc_cs" in p else None
+    start = DEFAULT_SOC_INITIAL if cs is None else cs
+    initial = start if soc_initial is None else _fraction("soc_initial", soc_initial)
+    target = (
+        (initial if cs is None else cs)
+        if soc_target is None
+        else _fraction("soc_target", soc_target)
+    )
+    if soc_min is None:
+        low = float(p["soc_cs_min"]) if "soc_cs_min" in p else float(bat.soc_min)
+    else:
+        low = _fraction("soc_min", soc_min)
+    if soc_max is None:
+        high = float(bat.soc_max) if cs is None else max(cs, initial, target)
+    else:
+        high = soc_max
+    high = _fraction("soc_max", high)
+    if not bat.soc_min <= low < high <= bat.soc_max:
+        raise ParameterError(
+            f"SOC window [{low:g}, {high:g}] must lie in "
+            f"the battery window [{bat.soc_min:g}, {bat.soc_max:g}]"
+        )
+    for name, value in (("soc_initial", initial), ("soc_target", target)):
+        if not low <= value <= high:
+            raise ParameterError(
+                f"{name} = {value:g} is outside the SOC window [{low:g}, {high:g}]"
+            )
+    return initial, target, low, high
+
+
+def _fraction(name: str, value: Any) -> float:
     try:
         x = float(value)
     except (TypeError, ValueError):
-        raise ParameterError(f"{name} must be a number (a fraction, 0.065 = 6.5 %), "
-                             f"got {value!r}") from None
+        raise ParameterError(
+            f"{name} must be a number (a fraction, 0.065 = 6.5 %), got {value!r}"
+        ) from None
     if not (math.isfinite(x) and 0 <= x <= 1):
         raise ParameterError(f"{name} must be a fraction in [0, 1] (0.065 = 6.5 %), got {x:g}")
     return x

@@ -36,7 +36,7 @@ def _fast_kernels():
 def _one_state(soc, spd, shift, shifts) -> bool:
     """Whether the model is asked for every control from one state (the DP forward pass)."""
     shape = (shifts.size, 1, 1)
-    return (soc.shape == shape and spd.shape == shape and shift.shape == shape
+    return bool(soc.shape == shape and spd.shape == shape and shift.shape == shape
             and np.all(soc == soc.flat[0]) and np.all(spd == spd.flat[0])
             and np.array_equal(shift.reshape(-1), shifts))
 

@@ -279,7 +279,7 @@ def _simulate_fast(problem, strategy, batch, mdt_s, shifts, keep_series, t0):
     return res
 
 
-def summarize(problem: EnergyProblem, res: EmsResult, starts: int, violations: int,
+def summarize(problem: Plant, res: EmsResult, starts: int, violations: int,
               runtime: float, mdt_s: float = 0.0) -> Summary:
     """The JSON-ready summary of one run."""
     fuel = float(res.fuel_g.sum())
@@ -313,7 +313,7 @@ def summarize(problem: EnergyProblem, res: EmsResult, starts: int, violations: i
     })
 
 
-def spilled_regen_j(problem: EnergyProblem, res: EmsResult) -> float:
+def spilled_regen_j(problem: Plant, res: EmsResult) -> float:
     """Regeneration sent to the friction brakes because the SOC was at its ceiling [J].
 
     The plant's battery step (:meth:`Plant.advance`) replayed along the run (all steps at

@@ -39,17 +39,32 @@ class EnergyProblem(Plant):
         The controller's choices (default: the strategies' configuration).
     """
 
-    def __init__(self, vehicle, cycle, soc_initial: float | None = None,
-                 soc_target: float | None = None, soc_min: float | None = None,
-                 soc_max: float | None = None, speed_grid_rpm=None,
-                 aux_w: float | np.ndarray | None = None,
-                 options: PlantOptions | None = None) -> None:
+    def __init__(
+        self,
+        vehicle,
+        cycle,
+        soc_initial: float | None = None,
+        soc_target: float | None = None,
+        soc_min: float | None = None,
+        soc_max: float | None = None,
+        speed_grid_rpm=None,
+        aux_w: float | np.ndarray | None = None,
+        options: PlantOptions | None = None,
+    ) -> None:
         options = PlantOptions() if options is None else options
         if speed_grid_rpm is not None:
             grid = tuple(float(x) for x in np.asarray(speed_grid_rpm, float).reshape(-1))
             options = replace(options, speed_grid_rpm=grid)
-        super().__init__(vehicle, cycle, soc_initial=soc_initial, soc_target=soc_target,
-                         soc_min=soc_min, soc_max=soc_max, aux_w=aux_w, options=options)
+        super().__init__(
+            vehicle,
+            cycle,
+            soc_initial=soc_initial,
+            soc_target=soc_target,
+            soc_min=soc_min,
+            soc_max=soc_max,
+            aux_w=aux_w,
+            options=options,
+        )
 
 
 __all__ = [

@@ -40,7 +40,8 @@ def default_parameters(name: str) -> dict[str, float]:
         tuned = json.loads(text)
     except (FileNotFoundError, OSError, ValueError):
         tuned = {}
-    params = dict(THESIS_PARAMETERS[name])
+    params: dict[str, float] = {k: float(v) for k, v in THESIS_PARAMETERS[name].items()
+                                if v is not None}
     params.update(tuned.get(name, {}).get("parameters", {}))
     return params
 

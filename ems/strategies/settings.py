@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import MISSING, dataclass, field, fields
-from typing import Any, ClassVar
+from typing import Any, ClassVar, cast
 
 from drivelines.errors import ParameterError, suggest
 
@@ -58,13 +58,21 @@ class StrategySettings:
     @classmethod
     def settings(cls) -> tuple[Setting, ...]:
         """The parameters in declaration order."""
-        return tuple(Setting(f.name, None if f.default is MISSING else f.default,
-                             f.metadata["low"], f.metadata["high"], f.metadata["help"])
-                     for f in fields(cls))  # type: ignore[arg-type]
+        return tuple(
+            Setting(
+                f.name,
+                None if f.default is MISSING else f.default,
+                f.metadata["low"],
+                f.metadata["high"],
+                f.metadata["help"],
+            )
+            for f in fields(cast(Any, cls))
+        )
 
     @classmethod
-    def from_overrides(cls, overrides: dict | None = None, base: dict | None = None
-                       ) -> StrategySettings:
+    def from_overrides(
+        cls, overrides: dict | None = None, base: dict | None = None
+    ) -> StrategySettings:
         """Settings from ``base`` values (e.g. the tuned ones) and validated ``overrides``.
 
         Raises
@@ -76,23 +84,27 @@ class StrategySettings:
         values: dict[str, float | None] = dict(base or {})
         for key, value in (overrides or {}).items():
             if key not in known:
-                raise ParameterError(f"strategy '{cls.strategy}': unknown parameter '{key}' "
-                                     f"({suggest(key, known)})")
+                raise ParameterError(
+                    f"strategy '{cls.strategy}': unknown parameter '{key}' ({suggest(key, known)})"
+                )
             try:
                 x = float(value)
             except (TypeError, ValueError):
-                raise ParameterError(f"strategy '{cls.strategy}': parameter '{key}' must be a "
-                                     f"number, got {value!r}") from None
+                raise ParameterError(
+                    f"strategy '{cls.strategy}': parameter '{key}' must be a number, got {value!r}"
+                ) from None
             s = known[key]
             if not (math.isfinite(x) and s.low <= x <= s.high):
-                raise ParameterError(f"strategy '{cls.strategy}': parameter '{key}' = {x:g} is "
-                                     f"outside its domain [{s.low:g}, {s.high:g}] ({s.help})")
+                raise ParameterError(
+                    f"strategy '{cls.strategy}': parameter '{key}' = {x:g} is "
+                    f"outside its domain [{s.low:g}, {s.high:g}] ({s.help})"
+                )
             values[key] = x
         return cls(**values)
 
     def as_dict(self) -> dict[str, float | None]:
         """The values by name."""
-        return {f.name: getattr(self, f.name) for f in fields(self)}  # type: ignore[arg-type]
+        return {f.name: getattr(self, f.name) for f in fields(cast(Any, self))}
 
 
 @dataclass(frozen=True)
@@ -100,12 +112,15 @@ class RECMSSettings(StrategySettings):
     """R-ECMS (thesis Table 5.1 medians)."""
 
     strategy: ClassVar[str] = "recms"
-    r_chg: float = setting(1.5577, 0.0, 100.0,
-                           "regen-equivalence factor for a predicted SOC surplus [-]")
-    r_dis: float = setting(5.9779, 0.0, 100.0,
-                           "regen-equivalence factor for a predicted SOC deficit [-]")
-    d_ex: float = setting(0.4118, 0.0, 10.0,
-                          "expected braking deceleration per unit drive-off acceleration [-]")
+    r_chg: float = setting(
+        1.5577, 0.0, 100.0, "regen-equivalence factor for a predicted SOC surplus [-]"
+    )
+    r_dis: float = setting(
+        5.9779, 0.0, 100.0, "regen-equivalence factor for a predicted SOC deficit [-]"
+    )
+    d_ex: float = setting(
+        0.4118, 0.0, 10.0, "expected braking deceleration per unit drive-off acceleration [-]"
+    )
 
 
 @dataclass(frozen=True)
@@ -115,8 +130,9 @@ class ECMSSettings(StrategySettings):
     strategy: ClassVar[str] = "ecms"
     s_chg: float = setting(0.9368, 0.0, 100.0, "equivalence factor when charging [-]")
     s_dis: float = setting(5.7046, 0.0, 100.0, "equivalence factor when discharging [-]")
-    start_penalty_g: float = setting(1.0e3, 0.0, 1.0e6,
-                                     "extra cost of an engine start above the target SOC [g]")
+    start_penalty_g: float = setting(
+        1.0e3, 0.0, 1.0e6, "extra cost of an engine start above the target SOC [g]"
+    )
 
 
 @dataclass(frozen=True)
@@ -124,12 +140,15 @@ class ThermostatSettings(StrategySettings):
     """Thermostat rule (defaults derived from the SOC window of the problem)."""
 
     strategy: ClassVar[str] = "rule"
-    soc_on: float | None = setting(None, 0.0, 1.0, "start below this SOC (auto: window "
-                                   "bottom + 30 % of window to target) [-]")
-    soc_off: float | None = setting(None, 0.0, 1.0, "stop at or above this SOC (auto: the "
-                                    "target) [-]")
-    soc_boost: float | None = setting(None, 0.0, 1.0, "full APU power below this SOC (auto: "
-                                      "bottom + 20 %) [-]")
+    soc_on: float | None = setting(
+        None, 0.0, 1.0, "start below this SOC (auto: window bottom + 30 % of window to target) [-]"
+    )
+    soc_off: float | None = setting(
+        None, 0.0, 1.0, "stop at or above this SOC (auto: the target) [-]"
+    )
+    soc_boost: float | None = setting(
+        None, 0.0, 1.0, "full APU power below this SOC (auto: bottom + 20 %) [-]"
+    )
 
 
 @dataclass(frozen=True)
@@ -141,7 +160,11 @@ class DPSettings(StrategySettings):
 
 #: Settings class of each strategy name.
 SETTINGS: dict[str, type[StrategySettings]] = {
-    "recms": RECMSSettings, "ecms": ECMSSettings, "rule": ThermostatSettings, "dp": DPSettings}
+    "recms": RECMSSettings,
+    "ecms": ECMSSettings,
+    "rule": ThermostatSettings,
+    "dp": DPSettings,
+}
 
 
 def settings_help() -> str:

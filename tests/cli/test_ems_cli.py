@@ -121,6 +121,14 @@ def _bad_files(tmp_path):
     (["label", "spark_ev", "--param", "aux=5"], r"did you mean 'aux_w'"),
     (["label", "spark_ev", "--soc-end", "0.001"], r"soc_end must lie"),
     (["run", "spark_ev"], r"required: cycle"),
+    (["run", "bevx", "udds", "--set", "r_dis=-1"],
+     r"strategy 'recms': parameter 'r_dis' = -1 is outside its domain \[0, 100\]"),
+    (["run", "bevx", "udds", "--set", "r_di=1"], r"unknown parameter 'r_di'.*did you mean 'r_dis'"),
+    (["run", "bevx", "udds", "--strategy", "ecms", "--set", "s_chg=x"],
+     r"parameter 's_chg' must be a number, got 'x'"),
+    (["run", "bevx", "udds", "--strategy", "dp", "--set", "r_dis=1"],
+     r"strategy 'dp': unknown parameter 'r_dis'"),
+    (["run", "spark_ev", "udds", "--strategy", "recms"], r"--strategy needs a vehicle with an APU"),
     (["frobnicate"], r"invalid choice"),
 ])
 def test_bad_input_is_one_line_and_exit_2(capsys, tmp_path, argv, match):
@@ -243,3 +251,13 @@ def test_example_bev_spark_ev(tmp_path):
     assert proc.returncode == 0, proc.stderr
     assert "MPGe" in proc.stdout and "top speed" in proc.stdout
     assert png.read_bytes()[:4] == b"\x89PNG"
+
+
+def test_set_help_reads_the_settings(capsys):
+    from ems.strategies.settings import RECMSSettings
+
+    code, out, _ = run(capsys, "run", "--help")
+    assert code == 0
+    flat = " ".join(out.split())
+    for item in RECMSSettings.settings():
+        assert item.describe().replace("- ", "-") in flat.replace("- ", "-")

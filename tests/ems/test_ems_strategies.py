@@ -25,7 +25,7 @@ from ems.procedures.charge_sustaining import (
 )
 from ems.strategies.loop import candidate_shifts
 from ems.strategies.problem import EnergyProblem
-from ems.strategies.registry import THESIS_PARAMETERS, run_strategy
+from ems.strategies.registry import THESIS_PARAMETERS, make_strategy, run_strategy
 
 SHARED = SHARED_CYCLES
 CAUSAL = ("ecms", "recms", "rule")
@@ -223,7 +223,7 @@ def test_bev_problem_has_nothing_to_decide():
     assert not problem.has_apu and problem.n_steps == 1369
     with pytest.raises(ParameterError, match="vehicle 'spark_ev' has no APU; energy management "
                                              "needs a range extender such as 'bevx'"):
-        problem.apu
+        _ = problem.apu
     with pytest.raises(ParameterError, match="vehicle 'spark_ev' has no APU; strategy 'recms' "
                                              "needs a range extender"):
         run_strategy(problem, "recms")
@@ -328,3 +328,50 @@ def test_summary_counts_spilled_regeneration_and_cranking(bevx):
 def test_dp_on_a_too_coarse_soc_grid_says_to_refine_it(bevx):
     with pytest.raises(InfeasibleError, match=r"10 SOC points the grid step.*finer SOC grid"):
         run_strategy(problem_for(bevx, "hwfet"), "dp", soc_points=10)
+
+
+# ---- settings and results ----------------------------------------------------------------------
+def test_settings_own_defaults_domain_and_help():
+    from ems.strategies.ecms import ECMS
+    from ems.strategies.recms import RECMS
+    from ems.strategies.settings import SETTINGS, ECMSSettings, RECMSSettings, settings_help
+
+    assert RECMS().r_dis[0] == RECMSSettings().r_dis == THESIS_PARAMETERS["recms"]["r_dis"]
+    assert ECMS().s_chg[0] == ECMSSettings().s_chg == THESIS_PARAMETERS["ecms"]["s_chg"]
+    assert set(SETTINGS) == {"dp", "ecms", "recms", "rule"}
+    text = settings_help()
+    assert "r_chg=1.5577 in [0, 100]: regen-equivalence factor" in text
+    assert "soc_on=auto in [0, 1]" in text and "dp: none" in text
+    s = RECMSSettings.from_overrides({"r_dis": "6"}, base={"r_chg": 2.0})
+    assert (s.r_chg, s.r_dis, s.d_ex) == (2.0, 6.0, 0.4118)
+    with pytest.raises(ParameterError, match=r"strategy 'recms': parameter 'd_ex' = 11 is "
+                                             r"outside its domain \[0, 10\]"):
+        RECMSSettings.from_overrides({"d_ex": 11})
+    with pytest.raises(ParameterError, match=r"strategy 'rule': parameter 'soc_on' = inf"):
+        SETTINGS["rule"].from_overrides({"soc_on": "inf"})
+    with pytest.raises(ParameterError, match=r"strategy 'ecms': unknown parameter 'start' "
+                                             r"\(did you mean 'start_penalty_g'"):
+        SETTINGS["ecms"].from_overrides({"start": 1})
+    with pytest.raises(ParameterError, match="dp is not a causal strategy"):
+        make_strategy("dp")
+
+
+def test_results_follow_the_result_protocol(bevx, tmp_path):
+    import json
+
+    from drivelines.results import Result
+    from ems.strategies.loop import simulate
+
+    problem = EnergyProblem(bevx, "udds")
+    res = run_strategy(problem, "rule")
+    assert isinstance(res, Result)
+    summary = res.summary()
+    assert summary["fuel_g"] == res.summary["fuel_g"]           # still a dict as well
+    json.dumps(summary)
+    data = json.loads(res.to_json(tmp_path / "run.json").read_text())
+    assert data["summary"]["engine_starts"] == res.summary["engine_starts"]
+    assert len(data["series"]["soc"]) == problem.n_steps + 1
+    batch = simulate(problem, make_strategy("recms", {}), batch=1, keep_series=False)
+    assert isinstance(batch, Result)
+    assert batch.summary()["fuel_g"] == [float(batch.fuel_g[0])]
+    assert json.loads(batch.to_json(tmp_path / "b.json").read_text())["batch"] == 1

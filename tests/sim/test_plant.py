@@ -41,7 +41,7 @@ def test_demand_is_the_backward_simulation(bevx, udds, bevx_plant):
     np.testing.assert_array_equal(d.speed_mps, udds.speed_mps)
     assert d.distance_m / 1609.344 == pytest.approx(7.45, abs=0.01)
     with pytest.raises(AttributeError):
-        d.trace_note = "x"                                   # frozen
+        d.trace_note = "x"  # frozen
     np.testing.assert_array_equal(bevx_plant.demand_w, d.traction_w + 300.0)
 
 
@@ -55,10 +55,12 @@ def test_bevx_plant_step_is_the_apu_rules_and_the_battery_step(bevx, bevx_plant)
     index, nxt = np.meshgrid(idx, idx, indexing="ij")
     soc = np.full(index.shape, 0.06)
     out = pl.step(k, soc, index, nxt)
-    rate, p_apu, start = apu_rules.stage(index, nxt, apu.fuel_g_per_s, apu.power_w,
-                                         apu.crank_power_w)
-    soc_next, p_batt, ok, spill = bevx.battery.advance(soc, p_apu, pl.demand_w[k], pl.dt_s[k],
-                                                       0.05, 0.065)
+    rate, p_apu, start = apu_rules.stage(
+        index, nxt, apu.fuel_g_per_s, apu.power_w, apu.crank_power_w
+    )
+    soc_next, p_batt, ok, spill = bevx.battery.advance(
+        soc, p_apu, pl.demand_w[k], pl.dt_s[k], 0.05, 0.065
+    )
     np.testing.assert_array_equal(out.soc_next, soc_next)
     np.testing.assert_array_equal(out.fuel_g, rate * pl.dt_s[k])
     np.testing.assert_array_equal(out.battery_power_w, p_batt)
@@ -80,7 +82,7 @@ def test_bev_plant_is_the_battery_alone(which, spark, udds, bev_plant):
     assert (pl.soc_initial, pl.soc_min, pl.soc_max) == (0.8, bat.soc_min, bat.soc_max)
     soc = pl.soc_initial
     socs = [soc]
-    for k in range(pl.n_steps):        # nothing to decide: index 0 -> 0 at every step
+    for k in range(pl.n_steps):  # nothing to decide: index 0 -> 0 at every step
         out = pl.step(k, soc, 0, 0)
         assert out.fuel_g == 0 and out.apu_power_w == 0 and not out.start and out.feasible
         soc = float(out.soc_next)
@@ -122,13 +124,13 @@ def test_manoeuvre_power_holds_the_soc_for_any_battery(bevx, tmp_path):
     t = np.arange(0, 12.5, 0.5)
     stop = Cycle("stop", t, np.maximum(20.0 - 2.0 * t, 0.0))
     p = manoeuvre_power(bevx, stop, 0.065)
-    assert p[0] == 0 and p.min() < -10e3                         # regeneration while braking
+    assert p[0] == 0 and p.min() < -10e3  # regeneration while braking
     path = tmp_path / "bevx_cells.toml"
     path.write_text(_CELLS.format(base=_bundled("bevx")))
     cells = get_vehicle(str(path))
     assert "battery_capacity_ah" not in cells.parameters
     p_cells = manoeuvre_power(cells, stop, 0.065)
-    np.testing.assert_allclose(p_cells, p, rtol=1e-9)           # same drive, same motor
+    np.testing.assert_allclose(p_cells, p, rtol=1e-9)  # same drive, same motor
 
 
 def _bundled(name: str) -> str:
@@ -182,41 +184,56 @@ def test_recms_runs_on_a_cell_parameter_pack(bevx, tmp_path):
 
 
 # ---- errors ------------------------------------------------------------------------------------
-@pytest.mark.parametrize("kwargs, match", [
-    ({"speed_move_rpm": 0.0}, r"plant options: speed_move_rpm must be a number > 0 rpm"),
-    ({"speed_resolution_rpm": float("nan")}, r"speed_resolution_rpm must be a number > 0"),
-    ({"speed_grid_rpm": (0.0,)}, r"speed_grid_rpm must be a list of at least two"),
-])
+@pytest.mark.parametrize(
+    "kwargs, match",
+    [
+        ({"speed_move_rpm": 0.0}, r"plant options: speed_move_rpm must be a number > 0 rpm"),
+        ({"speed_resolution_rpm": float("nan")}, r"speed_resolution_rpm must be a number > 0"),
+        ({"speed_grid_rpm": (0.0,)}, r"speed_grid_rpm must be a list of at least two"),
+    ],
+)
 def test_bad_options(kwargs, match):
     with pytest.raises(ParameterError, match=match):
         PlantOptions(**kwargs)
 
 
 def test_bad_resolution():
-    with pytest.raises(ParameterError, match=r"resolution_rpm must be a multiple of the "
-                                             r"speed-grid step 500 rpm, got 300"):
+    with pytest.raises(
+        ParameterError,
+        match=r"resolution_rpm must be a multiple of the "
+        r"speed-grid step 500 rpm, got 300",
+    ):
         PlantOptions(speed_resolution_rpm=300.0).shifts()
 
 
 def test_bev_plant_errors(bev_plant, spark, udds):
-    with pytest.raises(ParameterError, match=r"vehicle 'spark_ev' has no APU; energy "
-                                             r"management needs a range extender"):
-        bev_plant.apu
-    with pytest.raises(ParameterError, match=r"vehicle 'spark_ev' has no APU; an engine-speed "
-                                             r"index other than 0 needs"):
+    with pytest.raises(
+        ParameterError,
+        match=r"vehicle 'spark_ev' has no APU; energy "
+        r"management needs a range extender",
+    ):
+        _ = bev_plant.apu
+    with pytest.raises(
+        ParameterError,
+        match=r"vehicle 'spark_ev' has no APU; an engine-speed "
+        r"index other than 0 needs",
+    ):
         bev_plant.step(0, 0.8, 0, 2)
     with pytest.raises(ParameterError, match=r"options must be a PlantOptions, got dict"):
         Plant(spark, udds, options={"speed_move_rpm": 500})
 
 
-@pytest.mark.parametrize("kwargs, match", [
-    ({"soc_initial": 1.5}, r"soc_initial must be a fraction in \[0, 1\]"),
-    ({"soc_initial": "high"}, r"soc_initial must be a number"),
-    ({"soc_min": 0.01}, r"SOC window \[0.01, 0.98\] must lie in the battery window"),
-    ({"soc_initial": 0.5, "soc_min": 0.6}, r"soc_initial = 0.5 is outside the SOC window"),
-    ({"aux_w": [1.0, 2.0]}, r"aux_w must be a number or one value per step \(1369\)"),
-    ({"aux_w": -5.0}, r"aux_w must be finite and >= 0 W"),
-])
+@pytest.mark.parametrize(
+    "kwargs, match",
+    [
+        ({"soc_initial": 1.5}, r"soc_initial must be a fraction in \[0, 1\]"),
+        ({"soc_initial": "high"}, r"soc_initial must be a number"),
+        ({"soc_min": 0.01}, r"SOC window \[0.01, 0.98\] must lie in the battery window"),
+        ({"soc_initial": 0.5, "soc_min": 0.6}, r"soc_initial = 0.5 is outside the SOC window"),
+        ({"aux_w": [1.0, 2.0]}, r"aux_w must be a number or one value per step \(1369\)"),
+        ({"aux_w": -5.0}, r"aux_w must be finite and >= 0 W"),
+    ],
+)
 def test_bad_windows_and_loads(spark, udds, kwargs, match):
     with pytest.raises(ParameterError, match=match):
         Plant(spark, udds, **kwargs)
