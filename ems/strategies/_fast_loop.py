@@ -39,7 +39,7 @@ if AVAILABLE:
     @njit(cache=True, inline="always")
     def _interp(x, xp, fp):
         """np.interp for one scalar (clamped ends), without array allocation, with numpy's
-        own arithmetic (slope times offset plus the left value; a node returns its value) so
+        own arithmetic (slope times offset plus the left value; at a node the offset is 0) so
         the compiled loop reads the battery tables bit for bit as the numpy side does (a
         table read, not physics: the battery step itself is battery_step)."""
         n = xp.size
@@ -54,8 +54,6 @@ if AVAILABLE:
                 lo = mid
             else:
                 hi = mid
-        if x == xp[lo]:
-            return fp[lo]
         slope = (fp[hi] - fp[lo]) / (xp[hi] - xp[lo])
         return slope * (x - xp[lo]) + fp[lo]
 
@@ -70,29 +68,33 @@ if AVAILABLE:
         return sn, pb, fe
 
     @njit(cache=True, inline="always")
-    def _step(pl, k, soc, index, nxt):
-        """The plant's step (:meth:`Plant.step`): APU rules, then the battery."""
-        rate, pa, start = apu_rules.stage(index, nxt, pl.fuel_g_per_s, pl.power_w, pl.crank_w)
-        sn, pb, fe = _advance(soc, pa, pl.demand_w[k], pl.dt_s[k], pl.b_soc, pl.b_ocv,
-                              pl.b_rdis, pl.b_rchg, pl.lim, pl.eta_c, pl.cap_ah, pl.soc_min,
-                              pl.soc_max)
-        return sn, pb, fe, rate * pl.dt_s[k], pa, start
-
-    @njit(cache=True, inline="always")
-    def _cost(kind, pl, k, b, params, regen, best, half, soc, index, on, c, c_fuel, c_pbat,
-              c_soc):
+    def _cost(kind, k, b, params, regen, best, half, soc, index, on, c, c_fuel, c_pbat, c_soc,
+              dt, soc_target, e_per_soc, q_lhv):
         """The cost of candidate ``c`` for the strategy ``kind`` (:mod:`ems.strategies.costs`)."""
-        dt = pl.dt_s[k]
         if kind == ECMS_KIND:
-            return costs.ecms_cost(c_fuel, dt, c_pbat, soc, pl.soc_target, half, params[b, 0],
-                                   params[b, 1], pl.q_lhv, index == 0 and c > 0, params[b, 2])
+            return costs.ecms_cost(c_fuel, dt, c_pbat, soc, soc_target, half, params[b, 0],
+                                   params[b, 1], q_lhv, index == 0 and c > 0, params[b, 2])
         if kind == RECMS_KIND:
-            return costs.recms_cost(c_fuel, dt, c_soc, regen[k, b], pl.soc_target,
-                                    pl.e_per_soc, params[b, 0], params[b, 1], pl.q_lhv)
+            return costs.recms_cost(c_fuel, dt, c_soc, regen[k, b], soc_target, e_per_soc,
+                                    params[b, 0], params[b, 1], q_lhv)
         if kind == PLAN_KIND:          # a plan: regen[k, b] holds the planned index
             return costs.plan_cost(c, int(regen[k, b]))
         return costs.thermostat_cost(c, on, soc, params[b, 2], int(params[b, 3]), best)
 
+    @njit(cache=True)
+    def _dwell(cand, c_ok, index):
+        """MDT: forbid switching the engine state, unless that leaves nothing feasible."""
+        keep_state = False
+        for j in range(cand.size):
+            if c_ok[j] and ((cand[j] > 0) == (index > 0)):
+                keep_state = True
+        if keep_state:
+            for j in range(cand.size):
+                if (cand[j] > 0) != (index > 0):
+                    c_ok[j] = False
+
+    # The plant's fields are unpacked into locals once: reading them through small inlined
+    # helpers taking the whole structure made this loop ~25 % slower.
     @njit(cache=True, parallel=True)
     def run(kind, params, regen, pl, mdt, best, keep):
         """Advance every batch member over the cycle on the plant ``pl`` (:class:`PlantArrays`).
@@ -100,48 +102,58 @@ if AVAILABLE:
         Returns fuel (B,), soc_final (B,), starts (B,), violations (B,) and, for member 0 when
         ``keep``, the series soc (n+1), index (n+1), fuel (n), apu power (n), battery power (n).
         """
-        n, nb, nc = pl.demand_w.size, params.shape[0], pl.shifts.size + 1
-        m = pl.fuel_g_per_s.size
+        (demand, dt, fuel_rate, power, crank_w, idle, shifts, stop_any, b_soc, b_ocv, b_rdis,
+         b_rchg, lim, eta_c, cap_ah, soc0, soc_min, soc_max, soc_target, q_lhv, e_per_soc) = pl
+        n, nb, m, nc = demand.size, params.shape[0], fuel_rate.size, shifts.size + 1
         fuel_out, soc_out = np.zeros(nb), np.zeros(nb)
         starts_out, viol_out = np.zeros(nb, dtype=np.int64), np.zeros(nb, dtype=np.int64)
-        ls, lk = (n + 1, n) if keep else (1, 1)
+        ls = n + 1 if keep else 1
+        lk = n if keep else 1
         s_soc, s_idx = np.zeros(ls), np.zeros(ls, dtype=np.int64)
         s_fuel, s_papu, s_pbat = np.zeros(lk), np.zeros(lk), np.zeros(lk)
-        half = 0.5 * (pl.soc_max - pl.soc_min)
+        half = 0.5 * (soc_max - soc_min)
         for b in prange(nb):
-            soc, index, command, since, on = pl.soc0, 0, 0, np.inf, False
-            fuel_tot, starts, viol = 0.0, 0, 0
+            soc = soc0
+            index = 0
+            command = 0
+            since = np.inf
+            on = False
+            fuel_tot = 0.0
+            starts = 0
+            viol = 0
             cand = np.zeros(nc, dtype=np.int64)
             c_soc, c_fuel, c_pbat = np.zeros(nc), np.zeros(nc), np.zeros(nc)
             c_ok = np.zeros(nc, dtype=np.bool_)
             if keep and b == 0:
-                s_soc[0] = pl.soc0
+                s_soc[0] = soc0
             for k in range(n):
                 # candidates around the previous command (ApuTable.command_candidates), each
-                # predicted at its steady running point
-                apu_rules.candidates(command, pl.shifts, pl.idle, m, cand, pl.stop_any)
+                # at its steady running point (the plant's step: APU rules, battery step)
+                apu_rules.candidates(command, shifts, idle, m, cand, stop_any)
                 for j in range(nc):
-                    c_soc[j], c_pbat[j], c_ok[j], c_fuel[j], _, _ = _step(pl, k, soc, cand[j],
-                                                                          cand[j])
-                if mdt > 0 and since < mdt:   # the dwell rule yields to the SOC floor
-                    dwell_any = False
-                    for j in range(nc):
-                        if c_ok[j] and ((cand[j] > 0) == (index > 0)):
-                            dwell_any = True
-                    if dwell_any:
-                        for j in range(nc):
-                            if (cand[j] > 0) != (index > 0):
-                                c_ok[j] = False
+                    c = cand[j]
+                    rate, pa, _ = apu_rules.stage(c, c, fuel_rate, power, crank_w)
+                    sn, pb, fe = _advance(soc, pa, demand[k], dt[k], b_soc, b_ocv,
+                                          b_rdis, b_rchg, lim, eta_c, cap_ah, soc_min, soc_max)
+                    c_soc[j] = sn
+                    c_pbat[j] = pb
+                    c_fuel[j] = rate * dt[k]
+                    c_ok[j] = fe
+                if mdt > 0 and since < mdt:
+                    _dwell(cand, c_ok, index)
                 # the strategy's choice
                 if kind == RULE_KIND:
                     on = costs.thermostat_on(on, soc, params[b, 0], params[b, 1])
-                best_cost, col = np.inf, 0
+                best_cost = np.inf
+                col = 0
                 for j in range(nc):
                     if c_ok[j]:
-                        cost = _cost(kind, pl, k, b, params, regen, best, half, soc, index, on,
-                                     cand[j], c_fuel[j], c_pbat[j], c_soc[j])
+                        cost = _cost(kind, k, b, params, regen, best, half, soc, index, on,
+                                     cand[j], c_fuel[j], c_pbat[j], c_soc[j], dt[k],
+                                     soc_target, e_per_soc, q_lhv)
                         if cost < best_cost:
-                            best_cost, col = cost, j
+                            best_cost = cost
+                            col = j
                 if not c_ok[col]:      # nothing feasible: the command that charges most
                     col = 0
                     for j in range(1, nc):
@@ -149,16 +161,25 @@ if AVAILABLE:
                             col = j
                 command = cand[col]
                 # the plant: ApuTable.follow, then the actual step
-                nxt = apu_rules.follow(index, command, pl.idle)
-                sn, pb, fe, f, p_apu, start = _step(pl, k, soc, index, nxt)
-                viol += 0 if fe else 1
+                nxt = apu_rules.follow(index, command, idle)
+                rate, p_apu, start = apu_rules.stage(index, nxt, fuel_rate, power, crank_w)
+                f = rate * dt[k]
+                sn, pb, fe = _advance(soc, p_apu, demand[k], dt[k], b_soc, b_ocv, b_rdis,
+                                      b_rchg, lim, eta_c, cap_ah, soc_min, soc_max)
+                if not fe:
+                    viol += 1
                 fuel_tot += f
-                starts += 1 if start else 0
-                since = 0.0 if (nxt > 0) != (index > 0) else since + pl.dt_s[k]
+                if start:
+                    starts += 1
+                if (nxt > 0) != (index > 0):
+                    since = 0.0
+                else:
+                    since += dt[k]
                 if keep and b == 0:
                     s_fuel[k], s_papu[k], s_pbat[k] = f, p_apu, pb
                     s_soc[k + 1], s_idx[k + 1] = sn, nxt
-                soc, index = sn, nxt
+                soc = sn
+                index = nxt
             fuel_out[b], soc_out[b], starts_out[b], viol_out[b] = fuel_tot, soc, starts, viol
         return fuel_out, soc_out, starts_out, viol_out, s_soc, s_idx, s_fuel, s_papu, s_pbat
 
