@@ -29,8 +29,10 @@ from drivelines.errors import ParameterError
 from drivelines.results import jsonable
 
 _VEHICLE_HELP = "bundled vehicle name (see 'ems vehicles') or a .toml vehicle file"
-_UNIT_NOTE = ("wh_per_mi: battery DC (terminal) energy per mile; wh_per_mi_ac: energy from the "
-              "wall to restore the initial SOC, per mile")
+_UNIT_NOTE = (
+    "wh_per_mi: battery DC (terminal) energy per mile; wh_per_mi_ac: energy from the "
+    "wall to restore the initial SOC, per mile"
+)
 
 
 def _vehicle(args):
@@ -53,8 +55,9 @@ def _cmd_run(args) -> int:
         return _run_ems(args, vehicle, cycle)
     for flag in ("mdt", "target_soc", "soc_grid"):
         if getattr(args, flag) is not None:
-            raise ParameterError(f"--{flag.replace('_', '-')} needs a vehicle with an APU "
-                                 f"and --strategy")
+            raise ParameterError(
+                f"--{flag.replace('_', '-')} needs a vehicle with an APU and --strategy"
+            )
     res = backward(vehicle, cycle, args.soc0, strict=not args.allow_infeasible)
     fwd = forward(vehicle, cycle, soc_initial=args.soc0, dt_s=args.dt)
     summary = res.summary()
@@ -84,12 +87,23 @@ def _run_ems(args, vehicle, cycle) -> int:
     from ems.strategies.registry import run_strategy
 
     if getattr(vehicle, "apu", None) is None:
-        raise ParameterError(f"--strategy needs a vehicle with an APU (bevx); "
-                             f"'{vehicle.name}' has none")
+        raise ParameterError(
+            f"--strategy needs a vehicle with an APU (bevx); '{vehicle.name}' has none"
+        )
+    from ems.strategies.settings import SETTINGS
+
     name = args.strategy or "recms"
+    overrides = parse_pairs(args.set, "--set")
+    SETTINGS[name].from_overrides(overrides)  # bad --set: fail before the simulation
     problem = EnergyProblem(vehicle, cycle, soc_initial=args.soc0, soc_target=args.target_soc)
-    res = run_strategy(problem, name, parse_pairs(args.set, "--set"), mdt_s=args.mdt or 0.0,
-                       soc_points=args.soc_grid, progress=args.progress)
+    res = run_strategy(
+        problem,
+        name,
+        overrides,
+        mdt_s=args.mdt or 0.0,
+        soc_points=args.soc_grid,
+        progress=args.progress,
+    )
     summary = dict(res.summary)
     summary["vehicle"] = vehicle.name
     summary["trace_note"] = problem.trace_note
@@ -100,44 +114,65 @@ def _run_ems(args, vehicle, cycle) -> int:
     if args.csv:
         from drivelines.fileio import write_atomic
 
-        cols = {"time_s": res.time_s[1:], "soc": res.soc[1:],
-                "engine_speed_rpm": res.speed_rpm[1:], "engine_torque_nm":
-                res.engine_torque_nm[1:], "fuel_g": res.fuel_g, "apu_power_w": res.apu_power_w,
-                "battery_power_w": res.battery_power_w}
+        cols = {
+            "time_s": res.time_s[1:],
+            "soc": res.soc[1:],
+            "engine_speed_rpm": res.speed_rpm[1:],
+            "engine_torque_nm": res.engine_torque_nm[1:],
+            "fuel_g": res.fuel_g,
+            "apu_power_w": res.apu_power_w,
+            "battery_power_w": res.battery_power_w,
+        }
         header = ",".join(cols)
         data = np.column_stack(list(cols.values()))
-        write_atomic(args.csv, lambda fh: (fh.write(header + "\n"),
-                                           np.savetxt(fh, data, delimiter=",", fmt="%.9g")))
+
+        def write_csv(fh) -> None:
+            fh.write(header + "\n")
+            np.savetxt(fh, data, delimiter=",", fmt="%.9g")
+
+        write_atomic(args.csv, write_csv)
     if args.json:
         print(json.dumps(jsonable(summary), indent=2))
     else:
-        print(f"{vehicle.name} on {summary['cycle']} with {name}: {summary['fuel_g']:.1f} g fuel"
-              f" ({summary['mpg']:.1f} mpg over {summary['distance_mi']:.2f} mi)")
-        print(f"  SOC {100 * summary['soc_initial']:.4f} % -> {100 * summary['soc_final']:.4f} % "
-              f"(deviation {summary['soc_deviation_pct']:+.4f} points); {summary['engine_starts']}"
-              f" engine starts; {summary['runtime_s'] * 1000:.0f} ms")
+        print(
+            f"{vehicle.name} on {summary['cycle']} with {name}: {summary['fuel_g']:.1f} g fuel"
+            f" ({summary['mpg']:.1f} mpg over {summary['distance_mi']:.2f} mi)"
+        )
+        print(
+            f"  SOC {100 * summary['soc_initial']:.4f} % -> {100 * summary['soc_final']:.4f} % "
+            f"(deviation {summary['soc_deviation_pct']:+.4f} points); {summary['engine_starts']}"
+            f" engine starts; {summary['runtime_s'] * 1000:.0f} ms"
+        )
         if problem.trace_note:
             print(f"  note: {problem.trace_note}")
     return 0
 
 
 def _print_run(s: dict) -> None:
-    print(f"{s['vehicle']} on {s['cycle']}: {s['distance_mi']:.3f} mi in {s['duration_s']:.0f} s "
-          f"(backward; mass {s['mass_kg']:.0f} kg)")
+    print(
+        f"{s['vehicle']} on {s['cycle']}: {s['distance_mi']:.3f} mi in {s['duration_s']:.0f} s "
+        f"(backward; mass {s['mass_kg']:.0f} kg)"
+    )
     print(f"  battery DC   {s['wh_per_mi']:8.1f} Wh/mi  ({s['wh_per_km']:.1f} Wh/km)")
-    print(f"  from wall    {s['wh_per_mi_ac']:8.1f} Wh/mi  (charger efficiency "
-          f"{s['charger_eff']:.2f})")
+    print(
+        f"  from wall    {s['wh_per_mi_ac']:8.1f} Wh/mi  (charger efficiency "
+        f"{s['charger_eff']:.2f})"
+    )
     print(f"  SOC          {s['soc_initial']:.4f} -> {s['soc_final']:.4f}")
-    print(f"  traction {s['traction_energy_wh']:.0f} Wh, regenerated {s['regen_energy_wh']:.0f} Wh,"
-          f" friction brakes {s['friction_brake_energy_wh']:.0f} Wh, aux {s['aux_energy_wh']:.0f}"
-          f" Wh, motor losses {s['motor_loss_wh']:.0f} Wh, battery losses "
-          f"{s['battery_loss_wh']:.0f} Wh")
+    print(
+        f"  traction {s['traction_energy_wh']:.0f} Wh, regenerated {s['regen_energy_wh']:.0f} Wh,"
+        f" friction brakes {s['friction_brake_energy_wh']:.0f} Wh, aux {s['aux_energy_wh']:.0f}"
+        f" Wh, motor losses {s['motor_loss_wh']:.0f} Wh, battery losses "
+        f"{s['battery_loss_wh']:.0f} Wh"
+    )
     print(f"  forward run: {s['trace']}")
     if not s["feasible"]:
         for issue in s["issues"]:
-            print(f"  INFEASIBLE: {issue['kind']} short by up to {issue['max_shortfall']:.4g} "
-                  f"{issue['unit']} at t={issue['worst_time_s']:g} s (first at "
-                  f"t={issue['first_time_s']:g} s)")
+            print(
+                f"  INFEASIBLE: {issue['kind']} short by up to {issue['max_shortfall']:.4g} "
+                f"{issue['unit']} at t={issue['worst_time_s']:g} s (first at "
+                f"t={issue['first_time_s']:g} s)"
+            )
 
 
 def _check_output(flag: str, path: str) -> None:
@@ -179,8 +214,9 @@ def plot_run(res, fwd, path) -> None:
     fig, ax = plt.subplots(3, 1, figsize=(9, 8), sharex=True)
     t = res.time_s
     ax[0].plot(t, res["speed_ref_mps"] / MPS_PER_MPH, "k-", lw=1.0, label="schedule")
-    ax[0].plot(fwd.time_s, fwd["speed_mps"] / MPS_PER_MPH, "r--", lw=0.8,
-               label="forward (PI driver)")
+    ax[0].plot(
+        fwd.time_s, fwd["speed_mps"] / MPS_PER_MPH, "r--", lw=0.8, label="forward (PI driver)"
+    )
     ax[0].set_ylabel("speed [mph]")
     ax[0].legend(loc="upper right", fontsize=8)
     ax[1].plot(t, res["motor_torque_nm"], "b-", lw=0.8)
@@ -203,28 +239,40 @@ def _cmd_label(args) -> int:
     if args.json:
         print(json.dumps(jsonable(out), indent=2))
     else:
-        print(f"EPA 2-cycle label, {out['vehicle']} (full-depletion tests from SOC "
-              f"{out['soc_start']:.2f} to {out['soc_end_of_test']:.2f})")
-        print(f"  UDDS   {out['udds_wh_per_mi']:6.1f} Wh/mi from the wall "
-              f"({out['udds_wh_per_mi_dc']:.1f} DC)   {out['mpge_city_unadj']:6.1f} MPGe "
-              f"unadjusted, {out['mpge_city_adj']:6.1f} adjusted")
-        print(f"  HWFET  {out['hwfet_wh_per_mi']:6.1f} Wh/mi from the wall "
-              f"({out['hwfet_wh_per_mi_dc']:.1f} DC)   {out['mpge_highway_unadj']:6.1f} MPGe "
-              f"unadjusted, {out['mpge_highway_adj']:6.1f} adjusted")
-        print(f"  combined {out['mpge_combined_adj']:.1f} MPGe adjusted; range "
-              f"{out['range_mi_adj']:.1f} mi adjusted (city {out['range_city_mi_adj']:.1f}, "
-              f"highway {out['range_highway_mi_adj']:.1f})")
-        print(f"  charging losses {100 * out['charging_loss_fraction_udds']:.1f} % of the wall "
-              f"energy (charger efficiency {out['charger_eff']:.2f}, coulombic "
-              f"{out['coulombic_eff']:.2f})")
+        print(
+            f"EPA 2-cycle label, {out['vehicle']} (full-depletion tests from SOC "
+            f"{out['soc_start']:.2f} to {out['soc_end_of_test']:.2f})"
+        )
+        print(
+            f"  UDDS   {out['udds_wh_per_mi']:6.1f} Wh/mi from the wall "
+            f"({out['udds_wh_per_mi_dc']:.1f} DC)   {out['mpge_city_unadj']:6.1f} MPGe "
+            f"unadjusted, {out['mpge_city_adj']:6.1f} adjusted"
+        )
+        print(
+            f"  HWFET  {out['hwfet_wh_per_mi']:6.1f} Wh/mi from the wall "
+            f"({out['hwfet_wh_per_mi_dc']:.1f} DC)   {out['mpge_highway_unadj']:6.1f} MPGe "
+            f"unadjusted, {out['mpge_highway_adj']:6.1f} adjusted"
+        )
+        print(
+            f"  combined {out['mpge_combined_adj']:.1f} MPGe adjusted; range "
+            f"{out['range_mi_adj']:.1f} mi adjusted (city {out['range_city_mi_adj']:.1f}, "
+            f"highway {out['range_highway_mi_adj']:.1f})"
+        )
+        print(
+            f"  charging losses {100 * out['charging_loss_fraction_udds']:.1f} % of the wall "
+            f"energy (charger efficiency {out['charger_eff']:.2f}, coulombic "
+            f"{out['coulombic_eff']:.2f})"
+        )
     return 0
 
 
 def _cmd_vehicles(args) -> int:
     from drivelines.vehicle.vehicle import VEHICLES
 
-    rows = [{"name": s.name, "file": str(s.path), "description": s.description,
-             "summary": s.summary()} for s in VEHICLES.values()]
+    rows = [
+        {"name": s.name, "file": str(s.path), "description": s.description, "summary": s.summary()}
+        for s in VEHICLES.values()
+    ]
     if args.json:
         print(json.dumps(rows, indent=2))
     else:
@@ -255,18 +303,24 @@ def _cmd_tune(args) -> int:
             _check_output(flag, path)
     vehicle = _vehicle(args)
     settings = tuning.TuneSettings(
-        cycles=tuple(cycles.values()), pop=args.pop, gens=args.gens, seed=args.seed,
-        checkpoint=args.checkpoint, soc_tol_pct=args.soc_tol, mdt_s=args.mdt,
-        check_cycles=tuple(checks), kept_from=args.kept,
-        progress=sys.stderr.isatty() if args.progress is None else args.progress)
+        cycles=tuple(cycles.values()),
+        pop=args.pop,
+        gens=args.gens,
+        seed=args.seed,
+        checkpoint=args.checkpoint,
+        soc_tol_pct=args.soc_tol,
+        mdt_s=args.mdt,
+        check_cycles=tuple(checks),
+        kept_from=args.kept,
+        progress=sys.stderr.isatty() if args.progress is None else args.progress,
+    )
     try:
-        with warnings.catch_warnings(record=True):   # the notes are reported below
+        with warnings.catch_warnings(record=True):  # the notes are reported below
             warnings.simplefilter("always")
             with tuning.make_executor(args.workers, args.dask, args.scheduler) as executor:
                 res = tuning.tune(vehicle, args.strategy, settings, executor=executor)
     except KeyboardInterrupt:
-        hint = (f"; run the same command to resume from {args.checkpoint}" if args.checkpoint
-                else "")
+        hint = f"; run the same command to resume from {args.checkpoint}" if args.checkpoint else ""
         print(f"ems tune: interrupted{hint}", file=sys.stderr)
         return 130
     if args.dp:
@@ -293,20 +347,33 @@ def _cmd_cs(args) -> int:
         _check_output("--plot", args.plot)
     vehicle = _vehicle(args)
     if getattr(vehicle, "apu", None) is None:
-        raise ParameterError(f"ems cs needs a vehicle with an APU (bevx); '{vehicle.name}' "
-                             f"has none")
+        raise ParameterError(
+            f"ems cs needs a vehicle with an APU (bevx); '{vehicle.name}' has none"
+        )
     params = parse_pairs(args.set, "--set")
     if args.procedure != "mdt" and (args.workers or args.dask or args.scheduler):
         raise ParameterError("--workers, --dask and --scheduler apply to --procedure mdt only")
     keep = args.plot is not None
     common = {"params": params, "cycle_dir": args.cycle_dir, "progress": args.progress}
     if args.procedure == "cycles":
-        out = csp.cs_cycles(vehicle, args.strategy, mdt_s=args.mdt or 0.0,
-                            soc_points=args.soc_grid, keep_results=keep, **common)
+        out = csp.cs_cycles(
+            vehicle,
+            args.strategy,
+            mdt_s=args.mdt or 0.0,
+            soc_points=args.soc_grid,
+            keep_results=keep,
+            **common,
+        )
     elif args.procedure == "five-cycle":
-        out = csp.five_cycle(vehicle, args.strategy, mdt_s=args.mdt or 0.0,
-                             dp_reference=not args.no_dp, soc_points=args.soc_grid,
-                             keep_results=keep, **common)
+        out = csp.five_cycle(
+            vehicle,
+            args.strategy,
+            mdt_s=args.mdt or 0.0,
+            dp_reference=not args.no_dp,
+            soc_points=args.soc_grid,
+            keep_results=keep,
+            **common,
+        )
     elif args.procedure == "mdt":
         mdts = csp.THESIS_MDTS_S if args.mdt is None else (args.mdt,)
         from ems.tuning import nsga as tuning
@@ -314,9 +381,13 @@ def _cmd_cs(args) -> int:
         with tuning.make_executor(args.workers, args.dask, args.scheduler) as executor:
             out = csp.mdt_sweep(vehicle, args.strategy, mdts=mdts, executor=executor, **common)
     else:
-        out = csp.bevx_label(vehicle, args.strategy,
-                             mdt_s=10.0 if args.mdt is None else args.mdt,
-                             keep_results=keep, **common)
+        out = csp.bevx_label(
+            vehicle,
+            args.strategy,
+            mdt_s=10.0 if args.mdt is None else args.mdt,
+            keep_results=keep,
+            **common,
+        )
     if keep:
         csp.plot_report(out, vehicle, args.plot)
     out.pop("results", None)
@@ -330,126 +401,270 @@ def _cmd_cs(args) -> int:
 
 def _add_executor_arguments(parser, what: str) -> None:
     """``--workers``, ``--dask`` and ``--scheduler`` (:class:`ems.tuning.nsga.make_executor`)."""
-    parser.add_argument("--workers", type=int, default=None, metavar="N",
-                        help=f"{what} on N local worker processes (default: in-process)")
-    parser.add_argument("--dask", action="store_true",
-                        help="with --workers: a dask LocalCluster instead of a process pool")
-    parser.add_argument("--scheduler", default=None, metavar="ADDRESS",
-                        help=f"{what} on an existing dask cluster (tcp://host:8786)")
+    parser.add_argument(
+        "--workers",
+        type=int,
+        default=None,
+        metavar="N",
+        help=f"{what} on N local worker processes (default: in-process)",
+    )
+    parser.add_argument(
+        "--dask",
+        action="store_true",
+        help="with --workers: a dask LocalCluster instead of a process pool",
+    )
+    parser.add_argument(
+        "--scheduler",
+        default=None,
+        metavar="ADDRESS",
+        help=f"{what} on an existing dask cluster (tcp://host:8786)",
+    )
+
+
+def _set_help() -> str:
+    """The ``--set`` help, read from the strategies' settings classes (one definition)."""
+    from ems.strategies.settings import settings_help
+
+    return (
+        "strategy parameter NAME=VALUE (repeatable; validated against its domain; the "
+        "defaults shown are the thesis values, the shipped tuned_parameters.json overrides "
+        "recms/ecms). " + settings_help().replace("%", "%%")
+    )
+
+
+def _add_run(sub) -> None:
+    """``ems run``."""
+    r = sub.add_parser(
+        "run", help="simulate one cycle (backward energy + forward trace)", description=_UNIT_NOTE
+    )
+    r.add_argument("vehicle", help=_VEHICLE_HELP)
+    r.add_argument("cycle", help="cycle name (udds, hwfet, us06, ftp75) or a CSV file")
+    r.add_argument(
+        "--param",
+        action="append",
+        default=[],
+        metavar="NAME=VALUE",
+        help="vehicle parameter override, e.g. m=1500 or aux_w=500 (repeatable)",
+    )
+    r.add_argument(
+        "--soc0",
+        type=float,
+        default=None,
+        help="initial SOC as a fraction (default 0.8; bevx: the CS level 0.065)",
+    )
+    r.add_argument("--dt", type=float, default=0.1, help="forward-run step, s (default 0.1)")
+    r.add_argument("--cycle-dir", default=None, help="directory of user cycle CSV files")
+    r.add_argument("--json", action="store_true", help="print one JSON object")
+    r.add_argument("--csv", default=None, metavar="PATH", help="save the time series (CSV)")
+    r.add_argument(
+        "--plot", default=None, metavar="PATH", help="save a PNG: speed trace, motor torque, SOC"
+    )
+    r.add_argument(
+        "--allow-infeasible",
+        action="store_true",
+        help="report a cycle the vehicle cannot follow instead of failing",
+    )
+    r.add_argument(
+        "--strategy",
+        choices=("dp", "ecms", "recms", "rule"),
+        default=None,
+        help="energy management of a vehicle with an APU (bevx; default recms)",
+    )
+    r.add_argument("--set", action="append", default=[], metavar="NAME=VALUE", help=_set_help())
+    r.add_argument(
+        "--mdt",
+        type=float,
+        default=None,
+        metavar="S",
+        help="minimum engine on/off dwell time, s (default 0)",
+    )
+    r.add_argument(
+        "--target-soc",
+        type=float,
+        default=None,
+        metavar="X",
+        help="target SOC as a fraction (default: the CS level 0.065)",
+    )
+    r.add_argument(
+        "--soc-grid", type=int, default=None, metavar="N", help="DP SOC grid points (default 2600)"
+    )
+    r.add_argument("--progress", action="store_true", help="show a progress bar")
+    r.set_defaults(func=_cmd_run)
+
+
+def _add_label(sub) -> None:
+    """``ems label``."""
+    lb = sub.add_parser("label", help="EPA 2-cycle label (MPGe, range)")
+    lb.add_argument("vehicle", help=_VEHICLE_HELP)
+    lb.add_argument("--param", action="append", default=[], metavar="NAME=VALUE")
+    lb.add_argument(
+        "--soc-end",
+        type=float,
+        default=0.05,
+        help="end-of-test SOC of the full-depletion tests (default 0.05)",
+    )
+    lb.add_argument("--json", action="store_true")
+    lb.set_defaults(func=_cmd_label)
+
+
+def _add_vehicles(sub) -> None:
+    """``ems vehicles``."""
+    vs = sub.add_parser("vehicles", help="list the bundled vehicle files")
+    vs.add_argument("--json", action="store_true")
+    vs.set_defaults(func=_cmd_vehicles)
+
+
+def _add_tune(sub) -> None:
+    """``ems tune`` (owned with :mod:`ems.tuning`; lines kept as they were)."""
+    from ems.tuning.settings import KEPT_FROM, TuneSettings  # defaults; no pymoo import
+
+    td = TuneSettings.default
+    tu = sub.add_parser("tune", help="tune ECMS / R-ECMS parameters with NSGA-II (thesis §5.3.5)")
+    tu.add_argument("vehicle", help="vehicle with an APU: bevx or a .toml vehicle file")
+    tu.add_argument("--strategy", default="recms", help="recms or ecms (default recms)")
+    tu.add_argument(
+        "--param",
+        action="append",
+        default=[],
+        metavar="NAME=VALUE",
+        help="vehicle parameter override (repeatable)",
+    )
+    tu.add_argument(
+        "--pop", type=int, default=td("pop"), help="population size (default %(default)s)"
+    )
+    tu.add_argument(
+        "--gens", type=int, default=td("gens"), help="generations (default %(default)s)"
+    )
+    tu.add_argument(
+        "--cycles",
+        default=",".join(td("cycles")),
+        help="tuning cycles, comma-separated names or CSV files (default %(default)s)",
+    )
+    tu.add_argument(
+        "--check-cycles",
+        default=",".join(td("check_cycles")),
+        help="cycles run with the chosen set, untuned (default %(default)s; '' for none)",
+    )
+    tu.add_argument(
+        "--cycle-dir", default=td("cycle_dir"), help="directory of user cycle CSV files"
+    )
+    tu.add_argument("--seed", type=int, default=td("seed"), help="GA seed (default %(default)s)")
+    tu.add_argument(
+        "--soc-tol",
+        type=float,
+        default=td("soc_tol_pct"),
+        metavar="PCT",
+        help="kept solutions: |final SOC deviation| <= PCT points (default %(default)s)",
+    )
+    tu.add_argument(
+        "--kept",
+        choices=KEPT_FROM,
+        default=td("kept_from"),
+        help="kept solutions: every archived one within the tolerance ('all') "
+        "or only the Pareto-front ones (default %(default)s)",
+    )
+    tu.add_argument(
+        "--mdt",
+        type=float,
+        default=td("mdt_s"),
+        metavar="S",
+        help="minimum engine dwell time during tuning, s (default %(default)s)",
+    )
+    tu.add_argument(
+        "--checkpoint",
+        default=td("checkpoint"),
+        metavar="PATH",
+        help="checkpoint after every generation; resume from it when it exists",
+    )
+    _add_executor_arguments(tu, "evaluate")
+    tu.add_argument(
+        "--dp",
+        action="store_true",
+        help="also solve the DP of each cycle and report fuel / DP fuel",
+    )
+    tu.add_argument(
+        "--plot",
+        default=None,
+        metavar="PREFIX",
+        help="save PREFIX_<cycle>_pareto.png per tuning cycle",
+    )
+    tu.add_argument(
+        "--save", default=None, metavar="PATH", help="write/update a tuned_parameters.json file"
+    )
+    tu.add_argument(
+        "--progress",
+        action=argparse.BooleanOptionalAction,
+        default=None,
+        help="progress bar over generations (default: on a terminal)",
+    )
+    tu.add_argument("--json", action="store_true", help="print one JSON object")
+    tu.set_defaults(func=_cmd_tune)
+
+
+def _add_cs(sub) -> None:
+    """``ems cs``."""
+    cs = sub.add_parser(
+        "cs", help="charge-sustaining procedures of a BEVx (CS tests, 5-cycle, MDT sweep, label)"
+    )
+    cs.add_argument("vehicle", help="vehicle with an APU: bevx or a .toml vehicle file")
+    cs.add_argument(
+        "--strategy",
+        choices=("dp", "ecms", "recms", "rule"),
+        default="recms",
+        help="energy management strategy (default recms)",
+    )
+    cs.add_argument(
+        "--procedure",
+        choices=("cycles", "five-cycle", "mdt", "label"),
+        default="cycles",
+        help="cycles: CS tests on UDDS, HWFET, US06, SC03 "
+        "(default); five-cycle: Table 5.18 sequence with the DP reference; mdt: "
+        "Table 5.20 sweep; label: Table 5.24",
+    )
+    cs.add_argument(
+        "--mdt",
+        type=float,
+        default=None,
+        metavar="S",
+        help="mean dwell time, s (default 0; label: 10; mdt: sweep 0-60 s)",
+    )
+    cs.add_argument(
+        "--cycle-dir",
+        default=None,
+        metavar="DIR",
+        help="directory with sc03.csv (default: the shared data folder)",
+    )
+    cs.add_argument(
+        "--param",
+        action="append",
+        default=[],
+        metavar="NAME=VALUE",
+        help="vehicle parameter override (repeatable)",
+    )
+    cs.add_argument("--set", action="append", default=[], metavar="NAME=VALUE", help=_set_help())
+    cs.add_argument(
+        "--soc-grid", type=int, default=None, metavar="N", help="DP SOC grid points (default 2600)"
+    )
+    cs.add_argument("--no-dp", action="store_true", help="five-cycle: skip the DP reference")
+    _add_executor_arguments(cs, "mdt: run the sweep's cases")
+    cs.add_argument("--plot", default=None, metavar="PATH", help="save a PNG")
+    cs.add_argument(
+        "--progress",
+        action="store_const",
+        const=True,
+        default=None,
+        help="show progress bars (default: on a terminal)",
+    )
+    cs.add_argument("--json", action="store_true", help="print one JSON object")
+    cs.set_defaults(func=_cmd_cs)
 
 
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of the ``ems`` command."""
     p = OneLineParser(prog="ems", description=__doc__.splitlines()[0])
     sub = p.add_subparsers(dest="command", required=True, parser_class=OneLineParser)
-    r = sub.add_parser("run", help="simulate one cycle (backward energy + forward trace)",
-                       description=_UNIT_NOTE)
-    r.add_argument("vehicle", help=_VEHICLE_HELP)
-    r.add_argument("cycle", help="cycle name (udds, hwfet, us06, ftp75) or a CSV file")
-    r.add_argument("--param", action="append", default=[], metavar="NAME=VALUE",
-                   help="vehicle parameter override, e.g. m=1500 or aux_w=500 (repeatable)")
-    r.add_argument("--soc0", type=float, default=None,
-                   help="initial SOC as a fraction (default 0.8; bevx: the CS level 0.065)")
-    r.add_argument("--dt", type=float, default=0.1, help="forward-run step, s (default 0.1)")
-    r.add_argument("--cycle-dir", default=None, help="directory of user cycle CSV files")
-    r.add_argument("--json", action="store_true", help="print one JSON object")
-    r.add_argument("--csv", default=None, metavar="PATH", help="save the time series (CSV)")
-    r.add_argument("--plot", default=None, metavar="PATH",
-                   help="save a PNG: speed trace, motor torque, SOC")
-    r.add_argument("--allow-infeasible", action="store_true",
-                   help="report a cycle the vehicle cannot follow instead of failing")
-    r.add_argument("--strategy", choices=("dp", "ecms", "recms", "rule"), default=None,
-                   help="energy management of a vehicle with an APU (bevx; default recms)")
-    r.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
-                   help="strategy parameter, e.g. r_dis=6.0 (repeatable)")
-    r.add_argument("--mdt", type=float, default=None, metavar="S",
-                   help="minimum engine on/off dwell time, s (default 0)")
-    r.add_argument("--target-soc", type=float, default=None, metavar="X",
-                   help="target SOC as a fraction (default: the CS level 0.065)")
-    r.add_argument("--soc-grid", type=int, default=None, metavar="N",
-                   help="DP SOC grid points (default 2600)")
-    r.add_argument("--progress", action="store_true", help="show a progress bar")
-    r.set_defaults(func=_cmd_run)
-    lb = sub.add_parser("label", help="EPA 2-cycle label (MPGe, range)")
-    lb.add_argument("vehicle", help=_VEHICLE_HELP)
-    lb.add_argument("--param", action="append", default=[], metavar="NAME=VALUE")
-    lb.add_argument("--soc-end", type=float, default=0.05,
-                    help="end-of-test SOC of the full-depletion tests (default 0.05)")
-    lb.add_argument("--json", action="store_true")
-    lb.set_defaults(func=_cmd_label)
-    vs = sub.add_parser("vehicles", help="list the bundled vehicle files")
-    vs.add_argument("--json", action="store_true")
-    vs.set_defaults(func=_cmd_vehicles)
-    from ems.tuning.settings import KEPT_FROM, TuneSettings  # defaults; no pymoo import
-
-    td = TuneSettings.default
-    tu = sub.add_parser("tune", help="tune ECMS / R-ECMS parameters with NSGA-II (thesis "
-                        "§5.3.5)")
-    tu.add_argument("vehicle", help="vehicle with an APU: bevx or a .toml vehicle file")
-    tu.add_argument("--strategy", default="recms", help="recms or ecms (default recms)")
-    tu.add_argument("--param", action="append", default=[], metavar="NAME=VALUE",
-                    help="vehicle parameter override (repeatable)")
-    tu.add_argument("--pop", type=int, default=td("pop"),
-                    help="population size (default %(default)s)")
-    tu.add_argument("--gens", type=int, default=td("gens"),
-                    help="generations (default %(default)s)")
-    tu.add_argument("--cycles", default=",".join(td("cycles")),
-                    help="tuning cycles, comma-separated names or CSV files (default "
-                         "%(default)s)")
-    tu.add_argument("--check-cycles", default=",".join(td("check_cycles")),
-                    help="cycles run with the chosen set, untuned (default %(default)s; '' "
-                         "for none)")
-    tu.add_argument("--cycle-dir", default=td("cycle_dir"),
-                    help="directory of user cycle CSV files")
-    tu.add_argument("--seed", type=int, default=td("seed"), help="GA seed (default %(default)s)")
-    tu.add_argument("--soc-tol", type=float, default=td("soc_tol_pct"), metavar="PCT",
-                    help="kept solutions: |final SOC deviation| <= PCT points (default "
-                         "%(default)s)")
-    tu.add_argument("--kept", choices=KEPT_FROM, default=td("kept_from"),
-                    help="kept solutions: every archived one within the tolerance ('all') "
-                         "or only the Pareto-front ones (default %(default)s)")
-    tu.add_argument("--mdt", type=float, default=td("mdt_s"), metavar="S",
-                    help="minimum engine dwell time during tuning, s (default %(default)s)")
-    tu.add_argument("--checkpoint", default=td("checkpoint"), metavar="PATH",
-                    help="checkpoint after every generation; resume from it when it exists")
-    _add_executor_arguments(tu, "evaluate")
-    tu.add_argument("--dp", action="store_true",
-                    help="also solve the DP of each cycle and report fuel / DP fuel")
-    tu.add_argument("--plot", default=None, metavar="PREFIX",
-                    help="save PREFIX_<cycle>_pareto.png per tuning cycle")
-    tu.add_argument("--save", default=None, metavar="PATH",
-                    help="write/update a tuned_parameters.json file")
-    tu.add_argument("--progress", action=argparse.BooleanOptionalAction, default=None,
-                    help="progress bar over generations (default: on a terminal)")
-    tu.add_argument("--json", action="store_true", help="print one JSON object")
-    tu.set_defaults(func=_cmd_tune)
-    cs = sub.add_parser("cs", help="charge-sustaining procedures of a BEVx (CS tests, 5-cycle, "
-                        "MDT sweep, label)")
-    cs.add_argument("vehicle", help="vehicle with an APU: bevx or a .toml vehicle file")
-    cs.add_argument("--strategy", choices=("dp", "ecms", "recms", "rule"), default="recms",
-                    help="energy management strategy (default recms)")
-    cs.add_argument("--procedure", choices=("cycles", "five-cycle", "mdt", "label"),
-                    default="cycles", help="cycles: CS tests on UDDS, HWFET, US06, SC03 "
-                    "(default); five-cycle: Table 5.18 sequence with the DP reference; mdt: "
-                    "Table 5.20 sweep; label: Table 5.24")
-    cs.add_argument("--mdt", type=float, default=None, metavar="S",
-                    help="mean dwell time, s (default 0; label: 10; mdt: sweep 0-60 s)")
-    cs.add_argument("--cycle-dir", default=None, metavar="DIR",
-                    help="directory with sc03.csv (default: the shared data folder)")
-    cs.add_argument("--param", action="append", default=[], metavar="NAME=VALUE",
-                    help="vehicle parameter override (repeatable)")
-    cs.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
-                    help="strategy parameter, e.g. r_dis=6.0 (repeatable)")
-    cs.add_argument("--soc-grid", type=int, default=None, metavar="N",
-                    help="DP SOC grid points (default 2600)")
-    cs.add_argument("--no-dp", action="store_true",
-                    help="five-cycle: skip the DP reference")
-    _add_executor_arguments(cs, "mdt: run the sweep's cases")
-    cs.add_argument("--plot", default=None, metavar="PATH", help="save a PNG")
-    cs.add_argument("--progress", action="store_const", const=True, default=None,
-                    help="show progress bars (default: on a terminal)")
-    cs.add_argument("--json", action="store_true", help="print one JSON object")
-    cs.set_defaults(func=_cmd_cs)
+    for add in (_add_run, _add_label, _add_vehicles, _add_tune, _add_cs):
+        add(sub)
     return p
 
 

@@ -60,15 +60,18 @@ class ApuTable:
     # with the compiled strategy loop).
     def next_index(self, index: NDArray[np.intp], shift: NDArray[np.intp]) -> NDArray[np.intp]:
         """Grid index after commanding ``index + shift`` (start and shutdown rules applied)."""
-        return apu_rules.next_index(np.asarray(index), np.asarray(shift), self.idle_index,
-                                    self.speed_rpm.size)
+        return apu_rules.next_index(
+            np.asarray(index), np.asarray(shift), self.idle_index, self.speed_rpm.size
+        )
 
-    def command_candidates(self, command: NDArray[np.intp], shifts: NDArray[np.intp]
-                           ) -> NDArray[np.intp]:
+    def command_candidates(
+        self, command: NDArray[np.intp], shifts: NDArray[np.intp], stop_any: bool = True
+    ) -> NDArray[np.intp]:
         """Candidate speed commands around the previous command (thesis §5.3.2).
 
         While running, ``command + shifts`` (commands below idle mean "off") and "off" itself
-        (fuel can always be cut). From off, the reference is idle: off, or a start towards
+        (fuel can always be cut; with ``stop_any=False`` the command itself instead, so the
+        engine stops only below idle). From off, the reference is idle: off, or a start towards
         idle ... idle + window, so that a start can be judged by the running point it leads to.
         ``command`` broadcasts against ``shifts`` along the last axis (one command per row).
         Returns one more column than ``shifts``.
@@ -80,18 +83,26 @@ class ApuTable:
         rows = rows.reshape(-1)
         out = np.empty((rows.size, sh.size + 1), dtype=np.intp)
         for k in range(rows.size):
-            apu_rules.candidates(int(rows[k]), sh, self.idle_index, self.speed_rpm.size, out[k])
+            apu_rules.candidates(
+                int(rows[k]), sh, self.idle_index, self.speed_rpm.size, out[k], stop_any
+            )
         return out.reshape(shape + (sh.size + 1,))
 
     def follow(self, index: NDArray[np.intp], command: NDArray[np.intp]) -> NDArray[np.intp]:
         """Grid index the engine reaches in one step towards a command (start: rest -> idle)."""
         return apu_rules.follow(np.asarray(index), np.asarray(command), self.idle_index)
 
-    def stage(self, index: NDArray[np.intp], next_index: NDArray[np.intp]
-              ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.bool_]]:
+    def stage(
+        self, index: NDArray[np.intp], next_index: NDArray[np.intp]
+    ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.bool_]]:
         """Fuel rate [g/s], electrical power [W] and start flag of the step ``index -> next``."""
-        return apu_rules.stage(np.asarray(index), np.asarray(next_index), self.fuel_g_per_s,
-                               self.power_w, float(self.crank_power_w))
+        return apu_rules.stage(
+            np.asarray(index),
+            np.asarray(next_index),
+            self.fuel_g_per_s,
+            self.power_w,
+            float(self.crank_power_w),
+        )
 
 
 @dataclass(frozen=True)
@@ -130,8 +141,9 @@ class Apu:
     def max_rpm(self) -> float:
         return float(self.engine.max_speed_radps / RPM_TO_RADPS)
 
-    def running_point(self, speed_rpm: ArrayLike
-                      ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
+    def running_point(
+        self, speed_rpm: ArrayLike
+    ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
         """Engine torque [N·m], fuel rate [g/s] and generator output [W] when running at
         ``speed_rpm`` on the engine's maximum-efficiency line (idle: idle fuel, no torque).
 
@@ -143,7 +155,7 @@ class Apu:
         line = self.engine.optimal_operating_line(np.where(above, w, self.engine.idle_speed_radps))
         t_eng = np.where(above, line.torque_nm, 0.0)
         w_gen = w * self.generator_ratio
-        t_gen_limit = -self.generator.min_torque(w_gen)          # >= 0, generating capability
+        t_gen_limit = -self.generator.min_torque(w_gen)  # >= 0, generating capability
         t_eng = np.minimum(t_eng, t_gen_limit * self.generator_ratio)
         fuel, _ = self.engine.fuel_rate(np.where(n > 0, w, 0.0), t_eng)
         fuel = np.where(n >= self.idle_rpm * (1 - 1e-9), fuel, 0.0)
@@ -159,11 +171,14 @@ class Apu:
             raise ParameterError("APU speed grid: must start at 0 rpm and increase strictly")
         matches = np.flatnonzero(np.isclose(grid, self.idle_rpm))
         if matches.size != 1:
-            raise ParameterError(f"APU speed grid: must contain the idle speed "
-                                 f"{self.idle_rpm:g} rpm")
+            raise ParameterError(
+                f"APU speed grid: must contain the idle speed {self.idle_rpm:g} rpm"
+            )
         if grid[-1] > self.max_rpm * (1 + 1e-9):
-            raise ParameterError(f"APU speed grid: {grid[-1]:g} rpm exceeds the engine's "
-                                 f"maximum {self.max_rpm:g} rpm")
+            raise ParameterError(
+                f"APU speed grid: {grid[-1]:g} rpm exceeds the engine's "
+                f"maximum {self.max_rpm:g} rpm"
+            )
         torque, fuel, power = self.running_point(grid)
         w_idle = self.engine.idle_speed_radps
         crank = 0.5 * self.inertia_kgm2 * w_idle**2 / self.start_time_s

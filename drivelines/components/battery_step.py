@@ -45,10 +45,17 @@ def current(soc, ocv, r_dis, r_chg, p, lim):
     i = sel(solvable, i_root, i_maxpower)
     v = ocv - r * i
     tol = lim[6]
-    ok = (solvable & np.isfinite(p) & np.isfinite(soc)
-          & (i <= lim[0] * (1 + tol)) & (-i <= lim[1] * (1 + tol))
-          & (p <= lim[2] * (1 + tol)) & (-p <= lim[3] * (1 + tol))
-          & (v >= lim[4] * (1 - tol)) & (v <= lim[5] * (1 + tol)))
+    ok = (
+        solvable
+        & np.isfinite(p)
+        & np.isfinite(soc)
+        & (i <= lim[0] * (1 + tol))
+        & (-i <= lim[1] * (1 + tol))
+        & (p <= lim[2] * (1 + tol))
+        & (-p <= lim[3] * (1 + tol))
+        & (v >= lim[4] * (1 - tol))
+        & (v <= lim[5] * (1 + tol))
+    )
     return sel(np.isfinite(i), i, 0.0), ok
 
 
@@ -83,6 +90,5 @@ def advance(soc, ocv, r_dis, r_chg, p_apu, demand, dt, lim, eta_c, cap_ah, soc_m
     i, ok = current(soc, ocv, r_dis, r_chg, p_batt, lim)
     soc_raw = soc + soc_rate(i, eta_c, cap_ah) * dt
     soc_next, over = ceiling(soc, soc_raw, soc_max)
-    feasible = (ok & np.logical_not(over & (p_apu > 0))
-                & (soc_next >= soc_min - SOC_FLOOR_TOL))
+    feasible = ok & np.logical_not(over & (p_apu > 0)) & (soc_next >= soc_min - SOC_FLOOR_TOL)
     return soc_next, p_batt, feasible, sel(over, soc_raw - soc_next, 0.0)

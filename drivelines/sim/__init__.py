@@ -22,6 +22,8 @@ _MODULES = (
     "battery_side",
     "settings",
     "traction",
+    "demand",
+    "plant",
 )
 __getattr__, __dir__ = lazy_exports(__name__, _MODULES)
 
@@ -46,8 +48,10 @@ sys.modules[__name__].__class__ = _SimPackage
 if TYPE_CHECKING:
     from drivelines.sim.backward import *  # noqa: F403
     from drivelines.sim.battery_side import *  # noqa: F403
+    from drivelines.sim.demand import *  # noqa: F403
     from drivelines.sim.driver import *  # noqa: F403
     from drivelines.sim.forward import *  # noqa: F403
     from drivelines.sim.performance import *  # noqa: F403
+    from drivelines.sim.plant import *  # noqa: F403
     from drivelines.sim.results import *  # noqa: F403
     from drivelines.sim.settings import *  # noqa: F403

@@ -26,20 +26,24 @@ from ems.strategies import costs
 
 try:
     from numba import njit, prange
+
     AVAILABLE = True
 except ImportError:  # pragma: no cover - exercised when numba is absent
     AVAILABLE = False
 
 if AVAILABLE:
-    _jit.register()      # the shared step functions become callable (inlined) from numba code
+    _jit.register()  # the shared step functions become callable (inlined) from numba code
 
 ECMS_KIND, RECMS_KIND, RULE_KIND, PLAN_KIND = 0, 1, 2, 3
 
 if AVAILABLE:
+
     @njit(cache=True, inline="always")
     def _interp(x, xp, fp):
-        """np.interp for one scalar (clamped ends), without array allocation (a table read,
-        not physics: the battery step itself is battery_step)."""
+        """np.interp for one scalar (clamped ends), without array allocation, with numpy's
+        own arithmetic (slope times offset plus the left value; at a node the offset is 0) so
+        the compiled loop reads the battery tables bit for bit as the numpy side does (a
+        table read, not physics: the battery step itself is battery_step)."""
         n = xp.size
         if x <= xp[0]:
             return fp[0]
@@ -52,44 +56,133 @@ if AVAILABLE:
                 lo = mid
             else:
                 hi = mid
-        w = (x - xp[lo]) / (xp[hi] - xp[lo])
-        return fp[lo] + w * (fp[hi] - fp[lo])
+        slope = (fp[hi] - fp[lo]) / (xp[hi] - xp[lo])
+        return slope * (x - xp[lo]) + fp[lo]
 
     @njit(cache=True, inline="always")
-    def _advance(soc, p_apu, demand, dt, b_soc, b_ocv, b_rdis, b_rchg, lim, eta_c, cap_ah,
-                 soc_min, soc_max):
+    def _advance(
+        soc, p_apu, demand, dt, b_soc, b_ocv, b_rdis, b_rchg, lim, eta_c, cap_ah, soc_min, soc_max
+    ):
         """The battery step (:func:`battery_step.advance`) with the tables read at ``soc``."""
         sn, pb, fe, _ = battery_step.advance(
-            soc, _interp(soc, b_soc, b_ocv), _interp(soc, b_soc, b_rdis),
-            _interp(soc, b_soc, b_rchg), p_apu, demand, dt, lim, eta_c, cap_ah, soc_min,
-            soc_max)
+            soc,
+            _interp(soc, b_soc, b_ocv),
+            _interp(soc, b_soc, b_rdis),
+            _interp(soc, b_soc, b_rchg),
+            p_apu,
+            demand,
+            dt,
+            lim,
+            eta_c,
+            cap_ah,
+            soc_min,
+            soc_max,
+        )
         return sn, pb, fe
 
+    @njit(cache=True, inline="always")
+    def _cost(
+        kind,
+        k,
+        b,
+        params,
+        regen,
+        best,
+        half,
+        soc,
+        index,
+        on,
+        c,
+        c_fuel,
+        c_pbat,
+        c_soc,
+        dt,
+        soc_target,
+        e_per_soc,
+        q_lhv,
+    ):
+        """The cost of candidate ``c`` for the strategy ``kind`` (:mod:`ems.strategies.costs`)."""
+        if kind == ECMS_KIND:
+            return costs.ecms_cost(
+                c_fuel,
+                dt,
+                c_pbat,
+                soc,
+                soc_target,
+                half,
+                params[b, 0],
+                params[b, 1],
+                q_lhv,
+                index == 0 and c > 0,
+                params[b, 2],
+            )
+        if kind == RECMS_KIND:
+            return costs.recms_cost(
+                c_fuel,
+                dt,
+                c_soc,
+                regen[k, b],
+                soc_target,
+                e_per_soc,
+                params[b, 0],
+                params[b, 1],
+                q_lhv,
+            )
+        if kind == PLAN_KIND:  # a plan: regen[k, b] holds the planned index
+            return costs.plan_cost(c, int(regen[k, b]))
+        return costs.thermostat_cost(c, on, soc, params[b, 2], int(params[b, 3]), best)
+
+    @njit(cache=True)
+    def _dwell(cand, c_ok, index):
+        """MDT: forbid switching the engine state, unless that leaves nothing feasible."""
+        keep_state = False
+        for j in range(cand.size):
+            if c_ok[j] and ((cand[j] > 0) == (index > 0)):
+                keep_state = True
+        if keep_state:
+            for j in range(cand.size):
+                if (cand[j] > 0) != (index > 0):
+                    c_ok[j] = False
+
+    # The plant's fields are unpacked into locals once: reading them through small inlined
+    # helpers taking the whole structure made this loop ~25 % slower.
     @njit(cache=True, parallel=True)
-    def run(kind, params, regen, demand, dt, fuel_rate, power, crank_w, idle, shifts,
-            b_soc, b_ocv, b_rdis, b_rchg, lim, eta_c, cap_ah, soc0, soc_min, soc_max,
-            soc_target, q_lhv, e_per_soc, mdt, best, keep):
-        """Advance every batch member over the cycle.
+    def run(kind, params, regen, pl, mdt, best, keep):
+        """Advance every batch member over the cycle on the plant ``pl`` (:class:`PlantArrays`).
 
         Returns fuel (B,), soc_final (B,), starts (B,), violations (B,) and, for member 0 when
         ``keep``, the series soc (n+1), index (n+1), fuel (n), apu power (n), battery power (n).
         """
-        n = demand.size
-        nb = params.shape[0]
-        m = fuel_rate.size
-        ns = shifts.size
-        nc = ns + 1
-        fuel_out = np.zeros(nb)
-        soc_out = np.zeros(nb)
-        starts_out = np.zeros(nb, dtype=np.int64)
-        viol_out = np.zeros(nb, dtype=np.int64)
+        (
+            demand,
+            dt,
+            fuel_rate,
+            power,
+            crank_w,
+            idle,
+            shifts,
+            stop_any,
+            b_soc,
+            b_ocv,
+            b_rdis,
+            b_rchg,
+            lim,
+            eta_c,
+            cap_ah,
+            soc0,
+            soc_min,
+            soc_max,
+            soc_target,
+            q_lhv,
+            e_per_soc,
+        ) = pl
+        n, nb, m, nc = demand.size, params.shape[0], fuel_rate.size, shifts.size + 1
+        fuel_out, soc_out = np.zeros(nb), np.zeros(nb)
+        starts_out, viol_out = np.zeros(nb, dtype=np.int64), np.zeros(nb, dtype=np.int64)
         ls = n + 1 if keep else 1
         lk = n if keep else 1
-        s_soc = np.zeros(ls)
-        s_idx = np.zeros(ls, dtype=np.int64)
-        s_fuel = np.zeros(lk)
-        s_papu = np.zeros(lk)
-        s_pbat = np.zeros(lk)
+        s_soc, s_idx = np.zeros(ls), np.zeros(ls, dtype=np.int64)
+        s_fuel, s_papu, s_pbat = np.zeros(lk), np.zeros(lk), np.zeros(lk)
         half = 0.5 * (soc_max - soc_min)
         for b in prange(nb):
             soc = soc0
@@ -101,72 +194,93 @@ if AVAILABLE:
             starts = 0
             viol = 0
             cand = np.zeros(nc, dtype=np.int64)
-            c_soc = np.zeros(nc)
-            c_fuel = np.zeros(nc)
-            c_pbat = np.zeros(nc)
+            c_soc, c_fuel, c_pbat = np.zeros(nc), np.zeros(nc), np.zeros(nc)
             c_ok = np.zeros(nc, dtype=np.bool_)
             if keep and b == 0:
                 s_soc[0] = soc0
             for k in range(n):
-                # candidates around the previous command (ApuTable.command_candidates)
-                apu_rules.candidates(command, shifts, idle, m, cand)
-                # steady-state prediction of each command
-                any_ok = False
+                # candidates around the previous command (ApuTable.command_candidates), each
+                # at its steady running point (the plant's step: APU rules, battery step)
+                apu_rules.candidates(command, shifts, idle, m, cand, stop_any)
                 for j in range(nc):
                     c = cand[j]
                     rate, pa, _ = apu_rules.stage(c, c, fuel_rate, power, crank_w)
-                    sn, pb, fe = _advance(soc, pa, demand[k], dt[k], b_soc, b_ocv,
-                                          b_rdis, b_rchg, lim, eta_c, cap_ah, soc_min, soc_max)
+                    sn, pb, fe = _advance(
+                        soc,
+                        pa,
+                        demand[k],
+                        dt[k],
+                        b_soc,
+                        b_ocv,
+                        b_rdis,
+                        b_rchg,
+                        lim,
+                        eta_c,
+                        cap_ah,
+                        soc_min,
+                        soc_max,
+                    )
                     c_soc[j] = sn
                     c_pbat[j] = pb
                     c_fuel[j] = rate * dt[k]
                     c_ok[j] = fe
-                    any_ok = any_ok or fe
                 if mdt > 0 and since < mdt:
-                    dwell_any = False
-                    for j in range(nc):
-                        if c_ok[j] and ((cand[j] > 0) == (index > 0)):
-                            dwell_any = True
-                    if dwell_any:
-                        for j in range(nc):
-                            if (cand[j] > 0) != (index > 0):
-                                c_ok[j] = False
+                    _dwell(cand, c_ok, index)
                 # the strategy's choice
-                if kind == 2:
+                if kind == RULE_KIND:
                     on = costs.thermostat_on(on, soc, params[b, 0], params[b, 1])
                 best_cost = np.inf
                 col = 0
                 for j in range(nc):
-                    if not c_ok[j]:
-                        continue
-                    if kind == 0:
-                        cost = costs.ecms_cost(c_fuel[j], dt[k], c_pbat[j], soc, soc_target,
-                                               half, params[b, 0], params[b, 1], q_lhv,
-                                               index == 0 and cand[j] > 0, params[b, 2])
-                    elif kind == 1:
-                        cost = costs.recms_cost(c_fuel[j], dt[k], c_soc[j], regen[k, b],
-                                                soc_target, e_per_soc, params[b, 0],
-                                                params[b, 1], q_lhv)
-                    elif kind == 3:     # a plan: regen[k, b] holds the planned index
-                        cost = costs.plan_cost(cand[j], int(regen[k, b]))
-                    else:
-                        cost = costs.thermostat_cost(cand[j], on, soc, params[b, 2],
-                                                     int(params[b, 3]), best)
-                    if cost < best_cost:
-                        best_cost = cost
-                        col = j
-                if not c_ok[col]:      # nothing feasible: the command that charges most
+                    if c_ok[j]:
+                        cost = _cost(
+                            kind,
+                            k,
+                            b,
+                            params,
+                            regen,
+                            best,
+                            half,
+                            soc,
+                            index,
+                            on,
+                            cand[j],
+                            c_fuel[j],
+                            c_pbat[j],
+                            c_soc[j],
+                            dt[k],
+                            soc_target,
+                            e_per_soc,
+                            q_lhv,
+                        )
+                        if cost < best_cost:
+                            best_cost = cost
+                            col = j
+                if not c_ok[col]:  # nothing feasible: the command that charges most
                     col = 0
                     for j in range(1, nc):
                         if c_soc[j] > c_soc[col]:
                             col = j
                 command = cand[col]
-                # plant: ApuTable.follow, then the actual step
+                # the plant: ApuTable.follow, then the actual step
                 nxt = apu_rules.follow(index, command, idle)
                 rate, p_apu, start = apu_rules.stage(index, nxt, fuel_rate, power, crank_w)
                 f = rate * dt[k]
-                sn, pb, fe = _advance(soc, p_apu, demand[k], dt[k], b_soc, b_ocv, b_rdis,
-                                      b_rchg, lim, eta_c, cap_ah, soc_min, soc_max)
+                sn, pb, fe = _advance(
+                    soc,
+                    p_apu,
+                    demand[k],
+                    dt[k],
+                    b_soc,
+                    b_ocv,
+                    b_rdis,
+                    b_rchg,
+                    lim,
+                    eta_c,
+                    cap_ah,
+                    soc_min,
+                    soc_max,
+                )
                 if not fe:
                     viol += 1
                 fuel_tot += f
@@ -177,24 +291,20 @@ if AVAILABLE:
                 else:
                     since += dt[k]
                 if keep and b == 0:
-                    s_fuel[k] = f
-                    s_papu[k] = p_apu
-                    s_pbat[k] = pb
-                    s_soc[k + 1] = sn
-                    s_idx[k + 1] = nxt
+                    s_fuel[k], s_papu[k], s_pbat[k] = f, p_apu, pb
+                    s_soc[k + 1], s_idx[k + 1] = sn, nxt
                 soc = sn
                 index = nxt
-            fuel_out[b] = fuel_tot
-            soc_out[b] = soc
-            starts_out[b] = starts
-            viol_out[b] = viol
+            fuel_out[b], soc_out[b], starts_out[b], viol_out[b] = fuel_tot, soc, starts, viol
         return fuel_out, soc_out, starts_out, viol_out, s_soc, s_idx, s_fuel, s_papu, s_pbat
 
 
 if AVAILABLE:
+
     @njit(cache=True)
-    def advance_grid(soc, ocv, r_dis, r_chg, p_apu, demand, dt, lim, eta_c, cap_ah, soc_min,
-                     soc_max):
+    def advance_grid(
+        soc, ocv, r_dis, r_chg, p_apu, demand, dt, lim, eta_c, cap_ah, soc_min, soc_max
+    ):
         """:meth:`EnergyProblem.advance` for every SOC node x APU power (DP stage model).
 
         ``ocv``, ``r_dis``, ``r_chg`` are the battery tables read once at the SOC nodes.
@@ -205,15 +315,28 @@ if AVAILABLE:
         for i in range(ns):
             for j in range(nu):
                 soc_next[i, j], _, ok[i, j], _ = battery_step.advance(
-                    soc[i], ocv[i], r_dis[i], r_chg[i], p_apu[j], demand, dt, lim, eta_c,
-                    cap_ah, soc_min, soc_max)
+                    soc[i],
+                    ocv[i],
+                    r_dis[i],
+                    r_chg[i],
+                    p_apu[j],
+                    demand,
+                    dt,
+                    lim,
+                    eta_c,
+                    cap_ah,
+                    soc_min,
+                    soc_max,
+                )
         return soc_next, ok
 
 
 if AVAILABLE:
+
     @njit(cache=True, nogil=True, error_model="numpy")
-    def advance_transitions(soc, ocv, r_dis, r_chg, powers, which, demand, dt, lim, eta_c,
-                            cap_ah, soc_min, soc_max):
+    def advance_transitions(
+        soc, ocv, r_dis, r_chg, powers, which, demand, dt, lim, eta_c, cap_ah, soc_min, soc_max
+    ):
         """The DP stage on the grid: next SOC of every control x engine node x SOC node.
 
         ``which[c, e]`` is the index in ``powers`` of the APU power of control ``c`` from
@@ -229,9 +352,20 @@ if AVAILABLE:
             pa = powers[u]
             row = lines[u]
             for i in range(ns):
-                sn, _, fe, _ = battery_step.advance(soc[i], ocv[i], r_dis[i], r_chg[i], pa,
-                                                    demand, dt, lim, eta_c, cap_ah, soc_min,
-                                                    soc_max)
+                sn, _, fe, _ = battery_step.advance(
+                    soc[i],
+                    ocv[i],
+                    r_dis[i],
+                    r_chg[i],
+                    pa,
+                    demand,
+                    dt,
+                    lim,
+                    eta_c,
+                    cap_ah,
+                    soc_min,
+                    soc_max,
+                )
                 row[i] = sn if fe else np.nan
         nc, ne = which.shape
         soc_next = np.empty((nc, ne, ns))
@@ -242,7 +376,7 @@ if AVAILABLE:
 
 
 def battery_arrays(bat):
-    """The battery tables and limits in the kernel's layout."""
-    return (np.asarray(bat.soc_points, float), np.asarray(bat.ocv_table, float),
-            np.asarray(bat.r_dis_table, float), np.asarray(bat.r_chg_table, float),
-            bat.kernel_limits(), float(bat.coulombic_efficiency), float(bat.capacity_ah))
+    """The battery tables and limits in the kernel's layout (:func:`drivelines.sim.plant.battery_arrays`)."""
+    from drivelines.sim.plant import battery_arrays as arrays
+
+    return arrays(bat)

@@ -17,8 +17,9 @@ __all__ = ["ecms_cost", "plan_cost", "recms_cost", "thermostat_cost", "thermosta
 
 
 @jitable
-def ecms_cost(fuel_g, dt, p_batt, soc, soc_target, half_window, s_chg, s_dis, q_lhv, starting,
-              start_penalty_g):
+def ecms_cost(
+    fuel_g, dt, p_batt, soc, soc_target, half_window, s_chg, s_dis, q_lhv, starting, start_penalty_g
+):
     """ECMS (thesis Eq. 5.12): ``m_f + s / Q_LHV * P_batt * p(SOC)`` [g/s], ``s = s_chg`` on
     charge, ``p(SOC) = 1 - x^3`` with ``x = (SOC - target) / half_window``, plus the start
     penalty [g] for a start while the SOC is above the target."""
@@ -30,8 +31,7 @@ def ecms_cost(fuel_g, dt, p_batt, soc, soc_target, half_window, s_chg, s_dis, q_
 
 
 @jitable
-def recms_cost(fuel_g, dt, soc_next, regen_soc, soc_target, energy_per_soc_j, r_chg, r_dis,
-               q_lhv):
+def recms_cost(fuel_g, dt, soc_next, regen_soc, soc_target, energy_per_soc_j, r_chg, r_dis, q_lhv):
     """R-ECMS (thesis Eq. 5.7-5.9): ``m_f + r / Q_LHV * P_res`` [g/s] with the residual power
     ``P_res = (target - (SOC_next + ΔSOC_regen)) * E_soc / dt``, ``r = r_dis`` for a deficit."""
     final = soc_next + regen_soc

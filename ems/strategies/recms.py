@@ -27,6 +27,7 @@ import numpy as np
 from drivelines.cycles.cycles import Cycle
 from ems.strategies.costs import recms_cost
 from ems.strategies.problem import EnergyProblem
+from ems.strategies.settings import RECMSSettings
 
 #: Drive-off acceleration assumed before the first launch of a cycle [m/s²].
 DEFAULT_DRIVE_OFF_MPS2 = 1.0
@@ -36,8 +37,10 @@ class RegenPredictor:
     """ΔSOC recovered when braking from ``v`` to rest at constant deceleration ``d``.
 
     Tabulated on a (speed, deceleration) grid by one backward simulation of the vehicle over a
-    synthetic cycle made of those stops (battery capacity made huge so the SOC does not drift
-    between stops; the ΔSOC is then evaluated with the real battery at ``soc_ref``).
+    synthetic cycle made of those stops, each starting at ``soc_ref``
+    (:func:`drivelines.sim.demand.manoeuvre_power`: the vehicle's own battery, its limits at
+    ``soc_ref``); the ΔSOC of the braking samples is the battery's current and Coulomb
+    counting at ``soc_ref``.
 
     Parameters
     ----------
@@ -50,14 +53,17 @@ class RegenPredictor:
         Time step of the synthetic stops [s].
     """
 
-    def __init__(self, vehicle, soc_ref: float, v_grid_mps=None, d_grid_mps2=None,
-                 dt_s: float = 0.5):
-        from drivelines.sim.simulate import backward
+    def __init__(
+        self, vehicle, soc_ref: float, v_grid_mps=None, d_grid_mps2=None, dt_s: float = 0.5
+    ):
+        from drivelines.sim.demand import manoeuvre_power
 
-        self.v_grid = np.linspace(0.0, 40.0, 41) if v_grid_mps is None else np.asarray(
-            v_grid_mps, float)
-        self.d_grid = np.linspace(0.1, 4.0, 40) if d_grid_mps2 is None else np.asarray(
-            d_grid_mps2, float)
+        self.v_grid = (
+            np.linspace(0.0, 40.0, 41) if v_grid_mps is None else np.asarray(v_grid_mps, float)
+        )
+        self.d_grid = (
+            np.linspace(0.1, 4.0, 40) if d_grid_mps2 is None else np.asarray(d_grid_mps2, float)
+        )
         pieces_t, pieces_v, seg = [], [], []
         t0 = 0.0
         for i, v0 in enumerate(self.v_grid):
@@ -74,16 +80,17 @@ class RegenPredictor:
                 t0 += tt[-1] + dt_s
         t = np.concatenate(pieces_t)
         cycle = Cycle("regen_stops", t, np.concatenate(pieces_v), source="R-ECMS regen table")
-        big = vehicle.with_params(aux_w=0.0, battery_capacity_ah=1.0e6)
-        res = backward(big, cycle, soc_initial=soc_ref, strict=False)
-        p = np.asarray(res["motor_elec_power_w"], float)
+        p = manoeuvre_power(vehicle, cycle, soc_ref)
         bat = vehicle.battery
         i_batt, _ = bat.current(np.full(p.shape, soc_ref), p)
         dsoc = bat.soc_derivative(i_batt) * np.concatenate(([0.0], np.diff(t)))
         segments = np.concatenate(seg)
         # count only braking (charging) samples of each stop
-        gain = np.bincount(segments, weights=np.where(p < 0, dsoc, 0.0),
-                           minlength=self.v_grid.size * self.d_grid.size)
+        gain = np.bincount(
+            segments,
+            weights=np.where(p < 0, dsoc, 0.0),
+            minlength=self.v_grid.size * self.d_grid.size,
+        )
         self.table = gain.reshape(self.v_grid.size, self.d_grid.size)
 
     def __call__(self, v_mps, d_mps2) -> np.ndarray:
@@ -95,8 +102,12 @@ class RegenPredictor:
         wv = (v - self.v_grid[iv]) / (self.v_grid[iv + 1] - self.v_grid[iv])
         wd = (d - self.d_grid[jd]) / (self.d_grid[jd + 1] - self.d_grid[jd])
         T = self.table
-        return ((1 - wv) * (1 - wd) * T[iv, jd] + wv * (1 - wd) * T[iv + 1, jd]
-                + (1 - wv) * wd * T[iv, jd + 1] + wv * wd * T[iv + 1, jd + 1])
+        return (
+            (1 - wv) * (1 - wd) * T[iv, jd]
+            + wv * (1 - wd) * T[iv + 1, jd]
+            + (1 - wv) * wd * T[iv, jd + 1]
+            + wv * wd * T[iv + 1, jd + 1]
+        )
 
 
 @lru_cache(maxsize=16)
@@ -104,8 +115,9 @@ def _predictor(vehicle, soc_ref: float) -> RegenPredictor:
     return RegenPredictor(vehicle, soc_ref)
 
 
-def drive_off_acceleration(speed_mps: np.ndarray, accel_mps2: np.ndarray,
-                           default: float = DEFAULT_DRIVE_OFF_MPS2) -> np.ndarray:
+def drive_off_acceleration(
+    speed_mps: np.ndarray, accel_mps2: np.ndarray, default: float = DEFAULT_DRIVE_OFF_MPS2
+) -> np.ndarray:
     """Causal drive-off acceleration known at each step [m/s²].
 
     A launch starts when the vehicle leaves standstill and ends at the first step whose
@@ -149,7 +161,9 @@ class RECMS:
 
     name = "recms"
 
-    def __init__(self, r_chg=1.5577, r_dis=5.9779, d_ex=0.4118):
+    def __init__(
+        self, r_chg=RECMSSettings.r_chg, r_dis=RECMSSettings.r_dis, d_ex=RECMSSettings.d_ex
+    ):
         self.r_chg = np.atleast_1d(np.asarray(r_chg, float))
         self.r_dis = np.atleast_1d(np.asarray(r_dis, float))
         self.d_ex = np.atleast_1d(np.asarray(d_ex, float))
@@ -175,9 +189,17 @@ class RECMS:
 
     def choose(self, k, soc, index, candidates, out, ok, starting):
         pr = self.problem
-        cost = recms_cost(out.fuel_g, pr.dt_s[k], out.soc_next, self.regen[k][:, None],
-                          pr.soc_target, self.power_per_soc, self.r_chg_b, self.r_dis_b,
-                          pr.q_lhv_j_per_g)
+        cost = recms_cost(
+            out.fuel_g,
+            pr.dt_s[k],
+            out.soc_next,
+            self.regen[k][:, None],
+            pr.soc_target,
+            self.power_per_soc,
+            self.r_chg_b,
+            self.r_dis_b,
+            pr.q_lhv_j_per_g,
+        )
         return np.argmin(np.where(ok, cost, np.inf), axis=1)
 
 

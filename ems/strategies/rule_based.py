@@ -26,8 +26,12 @@ class Thermostat:
 
     name = "rule"
 
-    def __init__(self, soc_on: float | None = None, soc_off: float | None = None,
-                 soc_boost: float | None = None):
+    def __init__(
+        self,
+        soc_on: float | None = None,
+        soc_off: float | None = None,
+        soc_boost: float | None = None,
+    ):
         self.soc_on_arg, self.soc_off_arg, self.soc_boost_arg = soc_on, soc_off, soc_boost
 
     def reset(self, problem: EnergyProblem, batch: int) -> None:
@@ -35,12 +39,13 @@ class Thermostat:
         lo, hi = problem.soc_min, problem.soc_target
         self.soc_on = lo + 0.3 * (hi - lo) if self.soc_on_arg is None else self.soc_on_arg
         self.soc_off = hi if self.soc_off_arg is None else self.soc_off_arg
-        self.soc_boost = (lo + 0.2 * (hi - lo) if self.soc_boost_arg is None
-                          else self.soc_boost_arg)
+        self.soc_boost = lo + 0.2 * (hi - lo) if self.soc_boost_arg is None else self.soc_boost_arg
         table = problem.apu
-        eff = np.where(table.fuel_g_per_s > 0,
-                       table.power_w / np.maximum(table.fuel_g_per_s * problem.q_lhv_j_per_g,
-                                                  1e-12), 0.0)
+        eff = np.where(
+            table.fuel_g_per_s > 0,
+            table.power_w / np.maximum(table.fuel_g_per_s * problem.q_lhv_j_per_g, 1e-12),
+            0.0,
+        )
         self.best = int(np.argmax(eff))
         self.full = int(np.argmax(table.power_w))
         self.on = np.zeros(batch, bool)
@@ -56,8 +61,9 @@ class Thermostat:
 
     def choose(self, k, soc, index, candidates, out, ok, starting):
         self.on = thermostat_on(self.on, soc, self.soc_on, self.soc_off)
-        dist = thermostat_cost(candidates, self.on[:, None], soc[:, None], self.soc_boost,
-                               self.full, self.best)
+        dist = thermostat_cost(
+            candidates, self.on[:, None], soc[:, None], self.soc_boost, self.full, self.best
+        )
         return np.argmin(np.where(ok, dist, np.inf), axis=1)
 
 

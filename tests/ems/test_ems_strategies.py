@@ -25,12 +25,12 @@ from ems.procedures.charge_sustaining import (
 )
 from ems.strategies.loop import candidate_shifts
 from ems.strategies.problem import EnergyProblem
-from ems.strategies.registry import THESIS_PARAMETERS, run_strategy
+from ems.strategies.registry import THESIS_PARAMETERS, make_strategy, run_strategy
 
 SHARED = SHARED_CYCLES
 CAUSAL = ("ecms", "recms", "rule")
 DP_POINTS = 800
-CS_TOL_PCT = 0.01          # |final SOC deviation| of a charge-sustaining run, SOC points
+CS_TOL_PCT = 0.01  # |final SOC deviation| of a charge-sustaining run, SOC points
 
 
 _problems: dict = {}
@@ -41,8 +41,10 @@ def problem_for(vehicle, name: str) -> EnergyProblem:
     if name not in _problems:
         if name == "sc03":
             if not (SHARED / "sc03.csv").is_file():
-                pytest.skip(f"SC03 is not in the shared cycle folder {SHARED} (it is not "
-                            "bundled; set DRIVELINES_SHARED_CYCLES)")
+                pytest.skip(
+                    f"SC03 is not in the shared cycle folder {SHARED} (it is not "
+                    "bundled; set DRIVELINES_SHARED_CYCLES)"
+                )
             cycle = load_cycle("sc03", SHARED)
         else:
             cycle = load_cycle(name)
@@ -67,13 +69,26 @@ def test_causal_strategies_keep_the_soc_window(bevx, cycle, strategy):
     problem = problem_for(bevx, cycle)
     res = run_cached(bevx, cycle, strategy)
     s = res.summary
-    for name in ("time_s", "soc", "speed_rpm", "fuel_g", "apu_power_w", "battery_power_w",
-                 "engine_torque_nm"):
+    for name in (
+        "time_s",
+        "soc",
+        "speed_rpm",
+        "fuel_g",
+        "apu_power_w",
+        "battery_power_w",
+        "engine_torque_nm",
+    ):
         arr = np.asarray(getattr(res, name), float)
         assert np.all(np.isfinite(arr)), f"{name} has NaN/inf"
     assert res.soc.size == problem.n_steps + 1 and res.fuel_g.size == problem.n_steps
-    for key in ("fuel_g", "soc_final", "soc_deviation_pct", "net_energy_change_wh",
-                "distance_mi", "engine_on_s"):
+    for key in (
+        "fuel_g",
+        "soc_final",
+        "soc_deviation_pct",
+        "net_energy_change_wh",
+        "distance_mi",
+        "engine_on_s",
+    ):
         assert math.isfinite(s[key]), key
     assert np.all(res.fuel_g >= 0) and s["fuel_g"] > 0
     assert np.all(res.soc >= problem.soc_min - 1e-12), res.soc.min()
@@ -109,12 +124,15 @@ def test_dp_uses_least_fuel_after_soc_correction(bevx, cycle):
 def test_soc_correction_sign_and_size(bevx):
     problem = problem_for(bevx, "udds")
     s = {"fuel_g": 100.0, "soc_final": 0.064}
-    up = corrected_fuel_g(problem, s, 0.065)       # ended 0.1 points low: pay for it
-    down = corrected_fuel_g(problem, s, 0.063)     # ended 0.1 points high: credited
-    grams = 0.001 * problem.battery_energy_per_soc_j / (
-        apu_best_efficiency(problem) * problem.q_lhv_j_per_g)
+    up = corrected_fuel_g(problem, s, 0.065)  # ended 0.1 points low: pay for it
+    down = corrected_fuel_g(problem, s, 0.063)  # ended 0.1 points high: credited
+    grams = (
+        0.001
+        * problem.battery_energy_per_soc_j
+        / (apu_best_efficiency(problem) * problem.q_lhv_j_per_g)
+    )
     assert up == pytest.approx(100.0 + grams) and down == pytest.approx(100.0 - grams)
-    assert 5.0 < grams < 8.0       # 0.1 % of a 66 Ah pack at ~31 % APU efficiency
+    assert 5.0 < grams < 8.0  # 0.1 % of a 66 Ah pack at ~31 % APU efficiency
 
 
 @pytest.mark.slow
@@ -149,11 +167,16 @@ def test_dp_level_set_keeps_interior_with_a_degenerate_final_bound():
         shape = np.broadcast_shapes(np.shape(s), np.shape(e), np.shape(u[0]))
         return (s - 0.03 + 0 * u[0], e + 0 * u[0]), np.ones(shape), np.zeros(shape, bool)
 
-    problem = DPProblem([grid, np.array([0.0, 1.0])], [np.array([0.0])], 2, model,
-                        [(0.85, 1.0), (0.0, 0.0)], discrete=[False, True])
-    sol = solve(problem, [0.95, 0.0])       # 0.95 -> 0.92 -> 0.89, inside [0.85, 1]
+    problem = DPProblem(
+        [grid, np.array([0.0, 1.0])],
+        [np.array([0.0])],
+        2,
+        model,
+        [(0.85, 1.0), (0.0, 0.0)],
+        discrete=[False, True],
+    )
+    sol = solve(problem, [0.95, 0.0])  # 0.95 -> 0.92 -> 0.89, inside [0.85, 1]
     assert sol.states[-1][0] == pytest.approx(0.89)
-
 
 
 def test_dp_solves_the_same_problem_with_a_finer_grid(bevx):
@@ -170,8 +193,10 @@ def test_dp_stage_model_compiled_and_numpy_agree(bevx):
     from ems.dp.strategy import build_dp
 
     problem = problem_for(bevx, "hwfet")
-    sols = {b: solve(build_dp(problem, DP_POINTS, backend=b), [problem.soc_initial, 0.0],
-                     backend=b) for b in ("numpy", "auto")}
+    sols = {
+        b: solve(build_dp(problem, DP_POINTS, backend=b), [problem.soc_initial, 0.0], backend=b)
+        for b in ("numpy", "auto")
+    }
     assert sols["auto"].total_cost == pytest.approx(sols["numpy"].total_cost, rel=1e-12)
     np.testing.assert_array_equal(sols["auto"].controls, sols["numpy"].controls)
     np.testing.assert_allclose(sols["auto"].states, sols["numpy"].states, rtol=0, atol=1e-12)
@@ -192,35 +217,58 @@ def _short_udds(seconds: int = 60) -> Cycle:
 
 def test_dp_unreachable_final_soc_says_where_and_why(bevx):
     problem = EnergyProblem(bevx, _short_udds(), soc_initial=0.065, soc_target=0.5)
-    with pytest.raises(InfeasibleError, match=r"DP: final-state constraint \(soc in "
-                                              r"\[0\.4999, 0\.5\].*unreachable from x0 = "
-                                              r"\(0\.065, 0\): no step of the horizon"):
+    with pytest.raises(
+        InfeasibleError,
+        match=r"DP: final-state constraint \(soc in "
+        r"\[0\.4999, 0\.5\].*unreachable from x0 = "
+        r"\(0\.065, 0\): no step of the horizon",
+    ):
         run_strategy(problem, "dp", soc_points=300)
 
 
 def test_cycle_beyond_the_powertrain_csv(bevx, tmp_path):
     path = tmp_path / "launch.csv"
-    rows = ["time_s,speed_mph"] + [f"{t},{v}" for t, v in
-                                   [(0, 0), (1, 0), (3, 100), (4, 100), (6, 0), (7, 0)]]
+    rows = ["time_s,speed_mph"] + [
+        f"{t},{v}" for t, v in [(0, 0), (1, 0), (3, 100), (4, 100), (6, 0), (7, 0)]
+    ]
     path.write_text("\n".join(rows) + "\n")
-    with pytest.raises(InfeasibleError, match=r"cycle 'launch' is beyond the powertrain: .*"
-                                              r"short by .* at t=\d.*EPA tolerance"):
+    with pytest.raises(
+        InfeasibleError,
+        match=r"cycle 'launch' is beyond the powertrain: .*"
+        r"short by .* at t=\d.*EPA tolerance",
+    ):
         EnergyProblem(bevx, load_cycle(path))
 
 
 def test_cycle_beyond_the_powertrain_scaled_us06(bevx):
     c = load_cycle("us06")
     fast = Cycle("us06x1.5", c.time_s, 1.5 * c.speed_mps, c.grade)
-    with pytest.raises(InfeasibleError, match=r"'us06x1\.5' is beyond the powertrain: .*"
-                                              r"motor torque short by up to [\d.]+ N·m at t=\d+ s"
-                                              r".*leaves the EPA tolerance"):
+    with pytest.raises(
+        InfeasibleError,
+        match=r"'us06x1\.5' is beyond the powertrain: .*"
+        r"motor torque short by up to [\d.]+ N·m at t=\d+ s"
+        r".*leaves the EPA tolerance",
+    ):
         EnergyProblem(bevx, fast)
 
 
-def test_bev_has_no_energy_problem():
-    with pytest.raises(ParameterError, match="has no APU; energy management needs a range "
-                                             "extender such as 'bevx'"):
-        EnergyProblem(get_vehicle("spark_ev"), "udds")
+def test_bev_problem_has_nothing_to_decide():
+    """A BEV is a plant (battery-only steps); a strategy that needs an engine says so."""
+    problem = EnergyProblem(get_vehicle("spark_ev"), "udds")
+    assert not problem.has_apu and problem.n_steps == 1369
+    with pytest.raises(
+        ParameterError,
+        match="vehicle 'spark_ev' has no APU; energy management "
+        "needs a range extender such as 'bevx'",
+    ):
+        _ = problem.apu
+    with pytest.raises(
+        ParameterError,
+        match="vehicle 'spark_ev' has no APU; strategy 'recms' needs a range extender",
+    ):
+        run_strategy(problem, "recms")
+    with pytest.raises(ParameterError, match="vehicle 'spark_ev' has no APU; the DP needs"):
+        run_strategy(problem, "dp", soc_points=50)
 
 
 # ---- R-ECMS modes of operation without extra rules (thesis §5.5.5) -------------------------
@@ -235,13 +283,13 @@ def test_recms_cd_to_cs_transition(bevx):
     first = int(np.flatnonzero(res.fuel_g > 0)[0])
     reached = int(np.flatnonzero(res.soc <= problem.soc_target)[0])
     assert res.fuel_g[:first].sum() == 0 and first >= reached - 1
-    assert res.soc[first] <= problem.soc_target + 5e-4     # engine on only at ~6.5 %
-    assert np.all(res.speed_rpm[:reached] == 0)            # requirement #02
+    assert res.soc[first] <= problem.soc_target + 5e-4  # engine on only at ~6.5 %
+    assert np.all(res.speed_rpm[:reached] == 0)  # requirement #02
     after = res.soc[first:]
     assert after.min() >= problem.soc_min and after.max() <= problem.soc_target + 0.002
     assert abs(res.summary["soc_final"] - problem.soc_target) <= 5e-4
     assert res.summary["window_violations"] == 0
-    assert res.summary["fuel_g"] > 200                      # it did sustain, with fuel
+    assert res.summary["fuel_g"] > 200  # it did sustain, with fuel
 
 
 def test_recms_hold_mode(bevx):
@@ -256,12 +304,11 @@ def test_recms_hold_mode(bevx):
 def test_recms_charge_mode(bevx):
     """From 6.5 % towards 30 % on HWFET (twice: one HWFET at full APU power ends near 27 %):
     the SOC rises to the target and, once there, stays within 1 % of it."""
-    problem = EnergyProblem(bevx, repeat(load_cycle("hwfet"), 2), soc_initial=0.065,
-                            soc_target=0.3)
+    problem = EnergyProblem(bevx, repeat(load_cycle("hwfet"), 2), soc_initial=0.065, soc_target=0.3)
     res = run_strategy(problem, "recms", RECMS)
     reached = np.flatnonzero(res.soc >= 0.3 * 0.99)
     assert reached.size, res.soc.max()
-    after = res.soc[reached[0]:]
+    after = res.soc[reached[0] :]
     assert after.min() >= 0.3 * 0.99 and after.max() <= 0.3 + 1e-12
     assert abs(res.summary["soc_final"] - 0.3) * 100 <= CS_TOL_PCT
     assert res.summary["window_violations"] == 0
@@ -273,15 +320,14 @@ def _is_safety_release(problem, res, episode) -> bool:
     k = int(np.searchsorted(res.time_s, episode["start_s"] + episode["duration_s"]))
     index = int(np.rint(res.speed_rpm[k] / np.min(np.diff(problem.speed_grid_rpm))))
     soc = res.soc[k]
-    if episode["state"] == "off":          # started early: staying off breaks the window
-        return not bool(problem.step(k, np.array([soc]), np.array([0]), np.array([0]))
-                        .feasible[0])
+    if episode["state"] == "off":  # started early: staying off breaks the window
+        return not bool(problem.step(k, np.array([soc]), np.array([0]), np.array([0])).feasible[0])
     shifts = candidate_shifts(problem, 1000.0, 500.0)
     cand = problem.apu.command_candidates(np.array([[index]]), shifts[None, :])[0]
     running = cand[cand > 0]
     nxt = problem.apu.follow(np.full(running.size, index), running)
     out = problem.step(k, np.full(running.size, soc), np.full(running.size, index), nxt)
-    return not bool(out.feasible.any())    # stopped early: no running speed was allowed
+    return not bool(out.feasible.any())  # stopped early: no running speed was allowed
 
 
 @pytest.mark.parametrize("cycle, most", [("udds", 3), ("hwfet", 0)])
@@ -307,16 +353,77 @@ def test_summary_counts_spilled_regeneration_and_cranking(bevx):
     res = run_cached(bevx, "udds", "recms")
     step = float(np.min(np.diff(problem.speed_grid_rpm)))
     idx = np.rint(res.speed_rpm / step).astype(np.intp)
-    spilled = sum(float(np.ravel(problem.step(k, np.array([res.soc[k]]), idx[k:k + 1],
-                                              idx[k + 1:k + 2]).spilled_j)[0])
-                  for k in range(problem.n_steps))
+    spilled = sum(
+        float(
+            np.ravel(
+                problem.step(
+                    k, np.array([res.soc[k]]), idx[k : k + 1], idx[k + 1 : k + 2]
+                ).spilled_j
+            )[0]
+        )
+        for k in range(problem.n_steps)
+    )
     s = res.summary
     assert spilled > 0
     assert s["spilled_regen_wh"] == pytest.approx(spilled / 3600.0, rel=1e-9)
     assert s["cranking_energy_wh"] == pytest.approx(
-        s["engine_starts"] * problem.apu.crank_power_w / 3600.0, rel=1e-9)
+        s["engine_starts"] * problem.apu.crank_power_w / 3600.0, rel=1e-9
+    )
 
 
 def test_dp_on_a_too_coarse_soc_grid_says_to_refine_it(bevx):
     with pytest.raises(InfeasibleError, match=r"10 SOC points the grid step.*finer SOC grid"):
         run_strategy(problem_for(bevx, "hwfet"), "dp", soc_points=10)
+
+
+# ---- settings and results ----------------------------------------------------------------------
+def test_settings_own_defaults_domain_and_help():
+    from ems.strategies.ecms import ECMS
+    from ems.strategies.recms import RECMS
+    from ems.strategies.settings import SETTINGS, ECMSSettings, RECMSSettings, settings_help
+
+    assert RECMS().r_dis[0] == RECMSSettings().r_dis == THESIS_PARAMETERS["recms"]["r_dis"]
+    assert ECMS().s_chg[0] == ECMSSettings().s_chg == THESIS_PARAMETERS["ecms"]["s_chg"]
+    assert set(SETTINGS) == {"dp", "ecms", "recms", "rule"}
+    text = settings_help()
+    assert "r_chg=1.5577 in [0, 100]: regen-equivalence factor" in text
+    assert "soc_on=auto in [0, 1]" in text and "dp: none" in text
+    s = RECMSSettings.from_overrides({"r_dis": "6"}, base={"r_chg": 2.0})
+    assert (s.r_chg, s.r_dis, s.d_ex) == (2.0, 6.0, 0.4118)
+    with pytest.raises(
+        ParameterError,
+        match=r"strategy 'recms': parameter 'd_ex' = 11 is "
+        r"outside its domain \[0, 10\]",
+    ):
+        RECMSSettings.from_overrides({"d_ex": 11})
+    with pytest.raises(ParameterError, match=r"strategy 'rule': parameter 'soc_on' = inf"):
+        SETTINGS["rule"].from_overrides({"soc_on": "inf"})
+    with pytest.raises(
+        ParameterError,
+        match=r"strategy 'ecms': unknown parameter 'start' "
+        r"\(did you mean 'start_penalty_g'",
+    ):
+        SETTINGS["ecms"].from_overrides({"start": 1})
+    with pytest.raises(ParameterError, match="dp is not a causal strategy"):
+        make_strategy("dp")
+
+
+def test_results_follow_the_result_protocol(bevx, tmp_path):
+    import json
+
+    from drivelines.results import Result
+    from ems.strategies.loop import simulate
+
+    problem = EnergyProblem(bevx, "udds")
+    res = run_strategy(problem, "rule")
+    assert isinstance(res, Result)
+    summary = res.summary()
+    assert summary["fuel_g"] == res.summary["fuel_g"]  # still a dict as well
+    json.dumps(summary)
+    data = json.loads(res.to_json(tmp_path / "run.json").read_text())
+    assert data["summary"]["engine_starts"] == res.summary["engine_starts"]
+    assert len(data["series"]["soc"]) == problem.n_steps + 1
+    batch = simulate(problem, make_strategy("recms", {}), batch=1, keep_series=False)
+    assert isinstance(batch, Result)
+    assert batch.summary()["fuel_g"] == [float(batch.fuel_g[0])]
+    assert json.loads(batch.to_json(tmp_path / "b.json").read_text())["batch"] == 1

@@ -35,11 +35,18 @@ def test_single_runs_agree(problems, cycle, make, mdt):
         assert fast.summary[key] == ref.summary[key]
 
 
-@pytest.mark.parametrize("make, arrays", [
-    (RECMS, dict(r_chg=(0.3, 1.5, 4.0, 8.0), r_dis=(2.0, 6.0, 9.0, 14.0),
-                 d_ex=(0.1, 0.4, 0.9, 1.4))),
-    (ECMS, dict(s_chg=(0.2, 0.9, 3.0, 7.0), s_dis=(1.0, 5.7, 9.0, 12.0))),
-])
+@pytest.mark.parametrize(
+    "make, arrays",
+    [
+        (
+            RECMS,
+            dict(
+                r_chg=(0.3, 1.5, 4.0, 8.0), r_dis=(2.0, 6.0, 9.0, 14.0), d_ex=(0.1, 0.4, 0.9, 1.4)
+            ),
+        ),
+        (ECMS, dict(s_chg=(0.2, 0.9, 3.0, 7.0), s_dis=(1.0, 5.7, 9.0, 12.0))),
+    ],
+)
 def test_batch_runs_agree(problems, make, arrays):
     pr = problems["udds"]
     ref = simulate(pr, make(**arrays), batch=4, keep_series=False, backend="numpy")

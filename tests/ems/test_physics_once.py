@@ -38,8 +38,9 @@ def _current_compiled(soc, ocv, r_dis, r_chg, p, lim):
 def _ecms_compiled(f, dt, p, soc, tgt, half, s_chg, s_dis, q, starting, pen):
     out = np.empty(f.size)
     for k in range(f.size):
-        out[k] = costs.ecms_cost(f[k], dt, p[k], soc[k], tgt, half, s_chg, s_dis, q,
-                                 starting[k], pen)
+        out[k] = costs.ecms_cost(
+            f[k], dt, p[k], soc[k], tgt, half, s_chg, s_dis, q, starting[k], pen
+        )
     return out
 
 
@@ -72,16 +73,29 @@ def _apu_compiled(index, command, shift, idle, n, fuel, power, crank):
         fu[k], pw[k], st[k] = apu_rules.stage(index[k], f_out[k], fuel, power, crank)
     return f_out, n_out, fu, pw, st
 
+
 RNG = np.random.default_rng(20261215)
 
 
 def _tight_battery() -> Battery:
     """A pack whose limits are all reachable with moderate powers."""
-    return Battery("tight", 20.0, [0.0, 0.5, 1.0], [300.0, 360.0, 400.0], [0.3, 0.2, 0.25],
-                   [0.35, 0.25, 0.3], coulombic_efficiency=0.95, soc_min=0.1, soc_max=0.9,
-                   max_discharge_current_a=250.0, max_charge_current_a=150.0,
-                   max_discharge_power_w=80e3, max_charge_power_w=40e3, v_min=290.0,
-                   v_max=405.0)
+    return Battery(
+        "tight",
+        20.0,
+        [0.0, 0.5, 1.0],
+        [300.0, 360.0, 400.0],
+        [0.3, 0.2, 0.25],
+        [0.35, 0.25, 0.3],
+        coulombic_efficiency=0.95,
+        soc_min=0.1,
+        soc_max=0.9,
+        max_discharge_current_a=250.0,
+        max_charge_current_a=150.0,
+        max_discharge_power_w=80e3,
+        max_charge_power_w=40e3,
+        v_min=290.0,
+        v_max=405.0,
+    )
 
 
 def _samples(n: int = 4000):
@@ -94,9 +108,12 @@ def _samples(n: int = 4000):
 
 def _scalar_current(bat, soc, p):
     lim = bat.kernel_limits()
-    out = [battery_step.current(s, float(bat.ocv(s)), float(bat.r_discharge(s)),
-                                float(bat.r_charge(s)), q, lim)
-           for s, q in zip(soc, p, strict=True)]
+    out = [
+        battery_step.current(
+            s, float(bat.ocv(s)), float(bat.r_discharge(s)), float(bat.r_charge(s)), q, lim
+        )
+        for s, q in zip(soc, p, strict=True)
+    ]
     return np.array([o[0] for o in out]), np.array([o[1] for o in out])
 
 
@@ -109,8 +126,9 @@ def test_battery_current_is_the_kernel_and_covers_the_limits(make):
     np.testing.assert_array_equal(i, i_ref)
     np.testing.assert_array_equal(ok, ok_ref)
     # the compiled form of the same function (what the strategy loop and the DP inline)
-    i_c, ok_c = _current_compiled(soc, bat.ocv(soc), bat.r_discharge(soc), bat.r_charge(soc), p,
-                                  bat.kernel_limits())
+    i_c, ok_c = _current_compiled(
+        soc, bat.ocv(soc), bat.r_discharge(soc), bat.r_charge(soc), p, bat.kernel_limits()
+    )
     np.testing.assert_array_equal(i_c, i)
     np.testing.assert_array_equal(ok_c, ok)
     assert np.all(np.isfinite(i))
@@ -132,8 +150,9 @@ def test_battery_current_is_the_kernel_and_covers_the_limits(make):
                 assert not ok[mask].any(), name
     # the scalar and broadcast forms agree (a DP grid: SOC column x power row)
     i2, ok2 = bat.current(soc[:50, None], p[None, :40])
-    np.testing.assert_array_equal(i2, bat.current(np.repeat(soc[:50, None], 40, 1),
-                                                  np.repeat(p[None, :40], 50, 0))[0])
+    np.testing.assert_array_equal(
+        i2, bat.current(np.repeat(soc[:50, None], 40, 1), np.repeat(p[None, :40], 50, 0))[0]
+    )
     assert i2.shape == ok2.shape == (50, 40)
 
 
@@ -148,11 +167,26 @@ def test_soc_rate_and_step_use_the_kernel():
 
 def _advance_ref(bat, soc, p_apu, demand, dt, soc_min, soc_max):
     lim = bat.kernel_limits()
-    return np.array([battery_step.advance(s, float(bat.ocv(s)), float(bat.r_discharge(s)),
-                                          float(bat.r_charge(s)), pa, d, t, lim,
-                                          bat.coulombic_efficiency, bat.capacity_ah, soc_min,
-                                          soc_max)
-                     for s, pa, d, t in zip(soc, p_apu, demand, dt, strict=True)], dtype=float)
+    return np.array(
+        [
+            battery_step.advance(
+                s,
+                float(bat.ocv(s)),
+                float(bat.r_discharge(s)),
+                float(bat.r_charge(s)),
+                pa,
+                d,
+                t,
+                lim,
+                bat.coulombic_efficiency,
+                bat.capacity_ah,
+                soc_min,
+                soc_max,
+            )
+            for s, pa, d, t in zip(soc, p_apu, demand, dt, strict=True)
+        ],
+        dtype=float,
+    )
 
 
 def test_ems_advance_compiled_and_dp_consumers_agree():
@@ -160,8 +194,13 @@ def test_ems_advance_compiled_and_dp_consumers_agree():
     n = 3000
     soc_min, soc_max = 0.3, 0.6
     # SOCs packed near the window ends so the floor and the ceiling both bind
-    soc = np.concatenate([RNG.uniform(0.29, 0.31, n // 3), RNG.uniform(0.59, 0.61, n // 3),
-                          RNG.uniform(0.2, 0.7, n - 2 * (n // 3))])
+    soc = np.concatenate(
+        [
+            RNG.uniform(0.29, 0.31, n // 3),
+            RNG.uniform(0.59, 0.61, n // 3),
+            RNG.uniform(0.2, 0.7, n - 2 * (n // 3)),
+        ]
+    )
     p_apu = RNG.choice([-2e3, 0.0, 15e3, 30e3], n)
     demand = RNG.uniform(-60e3, 90e3, n)
     dt = RNG.choice([0.1, 1.0, 60.0, 600.0], n)
@@ -170,14 +209,20 @@ def test_ems_advance_compiled_and_dp_consumers_agree():
     for a, b in zip(got, ref.T, strict=True):
         np.testing.assert_array_equal(a, b)
     soc_next, _, ok, spill = got
-    assert (spill > 0).sum() > 10 and ok[spill > 0].any()          # regeneration spilled
-    assert ((soc_next < soc_min) & ~ok).sum() > 10                 # the floor binds
-    assert (~ok & (spill > 0) & (p_apu > 0)).sum() > 0             # no engine charge above
+    assert (spill > 0).sum() > 10 and ok[spill > 0].any()  # regeneration spilled
+    assert ((soc_next < soc_min) & ~ok).sum() > 10  # the floor binds
+    assert (~ok & (spill > 0) & (p_apu > 0)).sum() > 0  # no engine charge above
     # the compiled strategy loop's step (tables read by its own interpolation)
     b_soc, b_ocv, b_rdis, b_rchg, lim, eta_c, cap = _fast_loop.battery_arrays(bat)
-    fast = np.array([_fast_loop._advance(s, pa, d, t, b_soc, b_ocv, b_rdis, b_rchg, lim, eta_c,
-                                         cap, soc_min, soc_max)
-                     for s, pa, d, t in zip(soc, p_apu, demand, dt, strict=True)], dtype=float)
+    fast = np.array(
+        [
+            _fast_loop._advance(
+                s, pa, d, t, b_soc, b_ocv, b_rdis, b_rchg, lim, eta_c, cap, soc_min, soc_max
+            )
+            for s, pa, d, t in zip(soc, p_apu, demand, dt, strict=True)
+        ],
+        dtype=float,
+    )
     np.testing.assert_allclose(fast[:, 0], ref[:, 0], rtol=1e-12, atol=0)
     np.testing.assert_array_equal(fast[:, 1], ref[:, 1])
     np.testing.assert_array_equal(fast[:, 2].astype(bool), ref[:, 2].astype(bool))
@@ -186,15 +231,16 @@ def test_ems_advance_compiled_and_dp_consumers_agree():
     powers = np.array([-2e3, 0.0, 15e3, 30e3])
     tables = (bat.ocv(grid), bat.r_discharge(grid), bat.r_charge(grid))
     for d, t in ((5e3, 1.0), (-60e3, 1.0), (85e3, 30.0), (-30e3, 60.0)):
-        sn_grid, ok_grid = _fast_loop.advance_grid(grid, *tables, powers, d, t, lim, eta_c,
-                                                   cap, soc_min, soc_max)
-        sn_np, _, ok_np, _ = bat.advance(grid[:, None], powers[None, :], d, t, soc_min,
-                                         soc_max)
+        sn_grid, ok_grid = _fast_loop.advance_grid(
+            grid, *tables, powers, d, t, lim, eta_c, cap, soc_min, soc_max
+        )
+        sn_np, _, ok_np, _ = bat.advance(grid[:, None], powers[None, :], d, t, soc_min, soc_max)
         np.testing.assert_array_equal(sn_grid, sn_np)
         np.testing.assert_array_equal(ok_grid, ok_np)
         which = np.array([[0, 1, 2], [1, 2, 3]], dtype=np.int64)
-        tr = _fast_loop.advance_transitions(grid, *tables, powers, which, d, t, lim, eta_c,
-                                            cap, soc_min, soc_max)
+        tr = _fast_loop.advance_transitions(
+            grid, *tables, powers, which, d, t, lim, eta_c, cap, soc_min, soc_max
+        )
         expect = np.where(ok_np, sn_np, np.nan).T[which]
         np.testing.assert_array_equal(tr, expect)
 
@@ -212,17 +258,26 @@ def test_problem_spill_and_backward_soc_use_the_step(bevx_udds):
     p_apu = pr.apu.power_w[None, :]
     soc_next, p_batt, ok, spilled = pr.advance(k, soc, p_apu)
     s, pa = np.broadcast_arrays(soc, p_apu)
-    ref = _advance_ref(bat, s.ravel(), pa.ravel(), np.full(s.size, pr.demand_w[k]),
-                       np.full(s.size, pr.dt_s[k]), pr.soc_min, pr.soc_max)
+    ref = _advance_ref(
+        bat,
+        s.ravel(),
+        pa.ravel(),
+        np.full(s.size, pr.demand_w[k]),
+        np.full(s.size, pr.dt_s[k]),
+        pr.soc_min,
+        pr.soc_max,
+    )
     np.testing.assert_array_equal(soc_next.ravel(), ref[:, 0])
     np.testing.assert_array_equal(ok.ravel(), ref[:, 2].astype(bool))
     np.testing.assert_array_equal(spilled.ravel(), ref[:, 3] * pr.battery_energy_per_soc_j)
     # the spill of a run: one replayed step per sample
     res = simulate(pr, PlannedStrategy("off", np.zeros(pr.n_steps + 1, dtype=np.intp)))
-    steps = _advance_ref(bat, res.soc[:-1], res.apu_power_w, pr.demand_w, pr.dt_s, pr.soc_min,
-                         pr.soc_max)
+    steps = _advance_ref(
+        bat, res.soc[:-1], res.apu_power_w, pr.demand_w, pr.dt_s, pr.soc_min, pr.soc_max
+    )
     assert spilled_regen_j(pr, res) == pytest.approx(
-        float(np.sum(steps[:, 3] * pr.battery_energy_per_soc_j)), rel=1e-12, abs=1e-9)
+        float(np.sum(steps[:, 3] * pr.battery_energy_per_soc_j)), rel=1e-12, abs=1e-9
+    )
     np.testing.assert_allclose(res.soc[1:], steps[:, 0], rtol=0, atol=1e-12)
     # backward simulation: its SOC passes (fixed point over the whole run) replayed with the
     # kernel give its current and SOC exactly
@@ -234,8 +289,9 @@ def test_problem_spill_and_backward_soc_use_the_step(bevx_udds):
     soc_start = np.full(p.shape, 0.5)
     for _ in range(_SOC_PASSES):
         i_ref, _ = _scalar_current(bat, soc_start, p)
-        rate = np.array([battery_step.soc_rate(x, bat.coulombic_efficiency, bat.capacity_ah)
-                         for x in i_ref])
+        rate = np.array(
+            [battery_step.soc_rate(x, bat.coulombic_efficiency, bat.capacity_ah) for x in i_ref]
+        )
         soc_ref = 0.5 + np.cumsum(rate * dt0)
         soc_start = np.concatenate(([0.5], soc_ref[:-1]))
     np.testing.assert_array_equal(bw["battery_current_a"], i_ref)
@@ -247,9 +303,19 @@ def test_recharge_energy_is_the_step_at_charging_power():
     bat = v.battery
     s = np.linspace(0.2, 0.9, 401)
     p_dc = v.charge_power_w * v.charger_eff
-    i = np.array([battery_step.current(x, float(bat.ocv(x)), float(bat.r_discharge(x)),
-                                       float(bat.r_charge(x)), -p_dc, bat.kernel_limits())[0]
-                  for x in s])
+    i = np.array(
+        [
+            battery_step.current(
+                x,
+                float(bat.ocv(x)),
+                float(bat.r_discharge(x)),
+                float(bat.r_charge(x)),
+                -p_dc,
+                bat.kernel_limits(),
+            )[0]
+            for x in s
+        ]
+    )
     assert np.all(i < 0)
     v_term = bat.ocv(s) - bat.r_charge(s) * i
     wh = bat.capacity_ah * np.trapezoid(v_term, s) / bat.coulombic_efficiency
@@ -270,8 +336,9 @@ def test_apu_rules_one_implementation(bevx_udds):
     fuel, power, start = apu.stage(index, follow)
     assert np.all(fuel[start] == 0) and np.all(power[start] == -apu.crank_power_w)
     assert start.any() and (~start).any()
-    compiled = _apu_compiled(index, command, shift, idle, n, apu.fuel_g_per_s, apu.power_w,
-                             float(apu.crank_power_w))
+    compiled = _apu_compiled(
+        index, command, shift, idle, n, apu.fuel_g_per_s, apu.power_w, float(apu.crank_power_w)
+    )
     for a, b in zip(compiled, (follow, nxt, fuel, power, start), strict=True):
         np.testing.assert_array_equal(a, b)
     shifts = np.array([-2, -1, 0, 1, 2])
@@ -281,8 +348,7 @@ def test_apu_rules_one_implementation(bevx_udds):
     assert np.all(cand[:, -1] == 0)
     running = index > 0
     expect = np.clip(index[:, None] + shifts, 0, n - 1)
-    np.testing.assert_array_equal(cand[running, :-1],
-                                  np.where(expect < idle, 0, expect)[running])
+    np.testing.assert_array_equal(cand[running, :-1], np.where(expect < idle, 0, expect)[running])
 
 
 def test_strategy_costs_numpy_and_compiled_are_one_function():
@@ -291,18 +357,27 @@ def test_strategy_costs_numpy_and_compiled_are_one_function():
     p_batt = RNG.uniform(-40e3, 40e3, (nb, nc))
     soc = RNG.uniform(0.05, 0.065, (nb, 1))
     starting = RNG.random((nb, nc)) < 0.5
-    np_cost = costs.ecms_cost(fuel, 1.0, p_batt, soc, 0.06, 0.0075, 0.9, 5.5, 43e3, starting,
-                              1e3)
+    np_cost = costs.ecms_cost(fuel, 1.0, p_batt, soc, 0.06, 0.0075, 0.9, 5.5, 43e3, starting, 1e3)
     flat = np.broadcast_to(soc, (nb, nc)).ravel()
-    c_cost = _ecms_compiled(fuel.ravel(), 1.0, p_batt.ravel(), flat, 0.06, 0.0075, 0.9, 5.5,
-                            43e3, starting.ravel(), 1e3)
+    c_cost = _ecms_compiled(
+        fuel.ravel(), 1.0, p_batt.ravel(), flat, 0.06, 0.0075, 0.9, 5.5, 43e3, starting.ravel(), 1e3
+    )
     np.testing.assert_array_equal(np_cost.ravel(), c_cost)
-    assert (np_cost > 900).any()                                   # the start penalty applies
+    assert (np_cost > 900).any()  # the start penalty applies
     soc_next = RNG.uniform(0.05, 0.065, (nb, nc))
     regen = RNG.uniform(0, 2e-4, (nb, 1))
     np_cost = costs.recms_cost(fuel, 1.0, soc_next, regen, 0.06, 1e8, 1.6, 5.0, 43e3)
-    c_cost = _recms_compiled(fuel.ravel(), 1.0, soc_next.ravel(),
-                             np.broadcast_to(regen, (nb, nc)).ravel(), 0.06, 1e8, 1.6, 5.0, 43e3)
+    c_cost = _recms_compiled(
+        fuel.ravel(),
+        1.0,
+        soc_next.ravel(),
+        np.broadcast_to(regen, (nb, nc)).ravel(),
+        0.06,
+        1e8,
+        1.6,
+        5.0,
+        43e3,
+    )
     np.testing.assert_array_equal(np_cost.ravel(), c_cost)
     on0 = RNG.random(nb) < 0.5
     cand = RNG.integers(0, 10, nb)
@@ -313,3 +388,87 @@ def test_strategy_costs_numpy_and_compiled_are_one_function():
     np.testing.assert_array_equal(on, state_c)
     np.testing.assert_array_equal(dist, dist_c)
     assert on.any() and (~on).any()
+
+
+def _plant_path(pr, res) -> np.ndarray:
+    """The run's engine-speed indices, after checking every step is the plant's step."""
+    idx = np.rint(res.speed_rpm / 500.0).astype(np.intp)
+    for k in range(pr.n_steps):
+        out = pr.step(k, res.soc[k], idx[k], idx[k + 1])
+        assert out.soc_next == res.soc[k + 1] and out.fuel_g == res.fuel_g[k]
+        assert out.apu_power_w == res.apu_power_w[k]
+        assert out.battery_power_w == res.battery_power_w[k]
+    return idx
+
+
+def test_every_consumer_takes_the_plants_steps(bevx_udds):
+    """One R-ECMS run on UDDS, replayed by every consumer of the plant: the numpy loop, the
+    compiled loop, the DP plan replay (both loops) and the DP's stage model, the tuning batch
+    evaluation, and the backward simulation that gives the demand — identical numbers."""
+    from ems.dp.strategy import build_dp, dp_shifts
+    from ems.strategies.recms import RECMS
+    from ems.tuning.nsga import evaluate_population
+
+    pr = bevx_udds
+    ref = simulate(pr, RECMS(), backend="numpy")
+    idx = _plant_path(pr, ref)
+    assert ref.summary["engine_starts"] > 5
+    series = ("soc", "speed_rpm", "fuel_g", "apu_power_w", "battery_power_w")
+    # the compiled loop (PlantArrays) takes the very same steps
+    fast = simulate(pr, RECMS(), backend="numba")
+    for name in series:
+        np.testing.assert_array_equal(getattr(fast, name), getattr(ref, name), err_msg=name)
+    # the DP's plan replay: both loops, each step the plant's (the replay moves around its own
+    # command, so it may lag a strategy's path by a step after a start)
+    replays = [simulate(pr, PlannedStrategy("dp", idx), backend=b) for b in ("numpy", "numba")]
+    for name in series:
+        np.testing.assert_array_equal(
+            getattr(replays[1], name), getattr(replays[0], name), err_msg=name
+        )
+    replayed = _plant_path(pr, replays[0])
+    assert np.mean(replayed == idx) > 0.9
+    # the DP's stage model from states on the path (the compiled one-state forward pass)
+    dp = build_dp(pr, soc_points=50)
+    shifts = dp_shifts(pr)
+    u = (shifts.reshape(-1, 1, 1),)
+    for k in range(0, pr.n_steps, 37):
+        x = (
+            np.full((shifts.size, 1, 1), ref.soc[k]),
+            np.full((shifts.size, 1, 1), pr.speed_grid_rpm[idx[k]]),
+        )
+        (soc_next, speed_next), fuel, infeasible = dp.model(x, u, k)
+        nxt = pr.apu.next_index(np.full(shifts.size, idx[k]), shifts.astype(np.intp))
+        out = pr.step(k, ref.soc[k], idx[k], nxt)
+        np.testing.assert_array_equal(soc_next.ravel(), out.soc_next)
+        np.testing.assert_array_equal(fuel.ravel(), out.fuel_g)
+        np.testing.assert_array_equal(~infeasible.ravel(), out.feasible)
+        np.testing.assert_array_equal(speed_next.ravel(), pr.speed_grid_rpm[nxt])
+    # the tuning batch (two identical members)
+    thesis = [RECMS().r_chg[0], RECMS().r_dis[0], RECMS().d_ex[0]]
+    batch = evaluate_population(pr, "recms", np.array([thesis, thesis]))
+    # (the batch accumulates the fuel step by step; the summary sums the series pairwise)
+    assert list(batch["fuel_g"]) == [float(np.cumsum(ref.fuel_g)[-1])] * 2
+    assert batch["fuel_g"][0] == pytest.approx(ref.summary["fuel_g"], rel=1e-14)
+    assert list(batch["soc_deviation_pct"]) == [ref.summary["soc_deviation_pct"]] * 2
+    # the demand is the backward simulation's (battery-side issues are the plant's)
+    bw = backward(
+        pr.vehicle.with_params(aux_w=0.0), pr.cycle, soc_initial=pr.soc_initial, strict=False
+    )
+    np.testing.assert_array_equal(pr.demand_w, bw["motor_elec_power_w"][1:] + 300.0)
+
+
+def test_loop_option_stop_through_idle_same_in_both_loops(bevx):
+    """The DP's on/off rule as a plant option: both loops take the same steps with it."""
+    from drivelines.sim import PlantOptions
+    from ems.strategies.ecms import ECMS
+
+    pr = EnergyProblem(bevx, "udds", options=PlantOptions(stop_from_any_speed=False))
+    a = simulate(pr, ECMS(), backend="numpy")
+    b = simulate(pr, ECMS(), backend="numba")
+    for name in ("soc", "speed_rpm", "fuel_g"):
+        np.testing.assert_array_equal(a.soc, b.soc, err_msg=name)
+    # the engine never stops from above idle in one step
+    idx = np.rint(a.speed_rpm / 500.0).astype(int)
+    idle = pr.apu.idle_index
+    stops = np.flatnonzero((idx[:-1] > 0) & (idx[1:] == 0))
+    assert stops.size > 0 and np.all(idx[stops] <= idle + 2)
