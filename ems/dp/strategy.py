@@ -57,6 +57,8 @@ def dp_shifts(problem: EnergyProblem, options: PlantOptions | None = None) -> np
     return shifts.astype(float)
 
 
+# long: the stage model is a closure over the transition tables built here (the solver calls
+# it once per stage); split apart, the tables would travel through a dozen arguments
 def build_dp(
     problem: EnergyProblem,
     soc_points: int = THESIS_SOC_POINTS,

@@ -146,6 +146,7 @@ if AVAILABLE:
 
     # The plant's fields are unpacked into locals once: reading them through small inlined
     # helpers taking the whole structure made this loop ~25 % slower.
+    # long: one numba loop over the cycle; with the fields unpacked one per line it exceeds 100
     @njit(cache=True, parallel=True)
     def run(kind, params, regen, pl, mdt, best, keep):
         """Advance every batch member over the cycle on the plant ``pl`` (:class:`PlantArrays`).

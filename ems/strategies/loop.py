@@ -213,15 +213,8 @@ def simulate(
     )
     stop_any = opts.stop_from_any_speed
     strategy.reset(problem, batch)
-    if backend not in ("auto", "numpy", "numba"):
-        raise ParameterError(f"backend must be auto, numpy or numba, got {backend!r}")
-    if backend != "numpy" and hasattr(strategy, "fast_spec"):
-        from ems.strategies import _fast_loop
-
-        if _fast_loop.AVAILABLE:
-            return _simulate_fast(problem, strategy, batch, mdt_s, shifts, keep_series, t0)
-        if backend == "numba":
-            raise ParameterError("backend 'numba' needs numba (the 'ems' extra)")
+    if _use_compiled(strategy, backend):
+        return _simulate_fast(problem, strategy, batch, mdt_s, shifts, keep_series, t0)
     soc = np.full(batch, problem.soc_initial)
     index = np.zeros(batch, dtype=np.intp)
     since_switch = np.full(batch, np.inf)
@@ -243,20 +236,7 @@ def simulate(
     command = np.zeros(batch, dtype=np.intp)
     for k in steps:
         cand = apu.command_candidates(command[:, None], shifts[None, :], stop_any)  # (B, C)
-        # the strategies' view: each command at its steady running point
-        pred = problem.step(k, soc[:, None], cand, cand)
-        ok = pred.feasible
-        if mdt_s > 0:
-            locked = (since_switch < mdt_s)[:, None] & ((cand > 0) != (index > 0)[:, None])
-            ok_dwell = ok & ~locked
-            # the dwell rule yields to the SOC floor: released when it leaves nothing feasible
-            ok = np.where(ok_dwell.any(axis=1)[:, None], ok_dwell, ok)
-        starting = (index == 0)[:, None] & (cand > 0)
-        col = strategy.choose(k, soc, index, cand, pred, ok, starting)
-        none_ok = ~ok[rows, col]
-        if none_ok.any():  # nothing feasible: take the command that charges most
-            col = np.where(none_ok, np.argmax(pred.soc_next, axis=1), col)
-        command = cand[rows, col]
+        command = _choose(problem, strategy, k, soc, index, cand, since_switch, mdt_s, rows)
         # the plant: start (rest -> idle in one step) and stop rules, actual energy
         nxt = apu.follow(index, command)
         out = problem.step(k, soc, index, nxt)
@@ -278,7 +258,50 @@ def simulate(
         return BatchResult(fuel_total, soc, dev, starts, violations, runtime)
     if batch != 1:
         raise ParameterError("keep_series needs batch == 1")
-    t = np.concatenate(([0.0], np.cumsum(dt)))
+    series = (soc_s, idx_s, fuel_s, papu_s, pbat_s)
+    return _series_result(
+        problem, strategy, series, int(starts[0]), int(violations[0]), runtime, mdt_s
+    )
+
+
+def _use_compiled(strategy, backend: str) -> bool:
+    """Whether the run takes the compiled loop (:mod:`ems.strategies._fast_loop`)."""
+    if backend not in ("auto", "numpy", "numba"):
+        raise ParameterError(f"backend must be auto, numpy or numba, got {backend!r}")
+    if backend == "numpy" or not hasattr(strategy, "fast_spec"):
+        return False
+    from ems.strategies import _fast_loop
+
+    if _fast_loop.AVAILABLE:
+        return True
+    if backend == "numba":
+        raise ParameterError("backend 'numba' needs numba (the 'ems' extra)")
+    return False
+
+
+def _choose(problem, strategy, k, soc, index, cand, since_switch, mdt_s, rows) -> np.ndarray:
+    """The strategy's command per batch member among the candidates ``cand`` (B, C) at step
+    ``k``: feasible ones only, the dwell rule applied, the most charging one when none is."""
+    # the strategies' view: each command at its steady running point
+    pred = problem.step(k, soc[:, None], cand, cand)
+    ok = pred.feasible
+    if mdt_s > 0:
+        locked = (since_switch < mdt_s)[:, None] & ((cand > 0) != (index > 0)[:, None])
+        ok_dwell = ok & ~locked
+        # the dwell rule yields to the SOC floor: released when it leaves nothing feasible
+        ok = np.where(ok_dwell.any(axis=1)[:, None], ok_dwell, ok)
+    starting = (index == 0)[:, None] & (cand > 0)
+    col = strategy.choose(k, soc, index, cand, pred, ok, starting)
+    none_ok = ~ok[rows, col]
+    if none_ok.any():  # nothing feasible: take the command that charges most
+        col = np.where(none_ok, np.argmax(pred.soc_next, axis=1), col)
+    return cand[rows, col]
+
+
+def _series_result(problem, strategy, series, starts, violations, runtime, mdt_s) -> EmsResult:
+    """The :class:`EmsResult` of a single run from its recorded series."""
+    soc_s, idx_s, fuel_s, papu_s, pbat_s = series
+    t = np.concatenate(([0.0], np.cumsum(problem.dt_s)))
     res = EmsResult(
         strategy.name,
         problem.cycle.name,
@@ -290,7 +313,7 @@ def simulate(
         pbat_s,
         problem.apu.engine_torque_nm[idx_s],
     )
-    res.summary = summarize(problem, res, int(starts[0]), int(violations[0]), runtime, mdt_s)
+    res.summary = summarize(problem, res, starts, violations, runtime, mdt_s)
     return res
 
 
