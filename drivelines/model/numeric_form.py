@@ -170,6 +170,11 @@ class NumericForm:
         try:
             with np.errstate(divide="raise", invalid="raise"):
                 arrays = self.function()(*(values[k] for k in self.parameter_names))
+        except OverflowError:
+            raise ParameterError(
+                f"model '{self.name}': these parameters overflow the matrices (a value beyond "
+                "the float range, about 1e308, in a product of ratios and inertias)"
+            ) from None
         except (ZeroDivisionError, FloatingPointError):
             raise ParameterError(
                 f"model '{self.name}': these parameters leave a degree of "

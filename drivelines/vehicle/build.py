@@ -213,6 +213,9 @@ def build_vehicle(spec: VehicleSpec, values: Mapping[str, float], overridden: fr
     p = dict(spec.defaults)
     p.update({k: v for k, v in values.items() if k in spec.defaults})
     checks = spec.checks
+    for name in values:  # every override, also those read only later (by the plant, say)
+        if name in checks and name in p:
+            _p(p, checks, name)
     driveline = dict(spec.driveline_defaults)
     driveline.update({k: v for k, v in values.items() if k in model.parameters})
     _p(p, checks, "curb_kg"), _p(p, checks, "load_kg")  # checked even when m is given

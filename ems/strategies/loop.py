@@ -26,6 +26,7 @@ Shared rules applied by the loop, not by the strategies:
 from __future__ import annotations
 
 import json
+import math
 import os
 import time
 from dataclasses import dataclass, field
@@ -204,6 +205,10 @@ def simulate(
     """
     t0 = time.perf_counter()
     problem.require_apu(f"strategy '{getattr(strategy, 'name', strategy)}'")
+    if not (isinstance(mdt_s, (int, float, np.number)) and math.isfinite(mdt_s) and mdt_s >= 0):
+        raise ParameterError(
+            f"mdt_s (minimum engine dwell time) must be a number >= 0 s, got {mdt_s!r}"
+        )
     n = problem.n_steps
     opts = problem.options
     shifts = candidate_shifts(

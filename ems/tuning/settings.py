@@ -113,6 +113,8 @@ class TuneSettings:
         norm(self, "gens", _int_at_least("gens", self.gens, 1))
         if isinstance(self.seed, bool) or not isinstance(self.seed, (int, np.integer)):
             raise ParameterError(f"seed must be an integer, got {self.seed!r}")
+        if self.seed < 0:
+            raise ParameterError(f"seed must be an integer >= 0, got {self.seed}")
         norm(self, "seed", int(self.seed))
         tol = self.soc_tol_pct
         if not (isinstance(tol, (int, float)) and math.isfinite(tol) and tol > 0):
