@@ -204,11 +204,7 @@ def simulate(
     EmsResult or BatchResult
     """
     t0 = time.perf_counter()
-    problem.require_apu(f"strategy '{getattr(strategy, 'name', strategy)}'")
-    if not (isinstance(mdt_s, (int, float, np.number)) and math.isfinite(mdt_s) and mdt_s >= 0):
-        raise ParameterError(
-            f"mdt_s (minimum engine dwell time) must be a number >= 0 s, got {mdt_s!r}"
-        )
+    _check_run(problem, strategy, mdt_s)
     n = problem.n_steps
     opts = problem.options
     shifts = candidate_shifts(
@@ -267,6 +263,15 @@ def simulate(
     return _series_result(
         problem, strategy, series, int(starts[0]), int(violations[0]), runtime, mdt_s
     )
+
+
+def _check_run(problem: Plant, strategy, mdt_s: float) -> None:
+    """A run needs an engine to manage and a finite, non-negative dwell time."""
+    problem.require_apu(f"strategy '{getattr(strategy, 'name', strategy)}'")
+    if not (isinstance(mdt_s, (int, float, np.number)) and math.isfinite(mdt_s) and mdt_s >= 0):
+        raise ParameterError(
+            f"mdt_s (minimum engine dwell time) must be a number >= 0 s, got {mdt_s!r}"
+        )
 
 
 def _use_compiled(strategy, backend: str) -> bool:
