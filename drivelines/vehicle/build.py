@@ -133,14 +133,13 @@ def read_efficiency_csv(path: Path, file: str, key: str):
     return speed, torque, table
 
 
-def _traction_inputs(model) -> dict[str, str]:
+def _traction_inputs(model, input_matrix) -> dict[str, str]:
     """Mover input -> block for the movers whose input moves the wheel speed state."""
     out = {}
     wheel_state = f"w_{model.wheel}"
     j = model.states.index(wheel_state) if wheel_state in model.states else None
-    # numeric at the defaults (positive ratios: a structural zero is the only zero), so a
+    # ``input_matrix`` is numeric (positive ratios: a structural zero is the only zero), so a
     # model read from the compile cache needs no SymPy
-    input_matrix = model.numeric().input_matrix
     for k, name in enumerate(model.inputs):
         if not name.startswith("U_"):
             raise TopologyError(f"driveline '{model.name}': input '{name}' is not named U_<block>")
@@ -149,7 +148,7 @@ def _traction_inputs(model) -> dict[str, str]:
     return out
 
 
-def _check_roles(spec: VehicleSpec, model, topology) -> dict[str, str]:
+def _check_roles(spec: VehicleSpec, model, topology, input_matrix) -> dict[str, str]:
     """The declared roles against the topology; returns the traction input -> block map."""
     from drivelines.model.blocks import Mover
 
@@ -168,7 +167,7 @@ def _check_roles(spec: VehicleSpec, model, topology) -> dict[str, str]:
                 f"'{block}' needs a role (traction, apu_engine or "
                 f"apu_generator)"
             )
-    traction = _traction_inputs(model)
+    traction = _traction_inputs(model, input_matrix)
     driving = set(traction.values())
     for block, mover in spec.movers.items():
         role = mover["role"]
@@ -223,7 +222,7 @@ def build_vehicle(spec: VehicleSpec, values: Mapping[str, float], overridden: fr
         driveline["m"] = derived_mass_kg(p)
     # from here on the mass exists once: the driveline's m at this parameter set (nm)
     nm = model.numeric(driveline)
-    blocks = _check_roles(spec, model, topology)
+    blocks = _check_roles(spec, model, topology, nm.input_matrix)
 
     kinds = {c["kind"]: name for name, c in spec.components.items()}
     motors = {
