@@ -35,6 +35,12 @@ def check_parameter(name: str, value: object) -> float:
     return x
 
 
+_SINGULAR = (
+    "leave a degree of freedom without inertia (the reduced inertia matrix is singular); "
+    "give its blocks an inertia J > 0"
+)
+
+
 @dataclass(frozen=True)
 class NumericModel:
     """The model evaluated at one parameter set (numpy arrays, SI units).
@@ -159,6 +165,34 @@ class NumericForm:
             object.__setattr__(self, "_function", namespace["_lambdifygenerated"])
         return self._function
 
+    def _arrays(self, values: dict[str, float]) -> tuple[Any, str | None]:
+        """The generated arrays at ``values``, or ``(None, what went wrong)``."""
+        try:
+            with np.errstate(divide="raise", invalid="raise", over="raise"):
+                arrays = self.function()(*(values[k] for k in self.parameter_names))
+        except (OverflowError, FloatingPointError) as exc:
+            if isinstance(exc, OverflowError) or "overflow" in str(exc):
+                return None, (
+                    "overflow the matrices (a value beyond the float range, about 1e308, "
+                    "in a product of ratios and inertias)"
+                )
+            return None, _SINGULAR
+        except ZeroDivisionError:
+            return None, _SINGULAR
+        if not all(np.all(np.isfinite(np.asarray(a, dtype=float))) for a in arrays):
+            return None, "give non-finite matrices (a degree of freedom without inertia?)"
+        return arrays, None
+
+    def _culprits(self, values: dict[str, float]) -> list[str]:
+        """The parameters that, each set alone to 1, make the matrices computable again."""
+        found = []
+        for name in self.parameter_names:
+            if values[name] == 1.0:
+                continue
+            if self._arrays({**values, name: 1.0})[1] is None:
+                found.append(f"{name}={values[name]:g}")
+        return found
+
     def evaluate(self, values: dict[str, float]) -> NumericModel:
         """The model at ``values`` (every parameter, already checked) as numpy arrays.
 
@@ -167,25 +201,11 @@ class NumericForm:
         ParameterError
             The parameters leave a degree of freedom without inertia (singular inertia).
         """
-        try:
-            with np.errstate(divide="raise", invalid="raise"):
-                arrays = self.function()(*(values[k] for k in self.parameter_names))
-        except OverflowError:
-            raise ParameterError(
-                f"model '{self.name}': these parameters overflow the matrices (a value beyond "
-                "the float range, about 1e308, in a product of ratios and inertias)"
-            ) from None
-        except (ZeroDivisionError, FloatingPointError):
-            raise ParameterError(
-                f"model '{self.name}': these parameters leave a degree of "
-                "freedom without inertia (the reduced inertia matrix is "
-                "singular); give its blocks an inertia J > 0"
-            ) from None
-        if not all(np.all(np.isfinite(np.asarray(a, dtype=float))) for a in arrays):
-            raise ParameterError(
-                f"model '{self.name}': these parameters give non-finite "
-                "matrices (a degree of freedom without inertia?)"
-            )
+        arrays, problem = self._arrays(values)
+        if problem is not None:
+            culprits = self._culprits(values)
+            named = f" ({', '.join(culprits)})" if culprits else ""
+            raise ParameterError(f"model '{self.name}': these parameters{named} {problem}")
         mats = [
             np.array(a, dtype=float).reshape(s)
             for a, s in zip(arrays[:9], self.shapes, strict=True)

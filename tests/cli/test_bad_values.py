@@ -50,5 +50,6 @@ def test_overflowing_parameter_is_a_parameter_error(capsys):
     )
     assert code == 2 and out == ""
     assert "overflow" in err and "Traceback" not in err
-    with pytest.raises(ParameterError, match="overflow"):
+    assert "i_fd=1e+300" in err  # the message names the parameter that overflows
+    with pytest.raises(ParameterError, match=r"\(i_fd=1e\+300\) overflow"):
         templates.get("bev").compile().numeric({"i_fd": 1e300})
