@@ -166,7 +166,8 @@ def _cmd_templates(args) -> int:
 def _cmd_cycles(args) -> int:
     from drivelines.cycles.cycles import cycles_summary
 
-    rows = cycles_summary(args.cycle_dir)
+    bad: list = []  # a malformed user file: its own stderr line, the others still listed
+    rows = cycles_summary(args.cycle_dir, errors=bad)
     if args.json:
         print(json.dumps(rows, indent=2))
     else:
@@ -175,7 +176,9 @@ def _cmd_cycles(args) -> int:
                 f"{r['name']:8s} {r['duration_s']:7.0f} s  {r['distance_mi']:6.2f} mi  "
                 f"max {r['max_speed_mph']:5.1f} mph  {r['stops']:3d} stops"
             )
-    return 0
+    for exc in bad:
+        print(f"drivelines: error: {exc}", file=sys.stderr)
+    return 2 if bad else 0
 
 
 def _cmd_perf(args) -> int:

@@ -125,6 +125,7 @@ def parse_cycle_csv(
             continue
         n = reader.line_num
         if len(row) < need:
+            _check_delimiter(row, n, where)
             raise InputFileError(
                 f"{where}: row {n} has {len(row)} cells, expected at least {need} "
                 f"(header at row {header_row}: {found})"
@@ -177,6 +178,8 @@ def _header(
         break
     if header is None:
         raise InputFileError(f"{where}: empty file, expected a header row and data rows")
+    if len(header) == 1:
+        _check_delimiter(header, header_row, where, spaces=True)
 
     lower = [h.lower() for h in header]
     found = ", ".join(f"'{h}'" for h in header)
@@ -200,8 +203,9 @@ def _header(
     if header_unit is None:
         if unit is None:
             raise InputFileError(
-                f"{where}: column '{v_name}' does not state its unit; pass units='mps', "
-                f"'kph' or 'mph', or name the column speed_mps, speed_kph or speed_mph"
+                f"{where}: column '{v_name}' does not state its unit; name the column "
+                f"speed_mps, speed_kph or speed_mph (in Python also load_cycle(..., "
+                f"units='mps'|'kph'|'mph'))"
             )
         header_unit = unit
     elif unit is not None and unit != header_unit:
@@ -212,6 +216,23 @@ def _header(
     factor = _UNIT_FACTOR[header_unit]
     label = _UNIT_LABEL[header_unit]
     return t_col, v_col, g_col, header, header_row, factor, label
+
+
+_DELIMITERS = ((";", "';'"), ("\t", "tabs"), ("|", "'|'"))
+
+
+def _check_delimiter(cells: list[str], n: int, where: str, spaces: bool = False) -> None:
+    """A row whose cells are joined by another separator than the comma: say so (only commas
+    are read, so that a decimal comma such as ``1,5`` is never taken for two cells)."""
+    text = ",".join(cells).strip()
+    found = [name for sep, name in _DELIMITERS if sep in text]
+    if not found and spaces and len(text.split()) > 1:
+        found = ["spaces"]
+    if found:
+        raise InputFileError(
+            f"{where}: row {n} is separated by {found[0]}, not commas ({text[:40]!r}); "
+            f"save the file as comma-separated CSV with '.' as the decimal point"
+        )
 
 
 def _pick_column(
@@ -238,6 +259,7 @@ def _cell(row: list[str], col: int, name: str, n: int, where: str) -> float:
     try:
         return float(cell)
     except ValueError:
+        _check_delimiter(row, n, where)
         raise InputFileError(
             f"{where}: row {n}, column '{name}': not a number, got {cell!r}"
         ) from None

@@ -119,7 +119,10 @@ def load_cycle(
     if dirs:
         searched = "in " + ", ".join(f"'{d}'" for d in dirs)
     else:
-        searched = f"(no user directory: pass cycle_dir= or set ${CYCLE_DIR_ENV})"
+        searched = (
+            f"(no user directory: give --cycle-dir DIR, cycle_dir= in Python, or set "
+            f"${CYCLE_DIR_ENV})"
+        )
     raise InputFileError(
         f"cycle '{name_or_path}': unknown cycle name, neither bundled nor <name>.csv "
         f"{searched} ({suggest(key, _names_to_suggest(key, cycle_dir))})"
@@ -150,7 +153,9 @@ def available_cycles(cycle_dir: str | os.PathLike | None = None) -> list[str]:
     return sorted(names)
 
 
-def cycles_summary(cycle_dir: str | os.PathLike | None = None) -> list[dict]:
+def cycles_summary(
+    cycle_dir: str | os.PathLike | None = None, *, errors: list[InputFileError] | None = None
+) -> list[dict]:
     """One summary dict per available cycle, bundled ones first (:data:`BUNDLED_CYCLES`).
 
     Cycles from user directories (``cycle_dir``, ``DRIVELINES_CYCLE_DIR``) follow, sorted by
@@ -160,6 +165,9 @@ def cycles_summary(cycle_dir: str | os.PathLike | None = None) -> list[dict]:
     ----------
     cycle_dir : str or path-like, optional
         User directory to include.
+    errors : list, optional
+        When given, a malformed user file does not stop the listing: its
+        :class:`~drivelines.errors.InputFileError` is appended here and the file left out.
 
     Returns
     -------
@@ -170,13 +178,19 @@ def cycles_summary(cycle_dir: str | os.PathLike | None = None) -> list[dict]:
     Raises
     ------
     InputFileError
-        If ``cycle_dir`` is not a directory or a user file is malformed.
+        If ``cycle_dir`` is not a directory, or a user file is malformed and ``errors`` is None.
     """
     names = list(BUNDLED_CYCLES)
     names += [n for n in available_cycles(cycle_dir) if n not in BUNDLED_CYCLES]
     out = []
     for name in names:
-        cyc = load_cycle(name, cycle_dir)
+        try:
+            cyc = load_cycle(name, cycle_dir)
+        except InputFileError as exc:
+            if errors is None:
+                raise
+            errors.append(exc)
+            continue
         out.append(
             {
                 "name": name,
