@@ -10,7 +10,7 @@ import json
 import sys
 from collections.abc import Sequence
 
-from drivelines.cli_support import OneLineParser, parse_pairs, run_command
+from drivelines.cli_support import OneLineParser, parse_pairs, refuse_options, run_command
 from drivelines.errors import ParameterError
 
 
@@ -86,6 +86,12 @@ def _print_text(model, report: dict, expanded: bool = False) -> None:
 def _cmd_show(args) -> int:
     from drivelines.model.modes import mode_from_arguments
 
+    if args.latex:  # only the fragment: the options of the other outputs do not apply
+        refuse_options(args, ("symbolic", "modal", "exact"), "does not apply with --latex")
+    if args.json:
+        refuse_options(args, ("expanded",), "applies to the text output, not with --json")
+    else:
+        refuse_options(args, ("symbolic",), "applies to --json only")
     topo = _load_target(args.target)
     mode = mode_from_arguments(topo, args.mode)
     params = parse_pairs(args.param, "--param")
@@ -185,7 +191,10 @@ def _cmd_perf(args) -> int:
     from drivelines.sim import performance
     from drivelines.vehicle import get_vehicle
 
-    vehicle = get_vehicle(args.vehicle, parse_pairs(args.param, "--param"))
+    params = parse_pairs(args.param, "--param")
+    if {"m", "load_kg"} & set(params):
+        refuse_options(args, ("load_kg",), "does not apply with --param m or load_kg")
+    vehicle = get_vehicle(args.vehicle, params)
     if not args.load_kg >= 0:
         raise ParameterError(f"--load-kg: must be >= 0, got {args.load_kg:g}")
     out = performance(vehicle, load_kg=args.load_kg, dt_s=args.dt, duration_s=args.duration)
@@ -384,7 +393,7 @@ def _add_perf(sub) -> None:
         type=float,
         default=Perf.load_kg,
         help=f"load on top of the curb mass, kg (default {Perf.help('load_kg')}: "
-        f"one driver; ignored when m or load_kg is given with --param)",
+        f"one driver; not with --param m or load_kg)",
     )
     pf.add_argument(
         "--dt", type=float, default=Perf.dt_s, help=f"step, s (default {Perf.help('dt_s')})"

@@ -11,6 +11,15 @@ from collections.abc import Callable, Sequence
 from drivelines.errors import DrivelineError, ParameterError, suggest
 
 
+#: Attribute of the parsed arguments: the options given on the command line (see
+#: :func:`refuse_options`), ``dest -> '--flag'``.
+GIVEN = "given_options"
+
+
+class _Unset(list):
+    """Marker of an option not given (a list, so that ``append`` options can extend it)."""
+
+
 class _SubCommands(argparse._SubParsersAction):
     """Sub-parsers that know their siblings (for "--x is an option of 'ems cs'")."""
 
@@ -47,10 +56,23 @@ class OneLineParser(argparse.ArgumentParser):
 
     def parse_known_args(self, args=None, namespace=None):  # noqa: D102 - argparse API
         ns, extras = super().parse_known_args(args, namespace)
-        if extras and self._subcommands() is None:
-            # the innermost parser (the chosen sub-command) knows which options it has
-            self.error(self._unrecognized(extras))
+        if self._subcommands() is None:
+            if extras:  # the innermost parser (the chosen sub-command) knows its options
+                self.error(self._unrecognized(extras))
+            setattr(ns, GIVEN, self._given(args))
         return ns, extras
+
+    def _given(self, args) -> dict[str, str]:
+        """The options on the command line, ``dest -> '--flag'``: parsed once more into a
+        namespace that already holds a marker for every option, so no default is filled in."""
+        options = [a for a in self._actions if a.option_strings and a.dest != "help"]
+        probe = argparse.Namespace(**{a.dest: _Unset() for a in options})
+        parsed, _ = super().parse_known_args(args, probe)
+        return {
+            a.dest: max(a.option_strings, key=len)
+            for a in options
+            if not isinstance(getattr(parsed, a.dest), _Unset) or getattr(parsed, a.dest)
+        }
 
     def _subcommands(self) -> argparse._SubParsersAction | None:
         return next((a for a in self._actions if isinstance(a, argparse._SubParsersAction)), None)
@@ -80,6 +102,25 @@ class OneLineParser(argparse.ArgumentParser):
         if sub is not None and message.startswith(required) and sub.dest in message:
             return f"{message} (one of {', '.join(sub.choices)})"
         return message
+
+
+def refuse_options(args: argparse.Namespace, dests: Sequence[str], reason: str) -> None:
+    """Refuse an option that does not apply: a :class:`ParameterError` naming the first of
+    ``dests`` given on the command line, ``"--soc-grid " + reason``.
+
+    Parameters
+    ----------
+    args : argparse.Namespace
+        Parsed by a :class:`OneLineParser` (which records the options given).
+    dests : sequence of str
+        Option destinations (``"soc_grid"`` for ``--soc-grid``) that do not apply here.
+    reason : str
+        Where they do apply, e.g. ``"applies to --strategy dp only"``.
+    """
+    given = getattr(args, GIVEN, {})
+    for dest in dests:
+        if dest in given:
+            raise ParameterError(f"{given[dest]} {reason}")
 
 
 def parse_pairs(items: Sequence[str], flag: str = "--param") -> dict[str, str]:
