@@ -5,9 +5,10 @@ parameter keys with the check each value gets, unit suffixes, and the one mass r
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+import math
+from collections.abc import Iterator, Mapping
 
-from drivelines.errors import ParameterError
+from drivelines.errors import InputFileError, ParameterError
 
 __all__ = [
     "DERIVED_MASS",
@@ -18,8 +19,10 @@ __all__ = [
     "SINGLE_KINDS",
     "TOP_KEYS",
     "UNIT_SUFFIXES",
+    "check_types",
     "check_value",
     "derived_mass_kg",
+    "field_types",
 ]
 
 #: Control roles of a mover: what the energy management does with it.
@@ -202,3 +205,121 @@ def check_value(name: str, value: float, check: str, where: str) -> float:
     if not ok:
         raise ParameterError(f"{where}: must be {check}, got {value:g}")
     return float(value)
+
+
+# value types of the keys ----------------------------------------------------------------------
+NUMBER, TEXT, TABLE = "a number", "a string", "a table"
+ANY = "*"  # a path element standing for any name (a component, a mover, a source key)
+
+
+def field_types() -> dict[tuple[str, ...], str]:
+    """The TOML type of every key of a vehicle file, by path (``ANY`` for any name).
+
+    Keys of the component maps are templates (``("components", ANY, "{c}_max_power_w")``,
+    ``{c}`` being the component's name). The inline ``[topology.blocks.*]`` tables are checked
+    by the topology reader (:mod:`drivelines.model.topology_mapping`).
+    """
+    types: dict[tuple[str, ...], str] = {
+        ("name",): TEXT,
+        ("description",): TEXT,
+        ("based_on",): TEXT,
+        ("topology",): TABLE,
+        ("topology", "template"): TEXT,
+        ("topology", "file"): TEXT,
+        ("driveline",): TABLE,
+        ("driveline", ANY): NUMBER,
+        ("road_load",): TABLE,
+        ("road_load", "kind"): TEXT,
+        ("axle", "driven_axle"): TEXT,
+        ("components",): TABLE,
+        ("components", ANY): TABLE,
+        ("components", ANY, "kind"): TEXT,
+        ("components", ANY, "map"): TEXT,
+        ("components", ANY, "label"): TEXT,
+        ("components", ANY, "lookup"): TEXT,
+        ("movers",): TABLE,
+        ("movers", ANY): TABLE,
+        ("movers", ANY, "role"): TEXT,
+        ("sources",): TABLE,
+        ("sources", ANY): TEXT,
+    }
+    for slot in sorted(set(ROLES.values())):
+        types[("movers", ANY, slot)] = TEXT
+    for group, keys in GROUPS.items():
+        types[(group,)] = TABLE
+        types.update({(group, key): NUMBER for key in keys})
+    for keys in ROAD_LOADS.values():
+        types.update({("road_load", key): NUMBER for key in keys})
+    for keys in COMPONENT_MAPS.values():
+        types.update({("components", ANY, key): NUMBER for key in keys})
+    return types
+
+
+def _toml_type(value: object) -> str:
+    if isinstance(value, bool):
+        return "a boolean"
+    if isinstance(value, (int, float)):
+        return "a number"
+    if isinstance(value, str):
+        return "a string"
+    if isinstance(value, Mapping):
+        return "a table"
+    if isinstance(value, list):
+        return "an array"
+    return f"a {type(value).__name__}"  # a date or time
+
+
+def _entries(data: Mapping, path: tuple[str, ...] = ()) -> Iterator[tuple[tuple[str, ...], object]]:
+    for key, value in data.items():
+        yield path + (str(key),), value
+        if isinstance(value, Mapping) and path[:1] != ("topology",):
+            yield from _entries(value, path + (str(key),))
+
+
+def _expected(types: Mapping[tuple[str, ...], str], path: tuple[str, ...]) -> str | None:
+    """The declared type of ``path``: exact, else with names as ``ANY`` (component keys by
+    their template)."""
+    if path in types:
+        return types[path]
+    for i in range(len(path)):
+        generic = path[:i] + (ANY,) + path[i + 1 :]
+        if generic in types:
+            return types[generic]
+    if len(path) == 3 and path[0] == "components":
+        for key, kind in types.items():
+            if key[:2] == ("components", ANY) and len(key) == 3:
+                if key[2].format(c=path[1]) == path[2]:
+                    return kind
+    return None
+
+
+def check_types(data: Mapping, file: str) -> None:
+    """Check the type of every known key of one vehicle file's TOML, before anything reads it.
+
+    Parameters
+    ----------
+    data : mapping
+        The parsed TOML of one file (before ``based_on`` merging).
+    file : str
+        The file's name, for the message.
+
+    Raises
+    ------
+    ParameterError
+        A number of the wrong type (or NaN/inf); InputFileError for any other key: one line
+        ``vehicle file 'x.toml': mass.curb_kg: must be a number, got 'x' (a string)``.
+    """
+    types = field_types()
+    for path, value in _entries(data):
+        want = _expected(types, path)
+        if want is None:  # an unknown key: the reader names it with a close match
+            continue
+        where = f"vehicle file '{file}': {'.'.join(path)}"
+        found = _toml_type(value)
+        if want == NUMBER:
+            if found != NUMBER:
+                raise ParameterError(f"{where}: must be a number, got {value!r} ({found})")
+            if not math.isfinite(value):  # type: ignore[arg-type]
+                raise ParameterError(f"{where}: must be finite, got {value!r}")
+        elif found != want:
+            raise InputFileError(f"{where}: must be {want}, got {value!r} ({found})")

@@ -39,6 +39,7 @@ from drivelines.vehicle.schema import (
     SINGLE_KINDS,
     TOP_KEYS,
     UNIT_SUFFIXES,
+    check_types,
     check_value,
     derived_mass_kg,
 )
@@ -69,7 +70,9 @@ def _unknown_key(file: str, table: str, key: str, valid) -> InputFileError:
 
 
 def _read_toml(path: Path, what: str = "vehicle file") -> dict:
-    return read_toml(path, what)
+    data = read_toml(path, what)
+    check_types(data, path.name)  # every key's TOML type, before merging or reading
+    return data
 
 
 def _merge(base: dict, over: Mapping) -> dict:
