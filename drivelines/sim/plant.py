@@ -555,9 +555,18 @@ def _soc_window(
         high = soc_max
     high = _fraction("soc_max", high)
     if not bat.soc_min <= low < high <= bat.soc_max:
+        # the bounds under the names the user gave (--param soc_cs, not soc_max)
+        low_name = "soc_min" if soc_min is not None else (
+            "soc_cs_min" if "soc_cs_min" in p else "battery_soc_min"
+        )
+        high_name = "soc_max" if soc_max is not None else (
+            "battery_soc_max" if cs is None else
+            "soc_cs" if high == cs else "soc_initial" if high == initial else "soc_target"
+        )
         raise ParameterError(
-            f"SOC window [{low:g}, {high:g}] must lie in "
-            f"the battery window [{bat.soc_min:g}, {bat.soc_max:g}]"
+            f"SOC window [{low:g}, {high:g}] ({low_name}, {high_name}) must lie in "
+            f"the battery window [{bat.soc_min:g}, {bat.soc_max:g}] (battery_soc_min, "
+            f"battery_soc_max) with {low_name} < {high_name}"
         )
     for name, value in (("soc_initial", initial), ("soc_target", target)):
         if not low <= value <= high:

@@ -341,7 +341,8 @@ def run_dp(
         raise InfeasibleError(
             f"{exc} (with {soc_points} SOC points the grid step, {step * 100:.3g} % SOC, is "
             f"{compare} than the median one-step SOC change on the battery, "
-            f"{typical * 100:.3g} %; a finer SOC grid, e.g. {THESIS_SOC_POINTS}, may solve it)"
+            f"{typical * 100:.3g} %; a finer SOC grid, e.g. --soc-grid {THESIS_SOC_POINTS} "
+            f"(soc_points=), may solve it)"
         ) from None
     t_solve = time.perf_counter() - t0
     plan = np.rint(sol.states[:, 1] / float(np.min(np.diff(problem.speed_grid_rpm))))
