@@ -10,7 +10,6 @@ from collections.abc import Callable, Sequence
 
 from drivelines.errors import DrivelineError, ParameterError, suggest
 
-
 #: Attribute of the parsed arguments: the options given on the command line (see
 #: :func:`refuse_options`), ``dest -> '--flag'``.
 GIVEN = "given_options"

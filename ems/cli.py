@@ -84,7 +84,9 @@ def _refuse_ems_options(args, name: str) -> None:
     refuse_options(args, ("dt",), "applies to the forward run of a vehicle without an APU")
     if name == "dp":
         refuse_options(args, ("mdt",), "applies to the causal strategies (the DP has no dwell)")
-        refuse_options(args, ("vs_dp",), "compares a causal strategy with the DP; got --strategy dp")
+        refuse_options(
+            args, ("vs_dp",), "compares a causal strategy with the DP; got --strategy dp"
+        )
     else:
         refuse_options(args, ("dp_options",), "applies to --strategy dp only")
         if not args.vs_dp:

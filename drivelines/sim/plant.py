@@ -556,13 +556,11 @@ def _soc_window(
     high = _fraction("soc_max", high)
     if not bat.soc_min <= low < high <= bat.soc_max:
         # the bounds under the names the user gave (--param soc_cs, not soc_max)
-        low_name = "soc_min" if soc_min is not None else (
-            "soc_cs_min" if "soc_cs_min" in p else "battery_soc_min"
-        )
-        high_name = "soc_max" if soc_max is not None else (
-            "battery_soc_max" if cs is None else
-            "soc_cs" if high == cs else "soc_initial" if high == initial else "soc_target"
-        )
+        low_name = "soc_cs_min" if "soc_cs_min" in p else "battery_soc_min"
+        low_name = "soc_min" if soc_min is not None else low_name
+        given = {"soc_cs": cs, "soc_initial": initial, "soc_target": target}
+        high_name = next((n for n, v in given.items() if v == high), "battery_soc_max")
+        high_name = "soc_max" if soc_max is not None else high_name
         raise ParameterError(
             f"SOC window [{low:g}, {high:g}] ({low_name}, {high_name}) must lie in "
             f"the battery window [{bat.soc_min:g}, {bat.soc_max:g}] (battery_soc_min, "

@@ -74,7 +74,11 @@ def _choice_cases():
                 for choice in action.choices:
                     args = ["x"] * len(positional)  # a vehicle/target that is never read
                     yield pytest.param(
-                        prog, name, args, action.option_strings[-1], str(choice),
+                        prog,
+                        name,
+                        args,
+                        action.option_strings[-1],
+                        str(choice),
                         id=f"{prog}-{name}-{action.option_strings[-1]}-{choice}",
                     )
 
@@ -193,31 +197,21 @@ NOT_APPLY = [
 
 # options that apply to every use of their command (each other option has a case above)
 ALWAYS = {
-    ("ems", "run"): {
-        "--param", "--soc0", "--cycle-dir", "--json", "--csv", "--plot", "--strategy",
-        # --allow-infeasible: the EMS path's infeasibility is the SOC-window work ("window")
-        "--allow-infeasible",
-    },
-    ("ems", "label"): {"--param", "--soc-end", "--json"},
-    ("ems", "vehicles"): {"--json"},
-    ("ems", "tune"): {
-        "--strategy", "--param", "--pop", "--gens", "--cycles", "--check-cycles", "--cycle-dir",
-        "--seed", "--soc-tol", "--kept", "--mdt", "--checkpoint", "--dp", "--plot", "--save",
-        "--scheduler",
-        "--progress", "--json",
-    },
-    ("ems", "cs"): {
-        "--strategy", "--procedure", "--cycle-dir", "--param", "--set", "--plot", "--progress",
-        "--json",
-    },
-    ("drivelines", "show"): {"--mode", "--param", "--output", "--reduce", "--json", "--latex"},
-    ("drivelines", "modes"): {"--mode", "--limit", "--json"},
-    ("drivelines", "draw"): {"--output", "--mode"},
-    ("drivelines", "reference"): set(),
-    ("drivelines", "templates"): {"--json"},
-    ("drivelines", "cycles"): {"--json", "--cycle-dir"},
-    ("drivelines", "perf"): {"--param", "--dt", "--duration", "--json"},
-    ("drivelines", "export"): {"--fmu", "--mode", "--param", "--output", "--reduce"},
+    # ems run --allow-infeasible: its meaning with an APU is the SOC-window work (helper "window")
+    ("ems", "run"): "--param --soc0 --cycle-dir --json --csv --plot --strategy --allow-infeasible",
+    ("ems", "label"): "--param --soc-end --json",
+    ("ems", "vehicles"): "--json",
+    ("ems", "tune"): "--strategy --param --pop --gens --cycles --check-cycles --cycle-dir --seed "
+    "--soc-tol --kept --mdt --checkpoint --dp --plot --save --scheduler --progress --json",
+    ("ems", "cs"): "--strategy --procedure --cycle-dir --param --set --plot --progress --json",
+    ("drivelines", "show"): "--mode --param --output --reduce --json --latex",
+    ("drivelines", "modes"): "--mode --limit --json",
+    ("drivelines", "draw"): "--output --mode",
+    ("drivelines", "reference"): "",
+    ("drivelines", "templates"): "--json",
+    ("drivelines", "cycles"): "--json --cycle-dir",
+    ("drivelines", "perf"): "--param --dt --duration --json",
+    ("drivelines", "export"): "--fmu --mode --param --output --reduce",
 }
 
 
@@ -242,7 +236,7 @@ def test_every_option_is_classified():
                     continue
                 flag = max(action.option_strings, key=len)
                 flag = "--progress" if flag == "--no-progress" else flag
-                known = flag in ALWAYS[(prog, name)] or (prog, name, flag) in refused
+                known = flag in ALWAYS[(prog, name)].split() or (prog, name, flag) in refused
                 assert known, f"{prog} {name} {flag}: add it to ALWAYS or NOT_APPLY"
 
 
@@ -263,7 +257,8 @@ def test_cycle_with_another_separator_says_so(capsys, tmp_path, text, sep):
     path = tmp_path / "c.csv"
     path.write_text(text, encoding="utf-8")
     line = _one_error(*_run(capsys, "ems", "run", "spark_ev", str(path)))
-    assert re.search(rf"cycle file '.*c\.csv': row \d is separated by {re.escape(sep)}, not commas", line)
+    where = r"cycle file '.*c\.csv': row \d"
+    assert re.search(rf"{where} is separated by {re.escape(sep)}, not commas", line), line
     assert "comma-separated CSV with '.' as the decimal point" in line
     assert "did you mean" not in line
 
@@ -297,7 +292,8 @@ def test_cycles_listing_reports_a_bad_file_on_its_own_line(capsys, tmp_path, as_
     assert names == ["udds", "hwfet", "us06", "ftp75", "sc03", "good"]
     lines = err.strip().splitlines()
     assert len(lines) == 2 and all(x.startswith("drivelines: error: cycle file '") for x in lines)
-    assert "empty.csv': empty file" in lines[0] and "semi.csv': row 1 is separated by ';'" in lines[1]
+    assert "empty.csv': empty file" in lines[0]
+    assert "semi.csv': row 1 is separated by ';'" in lines[1]
 
 
 def test_cycles_listing_of_good_files_exits_0(capsys, tmp_path):
