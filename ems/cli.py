@@ -24,9 +24,10 @@ import json
 import sys
 from collections.abc import Sequence
 
-from drivelines.cli_support import OneLineParser, parse_pairs, refuse_options, run_command
+from drivelines.cli_support import OneLineParser, parse_pairs, run_command
 from drivelines.errors import ParameterError
 from drivelines.results import jsonable
+from ems import cli_options
 
 _VEHICLE_HELP = "bundled vehicle name (see 'ems vehicles') or a .toml vehicle file"
 _UNIT_NOTE = (
@@ -53,7 +54,7 @@ def _cmd_run(args) -> int:
     cycle = load_cycle(args.cycle, args.cycle_dir)
     if args.strategy is not None or getattr(vehicle, "apu", None) is not None:
         return _run_ems(args, vehicle, cycle)
-    refuse_options(args, _EMS_ONLY, "needs a vehicle with an APU and --strategy")
+    cli_options.refuse_bev_run(args)
     res = backward(vehicle, cycle, args.soc0, strict=not args.allow_infeasible)
     fwd = forward(vehicle, cycle, soc_initial=args.soc0, dt_s=args.dt)
     summary = res.summary()
@@ -75,24 +76,6 @@ def _cmd_run(args) -> int:
     return 0
 
 
-#: ``ems run`` options of the energy management only (a vehicle with an APU).
-_EMS_ONLY = ("set", "mdt", "target_soc", "soc_grid", "dp_options", "vs_dp", "progress")
-
-
-def _refuse_ems_options(args, name: str) -> None:
-    """``ems run --strategy NAME``: the options that do not apply to it are errors."""
-    refuse_options(args, ("dt",), "applies to the forward run of a vehicle without an APU")
-    if name == "dp":
-        refuse_options(args, ("mdt",), "applies to the causal strategies (the DP has no dwell)")
-        refuse_options(
-            args, ("vs_dp",), "compares a causal strategy with the DP; got --strategy dp"
-        )
-    else:
-        refuse_options(args, ("dp_options",), "applies to --strategy dp only")
-        if not args.vs_dp:
-            refuse_options(args, ("soc_grid",), "applies to --strategy dp or --vs-dp only")
-
-
 def _run_ems(args, vehicle, cycle) -> int:
     """``ems run bevx CYCLE --strategy ...``: energy management of a range extender."""
     import numpy as np
@@ -107,7 +90,7 @@ def _run_ems(args, vehicle, cycle) -> int:
     from ems.strategies.settings import SETTINGS
 
     name = args.strategy or "recms"
-    _refuse_ems_options(args, name)
+    cli_options.refuse_ems_run(args, name)
     overrides = parse_pairs(args.set, "--set")
     SETTINGS[name].from_overrides(overrides)  # bad --set: fail before the simulation
     problem = EnergyProblem(vehicle, cycle, soc_initial=args.soc0, soc_target=args.target_soc)
@@ -290,7 +273,7 @@ def _cmd_tune(args) -> int:
     from ems import tuning
 
     tuning.check_request(args.strategy, args.pop, args.gens)
-    _refuse_executor_options(args)
+    cli_options.refuse_executor(args)
     names = [c.strip() for c in args.cycles.split(",") if c.strip()]
     if not names:
         raise ParameterError("--cycles: give at least one cycle, e.g. udds,hwfet")
@@ -352,7 +335,7 @@ def _cmd_cs(args) -> int:
             f"ems cs needs a vehicle with an APU (bevx); '{vehicle.name}' has none"
         )
     params = parse_pairs(args.set, "--set")
-    _refuse_cs_options(args)
+    cli_options.refuse_cs(args)
     keep = args.plot is not None
     common = {"params": params, "cycle_dir": args.cycle_dir, "progress": args.progress}
     if args.procedure == "cycles":
@@ -397,32 +380,6 @@ def _cmd_cs(args) -> int:
     else:
         print(csp.format_report(out))
     return 0
-
-
-def _refuse_cs_options(args) -> None:
-    """``ems cs``: the options that do not apply to the procedure and strategy are errors."""
-    proc, dp = args.procedure, args.strategy == "dp"
-    if proc != "mdt":
-        refuse_options(args, ("workers", "dask", "scheduler"), "applies to --procedure mdt only")
-    _refuse_executor_options(args)
-    if proc != "five-cycle":
-        refuse_options(args, ("no_dp",), "applies to --procedure five-cycle only")
-    dp_grid = (dp and proc in ("cycles", "five-cycle")) or (proc == "five-cycle" and not args.no_dp)
-    if not dp_grid:
-        refuse_options(
-            args,
-            ("soc_grid",),
-            "applies to a DP: --strategy dp (cycles, five-cycle) or the five-cycle DP reference",
-        )
-    if dp:
-        refuse_options(args, ("mdt",), "applies to the causal strategies (the DP has no dwell)")
-
-
-def _refuse_executor_options(args) -> None:
-    """``--scheduler`` names a cluster with its own workers: ``--workers``/``--dask`` would be
-    ignored."""
-    if args.scheduler is not None:
-        refuse_options(args, ("workers", "dask"), "applies to a local pool, not with --scheduler")
 
 
 def _add_executor_arguments(parser, what: str) -> None:
