@@ -320,3 +320,11 @@ def test_soc_window_names_the_parameter_given(capsys, param, names):
 def test_soc_cs_out_of_range_is_named(capsys):
     line = _one_error(*_run(capsys, "ems", "run", "bevx", "udds", "--param", "soc_cs=2"))
     assert "'soc_cs': must be in (0, 1], got 2" in line
+
+
+def test_dp_unreachable_on_a_coarse_grid_names_the_option(capsys, tmp_path):
+    argv = ["run", "bevx", "hwfet", "--strategy", "dp", "--soc-grid", "10"]
+    line = _one_error(*_run(capsys, "ems", *argv, "--csv", str(tmp_path / "x.csv")))
+    assert "DP: final-state constraint" in line and "is unreachable" in line, line
+    assert "with 10 SOC points the grid step" in line and "e.g. --soc-grid 2600" in line, line
+    assert list(tmp_path.iterdir()) == []
