@@ -110,7 +110,7 @@ def parse_cycle_csv(
     InputFileError
         On any malformed header, cell or row; the message names the row and column.
     """
-    reader = csv.reader(io.StringIO(text))
+    reader = _Rows(text, where)
     cols = _header(reader, where, unit)
     t_col, v_col, g_col, header, header_row, factor, label = cols
     found = ", ".join(f"'{h}'" for h in header)
@@ -162,6 +162,31 @@ def parse_cycle_csv(
             f"a cycle needs at least 2"
         )
     return np.array(times), np.array(speeds) * factor, np.array(grades)
+
+
+class _Rows:
+    """The CSV rows of ``text`` with any line ending (``\\n``, ``\\r\\n``, old-Mac ``\\r``); a
+    ``csv.Error`` becomes an :class:`InputFileError` naming the row."""
+
+    def __init__(self, text: str, where: str):
+        self._reader = csv.reader(io.StringIO(text, newline=None))
+        self._where = where
+
+    @property
+    def line_num(self) -> int:
+        return self._reader.line_num
+
+    def __iter__(self) -> _Rows:
+        return self
+
+    def __next__(self) -> list[str]:
+        before = self._reader.line_num
+        try:
+            return next(self._reader)
+        except csv.Error as exc:
+            raise InputFileError(
+                f"{self._where}: row {before + 1} is not readable as CSV ({exc})"
+            ) from None
 
 
 def _header(

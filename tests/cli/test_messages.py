@@ -328,3 +328,20 @@ def test_dp_unreachable_on_a_coarse_grid_names_the_option(capsys, tmp_path):
     assert "DP: final-state constraint" in line and "is unreachable" in line, line
     assert "with 10 SOC points the grid step" in line and "e.g. --soc-grid 2600" in line, line
     assert list(tmp_path.iterdir()) == []
+
+
+@pytest.mark.parametrize("ending", ["\r", "\r\n", "\n"], ids=["cr", "crlf", "lf"])
+def test_cycle_with_any_line_ending_is_read(tmp_path, ending):
+    from drivelines.cycles import load_cycle
+
+    path = tmp_path / "c.csv"
+    path.write_bytes(ending.join(["time_s,speed_mps", "0,0", "1,1", "2,0", ""]).encode())
+    cyc = load_cycle(path)
+    assert list(cyc.time_s) == [0, 1, 2] and list(cyc.speed_mps) == [0, 1, 0]
+
+
+def test_cycle_that_csv_cannot_read_is_one_line(capsys, tmp_path):
+    path = tmp_path / "big.csv"
+    path.write_text("time_s,speed_mps\n0,0\n1," + "1" * 200_000 + "\n", encoding="utf-8")
+    line = _one_error(*_run(capsys, "ems", "run", "spark_ev", str(path)))
+    assert re.search(r"big\.csv': row 3 is not readable as CSV \(field larger than", line), line
