@@ -24,6 +24,11 @@ from itertools import pairwise
 from typing import TYPE_CHECKING, Any
 
 from drivelines.errors import TopologyError, suggest
+from drivelines.model.argument_types import (
+    compile_argument_problems,
+    prefer_problems,
+    reduction_problems,
+)
 from drivelines.model.blocks import Block, Ground, Mover, Planetary, Wheel
 
 
@@ -82,7 +87,11 @@ class Topology:
         self.description = description
         self._blocks: dict[str, Block] = {}
         self._connections: list[Connection] = []
-        self._problems: list[str] = []
+        self._problems: list[str] = [
+            f"topology {what} must be a string, got {value!r}"
+            for what, value in (("name", name), ("description", description))
+            if not isinstance(value, str)
+        ]
         # Blocks declared (in a file) but not built, and connection entries that could not be
         # read: their problem is already reported, so no follow-on "unknown block"/"not connected".
         self._unbuilt: set[str] = set()
@@ -119,6 +128,17 @@ class Topology:
 
     def add_reduction(self, reduction: Reduction) -> Topology:
         """Register a named model reduction, selectable with ``compile(reduction=name)``."""
+        if not isinstance(reduction, Reduction):
+            self._problems.append(
+                f"topology '{self.name}': add_reduction() expects a Reduction, got {reduction!r}"
+            )
+            return self
+        bad = reduction_problems(vars(reduction))
+        if not isinstance(reduction.name, str) or not reduction.name:
+            bad.insert(0, f"the name must be a non-empty string, got {reduction.name!r}")
+        if bad:
+            self._problems += [f"reduction {reduction.name!r}: {b}" for b in bad]
+            return self
         self._reductions[reduction.name] = reduction
         return self
 
@@ -149,7 +169,8 @@ class Topology:
 
     def prefer_states(self, *blocks: str) -> Topology:
         """Prefer these blocks' speeds as states (after the wheel), e.g. ``tr`` as in Eq. 4.15."""
-        self.state_preference = tuple(blocks)
+        self._problems += prefer_problems(blocks)
+        self.state_preference = tuple(b for b in blocks if isinstance(b, str))
         return self
 
     # -- reading -----------------------------------------------------------------------------
@@ -558,6 +579,14 @@ class Topology:
         from drivelines.model.compiler import compile_topology
 
         self.validate()
+        if isinstance(outputs, str):  # one output, not its letters
+            outputs = (outputs,)
+        outputs, prefer = tuple(outputs), tuple(prefer)
+        problems = compile_argument_problems(mode, outputs, prefer)
+        if reduction is not None and not isinstance(reduction, (str, Reduction)):
+            problems.append(f"reduction must be a reduction name or a Reduction, got {reduction!r}")
+        if problems:
+            raise TopologyError([f"topology '{self.name}': {p}" for p in problems])
         parsed = self.parse_mode(self.mode_mapping(mode) if isinstance(mode, str) else mode)
         if isinstance(reduction, str):
             if reduction not in self._reductions:
@@ -566,8 +595,8 @@ class Topology:
                     f"({suggest(reduction, self._reductions)})"
                 )
             reduction = self._reductions[reduction]
-        preference = tuple(prefer) or self.state_preference
-        return compile_topology(self, parsed, tuple(outputs), reduction, preference)
+        preference = prefer or self.state_preference
+        return compile_topology(self, parsed, outputs, reduction, preference)
 
 
 _NAME_BREAKERS = re.compile(r"[\s.=]")

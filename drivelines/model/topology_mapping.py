@@ -6,14 +6,13 @@ mapping of the same shape); :mod:`drivelines.model.reference` documents the same
 
 from __future__ import annotations
 
-import math
 import re
 from collections.abc import Mapping
 from difflib import get_close_matches
 
 from drivelines.errors import TopologyError, suggest
 from drivelines.model.blocks import BLOCK_KINDS
-from drivelines.model.topology import Reduction, Topology, _close_names
+from drivelines.model.topology import Reduction, Topology, _close_names, reduction_problems
 
 __all__ = ["TOML_TOP_LEVEL_KEYS", "REDUCTION_KEYS", "topology_from_mapping"]
 
@@ -216,19 +215,9 @@ def _reductions_from_table(topo: Topology, table: object, problems: list[str]) -
         missing = [k for k in ("fast", "slow", "reaction") if k not in spec]
         if missing:
             bad.append(f"missing {', '.join(missing)} (block names)")
-        bad += [
-            f"{k} must be a block name, got {spec[k]!r}"
-            for k in ("fast", "slow", "reaction")
-            if k in spec and not isinstance(spec[k], str)
-        ]
+        bad += reduction_problems(spec)
         parameter = spec.get("parameter", "beta")
-        if not isinstance(parameter, str) or not _NAME.match(parameter):
-            bad.append(f"parameter must be an identifier, got {parameter!r}")
         default = spec.get("default", 1.0)
-        if isinstance(default, bool) or not isinstance(default, (int, float)):
-            bad.append(f"default must be a number, got {default!r}")
-        elif not math.isfinite(default) or default <= 0:
-            bad.append(f"default must be finite and > 0, got {default!r}")
         if bad:
             problems += [f"{where}: {b}" for b in bad]
             continue

@@ -271,3 +271,53 @@ def test_wrong_type_through_the_cli_is_one_line_exit_2(capsys, tmp_path):
     assert err.strip() == (
         "ems: error: vehicle file 'typed.toml': components: must be a table, got 5 (a number)"
     )
+
+
+# --- the Python DSL's arguments of the wrong type -----------------------------------------------
+def _dsl_cases():
+    from drivelines.model.topology import Reduction
+
+    red = {"fast": "mot", "slow": "mot", "reaction": "mot"}
+    return [
+        ("prefer", lambda t: t.prefer_states(5).compile(), r"prefer: expected block names.*got 5"),
+        ("prefer-list", lambda t: t.prefer_states(["tr"]).compile(), r"got \['tr'\]"),
+        ("reduction", lambda t: t.add_reduction(5).compile(), r"expects a Reduction, got 5"),
+        (
+            "reduction-fast",
+            lambda t: t.add_reduction(Reduction("r", **{**red, "fast": 5})).compile(),
+            r"reduction 'r': fast must be a block name, got 5",
+        ),
+        (
+            "reduction-default",
+            lambda t: t.add_reduction(Reduction("r", **red, default="x")).compile(),
+            r"reduction 'r': default must be a number, got 'x'",
+        ),
+        ("mode", lambda t: t.compile(5), r"mode must be a mode name or a mapping.*got 5"),
+        ("outputs", lambda t: t.compile(outputs=[5]), r"output 5: must be a block name"),
+        ("reduce", lambda t: t.compile(reduction=5), r"reduction must be a reduction name"),
+        ("prefer-arg", lambda t: t.compile(prefer=[5]), r"prefer: expected block names"),
+        ("add", lambda t: (t.add(5), t.compile()), r"add\(\) expects a Block, got 5"),
+    ]
+
+
+@pytest.mark.parametrize("what, call, match", _dsl_cases(), ids=[c[0] for c in _dsl_cases()])
+def test_dsl_argument_of_the_wrong_type(what, call, match):
+    from drivelines.errors import TopologyError
+
+    with pytest.raises(TopologyError, match=match) as info:
+        call(template("bev"))
+    _one_line(info.value)
+
+
+def test_dsl_topology_name_and_description_must_be_strings():
+    from drivelines.errors import TopologyError
+    from drivelines.model.topology import Topology
+
+    with pytest.raises(TopologyError, match=r"topology name must be a string, got 5"):
+        Topology(5).validate()
+    with pytest.raises(TopologyError, match=r"topology description must be a string, got 3"):
+        Topology("t", description=3).validate()
+
+
+def test_one_output_given_as_a_string_is_one_output():
+    assert template("bev").compile(outputs="mot").outputs == ("v_veh", "w_mot")
