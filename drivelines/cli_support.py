@@ -114,12 +114,12 @@ def refuse_options(args: argparse.Namespace, dests: Sequence[str], reason: str) 
     dests : sequence of str
         Option destinations (``"soc_grid"`` for ``--soc-grid``) that do not apply here.
     reason : str
-        Where they do apply, e.g. ``"applies to --strategy dp only"``.
+        Where they do apply, e.g. ``"applies to --strategy dp only"`` (or ``": ..."``).
     """
     given = getattr(args, GIVEN, {})
     for dest in dests:
         if dest in given:
-            raise ParameterError(f"{given[dest]} {reason}")
+            raise ParameterError(f"{given[dest]}{'' if reason.startswith(':') else ' '}{reason}")
 
 
 def parse_pairs(items: Sequence[str], flag: str = "--param") -> dict[str, str]:

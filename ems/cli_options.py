@@ -44,7 +44,11 @@ def refuse_cs(args: argparse.Namespace) -> None:
     """``ems cs``: by procedure and strategy."""
     proc, dp = args.procedure, args.strategy == "dp"
     if proc != "mdt":
-        refuse_options(args, ("workers", "dask", "scheduler"), "applies to --procedure mdt only")
+        refuse_options(
+            args,
+            ("workers", "dask", "scheduler"),
+            ": --workers, --dask and --scheduler apply to --procedure mdt only",
+        )
     refuse_executor(args)
     if proc != "five-cycle":
         refuse_options(args, ("no_dp",), "applies to --procedure five-cycle only")

@@ -161,9 +161,15 @@ NOT_APPLY = [
         "--soc-grid applies",
     ),
     ("ems", ["cs", "bevx", "--strategy", "dp"], ["--mdt", "5"], "--mdt applies to the causal"),
-    ("ems", ["cs", "bevx"], ["--workers", "2"], "--workers applies to --procedure mdt only"),
-    ("ems", ["cs", "bevx"], ["--dask"], "--dask applies to --procedure mdt only"),
-    ("ems", ["cs", "bevx"], ["--scheduler", SCHEDULER], "--scheduler applies to --procedure mdt"),
+    *[
+        (
+            "ems",
+            ["cs", "bevx"],
+            extra,
+            f"{extra[0]}: --workers, --dask and --scheduler apply to --procedure mdt only",
+        )
+        for extra in (["--workers", "2"], ["--dask"], ["--scheduler", SCHEDULER])
+    ],
     (
         "ems",
         ["cs", "bevx", "--procedure", "mdt", "--scheduler", SCHEDULER],
