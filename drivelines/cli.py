@@ -172,7 +172,7 @@ def _cmd_templates(args) -> int:
 def _cmd_cycles(args) -> int:
     from drivelines.cycles.cycles import cycles_summary
 
-    bad: list = []  # a malformed user file: its own stderr line, the others still listed
+    bad: list = []  # malformed user files: reported on stderr, the others still listed
     rows = cycles_summary(args.cycle_dir, errors=bad)
     if args.json:
         print(json.dumps(rows, indent=2))
@@ -182,8 +182,9 @@ def _cmd_cycles(args) -> int:
                 f"{r['name']:8s} {r['duration_s']:7.0f} s  {r['distance_mi']:6.2f} mi  "
                 f"max {r['max_speed_mph']:5.1f} mph  {r['stops']:3d} stops"
             )
-    for exc in bad:
-        print(f"drivelines: error: {exc}", file=sys.stderr)
+    if bad:  # one line, as every error (several bad files: "N problems: a; b")
+        many = f"{len(bad)} cycle files cannot be read: " if len(bad) > 1 else ""
+        print(f"drivelines: error: {many}{'; '.join(map(str, bad))}", file=sys.stderr)
     return 2 if bad else 0
 
 

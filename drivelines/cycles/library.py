@@ -116,7 +116,11 @@ def load_cycle(
         found = _find_in_dir(directory, key)
         if found is not None:
             return _read_file(found, unit)
-    if dirs:
+    stale = [e for e in _env_entries() if not Path(e).is_dir()]
+    if stale:  # skipped when searching (not fatal), but named when the name is not found
+        searched = f"(${CYCLE_DIR_ENV} entry '{stale[0]}' is not a directory; give --cycle-dir DIR"
+        searched += ")" if not dirs else f"; searched {', '.join(repr(str(d)) for d in dirs)})"
+    elif dirs:
         searched = "in " + ", ".join(f"'{d}'" for d in dirs)
     else:
         searched = (
@@ -227,12 +231,15 @@ def _search_dirs(cycle_dir: str | os.PathLike | None) -> list[Path]:
         if not d.is_dir():
             raise InputFileError(f"cycle directory '{d}': not found or not a directory")
         dirs.append(d)
-    for entry in os.environ.get(CYCLE_DIR_ENV, "").split(os.pathsep):
-        if entry.strip():
-            d = Path(entry.strip())
-            if d.is_dir() and d not in dirs:  # a stale entry is skipped, not fatal
-                dirs.append(d)
+    for entry in _env_entries():
+        d = Path(entry)
+        if d.is_dir() and d not in dirs:  # a stale entry is skipped, not fatal
+            dirs.append(d)
     return dirs
+
+
+def _env_entries() -> list[str]:
+    return [e.strip() for e in os.environ.get(CYCLE_DIR_ENV, "").split(os.pathsep) if e.strip()]
 
 
 def _csv_files(directory: Path) -> list[Path]:

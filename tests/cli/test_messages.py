@@ -277,8 +277,16 @@ def test_bare_speed_column_names_the_cli_way(capsys, tmp_path):
     assert "pass units=" not in line
 
 
-def test_unknown_cycle_mentions_cycle_dir(capsys):
+def test_unknown_cycle_mentions_cycle_dir(capsys, monkeypatch):
+    monkeypatch.delenv("DRIVELINES_CYCLE_DIR", raising=False)
     line = _one_error(*_run(capsys, "ems", "run", "spark_ev", "nosuchcycle"))
+    assert "give --cycle-dir DIR" in line, line
+
+
+def test_unknown_cycle_names_a_stale_environment_directory(capsys, monkeypatch, tmp_path):
+    monkeypatch.setenv("DRIVELINES_CYCLE_DIR", str(tmp_path / "gone"))
+    line = _one_error(*_run(capsys, "ems", "run", "spark_ev", "nosuchcycle"))
+    assert f"$DRIVELINES_CYCLE_DIR entry '{tmp_path / 'gone'}' is not a directory" in line
     assert "give --cycle-dir DIR" in line, line
 
 
@@ -297,9 +305,22 @@ def test_cycles_listing_reports_a_bad_file_on_its_own_line(capsys, tmp_path, as_
     )
     assert names == ["udds", "hwfet", "us06", "ftp75", "sc03", "good"]
     lines = err.strip().splitlines()
-    assert len(lines) == 2 and all(x.startswith("drivelines: error: cycle file '") for x in lines)
+    assert len(lines) == 1 and lines[0].startswith(
+        "drivelines: error: 2 cycle files cannot be read: cycle file '"
+    )
     assert "empty.csv': empty file" in lines[0]
-    assert "semi.csv': row 1 is separated by ';'" in lines[1]
+    assert "semi.csv': row 1 is separated by ';'" in lines[0]
+
+
+def test_cycles_listing_with_one_bad_file(capsys, tmp_path):
+    (tmp_path / "semi.csv").write_text("time_s;speed_mps\n0;0\n1;1\n", encoding="utf-8")
+    code, out, err = _run(capsys, "drivelines", "cycles", "--cycle-dir", str(tmp_path))
+    assert code == 2 and out.splitlines()[0].startswith("udds ")
+    assert err.strip().splitlines() == [
+        f"drivelines: error: cycle file '{tmp_path / 'semi.csv'}': row 1 is separated by ';', "
+        "not commas ('time_s;speed_mps'); save the file as comma-separated CSV with '.' as the "
+        "decimal point"
+    ]
 
 
 def test_cycles_listing_of_good_files_exits_0(capsys, tmp_path):
