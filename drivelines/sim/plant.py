@@ -562,9 +562,9 @@ def _soc_window(
         high_name = next((n for n, v in given.items() if v == high), "battery_soc_max")
         high_name = "soc_max" if soc_max is not None else high_name
         raise ParameterError(
-            f"SOC window [{low:g}, {high:g}] ({low_name}, {high_name}) must lie in "
-            f"the battery window [{bat.soc_min:g}, {bat.soc_max:g}] (battery_soc_min, "
-            f"battery_soc_max) with {low_name} < {high_name}"
+            f"SOC window [{low:g}, {high:g}] must lie in the battery window [{bat.soc_min:g}, "
+            f"{bat.soc_max:g}] ({low_name} = {low:g} and {high_name} = {high:g} must satisfy "
+            f"battery_soc_min <= {low_name} < {high_name} <= battery_soc_max)"
         )
     for name, value in (("soc_initial", initial), ("soc_target", target)):
         if not low <= value <= high:

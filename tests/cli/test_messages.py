@@ -333,15 +333,15 @@ def test_cycles_listing_of_good_files_exits_0(capsys, tmp_path):
 @pytest.mark.parametrize(
     "param, names",
     [
-        ("soc_cs=1", "(soc_cs_min, soc_cs)"),
-        ("soc_cs=0.01", "(soc_cs_min, soc_cs)"),
-        ("soc_cs_min=0.2", "(soc_cs_min, soc_cs)"),
+        ("soc_cs=1", "soc_cs_min = 0.05 and soc_cs = 1 must satisfy"),
+        ("soc_cs=0.01", "soc_cs_min = 0.05 and soc_cs = 0.01 must satisfy"),
+        ("soc_cs_min=0.2", "soc_cs_min = 0.2 and soc_cs = 0.065 must satisfy"),
     ],
 )
 def test_soc_window_names_the_parameter_given(capsys, param, names):
     line = _one_error(*_run(capsys, "ems", "run", "bevx", "udds", "--param", param))
-    assert names in line and "(battery_soc_min, battery_soc_max)" in line, line
-    assert "soc_max " not in line.replace("battery_soc_max", "")
+    assert line.startswith("ems: error: SOC window [") and names in line, line
+    assert line.endswith("battery_soc_min <= soc_cs_min < soc_cs <= battery_soc_max)"), line
 
 
 def test_soc_cs_out_of_range_is_named(capsys):
