@@ -27,6 +27,7 @@ from collections.abc import Sequence
 from drivelines.cli_support import OneLineParser, parse_pairs, run_command
 from drivelines.errors import ParameterError
 from drivelines.results import jsonable
+from ems import cli_options
 
 _VEHICLE_HELP = "bundled vehicle name (see 'ems vehicles') or a .toml vehicle file"
 _UNIT_NOTE = (
@@ -53,13 +54,7 @@ def _cmd_run(args) -> int:
     cycle = load_cycle(args.cycle, args.cycle_dir)
     if args.strategy is not None or getattr(vehicle, "apu", None) is not None:
         return _run_ems(args, vehicle, cycle)
-    for flag in ("mdt", "target_soc", "soc_grid", "dp_options"):
-        if getattr(args, flag) is not None:
-            raise ParameterError(
-                f"--{flag.replace('_', '-')} needs a vehicle with an APU and --strategy"
-            )
-    if args.vs_dp:
-        raise ParameterError("--vs-dp needs a vehicle with an APU and --strategy")
+    cli_options.refuse_bev_run(args)
     res = backward(vehicle, cycle, args.soc0, strict=not args.allow_infeasible)
     fwd = forward(vehicle, cycle, soc_initial=args.soc0, dt_s=args.dt)
     summary = res.summary()
@@ -95,8 +90,7 @@ def _run_ems(args, vehicle, cycle) -> int:
     from ems.strategies.settings import SETTINGS
 
     name = args.strategy or "recms"
-    if args.dp_options is not None and name != "dp":
-        raise ParameterError("--dp-options applies to --strategy dp only")
+    cli_options.refuse_ems_run(args, name)
     overrides = parse_pairs(args.set, "--set")
     SETTINGS[name].from_overrides(overrides)  # bad --set: fail before the simulation
     problem = EnergyProblem(vehicle, cycle, soc_initial=args.soc0, soc_target=args.target_soc)
@@ -115,10 +109,6 @@ def _run_ems(args, vehicle, cycle) -> int:
     if args.vs_dp:
         from ems.dp.reference import compare_with_dp
 
-        if name == "dp":
-            raise ParameterError(
-                "--vs-dp compares a causal strategy with the DP; got --strategy dp"
-            )
         summary["vs_dp"] = compare_with_dp(problem, summary, args.soc_grid or 2600)
     if args.plot:
         from ems.plots import plot_runs
@@ -283,6 +273,7 @@ def _cmd_tune(args) -> int:
     from ems import tuning
 
     tuning.check_request(args.strategy, args.pop, args.gens)
+    cli_options.refuse_executor(args)
     names = [c.strip() for c in args.cycles.split(",") if c.strip()]
     if not names:
         raise ParameterError("--cycles: give at least one cycle, e.g. udds,hwfet")
@@ -344,8 +335,7 @@ def _cmd_cs(args) -> int:
             f"ems cs needs a vehicle with an APU (bevx); '{vehicle.name}' has none"
         )
     params = parse_pairs(args.set, "--set")
-    if args.procedure != "mdt" and (args.workers or args.dask or args.scheduler):
-        raise ParameterError("--workers, --dask and --scheduler apply to --procedure mdt only")
+    cli_options.refuse_cs(args)
     keep = args.plot is not None
     common = {"params": params, "cycle_dir": args.cycle_dir, "progress": args.progress}
     if args.procedure == "cycles":
@@ -638,7 +628,7 @@ def _add_cs(sub) -> None:
         "--cycle-dir",
         default=None,
         metavar="DIR",
-        help="directory with sc03.csv (default: the shared data folder)",
+        help="directory of user cycle CSV files (the four CS cycles, SC03 too, are bundled)",
     )
     cs.add_argument(
         "--param",

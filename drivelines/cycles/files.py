@@ -110,7 +110,7 @@ def parse_cycle_csv(
     InputFileError
         On any malformed header, cell or row; the message names the row and column.
     """
-    reader = csv.reader(io.StringIO(text))
+    reader = _Rows(text, where)
     cols = _header(reader, where, unit)
     t_col, v_col, g_col, header, header_row, factor, label = cols
     found = ", ".join(f"'{h}'" for h in header)
@@ -125,6 +125,7 @@ def parse_cycle_csv(
             continue
         n = reader.line_num
         if len(row) < need:
+            _check_delimiter(row, n, where)
             raise InputFileError(
                 f"{where}: row {n} has {len(row)} cells, expected at least {need} "
                 f"(header at row {header_row}: {found})"
@@ -163,6 +164,31 @@ def parse_cycle_csv(
     return np.array(times), np.array(speeds) * factor, np.array(grades)
 
 
+class _Rows:
+    """The CSV rows of ``text`` with any line ending (``\\n``, ``\\r\\n``, old-Mac ``\\r``); a
+    ``csv.Error`` becomes an :class:`InputFileError` naming the row."""
+
+    def __init__(self, text: str, where: str):
+        self._reader = csv.reader(io.StringIO(text, newline=None))
+        self._where = where
+
+    @property
+    def line_num(self) -> int:
+        return self._reader.line_num
+
+    def __iter__(self) -> _Rows:
+        return self
+
+    def __next__(self) -> list[str]:
+        before = self._reader.line_num
+        try:
+            return next(self._reader)
+        except csv.Error as exc:
+            raise InputFileError(
+                f"{self._where}: row {before + 1} is not readable as CSV ({exc})"
+            ) from None
+
+
 def _header(
     reader, where: str, unit: str | None
 ) -> tuple[int, int, int | None, list[str], int, float, str]:
@@ -177,6 +203,8 @@ def _header(
         break
     if header is None:
         raise InputFileError(f"{where}: empty file, expected a header row and data rows")
+    if len(header) == 1:
+        _check_delimiter(header, header_row, where, spaces=True)
 
     lower = [h.lower() for h in header]
     found = ", ".join(f"'{h}'" for h in header)
@@ -200,8 +228,9 @@ def _header(
     if header_unit is None:
         if unit is None:
             raise InputFileError(
-                f"{where}: column '{v_name}' does not state its unit; pass units='mps', "
-                f"'kph' or 'mph', or name the column speed_mps, speed_kph or speed_mph"
+                f"{where}: column '{v_name}' does not state its unit; name the column "
+                f"speed_mps, speed_kph or speed_mph (in Python also load_cycle(..., "
+                f"units='mps'|'kph'|'mph'))"
             )
         header_unit = unit
     elif unit is not None and unit != header_unit:
@@ -212,6 +241,23 @@ def _header(
     factor = _UNIT_FACTOR[header_unit]
     label = _UNIT_LABEL[header_unit]
     return t_col, v_col, g_col, header, header_row, factor, label
+
+
+_DELIMITERS = ((";", "';'"), ("\t", "tabs"), ("|", "'|'"))
+
+
+def _check_delimiter(cells: list[str], n: int, where: str, spaces: bool = False) -> None:
+    """A row whose cells are joined by another separator than the comma: say so (only commas
+    are read, so that a decimal comma such as ``1,5`` is never taken for two cells)."""
+    text = ",".join(cells).strip()
+    found = [name for sep, name in _DELIMITERS if sep in text]
+    if not found and spaces and len(text.split()) > 1:
+        found = ["spaces"]
+    if found:
+        raise InputFileError(
+            f"{where}: row {n} is separated by {found[0]}, not commas ({text[:40]!r}); "
+            f"save the file as comma-separated CSV with '.' as the decimal point"
+        )
 
 
 def _pick_column(
@@ -238,6 +284,7 @@ def _cell(row: list[str], col: int, name: str, n: int, where: str) -> float:
     try:
         return float(cell)
     except ValueError:
+        _check_delimiter(row, n, where)
         raise InputFileError(
             f"{where}: row {n}, column '{name}': not a number, got {cell!r}"
         ) from None

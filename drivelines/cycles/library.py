@@ -116,10 +116,17 @@ def load_cycle(
         found = _find_in_dir(directory, key)
         if found is not None:
             return _read_file(found, unit)
-    if dirs:
+    stale = [e for e in _env_entries() if not Path(e).is_dir()]
+    if stale:  # skipped when searching (not fatal), but named when the name is not found
+        searched = f"(${CYCLE_DIR_ENV} entry '{stale[0]}' is not a directory; give --cycle-dir DIR"
+        searched += ")" if not dirs else f"; searched {', '.join(repr(str(d)) for d in dirs)})"
+    elif dirs:
         searched = "in " + ", ".join(f"'{d}'" for d in dirs)
     else:
-        searched = f"(no user directory: pass cycle_dir= or set ${CYCLE_DIR_ENV})"
+        searched = (
+            f"(no user directory: give --cycle-dir DIR, cycle_dir= in Python, or set "
+            f"${CYCLE_DIR_ENV})"
+        )
     raise InputFileError(
         f"cycle '{name_or_path}': unknown cycle name, neither bundled nor <name>.csv "
         f"{searched} ({suggest(key, _names_to_suggest(key, cycle_dir))})"
@@ -150,7 +157,9 @@ def available_cycles(cycle_dir: str | os.PathLike | None = None) -> list[str]:
     return sorted(names)
 
 
-def cycles_summary(cycle_dir: str | os.PathLike | None = None) -> list[dict]:
+def cycles_summary(
+    cycle_dir: str | os.PathLike | None = None, *, errors: list[InputFileError] | None = None
+) -> list[dict]:
     """One summary dict per available cycle, bundled ones first (:data:`BUNDLED_CYCLES`).
 
     Cycles from user directories (``cycle_dir``, ``DRIVELINES_CYCLE_DIR``) follow, sorted by
@@ -160,6 +169,9 @@ def cycles_summary(cycle_dir: str | os.PathLike | None = None) -> list[dict]:
     ----------
     cycle_dir : str or path-like, optional
         User directory to include.
+    errors : list, optional
+        When given, a malformed user file does not stop the listing: its
+        :class:`~drivelines.errors.InputFileError` is appended here and the file left out.
 
     Returns
     -------
@@ -170,13 +182,19 @@ def cycles_summary(cycle_dir: str | os.PathLike | None = None) -> list[dict]:
     Raises
     ------
     InputFileError
-        If ``cycle_dir`` is not a directory or a user file is malformed.
+        If ``cycle_dir`` is not a directory, or a user file is malformed and ``errors`` is None.
     """
     names = list(BUNDLED_CYCLES)
     names += [n for n in available_cycles(cycle_dir) if n not in BUNDLED_CYCLES]
     out = []
     for name in names:
-        cyc = load_cycle(name, cycle_dir)
+        try:
+            cyc = load_cycle(name, cycle_dir)
+        except InputFileError as exc:
+            if errors is None:
+                raise
+            errors.append(exc)
+            continue
         out.append(
             {
                 "name": name,
@@ -213,12 +231,15 @@ def _search_dirs(cycle_dir: str | os.PathLike | None) -> list[Path]:
         if not d.is_dir():
             raise InputFileError(f"cycle directory '{d}': not found or not a directory")
         dirs.append(d)
-    for entry in os.environ.get(CYCLE_DIR_ENV, "").split(os.pathsep):
-        if entry.strip():
-            d = Path(entry.strip())
-            if d.is_dir() and d not in dirs:  # a stale entry is skipped, not fatal
-                dirs.append(d)
+    for entry in _env_entries():
+        d = Path(entry)
+        if d.is_dir() and d not in dirs:  # a stale entry is skipped, not fatal
+            dirs.append(d)
     return dirs
+
+
+def _env_entries() -> list[str]:
+    return [e.strip() for e in os.environ.get(CYCLE_DIR_ENV, "").split(os.pathsep) if e.strip()]
 
 
 def _csv_files(directory: Path) -> list[Path]:

@@ -555,9 +555,16 @@ def _soc_window(
         high = soc_max
     high = _fraction("soc_max", high)
     if not bat.soc_min <= low < high <= bat.soc_max:
+        # the bounds under the names the user gave (--param soc_cs, not soc_max)
+        low_name = "soc_cs_min" if "soc_cs_min" in p else "battery_soc_min"
+        low_name = "soc_min" if soc_min is not None else low_name
+        given = {"soc_cs": cs, "soc_initial": initial, "soc_target": target}
+        high_name = next((n for n, v in given.items() if v == high), "battery_soc_max")
+        high_name = "soc_max" if soc_max is not None else high_name
         raise ParameterError(
-            f"SOC window [{low:g}, {high:g}] must lie in "
-            f"the battery window [{bat.soc_min:g}, {bat.soc_max:g}]"
+            f"SOC window [{low:g}, {high:g}] must lie in the battery window [{bat.soc_min:g}, "
+            f"{bat.soc_max:g}] ({low_name} = {low:g} and {high_name} = {high:g} must satisfy "
+            f"battery_soc_min <= {low_name} < {high_name} <= battery_soc_max)"
         )
     for name, value in (("soc_initial", initial), ("soc_target", target)):
         if not low <= value <= high:
