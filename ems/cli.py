@@ -147,9 +147,11 @@ def _run_ems(args, vehicle, cycle) -> int:
     if args.json:
         print(json.dumps(jsonable(summary), indent=2))
     else:
+        mpg = summary["mpg"]
+        mpg_text = f"{mpg:.1f} mpg" if mpg is not None and np.isfinite(mpg) else "no mpg"
         print(
             f"{vehicle.name} on {summary['cycle']} with {name}: {summary['fuel_g']:.1f} g fuel"
-            f" ({summary['mpg']:.1f} mpg over {summary['distance_mi']:.2f} mi)"
+            f" ({mpg_text} over {summary['distance_mi']:.2f} mi)"
         )
         print(
             f"  SOC {100 * summary['soc_initial']:.4f} % -> {100 * summary['soc_final']:.4f} % "
@@ -172,11 +174,15 @@ def _print_run(s: dict) -> None:
         f"{s['vehicle']} on {s['cycle']}: {s['distance_mi']:.3f} mi in {s['duration_s']:.0f} s "
         f"(backward; mass {s['mass_kg']:.0f} kg)"
     )
-    print(f"  battery DC   {s['wh_per_mi']:8.1f} Wh/mi  ({s['wh_per_km']:.1f} Wh/km)")
-    print(
-        f"  from wall    {s['wh_per_mi_ac']:8.1f} Wh/mi  (charger efficiency "
-        f"{s['charger_eff']:.2f})"
-    )
+    if s["wh_per_mi"] is None:  # a run that covers no distance
+        print(f"  battery DC   {s['battery_energy_wh']:8.1f} Wh (no distance: no Wh/mi)")
+        print(f"  from wall    {s['wall_energy_wh']:8.1f} Wh (charger efficiency {s['charger_eff']:.2f})")
+    else:
+        print(f"  battery DC   {s['wh_per_mi']:8.1f} Wh/mi  ({s['wh_per_km']:.1f} Wh/km)")
+        print(
+            f"  from wall    {s['wh_per_mi_ac']:8.1f} Wh/mi  (charger efficiency "
+            f"{s['charger_eff']:.2f})"
+        )
     print(f"  SOC          {s['soc_initial']:.4f} -> {s['soc_final']:.4f}")
     print(
         f"  traction {s['traction_energy_wh']:.0f} Wh, regenerated {s['regen_energy_wh']:.0f} Wh,"
@@ -287,6 +293,9 @@ def _cmd_tune(args) -> int:
     if not names:
         raise ParameterError("--cycles: give at least one cycle, e.g. udds,hwfet")
     cycles = tuning.load_cycles(names, args.cycle_dir)
+    from drivelines.budget import check, tune_estimate
+
+    check(tune_estimate(args.pop, args.gens, [c.time_s.size - 1 for c in cycles.values()]))
     checks = [c.strip() for c in args.check_cycles.split(",") if c.strip()]
     checks = list(tuning.load_cycles(checks, args.cycle_dir).values()) if checks else []
     outputs = [("--save", args.save), ("--checkpoint", args.checkpoint)]

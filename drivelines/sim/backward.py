@@ -24,6 +24,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from drivelines.budget import check_steps
 from drivelines.cycles import Cycle
 from drivelines.errors import InfeasibleError, ParameterError
 from drivelines.sim.battery_side import BatteryRun, battery_run, resolve_soc_initial
@@ -167,6 +168,8 @@ def backward(
     """
     if not isinstance(cycle, Cycle):
         raise ParameterError(f"backward: cycle must be a Cycle, got {type(cycle).__name__}")
+    n = cycle.time_s.size - 1
+    check_steps("backward", n, f"backward run of cycle '{cycle.name}' ({n} steps)", "a shorter cycle")
     soc0 = resolve_soc_initial(vehicle, soc_initial)
     traction = Traction(vehicle)
     rig = traction.rigid()

@@ -26,6 +26,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from drivelines.budget import check_steps
 from drivelines.cycles import Cycle, check_trace
 from drivelines.errors import ParameterError
 from drivelines.sim.battery_side import BatteryRun, battery_run, resolve_soc_initial
@@ -59,12 +60,18 @@ class _Schedule:
     name: str
 
 
+def _check_size(n_steps: int, dt_s: float, over: str, hint: str) -> None:
+    """Refuse a run beyond the size budget before its arrays exist (:mod:`drivelines.budget`)."""
+    check_steps("forward", n_steps, f"forward run of {n_steps:.3g} steps of {dt_s:g} s over {over}", hint)
+
+
 def _schedule(cycle, pedal, duration_s, dt_s: float, name: str | None) -> _Schedule:
     if cycle is not None:
         if not isinstance(cycle, Cycle):
             raise ParameterError(f"forward: cycle must be a Cycle, got {type(cycle).__name__}")
         t0, t_end = float(cycle.time_s[0]), float(cycle.time_s[-1])
         n_steps = int(math.floor((t_end - t0) / dt_s + 1e-9))
+        _check_size(n_steps, dt_s, f"cycle '{cycle.name}'", "a larger --dt")
         t = t0 + dt_s * np.arange(n_steps + 1)
         grade = np.asarray(cycle.grade, dtype=float)  # a Cycle always has one (zeros if flat)
         return _Schedule(
@@ -80,6 +87,7 @@ def _schedule(cycle, pedal, duration_s, dt_s: float, name: str | None) -> _Sched
     ):
         raise ParameterError(f"forward: a pedal run needs duration_s > 0, got {duration_s!r}")
     n_steps = int(math.ceil(duration_s / dt_s - 1e-9))
+    _check_size(n_steps, dt_s, f"{duration_s:g} s", "a larger --dt or a shorter --duration")
     t = dt_s * np.arange(n_steps + 1)
     p_fun = pedal if callable(pedal) else (lambda _t, p=pedal: p)
     try:

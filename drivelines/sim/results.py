@@ -24,7 +24,10 @@ from drivelines.units import J_PER_WH, M_PER_MI
 if TYPE_CHECKING:
     from drivelines.vehicle import Vehicle
 
-__all__ = ["Issue", "SimResult", "find_issues", "sim_result", "write_atomic"]
+__all__ = ["NO_DISTANCE_NOTE", "Issue", "SimResult", "find_issues", "sim_result", "write_atomic"]
+
+#: Why the per-distance figures of a run that covers no distance are null.
+NO_DISTANCE_NOTE = "the run covers no distance: the per-distance figures (Wh/mi, Wh/km) are null"
 
 _DESCRIBE = {
     "motor_torque": "motor torque short",
@@ -186,8 +189,9 @@ class SimResult:
         e_batt = self.energy_wh("battery_power_w")
         e_wall = m["recharge_wh"] / m["charger_eff"]
 
-        def per_mi(e: float) -> float:
-            return e / dist_mi if dist_mi > 0 else float("nan")
+        def per_mi(e: float) -> float | None:
+            # no distance, no per-distance figure: null with the reason (``per_distance_note``)
+            return e / dist_mi if dist_mi > 0 else None
 
         friction_j = np.sum(s["friction_brake_force_n"][1:] * _mean_speed(s) * np.diff(s["time_s"]))
         out = {
@@ -199,7 +203,7 @@ class SimResult:
             "distance_km": dist_m / 1000.0,
             "mass_kg": m["mass_kg"],
             "wh_per_mi": per_mi(e_batt),
-            "wh_per_km": e_batt / (dist_m / 1000.0) if dist_m > 0 else float("nan"),
+            "wh_per_km": e_batt / (dist_m / 1000.0) if dist_m > 0 else None,
             "wh_per_mi_ac": per_mi(e_wall),
             "battery_energy_wh": e_batt,
             "wall_energy_wh": e_wall,
@@ -221,6 +225,8 @@ class SimResult:
             "feasible": bool(self.feasible),
             "issues": [i.to_dict() for i in self.issues],
         }
+        if dist_m <= 0:
+            out["per_distance_note"] = NO_DISTANCE_NOTE
         if self.trace is not None and not self.trace.ok:
             out["trace_first_violation_s"] = self.trace.first_violation_s
         return out

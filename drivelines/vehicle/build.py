@@ -230,7 +230,7 @@ def build_vehicle(spec: VehicleSpec, values: Mapping[str, float], overridden: fr
     }
     battery = _battery(spec, kinds["battery"], p, checks)
     keys = ROAD_LOADS[spec.road_load_kind]
-    road = RoadLoadLaw(spec.road_load_kind, tuple(_p(p, checks, k) for k in keys))
+    road = RoadLoadLaw(spec.road_load_kind, tuple(_p(p, checks, k) for k in keys), tuple(keys))
     road.at(float(nm.parameters["m"]))  # check the coefficients now, not at the first use
     if spec.components[kinds["brake_blending"]]["family"] == "fastsim":
         blending = BrakeBlending.fastsim(max_regen=_p(p, checks, "max_regen"))

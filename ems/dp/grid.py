@@ -49,6 +49,7 @@ segmented tables, the stage loop); this module is the solver and re-exports thei
 from __future__ import annotations
 
 import itertools
+import math
 from collections.abc import Sequence
 from typing import Any
 
@@ -87,6 +88,72 @@ from ems.dp.tables import (
     _TableLayout,
     _usable_cpus,
 )
+
+
+#: Measured DP costs (docs/limits.md): the process with numpy and numba loaded, bytes; per
+#: state-control evaluation and pass, s (numba kernels, 2-core machine); working memory per grid
+#: state: the model's next state per control (float64, and a copy in the kernel layout) and the
+#: float64 level set and extended cost-to-go of two stages, bytes.
+DP_BASE_BYTES = 180e6
+DP_SECONDS_PER_EVALUATION = 20e-9
+_DP_STATE_BYTES_PER_CONTROL = 24
+_DP_STATE_BYTES = 64
+
+
+def estimate_solve(
+    grid_shape: Sequence[int],
+    n_controls: int,
+    n_steps: int,
+    max_table_bytes: int | None = None,
+):
+    """The memory and time a :func:`solve` of this size takes (nothing is allocated).
+
+    Parameters
+    ----------
+    grid_shape : sequence of int
+        Nodes per state.
+    n_controls : int
+        Control combinations.
+    n_steps : int
+        Stages.
+    max_table_bytes : int or None
+        The table budget of :func:`solve` (default :data:`DEFAULT_TABLE_BUDGET_BYTES`): above
+        it the tables are segmented (checkpoints, twice the work).
+
+    Returns
+    -------
+    drivelines.budget.Estimate
+    """
+    from drivelines.budget import Estimate
+
+    n = float(np.prod([float(k) for k in grid_shape]))
+    budget = float(DEFAULT_TABLE_BUDGET_BYTES if max_table_bytes is None else max_table_bytes)
+    per_stage = 2 * 4 * n  # float32 cost-to-go and level set
+    if (n_steps + 1) * per_stage <= budget:
+        tables, passes = (n_steps + 1) * per_stage, 1
+    else:  # segments of the tables plus a checkpoint (float64 state + tables) per segment
+        segment = max(1.0, budget // per_stage - 1)
+        tables = (segment + 1) * per_stage + math.ceil(n_steps / segment) * 3 * per_stage
+        passes = 2
+    working = n * (n_controls * _DP_STATE_BYTES_PER_CONTROL + _DP_STATE_BYTES)
+    evaluations = n * n_controls * n_steps
+    shape = " x ".join(str(int(k)) for k in grid_shape)
+    return Estimate(
+        f"DP of {n_steps} steps on a {shape} grid with {n_controls} controls",
+        DP_BASE_BYTES + tables + working,
+        passes * evaluations * DP_SECONDS_PER_EVALUATION,
+        "a coarser grid (--soc-grid) or a shorter cycle",
+    )
+
+
+def check_size(
+    grid_shape: Sequence[int], n_controls: int, n_steps: int, max_table_bytes: int | None = None
+) -> None:
+    """Refuse a DP beyond the size budget (:func:`drivelines.budget.check` of
+    :func:`estimate_solve`); call it before the grids are built."""
+    from drivelines.budget import check
+
+    check(estimate_solve(grid_shape, n_controls, n_steps, max_table_bytes))
 
 
 def solve(
@@ -138,6 +205,7 @@ def solve(
     backend = _resolve_backend(backend)
     x, budget = _checked_inputs(problem, x0, max_table_bytes)
     shape = problem.grid_shape
+    check_size(shape, problem.n_controls, problem.n_steps, budget)
     interp = _GridInterpolator(problem.state_grids, problem.discrete)
     L = _final_level_set(problem)
     N = problem.n_steps
@@ -353,5 +421,7 @@ __all__ = [
     "numba_available",
     "solve",
     "DEFAULT_TABLE_BUDGET_BYTES",
+    "estimate_solve",
+    "check_size",
     "PARALLEL_MIN_EVALUATIONS",
 ]

@@ -22,7 +22,7 @@ import numpy as np
 
 from drivelines.errors import InfeasibleError, ParameterError
 from drivelines.sim.plant import PlantOptions
-from ems.dp.grid import DPProblem, solve
+from ems.dp.grid import DPProblem, check_size, solve
 from ems.strategies.loop import EmsResult, PlannedStrategy, simulate
 from ems.strategies.problem import EnergyProblem
 
@@ -140,8 +140,10 @@ def build_dp(
     apu = problem.apu
     speed = problem.speed_grid_rpm
     step = float(np.min(np.diff(speed)))
-    soc_grid = dp_soc_grid(problem, soc_points, soc_top)
     shifts = dp_shifts(problem, options)
+    if isinstance(soc_points, (int, np.integer)) and soc_points >= 2:  # before the grid exists
+        check_size((int(soc_points), speed.size), shifts.size, problem.n_steps)
+    soc_grid = dp_soc_grid(problem, soc_points, soc_top)
     fast = _fast_kernels() if backend != "numpy" else None
     soc_lo, soc_hi = float(problem.soc_min), float(problem.soc_max)
     soc_ceil = float(problem.soc_ceiling)

@@ -167,6 +167,14 @@ def _truncate(res: SimResult, soc_end: float) -> tuple[int, str]:
     return (len(soc) - 1 if end is None else end), reason
 
 
+def _battery_text(vehicle) -> str:
+    """``the battery (battery_capacity_ah = 0.001, 0.001 Ah)`` for messages."""
+    params = getattr(vehicle, "parameters", {})
+    key = next((k for k in ("battery_capacity_ah", "battery_cell_capacity_ah") if k in params), "")
+    named = f"{key} = {params[key]:g}, " if key else ""
+    return f"the battery ({named}{vehicle.battery.capacity_ah:.4g} Ah)"
+
+
 def depletion_test(
     vehicle, cycle: Cycle | str, *, soc_start: float | None = None, soc_end: float = END_OF_TEST_SOC
 ) -> DepletionTest:
@@ -224,6 +232,11 @@ def depletion_test(
             f"depletion_test: SOC did not reach {soc_end:g} within "
             f"{_MAX_REPEATS} repetitions of '{cyc.name}'"
         )
+    if dist_m <= 0:
+        raise ParameterError(
+            f"depletion_test: {_battery_text(vehicle)} reaches the end-of-test SOC {soc_end:g} "
+            f"before the vehicle moves on '{cyc.name}' (range 0 mi: no per-mile figures)"
+        )
     recharge = recharge_energy_wh(vehicle, soc, s0)
     stored = bat.capacity_ah * float(
         np.trapezoid(bat.ocv(np.linspace(soc, s0, 401)), np.linspace(soc, s0, 401))
@@ -275,6 +288,13 @@ def label(vehicle, *, soc_end: float = END_OF_TEST_SOC, without_calibration: boo
     """
     city = depletion_test(vehicle, "udds", soc_end=soc_end)
     hwy = depletion_test(vehicle, "hwfet", soc_end=soc_end)
+    for test in (city, hwy):
+        if test.repeats == 0 and test.end_reason == "soc":
+            raise ParameterError(
+                f"label: {_battery_text(vehicle)} reaches the end-of-test SOC {soc_end:g} after "
+                f"{test.distance_mi:.3g} mi, within the first '{test.cycle}': a label needs at "
+                f"least one complete cycle of each test (a larger battery)"
+            )
     k = ADJUSTMENT_FACTOR
     c_city, c_hwy = city.wh_per_mi_ac, hwy.wh_per_mi_ac
     mpge_city_adj = k * mpge(c_city)
