@@ -93,9 +93,18 @@ def load_cs_cycle(name: str | Cycle, cycle_dir=None) -> Cycle:
         ) from None
 
 
+def procedure_aux_w(vehicle, table_w: float | None) -> float:
+    """The auxiliary load of a procedure step: the table's (Table 5.18), unless the vehicle's
+    ``aux_w`` was set explicitly (``--param aux_w=...``), which then applies to every cycle; the
+    vehicle's own when the table has none."""
+    if table_w is None or "aux_w" in getattr(vehicle, "overridden", ()):
+        return float(vehicle.parameters["aux_w"])
+    return float(table_w)
+
+
 def _aux_of(name: str, vehicle) -> float:
-    """Table 5.18 auxiliary load of a named cycle (the vehicle's own for other cycles)."""
-    return CYCLE_AUX_W.get(str(name).lower(), float(vehicle.parameters["aux_w"]))
+    """Table 5.18 auxiliary load of a named cycle (see :func:`procedure_aux_w`)."""
+    return procedure_aux_w(vehicle, CYCLE_AUX_W.get(str(name).lower()))
 
 
 def apu_best_efficiency(problem: EnergyProblem) -> float:

@@ -34,6 +34,7 @@ from ems.procedures.cs_test import (
     _want_progress,
     j1711,
     load_cs_cycle,
+    procedure_aux_w,
     short_dwells,
 )
 from ems.strategies import EmsResult, EnergyProblem, run_strategy
@@ -79,15 +80,16 @@ def five_cycle_problem(
     ends = [float(stitch(parts[: i + 1]).time_s[-1]) for i in range(len(parts))]
     t = np.asarray(stitched.time_s, float)
     seg_of_step = np.searchsorted(np.asarray(ends), t[1:] - 1e-9, side="left")
-    aux = np.array([float(sequence[i][1]) for i in seg_of_step])
+    aux_of = [procedure_aux_w(vehicle, w) for _, w in sequence]  # --param aux_w applies
+    aux = np.array([aux_of[i] for i in seg_of_step])
     problem = EnergyProblem(vehicle, stitched, aux_w=aux)
     segments = []
-    for i, ((name, aux_w), part) in enumerate(zip(sequence, parts)):
+    for i, ((name, _table_w), part) in enumerate(zip(sequence, parts)):
         steps = np.flatnonzero(seg_of_step == i)
         segments.append(
             {
                 "cycle": part.name,
-                "aux_w": float(aux_w),
+                "aux_w": aux_of[i],
                 "first_step": int(steps[0]),
                 "end_step": int(steps[-1]) + 1,
             }
@@ -205,7 +207,9 @@ def five_cycle(
         "vehicle": vehicle.name,
         "strategy": strategy,
         "mdt_s": mdt,
-        "sequence": [{"cycle": c, "aux_w": a} for c, a in FIVE_CYCLE_SEQUENCE],
+        "sequence": [
+            {"cycle": c, "aux_w": procedure_aux_w(vehicle, a)} for c, a in FIVE_CYCLE_SEQUENCE
+        ],
         "segments": _segment_rows(problem, res, segments),
         "total": _total(problem, res, mdt),
         "trace_note": problem.trace_note,
