@@ -11,19 +11,126 @@ The steps (battery, APU rules, strategy costs) are plain Python functions writte
 
 Write ``sel(c, a, b)`` for ``np.where`` (a scalar ``a if c else b`` when compiled),
 ``np.logical_not`` for negation and non-short-circuit ``&``/``|`` on booleans.
+
+Where the compiled code is cached (:func:`configure_cache`, called by every module that
+compiles with ``cache=True`` before its first decorator): ``NUMBA_CACHE_DIR`` when the user set
+it, else the package's ``__pycache__`` when it is writable, else a user cache folder
+(``$XDG_CACHE_HOME/drivelines/numba`` or ``~/.cache/drivelines/numba``); when none is
+writable, a temporary folder removed at exit (no caching across runs) with one note on stderr.
+A run that has to compile says so once on stderr when stderr is a terminal (about
+:data:`COMPILE_SECONDS` s).
 """
 
 from __future__ import annotations
 
+import atexit
+import os
+import shutil
+import sys
+import tempfile
 from collections.abc import Callable
+from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-__all__ = ["jitable", "register", "sel"]
+__all__ = ["COMPILE_SECONDS", "cache_location", "configure_cache", "jitable", "register", "sel"]
+
+#: What compiling the kernels of one command costs when nothing is cached, s (measured with an
+#: empty cache, docs/limits.md: the strategies' loop and the DP kernels).
+COMPILE_SECONDS = 30
+_CACHE: dict[str, Any] = {}  # "dir": the folder chosen (None: in the package), "kind"
 
 _JITABLE: list[tuple[Callable, str]] = []
 _REGISTERED = False
+
+
+def _writable(folder: Path) -> bool:
+    """Whether files can be created in ``folder`` (made if missing); tried, not ``os.access``
+    (which says yes to root on a read-only mount)."""
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+        with tempfile.NamedTemporaryFile(dir=folder, prefix=".drivelines-probe-"):
+            pass
+    except OSError:
+        return False
+    return True
+
+
+def _user_cache_root() -> Path:
+    xdg = os.environ.get("XDG_CACHE_HOME")
+    return Path(xdg) if xdg else Path.home() / ".cache"
+
+
+def cache_location(module_file: str) -> tuple[str | None, str]:
+    """Where numba's cache of ``module_file`` goes: ``(folder, kind)``.
+
+    ``folder`` is ``None`` for the package's own ``__pycache__``; ``kind`` is ``"user"``
+    (``NUMBA_CACHE_DIR``), ``"package"``, ``"user-cache"`` or ``"none"`` (nothing writable:
+    ``folder`` is then ``None`` and the caller makes a temporary one).
+    """
+    given = os.environ.get("NUMBA_CACHE_DIR")
+    if given and _writable(Path(given)):
+        return given, "user"
+    if not given and _writable(Path(module_file).resolve().parent / "__pycache__"):
+        return None, "package"
+    folder = _user_cache_root() / "drivelines" / "numba"
+    if _writable(folder):
+        return str(folder), "user-cache"
+    return None, "none"
+
+
+def _stderr_is_terminal() -> bool:
+    try:
+        return sys.stderr.isatty()
+    except (AttributeError, ValueError):
+        return False
+
+
+def _has_index(folder: Path, stem: str) -> bool:
+    try:
+        return any(folder.rglob(f"{stem}.*.nbi"))
+    except OSError:
+        return False
+
+
+def configure_cache(module_file: str) -> None:
+    """Choose numba's cache folder before ``module_file`` (a module with ``cache=True``
+    functions) defines them, and say on stderr, once, when this run will compile.
+
+    Sets ``NUMBA_CACHE_DIR`` (and numba's config when numba is already imported) unless the
+    package folder is writable; see the module docstring for the order.
+    """
+    if "kind" not in _CACHE:
+        folder, kind = cache_location(module_file)
+        if kind == "none":
+            folder = tempfile.mkdtemp(prefix="drivelines-numba-")
+            atexit.register(shutil.rmtree, folder, True)
+            print(
+                "drivelines: note: no writable numba cache folder (tried "
+                f"{os.environ.get('NUMBA_CACHE_DIR') or 'the package folder'} and "
+                f"{_user_cache_root() / 'drivelines' / 'numba'}): every run compiles the "
+                f"kernels first, about {COMPILE_SECONDS} s; set NUMBA_CACHE_DIR to a "
+                "writable folder to keep them",
+                file=sys.stderr,
+            )
+        if folder is not None:
+            os.environ["NUMBA_CACHE_DIR"] = folder
+            numba = sys.modules.get("numba")
+            if numba is not None:  # imported already: its config read the old value
+                numba.config.CACHE_DIR = folder
+        _CACHE.update(dir=folder, kind=kind, noted=kind == "none")
+    if _CACHE["noted"] or not _stderr_is_terminal():
+        return  # the compile note is for a person waiting at a terminal, not for logs
+    path = Path(module_file).resolve()
+    where = Path(_CACHE["dir"]) if _CACHE["dir"] else path.parent / "__pycache__"
+    if not _has_index(where, path.stem):
+        _CACHE["noted"] = True
+        print(
+            f"drivelines: note: compiling the numba kernels (first run, about "
+            f"{COMPILE_SECONDS} s; then cached in {where})",
+            file=sys.stderr,
+        )
 
 
 def sel(cond: Any, a: Any, b: Any) -> Any:

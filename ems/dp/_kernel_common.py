@@ -10,6 +10,10 @@ import os
 os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
 
 import numpy as np  # noqa: E402
+
+from drivelines.components import _jit  # noqa: E402
+
+_jit.configure_cache(__file__)  # where the compiled kernels are cached (before numba)
 from numba import carray, njit, types  # noqa: E402
 from numba.extending import intrinsic  # noqa: E402
 

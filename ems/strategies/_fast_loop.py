@@ -24,6 +24,7 @@ import numpy as np
 from drivelines.components import _jit, apu_rules, battery_step
 from ems.strategies import costs
 
+_jit.configure_cache(__file__)  # where the compiled loops are cached (before numba)
 try:
     from numba import njit, prange
 
