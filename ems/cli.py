@@ -176,7 +176,9 @@ def _print_run(s: dict) -> None:
     )
     if s["wh_per_mi"] is None:  # a run that covers no distance
         print(f"  battery DC   {s['battery_energy_wh']:8.1f} Wh (no distance: no Wh/mi)")
-        print(f"  from wall    {s['wall_energy_wh']:8.1f} Wh (charger efficiency {s['charger_eff']:.2f})")
+        print(
+            f"  from wall    {s['wall_energy_wh']:8.1f} Wh (charger efficiency {s['charger_eff']:.2f})"
+        )
     else:
         print(f"  battery DC   {s['wh_per_mi']:8.1f} Wh/mi  ({s['wh_per_km']:.1f} Wh/km)")
         print(

@@ -169,7 +169,9 @@ def backward(
     if not isinstance(cycle, Cycle):
         raise ParameterError(f"backward: cycle must be a Cycle, got {type(cycle).__name__}")
     n = cycle.time_s.size - 1
-    check_steps("backward", n, f"backward run of cycle '{cycle.name}' ({n} steps)", "a shorter cycle")
+    check_steps(
+        "backward", n, f"backward run of cycle '{cycle.name}' ({n} steps)", "a shorter cycle"
+    )
     soc0 = resolve_soc_initial(vehicle, soc_initial)
     traction = Traction(vehicle)
     rig = traction.rigid()

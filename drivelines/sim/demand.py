@@ -88,13 +88,14 @@ def traction_demand(vehicle, cycle, soc_initial: float) -> TractionDemand:
     ParameterError
         The cycle's time does not increase strictly.
     """
+    from drivelines.budget import check_steps
     from drivelines.cycles import check_trace
     from drivelines.sim import backward, forward
 
-    from drivelines.budget import check_steps
-
     n = np.asarray(cycle.time_s).size - 1  # the plant's arrays: steps x engine speeds
-    check_steps("energy", n, f"energy problem of cycle '{cycle.name}' ({n} steps)", "a shorter cycle")
+    check_steps(
+        "energy", n, f"energy problem of cycle '{cycle.name}' ({n} steps)", "a shorter cycle"
+    )
     drive = vehicle.with_params(aux_w=0.0)
     res = backward(drive, cycle, soc_initial=soc_initial, strict=False)
     serious = [i for i in res.issues if i.kind not in _BATTERY_SIDE]

@@ -62,7 +62,9 @@ class _Schedule:
 
 def _check_size(n_steps: int, dt_s: float, over: str, hint: str) -> None:
     """Refuse a run beyond the size budget before its arrays exist (:mod:`drivelines.budget`)."""
-    check_steps("forward", n_steps, f"forward run of {n_steps:.3g} steps of {dt_s:g} s over {over}", hint)
+    check_steps(
+        "forward", n_steps, f"forward run of {n_steps:.3g} steps of {dt_s:g} s over {over}", hint
+    )
 
 
 def _schedule(cycle, pedal, duration_s, dt_s: float, name: str | None) -> _Schedule:

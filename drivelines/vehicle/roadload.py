@@ -45,6 +45,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from drivelines.errors import ParameterError
 from drivelines.units import G_STANDARD, LBF_TO_N, MPS_PER_MPH
+from drivelines.vehicle.road_domain import LAW_NAMES, coastdown_domain
 
 __all__ = [
     "G_STANDARD",
@@ -629,32 +630,6 @@ class RoadLoadRLS:
         return CoastdownRoadLoad(*self.coefficients, self.mass_kg, g=self.g)
 
 
-_LAW_NAMES = {
-    "epa_coastdown": ("a_lbf", "b_lbf_per_mph", "c_lbf_per_mph2"),
-    "physical": ("f0", "fs_s_per_m", "cd", "frontal_area_m2"),
-}
-
-
-def _coastdown_domain(a: float, b: float, c: float, names: tuple[str, ...]) -> None:
-    """The physical domain of coast-down coefficients: the road load opposes motion at every
-    forward speed, ``A + B v + C v^2 >= 0`` for ``v >= 0``: ``A >= 0``, ``C >= 0`` and
-    ``B >= -2 sqrt(A C)`` (a fitted B may be negative, not below that)."""
-    for name, value, what in ((names[0], a, "rolling"), (names[2], c, "aerodynamic")):
-        if value < 0:
-            raise ParameterError(
-                f"parameter '{name}': must be >= 0 (the {what} term of the road load "
-                f"opposes motion), got {value:g}"
-            )
-    b_min = -2.0 * float(np.sqrt(a * c))
-    if b < b_min:
-        v = -b / (2.0 * c) if c > 0 else float("inf")
-        at = f"around {v:.3g} mph" if np.isfinite(v) else "at high speed"
-        raise ParameterError(
-            f"parameter '{names[1]}': must be >= -2 sqrt(A C) = {b_min:.4g}, got {b:g} (the "
-            f"road load A + B v + C v^2 would push the vehicle {at})"
-        )
-
-
 @dataclass(frozen=True)
 class RoadLoadLaw:
     """A vehicle's road-load law without its mass: the kind and the coefficients.
@@ -681,19 +656,22 @@ class RoadLoadLaw:
             raise ParameterError(
                 f"RoadLoadLaw: kind must be 'epa_coastdown' or 'physical', got {self.kind!r}"
             )
-        default = _LAW_NAMES[self.kind]
+        default = LAW_NAMES[self.kind]
         if len(self.coefficients) != len(default):
             raise ParameterError(
                 f"RoadLoadLaw: '{self.kind}' takes {len(default)} coefficients, got "
                 f"{len(self.coefficients)}"
             )
-        names = self.names or default
-        for name, value in zip(names, self.coefficients):
+        names = tuple(self.names) or default
+        if len(names) != len(default):
+            raise ParameterError(f"RoadLoadLaw: names must name {len(default)} coefficients")
+        for name, value in zip(names, self.coefficients, strict=True):
             _check_finite("road load", name, value)
         if self.kind == "epa_coastdown":
-            _coastdown_domain(*self.coefficients, names)
+            a, b, c = self.coefficients
+            coastdown_domain(a, b, c, names)
         else:
-            for name, value in zip(names, self.coefficients):
+            for name, value in zip(names, self.coefficients, strict=True):
                 _check_finite("road load", name, value, nonnegative=True)
 
     def at(self, mass_kg: float) -> CoastdownRoadLoad | PhysicalRoadLoad:

@@ -89,7 +89,6 @@ from ems.dp.tables import (
     _usable_cpus,
 )
 
-
 #: Measured DP costs (docs/limits.md): the process with numpy and numba loaded, bytes; per
 #: state-control evaluation and pass, s (numba kernels, 2-core machine); working memory per grid
 #: state: the model's next state per control (float64, and a copy in the kernel layout) and the

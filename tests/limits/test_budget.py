@@ -47,8 +47,11 @@ def test_budget_from_env_refuses_a_bad_value(value):
 
 def test_check_names_the_estimate_the_limit_and_the_way_out():
     big = Estimate("forward run of 1e+11 steps", 2.0**45, 10.0, "a larger --dt")
-    with pytest.raises(BudgetError, match=r"needs about 32 TiB and 10 s, over the budget of "
-                       r"4 GiB of memory \(DRIVELINES_MAX_MIB\); use a larger --dt"):
+    with pytest.raises(
+        BudgetError,
+        match=r"needs about 32 TiB and 10 s, over the budget of "
+        r"4 GiB of memory \(DRIVELINES_MAX_MIB\); use a larger --dt",
+    ):
         check(big, Budget())
     assert check(big, Budget(math.inf, math.inf)) is big
     slow = Estimate("tuning", 1e6, 1e9)

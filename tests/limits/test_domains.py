@@ -101,7 +101,14 @@ def test_an_explicit_aux_load_applies_to_every_procedure_cycle(bevx):
 
 def test_ems_cs_applies_param_aux_w(capsys):
     code, out, err = run_cli(
-        capsys, "cs", "bevx", "--strategy", "rule", "--param", "aux_w=2000", "--json",
+        capsys,
+        "cs",
+        "bevx",
+        "--strategy",
+        "rule",
+        "--param",
+        "aux_w=2000",
+        "--json",
         main=ems_main,
     )
     assert code == 0, err

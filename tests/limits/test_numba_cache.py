@@ -26,7 +26,10 @@ def _probe(module_file: Path, **env: str):
     base.update(PYTHONPATH=str(ROOT), **env)
     res = subprocess.run(
         [sys.executable, "-c", _PROBE, str(module_file)],
-        capture_output=True, text=True, env=base, timeout=120,
+        capture_output=True,
+        text=True,
+        env=base,
+        timeout=120,
     )
     assert res.returncode == 0, res.stderr
     return json.loads(res.stdout), res.stderr
@@ -55,8 +58,11 @@ def test_unwritable_package_and_home_fall_back_to_a_temporary_cache_with_one_not
 
 def test_unwritable_package_uses_the_user_cache_folder(read_only_module, tmp_path):
     out, err = _probe(read_only_module, HOME="/dev/null", XDG_CACHE_HOME=str(tmp_path / "xdg"))
-    assert out == {"kind": "user-cache", "dir": str(tmp_path / "xdg/drivelines/numba"),
-                   "exists": True}
+    assert out == {
+        "kind": "user-cache",
+        "dir": str(tmp_path / "xdg/drivelines/numba"),
+        "exists": True,
+    }
     assert err == ""  # not a terminal: no compile note
 
 
