@@ -45,16 +45,17 @@ DEFAULT_MAX_MIB = 4096.0
 #: Default run time of one request, s (a default ``ems tune`` takes 35-90 s).
 DEFAULT_MAX_SECONDS = 3600.0
 
-# Measured costs (docs/limits.md). A forward run (drivelines perf, ems run): a Python step loop
-# plus some twenty float64 series and the loop's lists; a backward run or an energy problem
-# (vectorised over the cycle): some fifty arrays per step. The process itself (numpy, the
-# compiled model) takes the base.
-_BASE_BYTES = 80e6
+# Measured costs (docs/limits.md, peak RSS with /usr/bin/time). A forward run (drivelines perf,
+# ems run): a Python step loop plus some twenty float64 series and the loop's lists, about
+# 530 B and 15 us a step (up to three loops when the battery cannot take the regeneration); a
+# backward run, vectorised over the cycle; an energy-management run (plant arrays per step and
+# engine speed, the strategy's loop). The base is the process itself (numpy, the compiled model;
+# ems with numba loaded).
 _RUN_COST = {
-    # kind: (bytes per step, seconds per step)
-    "forward": (600.0, 15e-6),
-    "backward": (900.0, 2e-6),
-    "energy": (1400.0, 6e-6),
+    # kind: (base bytes, bytes per step, seconds per step)
+    "forward": (60e6, 560.0, 20e-6),
+    "backward": (60e6, 150.0, 2e-6),
+    "energy": (160e6, 300.0, 10e-6),
 }
 
 
@@ -184,9 +185,9 @@ def run_estimate(kind: str, n_steps: float, what: str, hint: str = "") -> Estima
     what, hint : str
         See :class:`Estimate`.
     """
-    per_byte, per_second = _RUN_COST[kind]
+    base, per_byte, per_second = _RUN_COST[kind]
     n = float(n_steps)
-    return Estimate(what, _BASE_BYTES + per_byte * n, per_second * n, hint)
+    return Estimate(what, base + per_byte * n, per_second * n, hint)
 
 
 def check_steps(kind: str, n_steps: float, what: str, hint: str = "") -> None:
@@ -195,11 +196,11 @@ def check_steps(kind: str, n_steps: float, what: str, hint: str = "") -> None:
 
 
 # ems tune: each generation simulates the population vectorised on each cycle in turn (memory
-# per member and step of the longest cycle), about 1.5 us per member-step, plus NSGA-II's
+# per member and step of the longest cycle), about 3 us per member-step, plus NSGA-II's
 # non-dominated sorting of the parents and offspring (quadratic in the population).
-_TUNE_BASE_BYTES = 190e6
-_TUNE_BYTES_PER_MEMBER_STEP = 30.0
-_TUNE_SECONDS_PER_MEMBER_STEP = 1.5e-6
+_TUNE_BASE_BYTES = 180e6
+_TUNE_BYTES_PER_MEMBER_STEP = 80.0
+_TUNE_SECONDS_PER_MEMBER_STEP = 3e-6
 _TUNE_SECONDS_PER_PAIR = 1e-8
 
 

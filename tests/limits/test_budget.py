@@ -68,7 +68,8 @@ def test_formats():
 
 def test_estimates_grow_with_the_request():
     small, large = run_estimate("forward", 1e4, "x"), run_estimate("forward", 1e8, "x")
-    assert large.bytes > 1000 * (small.bytes - 80e6) and large.seconds == 1e4 * small.seconds
+    assert large.bytes - 60e6 == pytest.approx(1e4 * (small.bytes - 60e6))
+    assert large.seconds == pytest.approx(1e4 * small.seconds)
     assert tune_estimate(400, 15, [1369]).seconds > 3.9 * tune_estimate(100, 15, [1369]).seconds
     # the DP: all tables in memory below the table budget, segmented (twice the work) above
     fits = estimate_solve((2978, 10), 6, 1369)
