@@ -232,10 +232,20 @@ def depletion_test(
             f"depletion_test: SOC did not reach {soc_end:g} within "
             f"{_MAX_REPEATS} repetitions of '{cyc.name}'"
         )
-    if dist_m <= 0:
+    if dist_m <= 0:  # range 0 mi: no per-mile figures; say what ended the test
+        issue = next((i for i in res.issues if i.kind == reason), None)
+        if issue is None:
+            why = (
+                f"{_battery_text(vehicle)} reaches the end-of-test SOC {soc_end:g} before the "
+                f"vehicle moves"
+            )
+        else:
+            why = (
+                f"the vehicle cannot follow the cycle from its start ({issue.kind} short by up "
+                f"to {issue.max_shortfall:.4g} {issue.unit}, first at t={issue.first_time_s:g} s)"
+            )
         raise ParameterError(
-            f"depletion_test: {_battery_text(vehicle)} reaches the end-of-test SOC {soc_end:g} "
-            f"before the vehicle moves on '{cyc.name}' (range 0 mi: no per-mile figures)"
+            f"depletion_test: on '{cyc.name}' {why}: range 0 mi, no per-mile figures"
         )
     recharge = recharge_energy_wh(vehicle, soc, s0)
     stored = bat.capacity_ah * float(

@@ -52,16 +52,22 @@ def test_perf_with_a_pushing_road_load_is_one_line(capsys):
 
 
 @pytest.mark.parametrize(
-    "capacity, match",
+    "param, match",
     [
-        ("0.001", r"battery_capacity_ah = 0.001.*before the vehicle moves on 'udds' \(range 0 mi"),
-        ("0.5", r"after 0.\d+ mi, within the first 'hwfet': a label needs at least one complete"),
+        (
+            "battery_capacity_ah=0.001",
+            r"on .udds. the battery \(battery_capacity_ah = 0.001, 0.001 Ah\) reaches the "
+            r"end-of-test SOC 0.05 before the vehicle moves: range 0 mi",
+        ),
+        ("m=1e9", r"on .udds. the vehicle cannot follow the cycle from its start \(motor_torque"),
+        (
+            "battery_capacity_ah=0.5",
+            r"after 0.\d+ mi, within the first 'hwfet': a label needs at least one complete",
+        ),
     ],
 )
-def test_label_of_a_battery_too_small_for_one_cycle_is_one_line(capsys, capacity, match):
-    code, out, err = run_cli(
-        capsys, "label", "spark_ev", "--param", f"battery_capacity_ah={capacity}", main=ems_main
-    )
+def test_a_label_without_one_complete_cycle_is_one_line(capsys, param, match):
+    code, out, err = run_cli(capsys, "label", "spark_ev", "--param", param, main=ems_main)
     assert code == 2 and out == "" and err.count("\n") == 1 and "Traceback" not in err
     import re
 
