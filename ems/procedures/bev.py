@@ -234,7 +234,7 @@ def depletion_test(
         )
     if dist_m <= 0:  # range 0 mi: no per-mile figures; say what ended the test
         issue = next((i for i in res.issues if i.kind == reason), None)
-        if issue is None:
+        if issue is None or issue.kind == "soc_window":
             why = (
                 f"{_battery_text(vehicle)} reaches the end-of-test SOC {soc_end:g} before the "
                 f"vehicle moves"
