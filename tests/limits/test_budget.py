@@ -117,3 +117,26 @@ def test_a_bad_budget_variable_is_one_line(capsys, monkeypatch):
     monkeypatch.setenv("DRIVELINES_MAX_SECONDS", "-3")
     res = run_cli(capsys, "perf", "spark_ev", main=drivelines_main)
     _one_line_exit_2(*res, "DRIVELINES_MAX_SECONDS='-3': must be a number >= 0")
+
+
+def test_a_fine_dp_grid_over_the_time_budget_is_refused(capsys, monkeypatch):
+    # 11912 x 10 nodes on the UDDS: segmented tables, about 39 s estimated
+    monkeypatch.setenv("DRIVELINES_MAX_SECONDS", "10")
+    res = run_cli(
+        capsys, "run", "bevx", "udds", "--strategy", "dp", "--soc-grid", "10400", main=ems_main
+    )
+    _one_line_exit_2(*res, "DP of 1369 steps on a 10400 x 10 grid", "10 s of run time")
+
+
+def test_every_dp_caller_is_checked_ems_cs(capsys):
+    res = run_cli(
+        capsys, "cs", "bevx", "--strategy", "dp", "--soc-grid", "100000000", main=ems_main
+    )
+    _one_line_exit_2(*res, "x 10 grid with 6 controls", "TiB")
+
+
+def test_the_python_api_is_checked_too(spark):
+    from drivelines.sim import performance
+
+    with pytest.raises(BudgetError, match=r"forward run of 1e\+11 steps of 0.01 s"):
+        performance(spark, duration_s=1e9)
