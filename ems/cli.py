@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import sys
 from collections.abc import Sequence
 
@@ -148,7 +149,7 @@ def _run_ems(args, vehicle, cycle) -> int:
         print(json.dumps(jsonable(summary), indent=2))
     else:
         mpg = summary["mpg"]
-        mpg_text = f"{mpg:.1f} mpg" if mpg is not None and np.isfinite(mpg) else "no mpg"
+        mpg_text = f"{mpg:.1f} mpg" if mpg is not None and math.isfinite(mpg) else "no mpg"
         print(
             f"{vehicle.name} on {summary['cycle']} with {name}: {summary['fuel_g']:.1f} g fuel"
             f" ({mpg_text} over {summary['distance_mi']:.2f} mi)"
