@@ -37,7 +37,7 @@ least-squares estimator of thesis §5.4.2 (Eq. 5.14-5.17, Fig. 5.16).
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Protocol, runtime_checkable
 
 import numpy as np
@@ -45,6 +45,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from drivelines.errors import ParameterError
 from drivelines.units import G_STANDARD, LBF_TO_N, MPS_PER_MPH
+from drivelines.vehicle.road_domain import LAW_NAMES, coastdown_domain
 
 __all__ = [
     "G_STANDARD",
@@ -647,12 +648,31 @@ class RoadLoadLaw:
 
     kind: str
     coefficients: tuple[float, ...]
+    #: The coefficients' parameter names, for messages (default: A, B, C / f0, fs, Cd, area).
+    names: tuple[str, ...] = field(default=(), compare=False, repr=False)
 
     def __post_init__(self) -> None:
         if self.kind not in ("epa_coastdown", "physical"):
             raise ParameterError(
                 f"RoadLoadLaw: kind must be 'epa_coastdown' or 'physical', got {self.kind!r}"
             )
+        default = LAW_NAMES[self.kind]
+        if len(self.coefficients) != len(default):
+            raise ParameterError(
+                f"RoadLoadLaw: '{self.kind}' takes {len(default)} coefficients, got "
+                f"{len(self.coefficients)}"
+            )
+        names = tuple(self.names) or default
+        if len(names) != len(default):
+            raise ParameterError(f"RoadLoadLaw: names must name {len(default)} coefficients")
+        for name, value in zip(names, self.coefficients, strict=True):
+            _check_finite("road load", name, value)
+        if self.kind == "epa_coastdown":
+            a, b, c = self.coefficients
+            coastdown_domain(a, b, c, names)
+        else:
+            for name, value in zip(names, self.coefficients, strict=True):
+                _check_finite("road load", name, value, nonnegative=True)
 
     def at(self, mass_kg: float) -> CoastdownRoadLoad | PhysicalRoadLoad:
         """The road-load model of a vehicle of mass ``mass_kg`` (kg)."""
