@@ -26,6 +26,13 @@ from collections.abc import Sequence
 
 from drivelines.cli_support import OneLineParser, parse_pairs, run_command
 from drivelines.errors import ParameterError
+from drivelines.outputs import (
+    PICTURE_SUFFIXES,
+    OutputPlan,
+    cycle_inputs,
+    picture_format,
+    vehicle_inputs,
+)
 from drivelines.results import jsonable
 
 _VEHICLE_HELP = "bundled vehicle name (see 'ems vehicles') or a .toml vehicle file"
@@ -46,13 +53,16 @@ def _cmd_run(args) -> int:
     from drivelines.cycles.cycles import load_cycle
     from drivelines.sim.simulate import backward, forward
 
-    for flag, path in (("--csv", args.csv), ("--plot", args.plot)):
-        if path is not None:
-            _check_output(flag, path)
+    plan = _plan(args, args.cycle)
+    plan.add("--csv", args.csv)
+    plan.add("--plot", args.plot, PICTURE_SUFFIXES)
+    if args.checkpoint is not None and args.strategy != "dp":
+        raise ParameterError("--checkpoint applies to --strategy dp only")
+    plan.add("--checkpoint", args.checkpoint, staged=False)
     vehicle = _vehicle(args)
     cycle = load_cycle(args.cycle, args.cycle_dir)
     if args.strategy is not None or getattr(vehicle, "apu", None) is not None:
-        return _run_ems(args, vehicle, cycle)
+        return _run_ems(args, vehicle, cycle, plan)
     for flag in ("mdt", "target_soc", "soc_grid", "dp_options"):
         if getattr(args, flag) is not None:
             raise ParameterError(
@@ -69,22 +79,21 @@ def _cmd_run(args) -> int:
     summary["forward_wh_per_mi"] = fwd.summary()["wh_per_mi"]
     summary["forward_dt_s"] = args.dt
     summary["forward_issues"] = [i.to_dict() for i in fwd.issues]
-    # outputs first (each atomic; the plot, which needs matplotlib, before the CSV), then print
-    if args.plot:
-        plot_run(res, fwd, args.plot)
-    if args.csv:
-        res.to_csv(args.csv)
-    if args.json:
-        print(json.dumps(jsonable(summary), indent=2))
-    else:
-        _print_run(summary)
+    with plan:  # all outputs or none, then the report
+        if args.plot:
+            plot_run(res, fwd, args.plot)
+        if args.csv:
+            res.to_csv(args.csv)
+    with plan.report():
+        if args.json:
+            print(json.dumps(jsonable(summary), indent=2))
+        else:
+            _print_run(summary)
     return 0
 
 
-def _run_ems(args, vehicle, cycle) -> int:
+def _run_ems(args, vehicle, cycle, plan) -> int:
     """``ems run bevx CYCLE --strategy ...``: energy management of a range extender."""
-    import numpy as np
-
     from ems.strategies.problem import EnergyProblem
     from ems.strategies.registry import run_strategy
 
@@ -100,18 +109,23 @@ def _run_ems(args, vehicle, cycle) -> int:
     overrides = parse_pairs(args.set, "--set")
     SETTINGS[name].from_overrides(overrides)  # bad --set: fail before the simulation
     problem = EnergyProblem(vehicle, cycle, soc_initial=args.soc0, soc_target=args.target_soc)
-    res = run_strategy(
-        problem,
-        name,
-        overrides,
-        mdt_s=args.mdt or 0.0,
-        soc_points=args.soc_grid,
-        progress=args.progress,
-        dp_options=args.dp_options or "plant",
-    )
+    from ems.dp.checkpoint import dp_checkpoint
+
+    with dp_checkpoint(args.checkpoint, _dp_key(args, vehicle, cycle)) as checkpoint:
+        res = run_strategy(
+            problem,
+            name,
+            overrides,
+            mdt_s=args.mdt or 0.0,
+            soc_points=args.soc_grid,
+            progress=args.progress,
+            dp_options=args.dp_options or "plant",
+        )
     summary = dict(res.summary)
     summary["vehicle"] = vehicle.name
     summary["trace_note"] = problem.trace_note
+    if checkpoint is not None:
+        summary["dp_checkpoint"] = checkpoint.status
     if args.vs_dp:
         from ems.dp.reference import compare_with_dp
 
@@ -120,6 +134,35 @@ def _run_ems(args, vehicle, cycle) -> int:
                 "--vs-dp compares a causal strategy with the DP; got --strategy dp"
             )
         summary["vs_dp"] = compare_with_dp(problem, summary, args.soc_grid or 2600)
+    with plan:  # all outputs or none
+        _write_ems_outputs(args, res, vehicle)
+    with plan.report():
+        _print_ems(args, summary, vehicle, name, problem)
+    return 0
+
+
+def _dp_key(args, vehicle, cycle) -> dict:
+    """What identifies a DP request for its on-disk checkpoint (:mod:`ems.dp.checkpoint`)."""
+    from ems.tuning.evaluation import vehicle_identity
+    from ems.tuning.run import _cycle_fingerprint
+
+    vname, overrides = vehicle_identity(vehicle)
+    return {
+        "vehicle": vname,
+        "vehicle_overrides": [list(p) for p in overrides],
+        "cycle": cycle.name,
+        "cycle_fingerprint": _cycle_fingerprint(cycle),
+        "soc0": args.soc0,
+        "target_soc": args.target_soc,
+        "soc_grid": args.soc_grid,
+        "dp_options": args.dp_options or "plant",
+        "set": sorted(args.set),
+    }
+
+
+def _write_ems_outputs(args, res, vehicle) -> None:
+    import numpy as np
+
     if args.plot:
         from ems.plots import plot_runs
 
@@ -144,6 +187,9 @@ def _run_ems(args, vehicle, cycle) -> int:
             np.savetxt(fh, data, delimiter=",", fmt="%.9g")
 
         write_atomic(args.csv, write_csv)
+
+
+def _print_ems(args, summary, vehicle, name, problem) -> None:
     if args.json:
         print(json.dumps(jsonable(summary), indent=2))
     else:
@@ -164,7 +210,6 @@ def _run_ems(args, vehicle, cycle) -> int:
             )
         if problem.trace_note:
             print(f"  note: {problem.trace_note}")
-    return 0
 
 
 def _print_run(s: dict) -> None:
@@ -194,21 +239,17 @@ def _print_run(s: dict) -> None:
             )
 
 
-def _check_output(flag: str, path: str) -> None:
-    from pathlib import Path
-
-    from drivelines.errors import InputFileError
-
-    target = Path(path)
-    folder = target.parent if str(target.parent) else Path(".")
-    if not folder.is_dir():
-        raise InputFileError(f"{flag} '{path}': directory '{folder}' does not exist")
-    if target.is_dir():
-        raise InputFileError(f"{flag} '{path}': is a directory")
+def _plan(args, *cycles) -> OutputPlan:
+    """The output plan of a command (:mod:`drivelines.outputs`), its inputs protected."""
+    inputs = vehicle_inputs(args.vehicle)
+    for c in cycles:
+        inputs += cycle_inputs(c, getattr(args, "cycle_dir", None))
+    return OutputPlan(inputs)
 
 
 def plot_run(res, fwd, path) -> None:
-    """Save a PNG (Agg backend): schedule and forward speed, motor torque, SOC of a run.
+    """Save a figure (Agg backend; format from the suffix): schedule and forward speed, motor
+    torque, SOC of a run.
 
     Parameters
     ----------
@@ -217,7 +258,7 @@ def plot_run(res, fwd, path) -> None:
     fwd : SimResult
         The forward run against the same schedule (driven speed).
     path : str or path-like
-        PNG file, written atomically.
+        Picture file (.png, .pdf, .svg), written atomically.
     """
     try:
         import matplotlib
@@ -245,8 +286,9 @@ def plot_run(res, fwd, path) -> None:
     ax[2].set_xlabel("time [s]")
     ax[0].set_title(f"{res.vehicle} on {res.cycle} (backward)")
     fig.tight_layout()
+    fmt = picture_format(path)
     try:
-        write_atomic(path, lambda fh: fig.savefig(fh, format="png", dpi=100), binary=True)
+        write_atomic(path, lambda fh: fig.savefig(fh, format=fmt, dpi=100), binary=True)
     finally:
         plt.close(fig)
 
@@ -289,11 +331,11 @@ def _cmd_tune(args) -> int:
     cycles = tuning.load_cycles(names, args.cycle_dir)
     checks = [c.strip() for c in args.check_cycles.split(",") if c.strip()]
     checks = list(tuning.load_cycles(checks, args.cycle_dir).values()) if checks else []
-    outputs = [("--save", args.save), ("--checkpoint", args.checkpoint)]
-    outputs += [("--plot", f"{args.plot}_{c}_pareto.png") for c in cycles] if args.plot else []
-    for flag, path in outputs:
-        if path is not None:
-            _check_output(flag, path)
+    plan = _plan(args, *names, *checks)
+    plan.add("--save", args.save, (".json",))
+    plan.add("--checkpoint", args.checkpoint, staged=False)
+    for c in cycles if args.plot else ():
+        plan.add("--plot", f"{args.plot}_{c}_pareto.png")
     vehicle = _vehicle(args)
     settings = tuning.TuneSettings(
         cycles=tuple(cycles.values()),
@@ -318,15 +360,17 @@ def _cmd_tune(args) -> int:
         return 130
     if args.dp:
         tuning.attach_dp_references(res, vehicle, list(cycles.values()) + checks)
-    if args.plot:
-        tuning.plot_fronts(res, args.plot)
-    if args.save:
-        res.save_parameters(args.save)
+    with plan:  # all outputs or none
+        if args.plot:
+            tuning.plot_fronts(res, args.plot)
+        if args.save:
+            res.save_parameters(args.save)
     out = res.summary()
-    if args.json:
-        print(json.dumps(out, indent=2))
-    else:
-        print(tuning.format_report(out))
+    with plan.report():
+        if args.json:
+            print(json.dumps(out, indent=2))
+        else:
+            print(tuning.format_report(out))
     for note in out["notes"]:
         print(f"ems tune: note: {note}", file=sys.stderr)
     return 0
@@ -336,8 +380,8 @@ def _cmd_cs(args) -> int:
     """``ems cs VEHICLE``: charge-sustaining procedures (:mod:`ems.procedures.charge_sustaining`)."""
     from ems.procedures import charge_sustaining as csp
 
-    if args.plot is not None:
-        _check_output("--plot", args.plot)
+    plan = _plan(args)
+    plan.add("--plot", args.plot, (".png",))
     vehicle = _vehicle(args)
     if getattr(vehicle, "apu", None) is None:
         raise ParameterError(
@@ -382,13 +426,15 @@ def _cmd_cs(args) -> int:
             **common,
         )
     if keep:
-        csp.plot_report(out, vehicle, args.plot)
+        with plan:
+            csp.plot_report(out, vehicle, args.plot)
     out.pop("results", None)
     out.pop("problem", None)
-    if args.json:
-        print(json.dumps(jsonable(out), indent=2))
-    else:
-        print(csp.format_report(out))
+    with plan.report():
+        if args.json:
+            print(json.dumps(jsonable(out), indent=2))
+        else:
+            print(csp.format_report(out))
     return 0
 
 
@@ -493,6 +539,13 @@ def _add_run(sub) -> None:
         default=None,
         help="the DP's engine-speed moves: plant (default: the strategies' options) or "
         "thesis (Table 5.5: +-500 rpm, stop only through idle)",
+    )
+    r.add_argument(
+        "--checkpoint",
+        default=None,
+        metavar="FILE",
+        help="--strategy dp: keep the backward pass in FILE (NPZ) and resume from it after a "
+        "crash (removed when the run ends; docs/files.md)",
     )
     r.add_argument("--progress", action="store_true", help="show a progress bar")
     r.set_defaults(func=_cmd_run)

@@ -1,4 +1,5 @@
-"""Figures of energy-management results (matplotlib, Agg backend, PNG written atomically)."""
+"""Figures of energy-management results (matplotlib, Agg backend, written atomically in the
+format the file suffix names: .png, .pdf or .svg; PNG for ``-`` and devices)."""
 
 from __future__ import annotations
 
@@ -22,10 +23,12 @@ def _pyplot():
 
 def _save(fig, path) -> None:
     from drivelines.fileio import write_atomic
+    from drivelines.outputs import picture_format
 
     plt = _pyplot()
+    fmt = picture_format(path)
     try:
-        write_atomic(path, lambda fh: fig.savefig(fh, format="png", dpi=100), binary=True)
+        write_atomic(path, lambda fh: fig.savefig(fh, format=fmt, dpi=100), binary=True)
     finally:
         plt.close(fig)
 

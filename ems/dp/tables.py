@@ -165,7 +165,26 @@ def _run_stages(stages, steps, rows, overlap: bool, after=None) -> None:
     tables into ``rows(k)``; ``after(k)`` is called once stage ``k`` is done.
 
     With ``overlap`` the model of each stage is evaluated on a worker thread while the kernel
-    of the previous one runs here (both release the GIL in their compiled parts)."""
+    of the previous one runs here (both release the GIL in their compiled parts).
+
+    The backward pass over :class:`_StoredTables` (``rows`` is its ``rows``) is checkpointed
+    on disk when the command asked for it (:mod:`ems.dp.checkpoint`): the stages already done
+    are skipped and the tables live in the checkpoint's memory map."""
+    disk = None
+    if after is None and isinstance(getattr(rows, "__self__", None), _StoredTables):
+        from ems.dp.checkpoint import active
+
+        disk = active()
+        if disk is not None:
+            steps, after = disk.attach(rows.__self__, stages, steps)
+            if after is None:  # the file holds another solve in progress
+                disk = None
+    _run_stage_loop(stages, steps, rows, overlap, after)
+    if disk is not None:
+        disk.finish()
+
+
+def _run_stage_loop(stages, steps, rows, overlap: bool, after) -> None:
     if not overlap:
         for k in steps:
             stages.run(k, stages.prepare(k), *rows(k))

@@ -21,8 +21,8 @@ Evaluation: :mod:`ems.tuning.evaluation`; checkpoints after every generation:
 from __future__ import annotations
 
 import datetime as _dt
+from contextlib import nullcontext
 import hashlib
-import pickle
 import time
 import warnings
 from collections.abc import Callable, Mapping
@@ -32,9 +32,10 @@ from typing import Any
 import numpy as np
 
 from drivelines.errors import ParameterError
+from drivelines.statefile import StateLock
 from ems.tuning import evaluation
 from ems.tuning.archive import Archive
-from ems.tuning.checkpoint import load_checkpoint, write_checkpoint
+from ems.tuning.checkpoint import load_checkpoint, replay, write_checkpoint
 from ems.tuning.evaluation import (
     _PROBLEMS,
     _PROBLEMS_LOCK,
@@ -162,29 +163,27 @@ def _prepare(vehicle, strategy: str, s: TuneSettings, executor) -> _Run:
 def _algorithms(run: _Run) -> tuple[dict, dict, int]:
     """The NSGA-II algorithm and archive of every cycle, fresh or from the checkpoint, and the
     generations already done."""
+    from pymoo.algorithms.moo.nsga2 import NSGA2
+    from pymoo.core.termination import NoTermination
+
     s = run.settings
     state = load_checkpoint(s.checkpoint, run.record, s.gens) if s.checkpoint is not None else None
-    if state is not None:
-        algorithms = {c: pickle.loads(state["cycles"][c]["algorithm"]) for c in run.cycles}
-        archives = {c: Archive.from_arrays(state["cycles"][c]["archive"]) for c in run.cycles}
+    lower = [run.bounds[n][0] for n in run.names]
+    upper = [run.bounds[n][1] for n in run.names]
+    algorithms, archives, done = {}, {}, 0
+    for c in run.cycles:
+        alg = NSGA2(pop_size=s.pop, eliminate_duplicates=True)
+        alg.setup(
+            TuningProblem(c, run.names, lower, upper),
+            termination=NoTermination(),
+            seed=s.seed,
+            verbose=False,
+        )
+        algorithms[c] = alg
+        archives[c] = Archive.empty(run.names)
+    if state is not None:  # the data-only checkpoint replayed (no simulation)
+        archives = replay(s.checkpoint, algorithms, state)
         done = int(state["generation"])
-    else:
-        from pymoo.algorithms.moo.nsga2 import NSGA2
-        from pymoo.core.termination import NoTermination
-
-        lower = [run.bounds[n][0] for n in run.names]
-        upper = [run.bounds[n][1] for n in run.names]
-        algorithms, archives, done = {}, {}, 0
-        for c in run.cycles:
-            alg = NSGA2(pop_size=s.pop, eliminate_duplicates=True)
-            alg.setup(
-                TuningProblem(c, run.names, lower, upper),
-                termination=NoTermination(),
-                seed=s.seed,
-                verbose=False,
-            )
-            algorithms[c] = alg
-            archives[c] = Archive.empty(run.names)
     for alg in algorithms.values():
         alg.problem.attach(run.runner)
     return algorithms, archives, done
@@ -425,7 +424,9 @@ def tune(
     t_start = time.perf_counter()
     vehicle, strategy, s = _arguments(vehicle, strategy, settings, overrides)
     run = _prepare(vehicle, strategy, s, executor)
-    archives, done, evaluations, optimisation_s = _optimise(run, callback, t_start)
+    lock = StateLock(s.checkpoint, "checkpoint") if s.checkpoint is not None else nullcontext()
+    with lock:  # a second run on the same checkpoint is refused
+        archives, done, evaluations, optimisation_s = _optimise(run, callback, t_start)
     selection, results, thesis, notes = _select_and_rerun(run, archives)
     for note in notes:
         warnings.warn(note, RuntimeWarning, stacklevel=2)

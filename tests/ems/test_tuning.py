@@ -189,7 +189,7 @@ def test_checkpoint_with_other_settings_is_refused(vehicle, short_cycles, tmp_pa
         tune("ecms", vehicle, cycles=short_cycles, gens=1, checkpoint=path, **SMALL)
     junk = tmp_path / "junk.pkl"
     junk.write_bytes(b"not a pickle")
-    with pytest.raises(ParameterError, match="not readable"):
+    with pytest.raises(DrivelineError, match="not an NPZ archive"):
         tune("ecms", vehicle, cycles=short_cycles, gens=2, checkpoint=junk, **SMALL)
 
 
