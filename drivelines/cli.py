@@ -12,6 +12,7 @@ from collections.abc import Sequence
 
 from drivelines.cli_support import OneLineParser, parse_pairs, run_command
 from drivelines.errors import ParameterError
+from drivelines.outputs import OutputPlan
 
 
 def _load_target(target: str):
@@ -135,9 +136,13 @@ def _cmd_draw(args) -> int:
     from drivelines.model.modes import mode_from_arguments
 
     check_format(args.output)
+    plan = OutputPlan([args.target])  # checked before any work, written all or none
+    plan.add("-o", args.output)
     topo = _load_target(args.target)
-    draw_topology(topo, args.output, mode=mode_from_arguments(topo, args.mode))
-    print(f"wrote {args.output}")
+    with plan:
+        draw_topology(topo, args.output, mode=mode_from_arguments(topo, args.mode))
+    with plan.report():
+        print(f"wrote {args.output}")
     return 0
 
 
@@ -214,6 +219,7 @@ def _cmd_export(args) -> int:
     from drivelines.model.fmu import check_output_path
 
     check_output_path(args.fmu)  # refuse a bad target before compiling anything
+    OutputPlan([args.target]).add("--fmu", args.fmu, (".fmu",), staged=False)  # one file
     topo = _load_target(args.target)
     model = topo.compile(
         parse_pairs(args.mode, "--mode"), outputs=args.output, reduction=args.reduce

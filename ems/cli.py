@@ -329,9 +329,9 @@ def _cmd_tune(args) -> int:
     if not names:
         raise ParameterError("--cycles: give at least one cycle, e.g. udds,hwfet")
     cycles = tuning.load_cycles(names, args.cycle_dir)
-    checks = [c.strip() for c in args.check_cycles.split(",") if c.strip()]
-    checks = list(tuning.load_cycles(checks, args.cycle_dir).values()) if checks else []
-    plan = _plan(args, *names, *checks)
+    check_names = [c.strip() for c in args.check_cycles.split(",") if c.strip()]
+    checks = list(tuning.load_cycles(check_names, args.cycle_dir).values()) if check_names else []
+    plan = _plan(args, *names, *check_names)
     plan.add("--save", args.save, (".json",))
     plan.add("--checkpoint", args.checkpoint, staged=False)
     for c in cycles if args.plot else ():
