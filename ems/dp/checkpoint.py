@@ -37,8 +37,22 @@ from drivelines.statefile import StateLock, load_state, save_state
 
 FORMAT = "ems-dp-checkpoint"
 VERSION = 1
-#: Seconds between two checkpoints of the backward pass (each flushes the table map).
+#: Seconds between two checkpoints of the backward pass (each flushes the table map);
+#: ``$EMS_DP_CHECKPOINT_INTERVAL_S`` overrides it (0: after every stage).
 SAVE_INTERVAL_S = 0.5
+
+
+def _interval() -> float:
+    text = os.environ.get("EMS_DP_CHECKPOINT_INTERVAL_S")
+    if text is None:
+        return SAVE_INTERVAL_S
+    try:
+        value = float(text)
+    except ValueError:
+        value = -1.0
+    if not value >= 0:
+        raise InputFileError(f"$EMS_DP_CHECKPOINT_INTERVAL_S: expected seconds >= 0, got {text!r}")
+    return value
 
 _ACTIVE: contextvars.ContextVar[DPCheckpoint | None] = contextvars.ContextVar(
     "ems_dp_checkpoint", default=None
@@ -126,9 +140,10 @@ class DPCheckpoint:
         else:  # another solve of this command is in progress in the file: leave it
             return steps, None
         self._last = time.monotonic()
+        interval = _interval()
 
         def after(k: int) -> None:
-            if time.monotonic() - self._last >= SAVE_INTERVAL_S:
+            if time.monotonic() - self._last >= interval:
                 self._save(k, stages.state(), complete=False)
                 self._last = time.monotonic()
 
