@@ -54,9 +54,7 @@ def standard_stream(path: Any) -> IO[Any] | None:
             other = os.fstat(fd)
         except OSError:
             continue
-        if (st.st_dev, st.st_ino) == (other.st_dev, other.st_ino) and not stat.S_ISREG(
-            st.st_mode
-        ):
+        if (st.st_dev, st.st_ino) == (other.st_dev, other.st_ino) and not stat.S_ISREG(st.st_mode):
             return stream
         if str(path) in (f"/dev/{'stdout' if fd == 1 else 'stderr'}", f"/dev/fd/{fd}"):
             return stream
@@ -102,7 +100,7 @@ def write_stream(path: Any, data: bytes | str) -> None:
 
 def render(writer: Writer, binary: bool) -> bytes | str:
     """What ``writer`` writes, in memory."""
-    buf: IO[Any] = io.BytesIO() if binary else io.StringIO(newline="")
+    buf: io.BytesIO | io.StringIO = io.BytesIO() if binary else io.StringIO(newline="")
     writer(buf)
     return buf.getvalue()
 

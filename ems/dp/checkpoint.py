@@ -54,6 +54,7 @@ def _interval() -> float:
         raise InputFileError(f"$EMS_DP_CHECKPOINT_INTERVAL_S: expected seconds >= 0, got {text!r}")
     return value
 
+
 _ACTIVE: contextvars.ContextVar[DPCheckpoint | None] = contextvars.ContextVar(
     "ems_dp_checkpoint", default=None
 )
@@ -129,9 +130,7 @@ class DPCheckpoint:
         elif meta is None or meta.get("complete"):
             with contextlib.suppress(FileNotFoundError):  # a map of the old one stays valid
                 os.unlink(self.tables_path)
-            mm = np.lib.format.open_memmap(
-                self.tables_path, mode="w+", dtype=np.float32, shape=tables.data.shape
-            )
+            mm = self._new_map(tables.data.shape)
             mm[:, n_steps] = tables.data[:, n_steps]
             tables.data = mm.view(np.ndarray)
             self._map, self._fingerprint = mm, fp
@@ -148,6 +147,29 @@ class DPCheckpoint:
                 self._last = time.monotonic()
 
         return [k for k in steps if k < done], after
+
+    def _new_map(self, shape) -> Any:
+        """The table file, its blocks reserved: a full disk is an error here, not a SIGBUS
+        when the map is written."""
+        try:
+            mm = np.lib.format.open_memmap(
+                self.tables_path, mode="w+", dtype=np.float32, shape=shape
+            )
+            fd = os.open(self.tables_path, os.O_RDWR)
+            try:
+                if hasattr(os, "posix_fallocate"):
+                    os.posix_fallocate(fd, 0, os.fstat(fd).st_size)
+            finally:
+                os.close(fd)
+        except OSError as exc:
+            with contextlib.suppress(OSError):
+                os.unlink(self.tables_path)
+            size = 4 * int(np.prod(shape)) / 2**20
+            raise InputFileError(
+                f"checkpoint '{self.tables_path}': cannot write the DP tables "
+                f"({size:.0f} MiB): {exc.strerror or exc}"
+            ) from None
+        return mm
 
     def _save(self, next_stage: int, state, complete: bool) -> None:
         self._map.flush()  # the tables of stages >= next_stage on disk before FILE says so

@@ -18,6 +18,7 @@ from __future__ import annotations
 import hashlib
 import json
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -74,7 +75,7 @@ def write_checkpoint(
 def _read(path) -> tuple[dict, dict]:
     meta, arrays = load_state(path, CHECKPOINT_FORMAT, CHECKPOINT_VERSION, "checkpoint")
     try:
-        state = {
+        state: dict[str, Any] = {
             "settings": dict(meta["settings"]),
             "fingerprint": str(meta["fingerprint"]),
             "generation": int(meta["generation"]),

@@ -21,11 +21,11 @@ Evaluation: :mod:`ems.tuning.evaluation`; checkpoints after every generation:
 from __future__ import annotations
 
 import datetime as _dt
-from contextlib import nullcontext
 import hashlib
 import time
 import warnings
 from collections.abc import Callable, Mapping
+from contextlib import nullcontext
 from dataclasses import dataclass
 from typing import Any
 

@@ -33,7 +33,9 @@ def _short_cycle(tmp_path_factory, monkeypatch):
         folder.mkdir(exist_ok=True)
         c = load_cycle("udds")
         rows = np.column_stack([c.time_s[:121], c.speed_mps[:121]])
-        np.savetxt(folder / f"{SHORT}.csv", rows, delimiter=",", header="time_s,speed_mps", comments="")
+        np.savetxt(
+            folder / f"{SHORT}.csv", rows, delimiter=",", header="time_s,speed_mps", comments=""
+        )
     monkeypatch.setenv("DRIVELINES_CYCLE_DIR", str(folder))
 
 
@@ -157,7 +159,10 @@ def test_tune_outputs_are_checked_before_tuning(capsys, tmp_path, monkeypatch):
         (("--save", str(tmp_path / "t.txt")), "unsupported file type '.txt'"),
         (("--plot", "/proc/p"), "cannot write in '/proc'"),
         (("--checkpoint", "-"), "must be a regular file"),
-        (("--checkpoint", str(tmp_path / "c.json"), "--save", str(tmp_path / "c.json")), "same file"),
+        (
+            ("--checkpoint", str(tmp_path / "c.json"), "--save", str(tmp_path / "c.json")),
+            "same file",
+        ),
     ):
         code, _, err = _ems(capsys, "tune", "bevx", "--pop", "4", "--gens", "1", *extra)
         assert code == 2 and message in _one_line(err), (extra, err)
@@ -195,7 +200,9 @@ def test_full_device_is_one_line(capsys):
 def test_existing_output_is_kept_when_the_run_fails(capsys, tmp_path, monkeypatch):
     old = tmp_path / "a.csv"
     old.write_text("previous\n")
-    monkeypatch.setattr(os, "fsync", lambda fd: (_ for _ in ()).throw(OSError(errno.ENOSPC, "full")))
+    monkeypatch.setattr(
+        os, "fsync", lambda fd: (_ for _ in ()).throw(OSError(errno.ENOSPC, "full"))
+    )
     code, _, _ = _ems(capsys, *RUN, "--csv", str(old))
     assert code == 2 and old.read_text() == "previous\n" and _files(tmp_path) == ["a.csv"]
 
@@ -224,3 +231,17 @@ def test_plan_api_errors(tmp_path):
         write_atomic(tmp_path / "a.csv", lambda fh: fh.write("x"))
         raise RuntimeError("boom")
     assert _files(tmp_path) == []
+
+
+def test_a_device_is_written_not_replaced(capsys, tmp_path):
+    """Fuzz finding F1: a character device (a /dev/null made with mknod) stays a device."""
+    import stat
+
+    dev = tmp_path / "null"
+    try:
+        os.mknod(dev, 0o666 | stat.S_IFCHR, os.makedev(1, 3))
+    except (PermissionError, OSError):
+        pytest.skip("mknod needs root")
+    code, _, _ = _ems(capsys, *RUN, "--csv", str(dev))
+    assert code == 0 and stat.S_ISCHR(os.stat(dev).st_mode)
+    assert _files(tmp_path) == ["null"]

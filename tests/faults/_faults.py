@@ -13,8 +13,16 @@ import numpy as np
 
 REPO = Path(__file__).resolve().parents[2]
 #: Keys of a run's JSON that differ between two runs of the same problem.
-VOLATILE = {"runtime_s", "dp_solve_s", "dp_checkpoint", "date", "optimisation_s",
-            "evaluations_per_s", "resumed_from_generation", "evaluations"}
+VOLATILE = {
+    "runtime_s",
+    "dp_solve_s",
+    "dp_checkpoint",
+    "date",
+    "optimisation_s",
+    "evaluations_per_s",
+    "resumed_from_generation",
+    "evaluations",
+}
 
 
 def short_cycle(folder: Path, seconds: int, name: str | None = None) -> Path:

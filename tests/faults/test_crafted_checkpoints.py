@@ -11,8 +11,8 @@ import warnings
 
 import numpy as np
 import pytest
-
 from _faults import hold_lock, kill9, short_cycle
+
 from _shared import run_cli
 from drivelines import __version__
 from drivelines.errors import InputFileError, ParameterError
@@ -41,15 +41,39 @@ def folder(tmp_path_factory):
 
 def _tune(capsys, folder, ck, *extra):
     return run_cli(
-        capsys, "tune", "bevx", "--pop", "4", "--gens", "1", "--cycles", str(folder / "u100.csv"),
-        "--check-cycles", "", "--checkpoint", str(ck), "--json", *extra, main=cli.main,
+        capsys,
+        "tune",
+        "bevx",
+        "--pop",
+        "4",
+        "--gens",
+        "1",
+        "--cycles",
+        str(folder / "u100.csv"),
+        "--check-cycles",
+        "",
+        "--checkpoint",
+        str(ck),
+        "--json",
+        *extra,
+        main=cli.main,
     )
 
 
 def _dp(capsys, folder, ck):
     return run_cli(
-        capsys, "run", "bevx", str(folder / "u100.csv"), "--strategy", "dp", "--soc-grid", "400",
-        "--json", "--checkpoint", str(ck), main=cli.main,
+        capsys,
+        "run",
+        "bevx",
+        str(folder / "u100.csv"),
+        "--strategy",
+        "dp",
+        "--soc-grid",
+        "400",
+        "--json",
+        "--checkpoint",
+        str(ck),
+        main=cli.main,
     )
 
 
@@ -67,8 +91,17 @@ def real_checkpoint(folder):
     ck = folder / "real.npz"
     with warnings.catch_warnings():  # a tiny population's notes
         warnings.simplefilter("ignore", RuntimeWarning)
-        tune("recms", "bevx", cycles=[str(folder / "u100.csv")], pop=4, gens=1, seed=0,
-             checkpoint=ck, progress=False, check_cycles=())
+        tune(
+            "recms",
+            "bevx",
+            cycles=[str(folder / "u100.csv")],
+            pop=4,
+            gens=1,
+            seed=0,
+            checkpoint=ck,
+            progress=False,
+            check_cycles=(),
+        )
     return ck
 
 
@@ -92,7 +125,10 @@ def test_foreign_and_damaged_files_are_refused(capsys, folder, tmp_path, real_ch
     newer = tmp_path / "n.npz"
     np.savez(newer, meta=np.frombuffer(json.dumps(meta).encode(), np.uint8))
     other = tmp_path / "o.npz"
-    np.savez(other, meta=np.frombuffer(json.dumps(meta | {"version": 2, "toolkit": "9.9"}).encode(), np.uint8))
+    np.savez(
+        other,
+        meta=np.frombuffer(json.dumps(meta | {"version": 2, "toolkit": "9.9"}).encode(), np.uint8),
+    )
     with_object = tmp_path / "p.npz"
     np.savez(with_object, meta=np.array([{"a": 1}], dtype=object))
     for path, message in (
@@ -116,7 +152,13 @@ def test_edited_checkpoints_are_refused(capsys, folder, tmp_path, real_checkpoin
     extra = {k: meta[k] for k in meta if k not in ("format", "version", "toolkit")}
     # another problem's settings under the old fingerprint
     forged = tmp_path / "forged.npz"
-    save_state(forged, ckmod.CHECKPOINT_FORMAT, 2, extra | {"settings": extra["settings"] | {"seed": 5}}, arrays)
+    save_state(
+        forged,
+        ckmod.CHECKPOINT_FORMAT,
+        2,
+        extra | {"settings": extra["settings"] | {"seed": 5}},
+        arrays,
+    )
     code, _, err = _tune(capsys, folder, forged)
     _refused(code, err, "do not match its fingerprint")
     # an edited archive does not replay
@@ -135,8 +177,13 @@ def test_dp_checkpoint_of_another_request_is_refused(capsys, folder, tmp_path):
     from ems.dp.checkpoint import FORMAT, VERSION
 
     ck = tmp_path / "dp.npz"
-    save_state(ck, FORMAT, VERSION, {"key": {"cycle": "other"}, "fingerprint": "", "next": 0,
-                                      "complete": True}, {})
+    save_state(
+        ck,
+        FORMAT,
+        VERSION,
+        {"key": {"cycle": "other"}, "fingerprint": "", "next": 0, "complete": True},
+        {},
+    )
     code, _, err = _dp(capsys, folder, ck)
     _refused(code, err, "belongs to another DP request")
     code, _, err = run_cli(capsys, "run", "bevx", "udds", "--checkpoint", str(ck), main=cli.main)
@@ -174,3 +221,29 @@ def test_lock_and_state_api(tmp_path):
     assert meta["a"] == 1 and arrays["v"].tolist() == [0, 1, 2]
     with pytest.raises(InputFileError, match="not a g file"):
         load_state(ck, "g", 1, "checkpoint")
+
+
+def test_dp_checkpoint_on_a_full_disk_is_one_line(capsys, folder, tmp_path, monkeypatch):
+    import errno
+
+    def full(fd, offset, length):
+        raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
+
+    monkeypatch.setattr(os, "posix_fallocate", full)
+    code, out, err = _dp(capsys, folder, tmp_path / "dp.npz")
+    _refused(code, err, "cannot write the DP tables")
+    assert "No space left on device" in err and out == ""
+    assert sorted(p.name for p in tmp_path.iterdir()) == []
+
+
+def test_dp_checkpoint_completes_and_is_removed(capsys, folder, tmp_path):
+    code, out, err = _dp(capsys, folder, tmp_path / "dp.npz")
+    assert code == 0, err
+    assert json.loads(out)["dp_checkpoint"] == "written"
+    assert sorted(p.name for p in tmp_path.iterdir()) == []
+    plain = run_cli(
+        capsys, "run", "bevx", str(folder / "u100.csv"), "--strategy", "dp", "--soc-grid", "400",
+        "--json", main=cli.main,
+    )
+    a, b = json.loads(out), json.loads(plain[1])
+    assert a["fuel_g"] == b["fuel_g"] and a["dp_cost_g"] == b["dp_cost_g"]

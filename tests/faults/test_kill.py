@@ -6,8 +6,8 @@ from __future__ import annotations
 import json
 
 import pytest
-
 from _faults import kill9, meta, run, short_cycle, stable, start, wait_for
+
 from _shared import run_cli
 from ems import cli
 
@@ -52,8 +52,22 @@ def test_dp_killed_on_the_whole_udds_resumes_to_the_same_result(tmp_path, capsys
 
 
 def _tune_args(cycle, gens, *extra):
-    return ("tune", "bevx", "--pop", "8", "--gens", str(gens), "--cycles", str(cycle),
-            "--check-cycles", "", "--seed", "3", "--json", *extra)
+    return (
+        "tune",
+        "bevx",
+        "--pop",
+        "8",
+        "--gens",
+        str(gens),
+        "--cycles",
+        str(cycle),
+        "--check-cycles",
+        "",
+        "--seed",
+        "3",
+        "--json",
+        *extra,
+    )
 
 
 @pytest.mark.slow
