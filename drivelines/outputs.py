@@ -63,6 +63,14 @@ def _identity(path: Path) -> tuple[int, int] | None:
     return st.st_dev, st.st_ino
 
 
+def command_inputs(vehicle: str | None, cycles: Iterable[str], cycle_dir: Any = None) -> list[Path]:
+    """The files a command with these vehicle and cycle arguments may read."""
+    out = vehicle_inputs(vehicle)
+    for c in cycles:
+        out += cycle_inputs(c, cycle_dir)
+    return out
+
+
 def cycle_inputs(name: str | None, cycle_dir: Any = None) -> list[Path]:
     """The files a cycle argument may read: the path itself, ``<cycle_dir>/<name>.csv`` and the
     bundled file of that name."""
@@ -272,4 +280,11 @@ def _remove(tmp: Any) -> None:
             pass
 
 
-__all__ = ["OutputPlan", "PICTURE_SUFFIXES", "picture_format", "cycle_inputs", "vehicle_inputs"]
+__all__ = [
+    "OutputPlan",
+    "PICTURE_SUFFIXES",
+    "picture_format",
+    "command_inputs",
+    "cycle_inputs",
+    "vehicle_inputs",
+]

@@ -26,14 +26,9 @@ from collections.abc import Sequence
 
 from drivelines.cli_support import OneLineParser, parse_pairs, run_command
 from drivelines.errors import ParameterError
-from drivelines.outputs import (
-    PICTURE_SUFFIXES,
-    OutputPlan,
-    cycle_inputs,
-    picture_format,
-    vehicle_inputs,
-)
+from drivelines.outputs import PICTURE_SUFFIXES, OutputPlan, command_inputs
 from drivelines.results import jsonable
+from ems.plots import plot_run  # its former home (examples import it from here)
 
 _VEHICLE_HELP = "bundled vehicle name (see 'ems vehicles') or a .toml vehicle file"
 _UNIT_NOTE = (
@@ -109,9 +104,9 @@ def _run_ems(args, vehicle, cycle, plan) -> int:
     overrides = parse_pairs(args.set, "--set")
     SETTINGS[name].from_overrides(overrides)  # bad --set: fail before the simulation
     problem = EnergyProblem(vehicle, cycle, soc_initial=args.soc0, soc_target=args.target_soc)
-    from ems.dp.checkpoint import dp_checkpoint
+    from ems.dp.checkpoint import dp_checkpoint, request_key
 
-    with dp_checkpoint(args.checkpoint, _dp_key(args, vehicle, cycle)) as checkpoint:
+    with dp_checkpoint(args.checkpoint, request_key(args, vehicle, cycle)) as checkpoint:
         res = run_strategy(
             problem,
             name,
@@ -139,25 +134,6 @@ def _run_ems(args, vehicle, cycle, plan) -> int:
     with plan.report():
         _print_ems(args, summary, vehicle, name, problem)
     return 0
-
-
-def _dp_key(args, vehicle, cycle) -> dict:
-    """What identifies a DP request for its on-disk checkpoint (:mod:`ems.dp.checkpoint`)."""
-    from ems.tuning.evaluation import vehicle_identity
-    from ems.tuning.run import _cycle_fingerprint
-
-    vname, overrides = vehicle_identity(vehicle)
-    return {
-        "vehicle": vname,
-        "vehicle_overrides": [list(p) for p in overrides],
-        "cycle": cycle.name,
-        "cycle_fingerprint": _cycle_fingerprint(cycle),
-        "soc0": args.soc0,
-        "target_soc": args.target_soc,
-        "soc_grid": args.soc_grid,
-        "dp_options": args.dp_options or "plant",
-        "set": sorted(args.set),
-    }
 
 
 def _write_ems_outputs(args, res, vehicle) -> None:
@@ -241,56 +217,7 @@ def _print_run(s: dict) -> None:
 
 def _plan(args, *cycles) -> OutputPlan:
     """The output plan of a command (:mod:`drivelines.outputs`), its inputs protected."""
-    inputs = vehicle_inputs(args.vehicle)
-    for c in cycles:
-        inputs += cycle_inputs(c, getattr(args, "cycle_dir", None))
-    return OutputPlan(inputs)
-
-
-def plot_run(res, fwd, path) -> None:
-    """Save a figure (Agg backend; format from the suffix): schedule and forward speed, motor
-    torque, SOC of a run.
-
-    Parameters
-    ----------
-    res : SimResult
-        The backward run (torque and SOC).
-    fwd : SimResult
-        The forward run against the same schedule (driven speed).
-    path : str or path-like
-        Picture file (.png, .pdf, .svg), written atomically.
-    """
-    try:
-        import matplotlib
-    except ImportError:
-        raise ParameterError("--plot needs matplotlib (the 'plot' extra)") from None
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    from drivelines.cycles.cycles import MPS_PER_MPH
-    from drivelines.fileio import write_atomic
-
-    fig, ax = plt.subplots(3, 1, figsize=(9, 8), sharex=True)
-    t = res.time_s
-    ax[0].plot(t, res["speed_ref_mps"] / MPS_PER_MPH, "k-", lw=1.0, label="schedule")
-    ax[0].plot(
-        fwd.time_s, fwd["speed_mps"] / MPS_PER_MPH, "r--", lw=0.8, label="forward (PI driver)"
-    )
-    ax[0].set_ylabel("speed [mph]")
-    ax[0].legend(loc="upper right", fontsize=8)
-    ax[1].plot(t, res["motor_torque_nm"], "b-", lw=0.8)
-    ax[1].set_ylabel("motor torque [N·m]")
-    ax[2].plot(t, res["soc"], "g-", lw=1.0)
-    ax[2].set_ylabel("SOC [-]")
-    ax[2].set_xlabel("time [s]")
-    ax[0].set_title(f"{res.vehicle} on {res.cycle} (backward)")
-    fig.tight_layout()
-    fmt = picture_format(path)
-    try:
-        write_atomic(path, lambda fh: fig.savefig(fh, format=fmt, dpi=100), binary=True)
-    finally:
-        plt.close(fig)
+    return OutputPlan(command_inputs(args.vehicle, cycles, getattr(args, "cycle_dir", None)))
 
 
 def _cmd_label(args) -> int:
@@ -540,13 +467,7 @@ def _add_run(sub) -> None:
         help="the DP's engine-speed moves: plant (default: the strategies' options) or "
         "thesis (Table 5.5: +-500 rpm, stop only through idle)",
     )
-    r.add_argument(
-        "--checkpoint",
-        default=None,
-        metavar="FILE",
-        help="--strategy dp: keep the backward pass in FILE (NPZ) and resume from it after a "
-        "crash (removed when the run ends; docs/files.md)",
-    )
+    r.add_argument("--checkpoint", metavar="FILE", help="--strategy dp: resumable backward pass")
     r.add_argument("--progress", action="store_true", help="show a progress bar")
     r.set_defaults(func=_cmd_run)
 

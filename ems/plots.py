@@ -33,6 +33,39 @@ def _save(fig, path) -> None:
         plt.close(fig)
 
 
+def plot_run(res, fwd, path) -> None:
+    """Schedule and forward speed, motor torque and SOC of a run (``ems run`` without an APU).
+
+    Parameters
+    ----------
+    res : SimResult
+        The backward run (torque and SOC).
+    fwd : SimResult
+        The forward run against the same schedule (driven speed).
+    path : str or path-like
+        Picture file (.png, .pdf, .svg), written atomically.
+    """
+    from drivelines.cycles.cycles import MPS_PER_MPH
+
+    plt = _pyplot()
+    fig, ax = plt.subplots(3, 1, figsize=(9, 8), sharex=True)
+    t = res.time_s
+    ax[0].plot(t, res["speed_ref_mps"] / MPS_PER_MPH, "k-", lw=1.0, label="schedule")
+    ax[0].plot(
+        fwd.time_s, fwd["speed_mps"] / MPS_PER_MPH, "r--", lw=0.8, label="forward (PI driver)"
+    )
+    ax[0].set_ylabel("speed [mph]")
+    ax[0].legend(loc="upper right", fontsize=8)
+    ax[1].plot(t, res["motor_torque_nm"], "b-", lw=0.8)
+    ax[1].set_ylabel("motor torque [N·m]")
+    ax[2].plot(t, res["soc"], "g-", lw=1.0)
+    ax[2].set_ylabel("SOC [-]")
+    ax[2].set_xlabel("time [s]")
+    ax[0].set_title(f"{res.vehicle} on {res.cycle} (backward)")
+    fig.tight_layout()
+    _save(fig, path)
+
+
 def plot_runs(results: Sequence, vehicle, path) -> None:
     """SOC traces and engine speed of one or more runs, plus the engine operating points on
     the APU engine's BSFC map.

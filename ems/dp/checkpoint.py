@@ -194,6 +194,29 @@ class DPCheckpoint:
                 os.unlink(p)
 
 
+def request_key(args, vehicle, cycle) -> dict:
+    """What identifies an ``ems run --strategy dp`` request (``args``: its parsed arguments):
+    a checkpoint of another request is refused."""
+    h = hashlib.sha256()
+    for a in (cycle.time_s, cycle.speed_mps, cycle.grade):
+        h.update(np.ascontiguousarray(np.asarray(a, float)).tobytes())
+    overrides = sorted((k, float(vehicle.parameters[k])) for k in vehicle.overridden)
+    return {
+        "vehicle": getattr(vehicle, "source", "") or vehicle.name,
+        "vehicle_overrides": [list(p) for p in overrides],
+        "vehicle_parameters": hashlib.sha256(
+            repr(sorted(vehicle.parameters.items())).encode()
+        ).hexdigest()[:16],
+        "cycle": cycle.name,
+        "cycle_fingerprint": h.hexdigest()[:16],
+        "soc0": args.soc0,
+        "target_soc": args.target_soc,
+        "soc_grid": args.soc_grid,
+        "dp_options": args.dp_options or "plant",
+        "set": sorted(args.set),
+    }
+
+
 @contextlib.contextmanager
 def dp_checkpoint(path: Any, key: dict) -> Iterator[DPCheckpoint | None]:
     """Checkpoint the DP solved inside the block to ``path`` (None: no checkpoint), locked;
@@ -212,4 +235,12 @@ def dp_checkpoint(path: Any, key: dict) -> Iterator[DPCheckpoint | None]:
         ck.remove()
 
 
-__all__ = ["FORMAT", "VERSION", "SAVE_INTERVAL_S", "DPCheckpoint", "active", "dp_checkpoint"]
+__all__ = [
+    "FORMAT",
+    "VERSION",
+    "SAVE_INTERVAL_S",
+    "DPCheckpoint",
+    "active",
+    "dp_checkpoint",
+    "request_key",
+]
