@@ -57,7 +57,7 @@ def load_state(path: Any, fmt: str, version: int, what: str) -> tuple[dict, dict
             "not loaded because unpickling can run code; delete it to start afresh"
         )
     if magic != _ZIP_MAGIC:
-        raise InputFileError(f"{label}: not a {fmt} file (not an NPZ archive)")
+        raise InputFileError(f"{label}: not a '{fmt}' file (not an NPZ archive)")
     try:
         with np.load(path, allow_pickle=False) as z:
             arrays = {k: z[k] for k in z.files}
@@ -66,7 +66,7 @@ def load_state(path: Any, fmt: str, version: int, what: str) -> tuple[dict, dict
         reason = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
         raise InputFileError(f"{label}: damaged or truncated ({reason})") from None
     if not isinstance(meta, dict) or meta.get("format") != fmt:
-        raise InputFileError(f"{label}: not a {fmt} file")
+        raise InputFileError(f"{label}: not a '{fmt}' file")
     got = meta.get("version")
     if got != version:
         age = "newer" if isinstance(got, int) and got > version else "other"

@@ -106,16 +106,25 @@ def _run_ems(args, vehicle, cycle, plan) -> int:
     problem = EnergyProblem(vehicle, cycle, soc_initial=args.soc0, soc_target=args.target_soc)
     from ems.dp.checkpoint import dp_checkpoint, request_key
 
-    with dp_checkpoint(args.checkpoint, request_key(args, vehicle, cycle)) as checkpoint:
-        res = run_strategy(
-            problem,
-            name,
-            overrides,
-            mdt_s=args.mdt or 0.0,
-            soc_points=args.soc_grid,
-            progress=args.progress,
-            dp_options=args.dp_options or "plant",
+    try:
+        with dp_checkpoint(args.checkpoint, request_key(args, vehicle, cycle)) as checkpoint:
+            res = run_strategy(
+                problem,
+                name,
+                overrides,
+                mdt_s=args.mdt or 0.0,
+                soc_points=args.soc_grid,
+                progress=args.progress,
+                dp_options=args.dp_options or "plant",
+            )
+    except KeyboardInterrupt:
+        if args.checkpoint is None:
+            raise
+        print(
+            f"ems run: interrupted; run the same command to resume from {args.checkpoint}",
+            file=sys.stderr,
         )
+        return 130
     summary = dict(res.summary)
     summary["vehicle"] = vehicle.name
     summary["trace_note"] = problem.trace_note

@@ -146,7 +146,7 @@ class DPCheckpoint:
                 self._save(k, stages.state(), complete=False)
                 self._last = time.monotonic()
 
-        return [k for k in steps if k < done], after
+        return (k for k in steps if k < done), after  # lazy: a progress bar counts the rest
 
     def _new_map(self, shape) -> Any:
         """The table file, its blocks reserved: a full disk is an error here, not a SIGBUS

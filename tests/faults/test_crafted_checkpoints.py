@@ -219,7 +219,7 @@ def test_lock_and_state_api(tmp_path):
     save_state(ck, "f", 1, {"a": 1}, {"v": np.arange(3)})
     meta, arrays = load_state(ck, "f", 1, "checkpoint")
     assert meta["a"] == 1 and arrays["v"].tolist() == [0, 1, 2]
-    with pytest.raises(InputFileError, match="not a g file"):
+    with pytest.raises(InputFileError, match="not a 'g' file"):
         load_state(ck, "g", 1, "checkpoint")
 
 
