@@ -62,7 +62,15 @@ def load_state(path: Any, fmt: str, version: int, what: str) -> tuple[dict, dict
         with np.load(path, allow_pickle=False) as z:
             arrays = {k: z[k] for k in z.files}
         meta = json.loads(bytes(arrays.pop("meta")).decode())
-    except (OSError, ValueError, KeyError, EOFError, zipfile.BadZipFile) as exc:
+    except (
+        OSError,
+        ValueError,
+        TypeError,
+        KeyError,
+        EOFError,
+        RecursionError,
+        zipfile.BadZipFile,
+    ) as exc:
         reason = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
         raise InputFileError(f"{label}: damaged or truncated ({reason})") from None
     if not isinstance(meta, dict) or meta.get("format") != fmt:

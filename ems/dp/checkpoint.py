@@ -122,8 +122,7 @@ class DPCheckpoint:
             if meta.get("complete"):
                 done = 0
             else:
-                done = int(meta["next"])
-                stages.restore((meta["arrays"]["state_0"], meta["arrays"]["state_1"]))
+                done = self._resume_state(meta, stages, n_steps)
             self.status = f"resumed at stage {done} of {n_steps}"
             tables.data = mm.view(np.ndarray)
             self._map, self._fingerprint = mm, fp
@@ -147,6 +146,21 @@ class DPCheckpoint:
                 self._last = time.monotonic()
 
         return (k for k in steps if k < done), after  # lazy: a progress bar counts the rest
+
+    def _resume_state(self, meta: dict, stages, n_steps: int) -> int:
+        """Restore the stage state of an unfinished pass; returns the first stage done."""
+        now = stages.state()
+        try:
+            done = meta["next"]
+            state = (meta["arrays"]["state_0"], meta["arrays"]["state_1"])
+            ok = isinstance(done, int) and 0 <= done <= n_steps
+            ok = ok and all(a.shape == b.shape and a.dtype == b.dtype for a, b in zip(state, now))
+        except (KeyError, AttributeError):
+            ok = False
+        if not ok:
+            raise InputFileError(f"checkpoint '{self.path}': damaged stage state; delete it")
+        stages.restore(state)
+        return int(done)
 
     def _new_map(self, shape) -> Any:
         """The table file, its blocks reserved: a full disk is an error here, not a SIGBUS

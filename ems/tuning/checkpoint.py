@@ -83,8 +83,15 @@ def _read(path) -> tuple[dict, dict]:
             "cycles": {},
         }
         for i, c in enumerate(meta["cycles"]):
-            archive = {"names": list(c["names"])}
+            archive: dict[str, Any] = {"names": list(c["names"])}
             archive.update({f: arrays[f"c{i}_{f}"] for f in _FIELDS})
+            n, X = len(archive["fuel_g"]), np.asarray(archive["X"])
+            if (
+                X.ndim != 2
+                or X.shape != (n, len(archive["names"]))
+                or any(np.shape(archive[f]) != (n,) for f in _FIELDS[1:])
+            ):
+                raise ValueError(f"cycle {i}: archive arrays of inconsistent shapes")
             state["cycles"][str(c["name"])] = {
                 "archive": Archive.from_arrays(archive),
                 "pop_X": arrays[f"c{i}_pop_X"],

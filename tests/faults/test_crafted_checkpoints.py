@@ -242,8 +242,27 @@ def test_dp_checkpoint_completes_and_is_removed(capsys, folder, tmp_path):
     assert json.loads(out)["dp_checkpoint"] == "written"
     assert sorted(p.name for p in tmp_path.iterdir()) == []
     plain = run_cli(
-        capsys, "run", "bevx", str(folder / "u100.csv"), "--strategy", "dp", "--soc-grid", "400",
-        "--json", main=cli.main,
+        capsys,
+        "run",
+        "bevx",
+        str(folder / "u100.csv"),
+        "--strategy",
+        "dp",
+        "--soc-grid",
+        "400",
+        "--json",
+        main=cli.main,
     )
     a, b = json.loads(out), json.loads(plain[1])
     assert a["fuel_g"] == b["fuel_g"] and a["dp_cost_g"] == b["dp_cost_g"]
+
+
+def test_inconsistent_arrays_are_refused(capsys, folder, tmp_path, real_checkpoint):
+    from ems.tuning import checkpoint as ckmod
+
+    meta, arrays = load_state(real_checkpoint, ckmod.CHECKPOINT_FORMAT, 2, "checkpoint")
+    extra = {k: meta[k] for k in meta if k not in ("format", "version", "toolkit")}
+    short = tmp_path / "short.npz"
+    save_state(short, ckmod.CHECKPOINT_FORMAT, 2, extra, dict(arrays, c0_fuel_g=np.zeros(1)))
+    code, _, err = _tune(capsys, folder, short)
+    _refused(code, err, "inconsistent shapes")
