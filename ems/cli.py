@@ -27,8 +27,10 @@ from collections.abc import Sequence
 
 from drivelines.cli_support import OneLineParser, parse_pairs, run_command
 from drivelines.errors import ParameterError
+from drivelines.outputs import PICTURE_SUFFIXES, OutputPlan, command_inputs
 from drivelines.results import jsonable
 from ems import cli_options
+from ems.plots import plot_run  # its former home (examples import it from here)
 
 _VEHICLE_HELP = "bundled vehicle name (see 'ems vehicles') or a .toml vehicle file"
 _UNIT_NOTE = (
@@ -48,13 +50,16 @@ def _cmd_run(args) -> int:
     from drivelines.cycles.cycles import load_cycle
     from drivelines.sim.simulate import backward, forward
 
-    for flag, path in (("--csv", args.csv), ("--plot", args.plot)):
-        if path is not None:
-            _check_output(flag, path)
+    plan = _plan(args, args.cycle)
+    plan.add("--csv", args.csv)
+    plan.add("--plot", args.plot, PICTURE_SUFFIXES)
+    if args.checkpoint is not None and args.strategy != "dp":
+        raise ParameterError("--checkpoint applies to --strategy dp only")
+    plan.add("--checkpoint", args.checkpoint, staged=False)
     vehicle = _vehicle(args)
     cycle = load_cycle(args.cycle, args.cycle_dir)
     if args.strategy is not None or getattr(vehicle, "apu", None) is not None:
-        return _run_ems(args, vehicle, cycle)
+        return _run_ems(args, vehicle, cycle, plan)
     cli_options.refuse_bev_run(args)
     res = backward(vehicle, cycle, args.soc0, strict=not args.allow_infeasible)
     fwd = forward(vehicle, cycle, soc_initial=args.soc0, dt_s=args.dt)
@@ -65,22 +70,21 @@ def _cmd_run(args) -> int:
     summary["forward_wh_per_mi"] = fwd.summary()["wh_per_mi"]
     summary["forward_dt_s"] = args.dt
     summary["forward_issues"] = [i.to_dict() for i in fwd.issues]
-    # outputs first (each atomic; the plot, which needs matplotlib, before the CSV), then print
-    if args.plot:
-        plot_run(res, fwd, args.plot)
-    if args.csv:
-        res.to_csv(args.csv)
-    if args.json:
-        print(json.dumps(jsonable(summary), indent=2))
-    else:
-        _print_run(summary)
+    with plan:  # all outputs or none, then the report
+        if args.plot:
+            plot_run(res, fwd, args.plot)
+        if args.csv:
+            res.to_csv(args.csv)
+    with plan.report():
+        if args.json:
+            print(json.dumps(jsonable(summary), indent=2))
+        else:
+            _print_run(summary)
     return 0
 
 
-def _run_ems(args, vehicle, cycle) -> int:
+def _run_ems(args, vehicle, cycle, plan) -> int:
     """``ems run bevx CYCLE --strategy ...``: energy management of a range extender."""
-    import numpy as np
-
     from ems.strategies.problem import EnergyProblem
     from ems.strategies.registry import run_strategy
 
@@ -95,22 +99,46 @@ def _run_ems(args, vehicle, cycle) -> int:
     overrides = parse_pairs(args.set, "--set")
     SETTINGS[name].from_overrides(overrides)  # bad --set: fail before the simulation
     problem = EnergyProblem(vehicle, cycle, soc_initial=args.soc0, soc_target=args.target_soc)
-    res = run_strategy(
-        problem,
-        name,
-        overrides,
-        mdt_s=args.mdt or 0.0,
-        soc_points=args.soc_grid,
-        progress=args.progress,
-        dp_options=args.dp_options or "plant",
-    )
+    from ems.dp.checkpoint import dp_checkpoint, request_key
+
+    try:
+        with dp_checkpoint(args.checkpoint, request_key(args, vehicle, cycle)) as checkpoint:
+            res = run_strategy(
+                problem,
+                name,
+                overrides,
+                mdt_s=args.mdt or 0.0,
+                soc_points=args.soc_grid,
+                progress=args.progress,
+                dp_options=args.dp_options or "plant",
+            )
+    except KeyboardInterrupt:
+        if args.checkpoint is None:
+            raise
+        print(
+            f"ems run: interrupted; run the same command to resume from {args.checkpoint}",
+            file=sys.stderr,
+        )
+        return 130
     summary = dict(res.summary)
     summary["vehicle"] = vehicle.name
     summary["trace_note"] = problem.trace_note
+    if checkpoint is not None:
+        summary["dp_checkpoint"] = checkpoint.status
     if args.vs_dp:
         from ems.dp.reference import compare_with_dp
 
         summary["vs_dp"] = compare_with_dp(problem, summary, args.soc_grid or 2600)
+    with plan:  # all outputs or none
+        _write_ems_outputs(args, res, vehicle)
+    with plan.report():
+        _print_ems(args, summary, vehicle, name, problem)
+    return 0
+
+
+def _write_ems_outputs(args, res, vehicle) -> None:
+    import numpy as np
+
     if args.plot:
         from ems.plots import plot_runs
 
@@ -135,6 +163,9 @@ def _run_ems(args, vehicle, cycle) -> int:
             np.savetxt(fh, data, delimiter=",", fmt="%.9g")
 
         write_atomic(args.csv, write_csv)
+
+
+def _print_ems(args, summary, vehicle, name, problem) -> None:
     if args.json:
         print(json.dumps(jsonable(summary), indent=2))
     else:
@@ -157,7 +188,6 @@ def _run_ems(args, vehicle, cycle) -> int:
             )
         if problem.trace_note:
             print(f"  note: {problem.trace_note}")
-    return 0
 
 
 def _print_run(s: dict) -> None:
@@ -193,61 +223,9 @@ def _print_run(s: dict) -> None:
             )
 
 
-def _check_output(flag: str, path: str) -> None:
-    from pathlib import Path
-
-    from drivelines.errors import InputFileError
-
-    target = Path(path)
-    folder = target.parent if str(target.parent) else Path(".")
-    if not folder.is_dir():
-        raise InputFileError(f"{flag} '{path}': directory '{folder}' does not exist")
-    if target.is_dir():
-        raise InputFileError(f"{flag} '{path}': is a directory")
-
-
-def plot_run(res, fwd, path) -> None:
-    """Save a PNG (Agg backend): schedule and forward speed, motor torque, SOC of a run.
-
-    Parameters
-    ----------
-    res : SimResult
-        The backward run (torque and SOC).
-    fwd : SimResult
-        The forward run against the same schedule (driven speed).
-    path : str or path-like
-        PNG file, written atomically.
-    """
-    try:
-        import matplotlib
-    except ImportError:
-        raise ParameterError("--plot needs matplotlib (the 'plot' extra)") from None
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    from drivelines.cycles.cycles import MPS_PER_MPH
-    from drivelines.fileio import write_atomic
-
-    fig, ax = plt.subplots(3, 1, figsize=(9, 8), sharex=True)
-    t = res.time_s
-    ax[0].plot(t, res["speed_ref_mps"] / MPS_PER_MPH, "k-", lw=1.0, label="schedule")
-    ax[0].plot(
-        fwd.time_s, fwd["speed_mps"] / MPS_PER_MPH, "r--", lw=0.8, label="forward (PI driver)"
-    )
-    ax[0].set_ylabel("speed [mph]")
-    ax[0].legend(loc="upper right", fontsize=8)
-    ax[1].plot(t, res["motor_torque_nm"], "b-", lw=0.8)
-    ax[1].set_ylabel("motor torque [N·m]")
-    ax[2].plot(t, res["soc"], "g-", lw=1.0)
-    ax[2].set_ylabel("SOC [-]")
-    ax[2].set_xlabel("time [s]")
-    ax[0].set_title(f"{res.vehicle} on {res.cycle} (backward)")
-    fig.tight_layout()
-    try:
-        write_atomic(path, lambda fh: fig.savefig(fh, format="png", dpi=100), binary=True)
-    finally:
-        plt.close(fig)
+def _plan(args, *cycles) -> OutputPlan:
+    """The output plan of a command (:mod:`drivelines.outputs`), its inputs protected."""
+    return OutputPlan(command_inputs(args.vehicle, cycles, getattr(args, "cycle_dir", None)))
 
 
 def _cmd_label(args) -> int:
@@ -290,13 +268,13 @@ def _cmd_tune(args) -> int:
     from drivelines.budget import check, tune_estimate
 
     check(tune_estimate(args.pop, args.gens, [c.time_s.size - 1 for c in cycles.values()]))
-    checks = [c.strip() for c in args.check_cycles.split(",") if c.strip()]
-    checks = list(tuning.load_cycles(checks, args.cycle_dir).values()) if checks else []
-    outputs = [("--save", args.save), ("--checkpoint", args.checkpoint)]
-    outputs += [("--plot", f"{args.plot}_{c}_pareto.png") for c in cycles] if args.plot else []
-    for flag, path in outputs:
-        if path is not None:
-            _check_output(flag, path)
+    check_names = [c.strip() for c in args.check_cycles.split(",") if c.strip()]
+    checks = list(tuning.load_cycles(check_names, args.cycle_dir).values()) if check_names else []
+    plan = _plan(args, *names, *check_names)
+    plan.add("--save", args.save, (".json",))
+    plan.add("--checkpoint", args.checkpoint, staged=False)
+    for c in cycles if args.plot else ():
+        plan.add("--plot", f"{args.plot}_{c}_pareto.png")
     vehicle = _vehicle(args)
     settings = tuning.TuneSettings(
         cycles=tuple(cycles.values()),
@@ -321,15 +299,17 @@ def _cmd_tune(args) -> int:
         return 130
     if args.dp:
         tuning.attach_dp_references(res, vehicle, list(cycles.values()) + checks)
-    if args.plot:
-        tuning.plot_fronts(res, args.plot)
-    if args.save:
-        res.save_parameters(args.save)
+    with plan:  # all outputs or none
+        if args.plot:
+            tuning.plot_fronts(res, args.plot)
+        if args.save:
+            res.save_parameters(args.save)
     out = res.summary()
-    if args.json:
-        print(json.dumps(out, indent=2))
-    else:
-        print(tuning.format_report(out))
+    with plan.report():
+        if args.json:
+            print(json.dumps(out, indent=2))
+        else:
+            print(tuning.format_report(out))
     for note in out["notes"]:
         print(f"ems tune: note: {note}", file=sys.stderr)
     return 0
@@ -339,8 +319,8 @@ def _cmd_cs(args) -> int:
     """``ems cs VEHICLE``: charge-sustaining procedures (:mod:`ems.procedures.charge_sustaining`)."""
     from ems.procedures import charge_sustaining as csp
 
-    if args.plot is not None:
-        _check_output("--plot", args.plot)
+    plan = _plan(args)
+    plan.add("--plot", args.plot, (".png",))
     vehicle = _vehicle(args)
     if getattr(vehicle, "apu", None) is None:
         raise ParameterError(
@@ -384,13 +364,15 @@ def _cmd_cs(args) -> int:
             **common,
         )
     if keep:
-        csp.plot_report(out, vehicle, args.plot)
+        with plan:
+            csp.plot_report(out, vehicle, args.plot)
     out.pop("results", None)
     out.pop("problem", None)
-    if args.json:
-        print(json.dumps(jsonable(out), indent=2))
-    else:
-        print(csp.format_report(out))
+    with plan.report():
+        if args.json:
+            print(json.dumps(jsonable(out), indent=2))
+        else:
+            print(csp.format_report(out))
     return 0
 
 
@@ -496,6 +478,7 @@ def _add_run(sub) -> None:
         help="the DP's engine-speed moves: plant (default: the strategies' options) or "
         "thesis (Table 5.5: +-500 rpm, stop only through idle)",
     )
+    r.add_argument("--checkpoint", metavar="FILE", help="--strategy dp: resumable backward pass")
     r.add_argument("--progress", action="store_true", help="show a progress bar")
     r.set_defaults(func=_cmd_run)
 

@@ -1,4 +1,5 @@
-"""Figures of energy-management results (matplotlib, Agg backend, PNG written atomically)."""
+"""Figures of energy-management results (matplotlib, Agg backend, written atomically in the
+format the file suffix names: .png, .pdf or .svg; PNG for ``-`` and devices)."""
 
 from __future__ import annotations
 
@@ -22,12 +23,47 @@ def _pyplot():
 
 def _save(fig, path) -> None:
     from drivelines.fileio import write_atomic
+    from drivelines.outputs import picture_format
 
     plt = _pyplot()
+    fmt = picture_format(path)
     try:
-        write_atomic(path, lambda fh: fig.savefig(fh, format="png", dpi=100), binary=True)
+        write_atomic(path, lambda fh: fig.savefig(fh, format=fmt, dpi=100), binary=True)
     finally:
         plt.close(fig)
+
+
+def plot_run(res, fwd, path) -> None:
+    """Schedule and forward speed, motor torque and SOC of a run (``ems run`` without an APU).
+
+    Parameters
+    ----------
+    res : SimResult
+        The backward run (torque and SOC).
+    fwd : SimResult
+        The forward run against the same schedule (driven speed).
+    path : str or path-like
+        Picture file (.png, .pdf, .svg), written atomically.
+    """
+    from drivelines.cycles.cycles import MPS_PER_MPH
+
+    plt = _pyplot()
+    fig, ax = plt.subplots(3, 1, figsize=(9, 8), sharex=True)
+    t = res.time_s
+    ax[0].plot(t, res["speed_ref_mps"] / MPS_PER_MPH, "k-", lw=1.0, label="schedule")
+    ax[0].plot(
+        fwd.time_s, fwd["speed_mps"] / MPS_PER_MPH, "r--", lw=0.8, label="forward (PI driver)"
+    )
+    ax[0].set_ylabel("speed [mph]")
+    ax[0].legend(loc="upper right", fontsize=8)
+    ax[1].plot(t, res["motor_torque_nm"], "b-", lw=0.8)
+    ax[1].set_ylabel("motor torque [N·m]")
+    ax[2].plot(t, res["soc"], "g-", lw=1.0)
+    ax[2].set_ylabel("SOC [-]")
+    ax[2].set_xlabel("time [s]")
+    ax[0].set_title(f"{res.vehicle} on {res.cycle} (backward)")
+    fig.tight_layout()
+    _save(fig, path)
 
 
 def plot_runs(results: Sequence, vehicle, path) -> None:
