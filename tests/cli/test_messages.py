@@ -149,6 +149,12 @@ NOT_APPLY = [
         ["--vs-dp"],
         "--vs-dp compares a causal strategy with the DP",
     ),
+    (
+        "ems",
+        ["run", "bevx", "udds", "--strategy", "recms"],
+        ["--checkpoint", "dp.npz"],
+        "--checkpoint applies to --strategy dp only",
+    ),
     # ems cs
     ("ems", ["cs", "bevx"], ["--no-dp"], "--no-dp applies to --procedure five-cycle only"),
     ("ems", ["cs", "bevx"], ["--soc-grid", "30"], "--soc-grid applies to a DP"),
