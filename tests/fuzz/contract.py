@@ -3,11 +3,11 @@
 Every command run with any arguments ends in exactly one of two ways:
 
 * **exit 0**: the printed JSON (``--json``) holds only finite numbers (no ``NaN``/``Infinity``,
-  no ``null`` where a number belongs, see :data:`NULLABLE`), the text output has no ``nan`` or
-  ``inf`` word, a written ``--csv`` holds finite numbers, and an ``ems run`` of a causal
-  strategy (``recms``, ``ecms``, ``rule``) keeps the SOC inside ``[soc_min, soc_ceiling]``
-  (JSON ``soc_min_reached``/``soc_max_reached``/``window_violations``, the CSV's ``soc``
-  column);
+  no ``null`` under a key that names a number, :data:`NUMERIC_KEY`, unless :data:`NULLABLE`),
+  the text output has no ``nan`` or ``inf`` word, a written ``--csv`` holds finite numbers,
+  and an ``ems run`` of a causal strategy (``recms``, ``ecms``, ``rule``) keeps the SOC
+  inside ``[soc_min, soc_ceiling]`` (JSON ``soc_min_reached``/``soc_max_reached``/
+  ``window_violations``, the CSV's ``soc`` column);
 * **exit 2**: exactly one non-empty line on stderr (argparse's usage errors count: the CLIs'
   ``OneLineParser`` prints them as one ``prog: error: ...`` line without the usage line), no
   ``Traceback``, and no file created, changed or removed in the working directory or at an
@@ -57,6 +57,12 @@ NULLABLE = frozenset(
 #: raises MemoryError, a failure, instead of taking the machine down).
 TIMEOUT_S = float(os.environ.get("FUZZ_TIMEOUT_S", "60"))
 MEMORY_CAP = int(float(os.environ.get("FUZZ_MEMORY_GB", "8")) * 2**30)
+#: JSON keys that hold numbers (by their unit suffix or name): ``null`` there is a lost number.
+NUMERIC_KEY = re.compile(
+    r"(^|_)(s|w|wh|kwh|g|kg|mi|km|pct|kph|mph|mps|rpm|nm|j|ah|v|ratio|mpg|mpge|miles|soc|"
+    r"starts|violations|steps|fuel|distance|range|energy|power)$|^(soc|wh_per|mpg|fuel|"
+    r"range|[ABCDH])($|_)"
+)
 SOC_TOL = 1e-9
 _BAD_WORD = re.compile(r"(?<![A-Za-z_])(nan|-?inf(inity)?)(?![A-Za-z_])", re.IGNORECASE)
 
@@ -147,7 +153,9 @@ def run(capsys, main, argv, cwd, watch=(), timeout_s=TIMEOUT_S, memory=MEMORY_CA
         os.chdir(old)
         outcome.seconds = time.perf_counter() - t0
     after = snapshot(watched)
-    outcome.changed = sorted(k for k in before.keys() | after.keys() if before.get(k) != after.get(k))
+    outcome.changed = sorted(
+        k for k in before.keys() | after.keys() if before.get(k) != after.get(k)
+    )
     return outcome
 
 
@@ -161,7 +169,7 @@ def _walk(value, key, problems, path="$"):
             _walk(v, key, problems, f"{path}[{i}]")
     elif isinstance(value, float) and not math.isfinite(value):
         problems.append(f"JSON {path} = {value}")
-    elif value is None and key not in NULLABLE:
+    elif value is None and key not in NULLABLE and NUMERIC_KEY.search(str(key)):
         problems.append(f"JSON {path} = null")
 
 
@@ -187,7 +195,7 @@ def _csv_problems(path: Path, window) -> list[str]:
     soc_col = header.index("soc") if "soc" in header else None
     for n, line in enumerate(lines[1:], 2):
         cells = line.split(",")
-        for name, cell in zip(header, cells):
+        for name, cell in zip(header, cells, strict=False):
             try:
                 x = float(cell)
             except ValueError:
@@ -198,7 +206,9 @@ def _csv_problems(path: Path, window) -> list[str]:
         if soc_col is not None and window is not None and soc_col < len(cells):
             soc = float(cells[soc_col])
             if not window[0] - SOC_TOL <= soc <= window[1] + SOC_TOL:
-                problems.append(f"--csv line {n}: soc {soc:g} outside [{window[0]:g}, {window[1]:g}]")
+                problems.append(
+                    f"--csv line {n}: soc {soc:g} outside [{window[0]:g}, {window[1]:g}]"
+                )
                 return problems
     return problems
 

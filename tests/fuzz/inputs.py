@@ -14,7 +14,7 @@ HEADER = "time_s,speed_mps,grade"
 def cycle_csv(t, v, g=None, header: str = HEADER, sep: str = ",") -> str:
     """A cycle CSV text from time [s], speed [m/s] and grade (rise/run) columns."""
     g = np.zeros(len(t)) if g is None else g
-    rows = [sep.join(f"{x:.6g}" for x in row) for row in zip(t, v, g)]
+    rows = [sep.join(f"{x:.6g}" for x in row) for row in zip(t, v, g, strict=True)]
     return "\n".join([header.replace(",", sep), *rows]) + "\n"
 
 
