@@ -60,7 +60,7 @@ MEMORY_CAP = int(float(os.environ.get("FUZZ_MEMORY_GB", "8")) * 2**30)
 #: JSON keys that hold numbers (by their unit suffix or name): ``null`` there is a lost number.
 NUMERIC_KEY = re.compile(
     r"(^|_)(s|w|wh|kwh|g|kg|mi|km|pct|kph|mph|mps|rpm|nm|j|ah|v|ratio|mpg|mpge|miles|soc|"
-    r"starts|violations|steps|fuel|distance|range|energy|power)$|^(soc|wh_per|mpg|fuel|"
+    r"starts|violations|steps|fuel|distance|range|energy|power|fraction)$|^(soc|wh_per|mpg|fuel|"
     r"range|[ABCDH])($|_)"
 )
 SOC_TOL = 1e-9
@@ -152,6 +152,8 @@ def run(capsys, main, argv, cwd, watch=(), timeout_s=TIMEOUT_S, memory=MEMORY_CA
     finally:
         os.chdir(old)
         outcome.seconds = time.perf_counter() - t0
+    if outcome.crash and outcome.seconds >= 0.99 * timeout_s:  # the alarm, maybe mangled by numba
+        outcome.crash = f"FuzzTimeout: took longer than {timeout_s:g} s ({outcome.crash})"
     after = snapshot(watched)
     outcome.changed = sorted(
         k for k in before.keys() | after.keys() if before.get(k) != after.get(k)

@@ -24,6 +24,8 @@ KNOWN: list[tuple[str, str]] = [
     ("limits", r"MemoryError|FuzzTimeout|ZeroDivisionError|OverflowError"),
     # nan Wh/mi on a standstill cycle, nonsense speeds (issue: Wrong results 4)
     ("limits", r"text output has 'nan'.*|JSON \$\.\w*wh_per_\w+ = null"),
+    # F3: no fuel burnt -> inf mpg / null mpg (FUZZ_FINDINGS.md)
+    ("window", r"text output has 'inf'|JSON \$\.(mpg|nec_fraction_of_fuel_energy) = null"),
     # outputs left behind by a failed run, written after the work (issue: Security and files)
     (
         "files",

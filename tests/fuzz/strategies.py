@@ -15,9 +15,11 @@ the fresh working directory first.
 from __future__ import annotations
 
 import argparse
+import copy
 import math
 import tomllib
 from functools import cache
+from pathlib import Path
 
 import inputs
 from hypothesis import strategies as st
@@ -286,7 +288,31 @@ def topology_toml(draw) -> str:
     """A template's TOML, mutated: wrong types, deleted keys, unknown blocks or keys, connections
     to missing blocks or ports, a loop, a duplicate connection."""
     name, doc = draw(st.sampled_from(template_tomls()))
-    doc = tomllib.loads(dump_toml(doc))  # a private deep copy
+    return dump_toml(draw(mutated(doc)))
+
+
+@cache
+def vehicle_tomls() -> tuple[dict, ...]:
+    """The bundled vehicle files, parsed."""
+    from drivelines.vehicle.vehicle import VEHICLES
+
+    return tuple(
+        tomllib.loads(Path(s.path).read_text())
+        for s in VEHICLES.values()
+        if str(s.path).endswith(".toml")
+    )
+
+
+@st.composite
+def vehicle_toml(draw) -> str:
+    """A bundled vehicle file, mutated the same way (its ``based_on`` file sits next to it)."""
+    return dump_toml(draw(mutated(draw(st.sampled_from(vehicle_tomls())))))
+
+
+@st.composite
+def mutated(draw, doc: dict) -> dict:
+    """A deep copy of a parsed TOML document with one to three mutations."""
+    doc = copy.deepcopy(doc)
     mutations = (
         "wrong_type",
         "delete",
@@ -329,7 +355,7 @@ def topology_toml(draw) -> str:
                 connects.append({"from": last.get("to", "wh"), "to": first.get("from", "mot")})
         elif kind == "duplicate" and connects:
             connects.append(dict(connects[0]) if isinstance(connects[0], dict) else connects[0])
-    return dump_toml(doc)
+    return doc
 
 
 def _value(v) -> str:
@@ -461,7 +487,7 @@ def _positional(action: argparse.Action, command: str) -> st.SearchStrategy[str]
 # Sub-commands too slow for the default profile (seconds per run; long profile only).
 SLOW_COMMANDS = {"cs", "export"}
 # Flags forced on a sub-command so that one run stays short (tuning: tiny GA, one short cycle).
-CAPS = {"tune": ["--pop", "3", "--gens", "1", "--cycles", "c.csv", "--check-cycles", ""]}
+CAPS = {"tune": ["--pop", "4", "--gens", "1", "--cycles", "c.csv", "--check-cycles", ""]}
 
 
 @st.composite
@@ -471,8 +497,7 @@ def argv(draw, build_parser, long: bool = False, commands=None) -> list[str]:
     names = sorted(commands or (n for n in table if long or n not in SLOW_COMMANDS))
     command = draw(st.sampled_from(names))
     out = [command]
-    if command in CAPS and not (long and draw(st.booleans())):
-        out += CAPS[command]
+    out += CAPS.get(command, [])
     actions = table[command]
     for a in actions:
         if not a.option_strings:

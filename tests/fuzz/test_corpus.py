@@ -37,6 +37,7 @@ FILES = {
     "hill.csv": inputs.climb(),
     "three.csv": inputs.three_hour_steps(),
     "still.csv": inputs.standstill(),
+    "down.csv": inputs.short_trip(36, 15.0, -0.3),
 }
 
 
@@ -198,6 +199,15 @@ CASES = [
         ("tune", "bevx", *SHORT_TUNE[:-1], "hill.csv", "--json"),
         message=r"(?i)infeasib|short|window|unreachable",
         check=tune_in_window,
+    ),
+    # F3: no fuel burnt -> "inf mpg", JSON nulls
+    Case("zero-fuel-mpg", "window", (*RUN, "down.csv"), check=lambda d, c, o: None, open=True),
+    Case(
+        "zero-fuel-mpg-json",
+        "window",
+        (*RUN, "down.csv", "--json"),
+        check=lambda d, c, o: None,
+        open=True,
     ),
     # -- Wrong results: strategy settings are checked (window; fixed before issue 11) ------------
     Case("set-r_dis-nan", "window", (*RUN, "trip.csv", "--set", "r_dis=nan"), r"r_dis.*domain"),

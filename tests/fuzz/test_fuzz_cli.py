@@ -158,6 +158,24 @@ def _toml_runs(draw, long=False):
     return "drivelines", list(command), {"t.toml": text}
 
 
+@st.composite
+def _vehicle_runs(draw, long=False):
+    """Mutated vehicle files through ``ems run`` and ``drivelines perf``."""
+    from drivelines.vehicle.vehicle import VEHICLES
+
+    text = draw(fs.vehicle_toml())
+    base = {Path(s.path).name: Path(s.path).read_text() for s in VEHICLES.values()}
+    command = draw(
+        st.sampled_from(
+            (
+                ("ems", "run", "veh.toml", "c.csv", "--json"),
+                ("drivelines", "perf", "veh.toml", "--duration", "10", "--json"),
+            )
+        )
+    )
+    return command[0], list(command[1:]), {"c.csv": TRIP, "veh.toml": text, **base}
+
+
 MAINS = {"ems": ems_cli.main, "drivelines": drivelines_cli.main}
 
 
@@ -185,6 +203,7 @@ test_drivelines_cli, test_drivelines_cli_long = test_drivelines_cli
 test_param_values, test_param_values_long = _twins(lambda long: _param_runs(long))(_run_example)
 test_set_values, test_set_values_long = _twins(lambda long: _set_runs(long))(_run_example)
 test_cycle_files, test_cycle_files_long = _twins(lambda long: _cycle_runs(long))(_run_example)
+test_vehicle_files, test_vehicle_files_long = _twins(lambda long: _vehicle_runs(long))(_run_example)
 test_toml_topologies, test_toml_topologies_long = _twins(lambda long: _toml_runs(long))(
     _run_example
 )
