@@ -22,10 +22,13 @@ KNOWN: list[tuple[str, str]] = [
     ("window", r"SOC \S+ below soc_min|window violations with exit 0|--csv line \d+: soc "),
     # sizes without a budget, ZeroDivision, overflow (issue: Crashes 1-3)
     ("limits", r"MemoryError|FuzzTimeout|ZeroDivisionError|OverflowError"),
+    ("limits", r"Maximum allowed size exceeded.*\|\|.*--(duration|dt)"),
     # nan Wh/mi on a standstill cycle, nonsense speeds (issue: Wrong results 4)
     ("limits", r"text output has 'nan'.*|JSON \$\.\w*wh_per_\w+ = null"),
     # F3: no fuel burnt -> inf mpg / null mpg (FUZZ_FINDINGS.md)
     ("window", r"text output has 'inf'|JSON \$\.(mpg|nec_fraction_of_fuel_energy) = null"),
+    # F4: CR-only line endings in a cycle CSV -> _csv.Error
+    ("messages", r"crash: Error: new-line character seen in unquoted field"),
     # outputs left behind by a failed run, written after the work (issue: Security and files)
     (
         "files",

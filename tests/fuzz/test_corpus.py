@@ -473,6 +473,29 @@ CASES = [
         r"--mdt",
         open=True,
     ),
+    # F4: CR-only line endings -> _csv.Error traceback
+    Case(
+        "cycle-cr-line-endings",
+        "messages",
+        ("run", "spark_ev", "cr.csv", "--json"),
+        r"cr\.csv",
+        check=lambda d, c, o: None,
+        files={"cr.csv": TRIP.replace("\n", "\r")},
+        open=True,
+    ),
+    Case(
+        "cycle-dir-cr-line-endings",
+        "messages",
+        ("cycles", "--cycle-dir", "user", "--json"),
+        r"cr\.csv",
+        check=lambda d, c, o: None,
+        cli="drivelines",
+        setup=lambda cwd: (
+            (cwd / "user").mkdir(),
+            (cwd / "user" / "cr.csv").write_bytes(TRIP.replace("\n", "\r").encode()),
+        ),
+        open=True,
+    ),
     Case("cycle-unknown-hint", "messages", (*RUN, "nosuch"), r"--cycle-dir", open=True),
 ]
 
