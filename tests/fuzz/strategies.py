@@ -155,18 +155,30 @@ def set_item(draw, strategy: str | None = None) -> str:
 
 
 # -- cycle files ----------------------------------------------------------------------------------
+def _shift(cell: str, by: float) -> str:
+    try:
+        return f"{float(cell) + by:.6g}"
+    except ValueError:
+        return cell
+
+
 def _mutate_rows(rows: list[list[str]], kind: str, draw) -> list[list[str]]:
-    if not rows:
+    """One corruption of the data rows (each row a list of cells; empty rows stay empty)."""
+    full = [k for k, r in enumerate(rows) if r]
+    if not full:
         return rows
-    i = draw(st.integers(0, len(rows) - 1))
-    if kind == "swap" and len(rows) > 1:
-        j = min(i + 1, len(rows) - 1)
+    i = draw(st.sampled_from(full))
+    prev = [k for k in full if k < i]
+    if kind == "swap" and prev:
+        j = prev[-1]
         rows[i][0], rows[j][0] = rows[j][0], rows[i][0]
-    elif kind == "repeat_time" and i > 0:
-        rows[i][0] = rows[i - 1][0]
+    elif kind == "repeat_time" and prev:
+        rows[i][0] = rows[prev[-1]][0]
     elif kind == "huge_step":
+        by = draw(st.sampled_from((1e4, 1e6, 3600.0, 1e12)))
         for r in rows[i:]:
-            r[0] = f"{float(r[0]) + draw(st.sampled_from((1e4, 1e6, 3600.0, 1e12))):.6g}"
+            if r:
+                r[0] = _shift(r[0], by)
     elif kind == "bad_cell":
         rows[i][draw(st.integers(0, len(rows[i]) - 1))] = draw(
             st.sampled_from(("nan", "inf", "-1", "", "x", "1e400", "-inf", "1e30", "--", "0,5"))
