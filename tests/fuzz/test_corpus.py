@@ -194,6 +194,31 @@ CASES = [
         open=True,
     ),
     Case(
+        "soc-start-at-floor",
+        "window",
+        (
+            *RUN,
+            "trip.csv",
+            "--soc0",
+            "0.05",
+            "--target-soc",
+            "0.06",
+            "--strategy",
+            "rule",
+            "--json",
+        ),
+        check=lambda d, c, o: None,
+        open=True,
+    ),
+    Case(
+        "soc-rule-never-starts",
+        "window",
+        (*RUN, "trip.csv", "--strategy", "rule", "--set", "soc_on=0", "--json"),
+        r"(?i)infeasib|short|soc_on",
+        check=derate_reported,
+        open=True,
+    ),
+    Case(
         "tune-picks-violating-set",
         "window",
         ("tune", "bevx", *SHORT_TUNE[:-1], "hill.csv", "--json"),
@@ -518,3 +543,87 @@ def test_corpus(case: Case, tmp_path, capsys):
         assert case.check, f"exit 0 where exit 2 was expected\n{outcome.describe()}"
         problem = case.check(_json(outcome) or {}, tmp_path, outcome)
         assert problem is None, f"{problem}\n{outcome.describe()}"
+
+
+# -- cases that compare two runs ---------------------------------------------------------------
+def _open(owner: str):
+    """The xfail mark of an open case while its owner is pending (see :data:`known.PENDING`)."""
+    return pytest.mark.xfail(owner in PENDING, strict=True, reason=f"issue 11: {owner}")
+
+
+def _udds_head(dt: float, seconds: float = 600.0) -> str:
+    """The first ``seconds`` of UDDS, resampled at step ``dt``."""
+    import numpy as np
+
+    from drivelines.cycles import load_cycle
+
+    u = load_cycle("udds")
+    t = np.arange(0.0, seconds + 1e-9, dt)
+    return inputs.cycle_csv(t, np.interp(t, u.time_s, u.speed_mps))
+
+
+def _summary(capsys, tmp_path, *argv, main=ems_cli.main) -> dict:
+    outcome = assert_contract(capsys, main, argv, tmp_path)
+    assert outcome.code == 0, outcome.describe()
+    return json.loads(outcome.out)
+
+
+@_open("window")
+def test_results_converge_as_dt_shrinks(tmp_path, capsys):
+    """UDDS (first 600 s) at 1 s and 0.5 s steps: the same fuel within 10 % and about the same
+    number of engine starts (on main: 207 g / 13 starts vs 161 g / 1 start)."""
+    (tmp_path / "u1.csv").write_text(_udds_head(1.0))
+    (tmp_path / "u05.csv").write_text(_udds_head(0.5))
+    a = _summary(capsys, tmp_path, "run", "bevx", "u1.csv", "--json")
+    b = _summary(capsys, tmp_path, "run", "bevx", "u05.csv", "--json")
+    assert abs(a["fuel_g"] - b["fuel_g"]) <= 0.10 * a["fuel_g"], (a["fuel_g"], b["fuel_g"])
+    starts = (a["engine_starts"], b["engine_starts"])
+    assert abs(starts[0] - starts[1]) <= max(3, 0.5 * max(starts)), starts
+
+
+def test_start_energy_independent_of_engine_start_s(tmp_path, capsys):
+    """The cranking energy of one start does not scale with 1 / engine_start_s (issue: 0.001 s
+    cost 228 Wh per start)."""
+    (tmp_path / "u1.csv").write_text(_udds_head(1.0))
+    per_start = []
+    for value in ("0.001", "1", "10"):
+        s = _summary(
+            capsys,
+            tmp_path,
+            "run",
+            "bevx",
+            "u1.csv",
+            "--param",
+            f"engine_start_s={value}",
+            "--json",
+        )
+        assert s["engine_starts"] > 0
+        per_start.append(s["cranking_energy_wh"] / s["engine_starts"])
+    assert max(per_start) < 5.0 and max(per_start) <= 2 * min(per_start), per_start
+
+
+@_open("window")
+def test_engine_start_s_has_an_effect(tmp_path, capsys):
+    """F5: ``--param engine_start_s`` is accepted, so it must change the start cost (or be
+    refused); on main it is read nowhere."""
+    (tmp_path / "u1.csv").write_text(_udds_head(1.0))
+    runs = []
+    for value in ("0.5", "5"):
+        argv = ("run", "bevx", "u1.csv", "--param", f"engine_start_s={value}", "--json")
+        outcome = assert_contract(capsys, ems_cli.main, argv, tmp_path)
+        if outcome.code == 2:
+            assert "engine_start_s" in outcome.err
+            return
+        runs.append(json.loads(outcome.out))
+    assert runs[0]["cranking_energy_wh"] != runs[1]["cranking_energy_wh"] or (
+        runs[0]["start_fuel_g"] != runs[1]["start_fuel_g"]
+    ), "engine_start_s changed nothing"
+
+
+@pytest.mark.slow
+@_open("limits")
+def test_cs_honours_param(tmp_path, capsys):
+    """``ems cs bevx --param aux_w=20000`` changes the result (the issue: silently ignored)."""
+    base = _summary(capsys, tmp_path, "cs", "bevx", "--json")
+    aux = _summary(capsys, tmp_path, "cs", "bevx", "--param", "aux_w=20000", "--json")
+    assert json.dumps(base, sort_keys=True) != json.dumps(aux, sort_keys=True)
