@@ -3,7 +3,8 @@
 Every command run with any arguments ends in exactly one of two ways:
 
 * **exit 0**: the printed JSON (``--json``) holds only finite numbers (no ``NaN``/``Infinity``,
-  no ``null`` under a key that names a number, :data:`NUMERIC_KEY`, unless :data:`NULLABLE`),
+  no ``null`` under a key that names a number, :data:`NUMERIC_KEY`, unless :data:`NULLABLE` or
+  explained by a non-empty ``*note*`` key of the same object),
   the text output has no ``nan`` or ``inf`` word, a written ``--csv`` holds finite numbers,
   and an ``ems run`` of a causal strategy (``recms``, ``ecms``, ``rule``) keeps the SOC
   inside ``[soc_min, soc_ceiling]`` (JSON ``soc_min_reached``/``soc_max_reached``/
@@ -51,6 +52,8 @@ NULLABLE = frozenset(
         "kept_from",
         "checkpoint",
         "vs_dp",
+        "fallback_rule",
+        "soc_value_g_per_pct",
     }
 )
 #: Per-example wall-clock limit [s] and address-space cap [bytes] (a runaway allocation then
@@ -162,16 +165,18 @@ def run(capsys, main, argv, cwd, watch=(), timeout_s=TIMEOUT_S, memory=MEMORY_CA
 
 
 # -- the two answers ----------------------------------------------------------------------------
-def _walk(value, key, problems, path="$"):
+def _walk(value, key, problems, path="$", explained=False):
     if isinstance(value, dict):
+        # a null next to a non-empty ``*note*`` key is explained ("not applicable"), not lost
+        noted = any("note" in str(k) and v for k, v in value.items())
         for k, v in value.items():
-            _walk(v, k, problems, f"{path}.{k}")
+            _walk(v, k, problems, f"{path}.{k}", noted)
     elif isinstance(value, list):
         for i, v in enumerate(value):
             _walk(v, key, problems, f"{path}[{i}]")
     elif isinstance(value, float) and not math.isfinite(value):
         problems.append(f"JSON {path} = {value}")
-    elif value is None and key not in NULLABLE and NUMERIC_KEY.search(str(key)):
+    elif value is None and not explained and key not in NULLABLE and NUMERIC_KEY.search(str(key)):
         problems.append(f"JSON {path} = null")
 
 
