@@ -329,9 +329,8 @@ CASES = [
         "show-i_fd-1e300",
         "limits",
         ("show", "bev", "--param", "i_fd=1e300"),
-        r"i_fd",
+        r"i_fd|overflow",
         cli="drivelines",
-        open=True,
     ),
     # -- Crashes: TOML types (messages; fixed before issue 11) -----------------------------------
     Case(
