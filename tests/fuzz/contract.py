@@ -165,6 +165,11 @@ def run(capsys, main, argv, cwd, watch=(), timeout_s=TIMEOUT_S, memory=MEMORY_CA
 
 
 # -- the two answers ----------------------------------------------------------------------------
+def _nullable(key) -> bool:
+    """``null`` is the answer "never" for the time of an event (``derate_first_s``)."""
+    return key in NULLABLE or bool(re.search(r"^t_|first|worst|last", str(key)))
+
+
 def _walk(value, key, problems, path="$", explained=False):
     if isinstance(value, dict):
         # a null next to a non-empty ``*note*`` key is explained ("not applicable"), not lost
@@ -176,7 +181,7 @@ def _walk(value, key, problems, path="$", explained=False):
             _walk(v, key, problems, f"{path}[{i}]")
     elif isinstance(value, float) and not math.isfinite(value):
         problems.append(f"JSON {path} = {value}")
-    elif value is None and not explained and key not in NULLABLE and NUMERIC_KEY.search(str(key)):
+    elif value is None and not (explained or _nullable(key)) and NUMERIC_KEY.search(str(key)):
         problems.append(f"JSON {path} = null")
 
 

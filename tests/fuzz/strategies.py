@@ -441,7 +441,8 @@ def _value_for(action: argparse.Action, command: str, long: bool) -> st.SearchSt
     if action.choices:
         choices = [str(c) for c in action.choices]
         typo = [c[:-1] for c in choices] + [c.upper() for c in choices[:1]]
-        return st.one_of(st.sampled_from(choices), st.sampled_from(choices), st.sampled_from(typo))
+        good = st.sampled_from(choices)
+        return st.one_of(good, good, good, good, st.sampled_from(typo))
     if dest == "param":
         return param_item()
     if dest == "set":
@@ -476,7 +477,8 @@ def _value_for(action: argparse.Action, command: str, long: bool) -> st.SearchSt
     pool = PLAUSIBLE.get(dest, ())
     extra = HUGE.get(dest, ()) if long else ()
     if action.type in (int, float) or pool:
-        return st.one_of(st.sampled_from(pool or ("1",)), st.sampled_from(EXTREMES + extra))
+        good = st.sampled_from(pool or ("1",))
+        return st.one_of(good, good, good, st.sampled_from(EXTREMES + extra))  # mostly valid
     return st.sampled_from(("x", "", "1", "a=b"))
 
 
