@@ -34,7 +34,7 @@ MAINS = {"ems": ems_cli.main, "drivelines": drivelines_cli.main}
 TRIP = inputs.short_trip(300, 20.0)
 FILES = {
     "trip.csv": TRIP,
-    "hill.csv": inputs.climb(),
+    "hill.csv": inputs.climb(seconds=200),
     "three.csv": inputs.three_hour_steps(),
     "still.csv": inputs.standstill(),
     "down.csv": inputs.short_trip(36, 15.0, -0.3),
@@ -53,6 +53,7 @@ class Case:
     cli: str = "ems"
     files: dict = field(default_factory=dict)
     setup: Callable | None = None  # setup(cwd) before the run (symlinks, devices, pickles)
+    always: Callable | None = None  # always(cwd, outcome) -> problem or None, on either exit
     open: bool = False  # fails on main (until the owner's branch is merged)
     timeout_s: float = 60.0
 
@@ -110,6 +111,11 @@ def listing_has_good(data, cwd, outcome):
     if not any(r.get("name") == "good" for r in data):
         return "the good user cycle is missing from the listing"
     return None
+
+
+def good_cycle_listed(cwd, outcome):
+    """The listing is not broken by a bad file: the good user cycle is printed either way."""
+    return None if "good" in outcome.out else "the good user cycle is not listed"
 
 
 def finite_label(data, cwd, outcome):
@@ -452,17 +458,17 @@ CASES = [
     Case(
         "hint-semicolon",
         "messages",
-        ("run", "spark_ev", "semi.csv"),
+        ("run", "spark_ev", "c1.csv"),
         r"(?i)semicolon|delimit|separat",
-        files={"semi.csv": TRIP.replace(",", ";")},
+        files={"c1.csv": TRIP.replace(",", ";")},
         open=True,
     ),
     Case(
         "hint-tab",
         "messages",
-        ("run", "spark_ev", "tab.csv"),
+        ("run", "spark_ev", "c2.csv"),
         r"(?i)\btab\b|delimit|separat",
-        files={"tab.csv": TRIP.replace(",", "\t")},
+        files={"c2.csv": TRIP.replace(",", "\t")},
         open=True,
     ),
     Case(
@@ -481,6 +487,7 @@ CASES = [
         check=listing_has_good,
         cli="drivelines",
         setup=_cycle_dir,
+        always=good_cycle_listed,
         open=True,
     ),
     # F7: two bad files in --cycle-dir: still one stderr line on exit 2 (or exit 0 + the listing)
@@ -492,6 +499,7 @@ CASES = [
         check=listing_has_good,
         cli="drivelines",
         setup=lambda cwd: (_cycle_dir(cwd), (cwd / "user" / "bad2.csv").write_text("x\n")),
+        always=good_cycle_listed,
         open=True,
     ),
     Case("soc_cs-named", "messages", (*RUN, "trip.csv", "--param", "soc_cs=2"), r"soc_cs(?!_)"),
@@ -547,6 +555,9 @@ def test_corpus(case: Case, tmp_path, capsys):
     )
     assert not (tmp_path / "PWNED").exists(), "the checkpoint ran code"
     err = outcome.err.strip()
+    if case.always:
+        problem = case.always(tmp_path, outcome)
+        assert problem is None, f"{problem}\n{outcome.describe()}"
     if outcome.code == 2:
         assert case.message, f"exit 2 where exit 0 was expected: {err}"
         assert re.search(case.message, err), f"message {err!r} lacks {case.message!r}"
