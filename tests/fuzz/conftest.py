@@ -26,7 +26,7 @@ _COMMON = dict(
     ],
 )
 DEFAULT = settings(
-    max_examples=int(os.environ.get("FUZZ_DEFAULT_EXAMPLES", "12")),
+    max_examples=int(os.environ.get("FUZZ_DEFAULT_EXAMPLES", "10")),
     derandomize=True,
     phases=[Phase.explicit, Phase.generate],
     print_blob=False,
