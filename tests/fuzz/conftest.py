@@ -1,42 +1,12 @@
-"""Hypothesis settings of the fuzz suite (kept here, not in tests/conftest.py, so that the other
-hypothesis tests of the project keep theirs).
-
-* default (``make test``): a few examples per test, derandomized (the same examples every run,
-  so CI is reproducible), no shrinking, no example database; the whole of ``tests/fuzz`` takes
-  well under a minute;
-* long: the ``@pytest.mark.slow`` twins of the fuzz tests (``pytest -m slow tests/fuzz``), or
-  every fuzz test with ``FUZZ_PROFILE=long``: ``FUZZ_EXAMPLES`` examples each (default 1000),
-  random (``FUZZ_SEED`` to repeat one), with shrinking.
-"""
+"""Registers the fuzz suite's hypothesis settings as named profiles (``fuzz-default``,
+``fuzz-long``; see :mod:`profiles`). Registering loads neither: the fuzz tests apply their
+settings themselves, the project's other hypothesis tests keep theirs."""
 
 from __future__ import annotations
 
-import os
+from hypothesis import settings
 
-from hypothesis import HealthCheck, Phase, settings
+from profiles import DEFAULT, LONG
 
-_COMMON = dict(
-    deadline=None,
-    database=None,
-    suppress_health_check=[
-        HealthCheck.function_scoped_fixture,  # capsys is re-read per example (run_cli)
-        HealthCheck.too_slow,
-        HealthCheck.filter_too_much,
-        HealthCheck.data_too_large,
-    ],
-)
-DEFAULT = settings(
-    max_examples=int(os.environ.get("FUZZ_DEFAULT_EXAMPLES", "10")),
-    derandomize=True,
-    phases=[Phase.explicit, Phase.generate],
-    print_blob=False,
-    **_COMMON,
-)
-LONG = settings(
-    max_examples=int(os.environ.get("FUZZ_EXAMPLES", "1000")),
-    derandomize=False,
-    phases=[Phase.explicit, Phase.generate, Phase.shrink],
-    print_blob=True,
-    **_COMMON,
-)
-LONG_PROFILE = os.environ.get("FUZZ_PROFILE") == "long"
+settings.register_profile("fuzz-default", DEFAULT)
+settings.register_profile("fuzz-long", LONG)

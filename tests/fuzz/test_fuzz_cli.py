@@ -4,7 +4,7 @@ Each test draws an example (:mod:`strategies`), writes its files into a fresh di
 the CLI in-process and checks the contract (:mod:`contract`). A failure prints the command and
 the broken clause; rerun it with ``python -m ems|drivelines <argv>`` in a directory holding the
 files. The default run is small and derandomized; each test has a ``slow`` twin that runs the
-long profile (``conftest.LONG``).
+long profile (``profiles.LONG``).
 """
 
 from __future__ import annotations
@@ -17,7 +17,7 @@ from pathlib import Path
 import inputs
 import pytest
 import strategies as fs
-from conftest import DEFAULT, LONG, LONG_PROFILE
+from profiles import DEFAULT, LONG, LONG_PROFILE
 from contract import run_contract
 from hypothesis import event, given, note
 from hypothesis import strategies as st
