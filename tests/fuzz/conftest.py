@@ -5,7 +5,6 @@ settings themselves, the project's other hypothesis tests keep theirs."""
 from __future__ import annotations
 
 from hypothesis import settings
-
 from profiles import DEFAULT, LONG
 
 settings.register_profile("fuzz-default", DEFAULT)

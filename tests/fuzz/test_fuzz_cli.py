@@ -17,11 +17,11 @@ from pathlib import Path
 import inputs
 import pytest
 import strategies as fs
-from profiles import DEFAULT, LONG, LONG_PROFILE
 from contract import run_contract
 from hypothesis import event, given, note
 from hypothesis import strategies as st
 from known import known_owner
+from profiles import DEFAULT, LONG, LONG_PROFILE
 
 from drivelines import cli as drivelines_cli
 from ems import cli as ems_cli
