@@ -13,7 +13,7 @@ import os
 import re
 
 #: Owners whose branches are not merged yet (issue 11).
-PENDING = {"window", "files", "limits", "messages", "lead"}
+PENDING = {"window", "files", "limits", "lead"}  # messages: merged into main (c38938a)
 
 #: ``(owner, regex on "broken clause || argv")`` of the causes the issue (or FUZZ_FINDINGS.md)
 #: already lists.
