@@ -288,10 +288,12 @@ def _success_problems(outcome: Outcome, cwd: Path) -> list[str]:
     argv = outcome.argv
     found: list[str] = []
     data = None
+    dash = "-" in _option(argv, "--csv") + _option(argv, "--plot")
     if "--json" in argv and "--help" not in argv and "-h" not in argv:
-        bad, data = _json_problems(outcome.out)
+        # with '-' the data take standard output and the report moves to standard error
+        bad, data = _json_problems(outcome.err if dash else outcome.out)
         found += bad
-    elif _BAD_WORD.search(outcome.out):
+    elif not dash and _BAD_WORD.search(outcome.out):
         found.append(f"text output has {_BAD_WORD.search(outcome.out).group(0)!r}")
     window = _causal_window(argv)
     if window is not None and isinstance(data, dict) and "soc_min_reached" in data:

@@ -432,6 +432,15 @@ CASES = [
         setup=_device,
         open=True,
     ),
+    # F11: --csv - takes standard output: the --json report goes to standard error
+    Case(
+        "csv-dash-with-json",
+        "files",
+        ("run", "spark_ev", "trip.csv", "--csv", "-", "--json"),
+        r"--json|standard output|stdout",
+        check=no_dash_file,
+        open=True,
+    ),
     # -- Messages (messages) ----------------------------------------------------------------------
     Case(
         "hint-subcommand",
