@@ -85,12 +85,21 @@ def _twins(strategy_for):
     return make
 
 
+#: ``FUZZ_COMMANDS=run,perf``: fuzz only these sub-commands (to spend a long run where it pays).
+COMMANDS = [c for c in os.environ.get("FUZZ_COMMANDS", "").split(",") if c] or None
+
+
+def _only(build_parser):
+    names = set(fs.parser_table(build_parser))
+    return [c for c in COMMANDS if c in names] or None if COMMANDS else None
+
+
 def _ems_cli(long):
-    return fs.example(ems_cli.build_parser, long)
+    return fs.example(ems_cli.build_parser, long, _only(ems_cli.build_parser))
 
 
 def _drivelines_cli(long):
-    return fs.example(drivelines_cli.build_parser, long)
+    return fs.example(drivelines_cli.build_parser, long, _only(drivelines_cli.build_parser))
 
 
 @st.composite
