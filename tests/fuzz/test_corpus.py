@@ -657,4 +657,5 @@ def test_cs_honours_param(tmp_path, capsys):
     """``ems cs bevx --param aux_w=20000`` changes the result (the issue: silently ignored)."""
     base = _summary(capsys, tmp_path, "cs", "bevx", "--json")
     aux = _summary(capsys, tmp_path, "cs", "bevx", "--param", "aux_w=20000", "--json")
-    assert json.dumps(base, sort_keys=True) != json.dumps(aux, sort_keys=True)
+    fuel = {c: (base["cycles"][c]["fuel_g"], aux["cycles"][c]["fuel_g"]) for c in base["cycles"]}
+    assert all(a != b for a, b in fuel.values()), f"aux_w=20000 left the fuel unchanged: {fuel}"
