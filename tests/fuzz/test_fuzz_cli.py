@@ -185,6 +185,52 @@ def _vehicle_runs(draw, long=False):
     return command[0], list(command[1:]), {"c.csv": TRIP, "veh.toml": text, **base}
 
 
+@st.composite
+def _strategy_runs(draw, long=False):
+    """Mostly valid ``ems run bevx`` command lines (the success path: the SOC window, finite
+    JSON and CSV): any strategy on a short trip or climb, with dwell time, SOC start/target,
+    DP grid, DP comparison and vehicle overrides drawn from plausible ranges."""
+    strategy = draw(st.sampled_from(("recms", "ecms", "rule", "dp")))
+    n = draw(st.integers(5, 120))
+    dt = draw(st.sampled_from((1.0, 1.0, 0.5, 2.0, 5.0)))
+    cycle = draw(
+        st.one_of(
+            st.builds(
+                inputs.short_trip,
+                st.just(n),
+                st.sampled_from((5.0, 15.0, 30.0, 40.0)),
+                st.sampled_from((0.0, 0.0, 0.03, 0.08, -0.05)),
+                st.just(dt),
+            ),
+            st.builds(
+                inputs.climb,
+                st.sampled_from((60.0, 100.0, 130.0)),
+                st.sampled_from((0.02, 0.05, 0.08, 0.12)),
+                st.integers(30, 150),
+            ),
+        )
+    )
+    args = ["run", "bevx", "c.csv", "--strategy", strategy, "--json", "--csv", "out.csv"]
+    if strategy != "dp" and draw(st.booleans()):
+        args += ["--mdt", draw(st.sampled_from(("0", "2", "5", "10", "60")))]
+    if draw(st.booleans()):
+        args += ["--soc0", draw(st.sampled_from(("0.05", "0.055", "0.065", "0.1", "0.3")))]
+    if draw(st.booleans()):
+        args += ["--target-soc", draw(st.sampled_from(("0.05", "0.06", "0.065", "0.08")))]
+    if strategy == "dp":
+        args += ["--soc-grid", draw(st.sampled_from(("50", "200", "400")))]
+    elif draw(st.integers(0, 5)) == 0:
+        args += ["--vs-dp", "--soc-grid", "200"]
+    for name, values in (
+        ("aux_w", ("0", "300", "3000", "20000")),
+        ("battery_capacity_ah", ("1", "10", "66")),
+        ("curb_kg", ("1000", "1461.5", "2500")),
+    ):
+        if draw(st.integers(0, 3)) == 0:
+            args += ["--param", f"{name}={draw(st.sampled_from(values))}"]
+    return "ems", args, {"c.csv": cycle}
+
+
 MAINS = {"ems": ems_cli.main, "drivelines": drivelines_cli.main}
 
 
@@ -213,6 +259,9 @@ test_param_values, test_param_values_long = _twins(lambda long: _param_runs(long
 test_set_values, test_set_values_long = _twins(lambda long: _set_runs(long))(_run_example)
 test_cycle_files, test_cycle_files_long = _twins(lambda long: _cycle_runs(long))(_run_example)
 test_vehicle_files, test_vehicle_files_long = _twins(lambda long: _vehicle_runs(long))(_run_example)
+test_strategy_runs, test_strategy_runs_long = _twins(lambda long: _strategy_runs(long))(
+    _run_example
+)
 test_toml_topologies, test_toml_topologies_long = _twins(lambda long: _toml_runs(long))(
     _run_example
 )
