@@ -26,7 +26,7 @@ KNOWN: list[tuple[str, str]] = [
     # nan Wh/mi on a standstill cycle, nonsense speeds (issue: Wrong results 4)
     ("limits", r"text output has 'nan'.*|JSON \$\.\w*wh_per_\w+ = null"),
     # F3: no fuel burnt -> inf mpg / null mpg (FUZZ_FINDINGS.md)
-    ("window", r"text output has 'inf'|JSON \$\.(mpg|nec_fraction_of_fuel_energy) = null"),
+    ("window", r"text output has 'inf'|JSON \$\.(\w+\.)?(mpg|nec_fraction_\w+|fuel_ratio) = null"),
     # F4: CR-only line endings in a cycle CSV -> _csv.Error
     ("messages", r"crash: Error: new-line character seen in unquoted field"),
     # outputs left behind by a failed run, written after the work (issue: Security and files)
