@@ -13,7 +13,10 @@ import os
 import re
 
 #: Owners whose branches are not merged yet (issue 11).
-PENDING = {"window", "files", "limits", "lead"}  # messages: merged into main (c38938a)
+PENDING = {
+    "window",
+    "lead",
+}  # merged into main: messages (c38938a), limits (320a98f), files (b0016b1)
 
 #: ``(owner, regex on "broken clause || argv")`` of the causes the issue (or FUZZ_FINDINGS.md)
 #: already lists.

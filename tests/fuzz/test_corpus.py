@@ -232,7 +232,7 @@ CASES = [
         check=tune_in_window,
     ),
     # F3: no fuel burnt -> "inf mpg", JSON nulls
-    Case("zero-fuel-mpg", "window", (*RUN, "down.csv"), check=lambda d, c, o: None, open=True),
+    Case("zero-fuel-mpg", "window", (*RUN, "down.csv"), check=lambda d, c, o: None, open=False),
     Case(
         "zero-fuel-mpg-json",
         "window",
