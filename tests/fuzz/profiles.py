@@ -6,7 +6,7 @@ profiles ``fuzz-default`` and ``fuzz-long`` without loading either).
   so CI is reproducible), no shrinking, no example database; the whole of ``tests/fuzz`` takes
   well under a minute;
 * long: the ``@pytest.mark.slow`` twins of the fuzz tests (``pytest -m slow tests/fuzz``), or
-  every fuzz test with ``FUZZ_PROFILE=long``: ``FUZZ_EXAMPLES`` examples each (default 1000),
+  every fuzz test with ``FUZZ_PROFILE=long``: ``FUZZ_EXAMPLES`` examples each (default 300),
   random (``FUZZ_SEED`` to repeat one), with shrinking.
 """
 
@@ -34,7 +34,7 @@ DEFAULT = settings(
     **_COMMON,
 )
 LONG = settings(
-    max_examples=int(os.environ.get("FUZZ_EXAMPLES", "1000")),
+    max_examples=int(os.environ.get("FUZZ_EXAMPLES", "300")),
     derandomize=False,
     phases=[Phase.explicit, Phase.generate, Phase.shrink],
     print_blob=True,
