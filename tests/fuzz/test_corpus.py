@@ -652,7 +652,7 @@ def test_start_energy_independent_of_engine_start_s(tmp_path, capsys):
     assert max(per_start) < 5.0 and max(per_start) <= 2 * min(per_start), per_start
 
 
-@_open("window")
+@_open("lead")  # window declined (F5): "a start completes within one control step"
 def test_engine_start_s_has_an_effect(tmp_path, capsys):
     """F5: ``--param engine_start_s`` is accepted, so it must change the start cost (or be
     refused); on main it is read nowhere."""
