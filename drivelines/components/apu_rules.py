@@ -11,7 +11,7 @@ import numpy as np
 
 from drivelines.components._jit import jitable, sel
 
-__all__ = ["candidates", "follow", "next_index", "predict", "stage"]
+__all__ = ["candidates", "follow", "next_index", "override_key", "predict", "stage"]
 
 
 @jitable
@@ -68,6 +68,22 @@ def predict(index, command, dt, fuel_g_per_s, power_w, kinetic_j, start_fuel_g, 
     fuel = sel(index > 0, moving_f, steady_f + sel(starts, start_fuel_g, 0.0))
     power = sel(index > 0, moving_p, steady_p - sel(starts, kinetic_j[idle] / dt, 0.0))
     return fuel, power
+
+
+@jitable
+def override_key(feasible, shortfall_w, curtail_w, distance, engine_on):
+    """Rank of a candidate for the plant's override of an infeasible choice (smallest first).
+
+    Feasible as chosen first (nearest ``distance`` to the strategy's command first); then those
+    that need neither a derate nor a curtailed APU once clipped into the battery's window
+    (regeneration beyond the charge limits goes to the friction brakes), then a curtailed APU;
+    last, those that need a derate: with the engine on after the step (``engine_on``: running
+    or starting, the only way out of a derate) before off, then the least derate
+    ``shortfall_w`` [W].
+    """
+    derate = 10.0 + sel(engine_on, 0.0, 1e12) + shortfall_w
+    rank = sel(feasible, 0.0, sel(shortfall_w > 0, derate, sel(curtail_w > 0, 2.0, 1.0)))
+    return rank + 1e-6 * distance
 
 
 @jitable(inline="never")

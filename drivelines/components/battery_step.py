@@ -20,10 +20,14 @@ import numpy as np
 
 from drivelines.components._jit import jitable, sel
 
-__all__ = ["SOC_FLOOR_TOL", "advance", "ceiling", "current", "soc_rate"]
+__all__ = ["SOC_FLOOR_TOL", "advance", "ceiling", "current", "power_window", "settle", "soc_rate"]
 
 #: Slack on the SOC floor of the energy-management step (as it has always been).
 SOC_FLOOR_TOL = 1e-12
+
+#: Relative margin the plant keeps inside the battery's limits when it clips a step to them
+#: (:func:`settle`), so that the clipped step passes :func:`advance`'s checks after rounding.
+_CLIP_MARGIN = 1e-9
 
 
 @jitable
@@ -99,3 +103,60 @@ def advance(
     engine_charges_above = (p_apu > 0) & (p_batt < 0) & (soc_next > soc_max)
     feasible = ok & np.logical_not(engine_charges_above) & (soc_next >= soc_min - SOC_FLOOR_TOL)
     return soc_next, p_batt, feasible, sel(over, soc_raw - soc_next, 0.0)
+
+
+@jitable
+def power_window(soc, ocv, r_dis, r_chg, lim, eta_c, cap_ah, dt, soc_min, soc_max, engine_on):
+    """The battery powers ``(p_lo, p_hi)`` [W] a step of ``dt`` [s] from ``soc`` may take.
+
+    ``p_hi`` (discharge) is an energy limit as well as a power limit: the current that keeps
+    the SOC at or above ``soc_min`` at the end of the step, within the current, voltage and
+    power limits and the maximum-power point. ``p_lo`` (charge, negative) is the charge
+    current and voltage and power limits and, while the engine runs (``engine_on``), the charge
+    that takes the SOC to ``soc_max`` (the engine may not charge above it). Both are a
+    relative :data:`_CLIP_MARGIN` inside the limits.
+    """
+    keep = 1.0 - _CLIP_MARGIN
+    big = np.inf
+    rd = np.maximum(r_dis, 1e-300)
+    rc = np.maximum(r_chg, 1e-300)
+    i_energy = (soc - soc_min) * 3600.0 * cap_ah / dt
+    i_volt = sel(r_dis > 0, (ocv - lim[4]) / rd, big)
+    i_peak = sel(r_dis > 0, ocv / (2.0 * rd), big)
+    i_hi = np.maximum(np.minimum(np.minimum(i_energy, lim[0]), np.minimum(i_volt, i_peak)), 0.0)
+    i_hi = i_hi * keep
+    p_hi = np.minimum(lim[2] * keep, (ocv - r_dis * i_hi) * i_hi)
+    i_cvolt = sel(r_chg > 0, (lim[5] - ocv) / rc, big)
+    i_cs = sel(engine_on, np.maximum(soc_max - soc, 0.0) * 3600.0 * cap_ah / (eta_c * dt), big)
+    i_lo = np.maximum(np.minimum(np.minimum(lim[1], i_cvolt), i_cs), 0.0) * keep
+    p_lo = -np.minimum(lim[3] * keep, (ocv + r_chg * i_lo) * i_lo)
+    return np.minimum(p_lo, p_hi), p_hi
+
+
+@jitable
+def settle(
+    soc, ocv, r_dis, r_chg, p_apu, demand, dt, lim, eta_c, cap_ah, soc_min, soc_max, soc_ceiling
+):
+    """The step :func:`advance` clipped into the battery's window (the plant's safety layer).
+
+    The battery power ``demand - p_apu`` is clipped into :func:`power_window`: demand beyond
+    ``p_hi`` is not delivered (the vehicle is derated by ``shortfall`` [W]); charge beyond
+    ``p_lo`` is taken off the APU's output first (``curtail`` [W], the generator's output
+    reduced, its fuel unchanged) and the rest, regeneration, goes to the friction brakes.
+    The result stays inside the SOC window and the battery's limits (``feasible``).
+
+    Returns ``(soc_next, p_batt, p_apu_out, shortfall, curtail, feasible, spilled_soc)``.
+    """
+    p_raw = demand - p_apu
+    p_lo, p_hi = power_window(
+        soc, ocv, r_dis, r_chg, lim, eta_c, cap_ah, dt, soc_min, soc_max, p_apu > 0
+    )
+    p_b = np.minimum(np.maximum(p_raw, p_lo), p_hi)
+    shortfall = np.maximum(p_raw - p_b, 0.0)
+    curtail = np.minimum(np.maximum(p_b - p_raw, 0.0), np.maximum(p_apu, 0.0))
+    p_out = p_apu - curtail
+    soc_next, p_batt, feasible, spilled = advance(
+        soc, ocv, r_dis, r_chg, p_out, p_out + p_b, dt, lim, eta_c, cap_ah, soc_min, soc_max,
+        soc_ceiling,
+    )
+    return soc_next, p_batt, p_out, shortfall, curtail, feasible, spilled

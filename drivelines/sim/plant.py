@@ -30,14 +30,14 @@ controller can reach on the cycle (the DP grid's top).
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from functools import cached_property
 from typing import Any, NamedTuple
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from drivelines.errors import ParameterError
+from drivelines.errors import InfeasibleError, ParameterError
 from drivelines.sim.demand import TractionDemand, traction_demand
 from drivelines.units import LITRES_PER_GALLON, M_PER_MI
 
@@ -162,6 +162,10 @@ class StepResult:
     start: np.ndarray
     feasible: np.ndarray
     spilled_j: np.ndarray
+    #: Demand not delivered (the vehicle derated) [W] and APU output curtailed [W] by
+    #: :meth:`Plant.settle`; ``None`` from :meth:`Plant.step` / :meth:`Plant.predict`.
+    shortfall_w: np.ndarray | None = field(default=None)
+    curtail_w: np.ndarray | None = field(default=None)
 
 
 class PlantArrays(NamedTuple):
@@ -193,6 +197,7 @@ class PlantArrays(NamedTuple):
     soc_target: float
     q_lhv: float
     e_per_soc: float
+    restart_soc: NDArray[np.float64]
 
 
 def battery_arrays(bat) -> tuple:
@@ -353,6 +358,124 @@ class Plant:
             note = f"{note}; {derate}" if note else derate
         return note
 
+    def derate(self, extra_w: ArrayLike | None = None) -> dict[str, Any]:
+        """The derate of a run: the static :attr:`shortfall_w` plus the run's own
+        ``extra_w`` [W per step] (the plant's safety layer, :meth:`settle`).
+
+        Raises :class:`InfeasibleError` (:meth:`check_followable`) when the vehicle so derated
+        can no longer follow the cycle within the EPA trace tolerance.
+
+        Returns
+        -------
+        dict
+            ``derated_wh``, ``derated_steps``, ``derate_first_s`` (time at the end of the first
+            derated step, or None) and ``derate_max_kw``.
+        """
+        total = self.shortfall_w.copy()
+        if extra_w is not None:
+            total = total + np.asarray(extra_w, float)
+        self.check_followable(total)
+        hit = np.flatnonzero(total > 0)
+        t_end = np.cumsum(self.dt_s)
+        return {
+            "derated_wh": float(np.sum(total * self.dt_s)) / 3600.0,
+            "derated_steps": int(hit.size),
+            "derate_first_s": float(t_end[hit[0]]) if hit.size else None,
+            "derate_max_kw": float(np.max(total)) / 1e3 if total.size else 0.0,
+        }
+
+    # long: one sequential estimate (the deficit carried from step to step) and its message
+    def check_followable(self, shortfall_w: ArrayLike) -> None:
+        """Raise :class:`InfeasibleError` when a derate ``shortfall_w`` [W per step] is too much.
+
+        The limit is the EPA driver's trace tolerance (±2 mph within ±1 s,
+        :func:`drivelines.cycles.check_trace`). The vehicle's speed is estimated from the
+        energy it was not given: the deficit, accumulated over the derated steps and paid back
+        by the braking energy of the trace (a slower vehicle brakes less) and the APU's spare
+        power beyond the demand (the vehicle catches up), is taken from its kinetic energy, ``v_driven = sqrt(v² - 2 E / m)`` (bus energy and the vehicle's mass
+        without rotating inertia: both overestimate the lag). A shortfall larger than the
+        step's traction power cannot be a derate at all: the auxiliaries are not supplied.
+        """
+        from drivelines.cycles.tolerance import check_trace
+
+        short = np.asarray(shortfall_w, float)
+        if not np.any(short > 0):
+            return
+        name = getattr(self.vehicle, "name", "vehicle")
+        cyc = getattr(self.cycle, "name", "cycle")
+        t_end = np.cumsum(self.dt_s)
+        aux_short = short - np.maximum(self.traction_w, 0.0)
+        bad = np.flatnonzero(aux_short > 1e-6 * np.maximum(1.0, short))
+        if bad.size:
+            k = int(bad[0])
+            raise InfeasibleError(
+                f"'{name}' on '{cyc}': at t = {t_end[k]:g} s the powertrain cannot supply the "
+                f"auxiliary load of {self.aux_w[k] / 1e3:.1f} kW even with the vehicle derated "
+                f"to no traction: {aux_short[k] / 1e3:.1f} kW short (SOC window "
+                f"[{self.soc_min:g}, {self.soc_max:g}] exhausted, APU at most "
+                f"{float(np.max(self._apu.power_w)) / 1e3 if self._apu is not None else 0.0:.1f}"
+                f" kW)"
+            )
+        mass = float(self.vehicle.mass_kg)
+        v = np.asarray(self.speed_mps, float)
+        # what pays the deficit back: the braking energy a slower vehicle does not need and
+        # the APU's spare power beyond the demand (the APU alone delivers it at any SOC)
+        p_apu = float(np.max(self._apu.power_w)) if self._apu is not None else 0.0
+        requested = self.traction_w + self.aux_w
+        # (no spare APU power at a step derated itself: the APU did not have it there)
+        spare = np.where(short > 0, 0.0, np.maximum(p_apu - requested, 0.0))
+        braking = np.maximum(-self.traction_w, 0.0) + spare
+        share, p_wheel = self._wheel_share()
+        deficit = 0.0
+        v_est = v.copy()
+        lag_j = np.zeros(short.size)
+        for k, (s, b, pw, dt) in enumerate(
+            zip(
+                (short * share).tolist(),
+                braking.tolist(),
+                p_wheel.tolist(),
+                self.dt_s.tolist(),
+                strict=True,
+            )
+        ):
+            # the slower vehicle needs less power at the same force (P = F v)
+            slower = max(pw, 0.0) * (1.0 - v_est[k] / v[k]) if v[k] > 0 else 0.0
+            deficit = max(0.0, deficit + (s - b - slower) * dt)
+            v_est[k + 1] = math.sqrt(max(0.0, v[k + 1] ** 2 - 2.0 * deficit / mass))
+            deficit = min(deficit, 0.5 * mass * v[k + 1] ** 2)  # at most: standing still
+            lag_j[k] = deficit
+        check = check_trace(self.cycle, self.demand.time_s, v_est)
+        if check.ok:
+            return
+        t_bad, driven, low, _ = check.violations[0]
+        k = min(int(np.searchsorted(t_end, t_bad - 1e-9)), short.size - 1)
+        raise InfeasibleError(
+            f"'{name}' cannot follow '{cyc}' within the EPA trace tolerance (±2 mph, ±1 s): "
+            f"the demand exceeds the battery inside its SOC window [{self.soc_min:g}, "
+            f"{self.soc_max:g}] plus the APU; at t = {t_bad:g} s the derated vehicle is "
+            f"estimated at {driven:.1f} mph, {low - driven:.1f} mph below the band "
+            f"({lag_j[k] / 3600.0:.0f} Wh short by then, "
+            f"{float(np.sum(short * self.dt_s)) / 3600.0:.0f} Wh over the cycle)"
+        )
+
+    def _wheel_share(self) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """Share of the traction power at the bus that reaches the wheels, per step (the
+        road-load and inertial power of the trace over the bus power, in [0.5, 1]; 1 where
+        the estimate does not apply: the drive's losses are not part of the lag), and that
+        wheel power [W]."""
+        road = getattr(self.vehicle, "road_load", None)
+        if road is None or not hasattr(road, "force"):
+            return np.ones(self.n_steps), np.zeros(self.n_steps)
+        v = np.asarray(self.speed_mps, float)
+        v_mid = 0.5 * (v[1:] + v[:-1])
+        grade = np.asarray(getattr(self.cycle, "grade", 0.0), float)
+        g_mid = 0.5 * (grade[1:] + grade[:-1]) if grade.ndim and grade.size == v.size else 0.0
+        p_wheel = (float(self.vehicle.mass_kg) * self.accel_mps2 + road.force(v_mid, g_mid)) * v_mid
+        bus = self.traction_w
+        share = np.where(bus > 0, p_wheel / np.where(bus > 0, bus, 1.0), 1.0)
+        share = np.clip(np.where(np.isfinite(share), share, 1.0), 0.5, 1.0)
+        return share, np.where(np.isfinite(p_wheel), p_wheel, 0.0)
+
     @cached_property
     def soc_reach_max(self) -> float:
         """An upper bound of the SOC any controller reaches on this cycle (the DP grid's top).
@@ -393,6 +516,22 @@ class Plant:
             run = run + g if g > 0 else 0.0
             best = max(best, run)
         return float(best)
+
+    @cached_property
+    def restart_soc(self) -> NDArray[np.float64]:
+        """Lowest SOC at which the engine may be off after step ``k`` (one value per step).
+
+        The safety layer keeps the energy of one start step in the window: the cranking
+        energy plus the step's demand held for one more step (the causal forecast), lossless
+        at the window's lowest open-circuit voltage. Below it an engine that stays off or
+        stops could leave no feasible step (a start only cranks); without an APU: ``soc_min``.
+        """
+        if self._apu is None:
+            return np.full(self.n_steps, self.soc_min)
+        bat = self.vehicle.battery
+        e_low = bat.capacity_ah * 3600.0 * float(bat.ocv(self.soc_min))
+        need = self.start_energy_j + np.maximum(self.demand_w, 0.0) * self.dt_s
+        return self.soc_min + need / e_low
 
     # -- the APU ---------------------------------------------------------------------------
     @property
@@ -449,6 +588,48 @@ class Plant:
         soc_next, p_batt, feasible, spilled = self.advance(k, soc, p_apu)
         return StepResult(soc_next, fuel, p_apu, p_batt, start, feasible, spilled)
 
+    def settle(self, k: int, soc, index, next_index) -> StepResult:
+        """:meth:`step` clipped into the battery's window (the plant's safety layer).
+
+        The battery delivers at most what keeps the SOC at or above ``soc_min`` over the step
+        within its power limits (:func:`drivelines.components.battery_step.settle`): demand
+        beyond it is not delivered (``shortfall_w``, the vehicle derated), charge beyond its
+        limits is taken off the APU (``curtail_w``) or goes to the friction brakes. The
+        result is always ``feasible``.
+        """
+        from drivelines.components import battery_step
+
+        fuel, p_apu, start = self.apu.stage(index, next_index, self.dt_s[k])
+        bat = self.vehicle.battery
+        soc = np.asarray(soc, float)
+        out = battery_step.settle(
+            soc,
+            bat.ocv(soc),
+            bat.r_discharge(soc),
+            bat.r_charge(soc),
+            p_apu,
+            self.demand_w[k],
+            self.dt_s[k],
+            bat.kernel_limits(),
+            float(bat.coulombic_efficiency),
+            float(bat.capacity_ah),
+            self.soc_min,
+            self.soc_max,
+            self.soc_ceiling,
+        )
+        soc_next, p_batt, p_out, shortfall, curtail, feasible, spilled = out
+        return StepResult(
+            soc_next,
+            np.broadcast_to(fuel, np.shape(soc_next)),
+            p_out,
+            p_batt,
+            np.broadcast_to(start, np.shape(soc_next)),
+            feasible,
+            spilled * self.battery_energy_per_soc_j,
+            shortfall,
+            curtail,
+        )
+
     def predict(self, k: int, soc, index, command) -> StepResult:
         """The strategies' one-step prediction of each candidate ``command`` from ``index``
         (:meth:`ApuTable.predict`: the actual step while running; from off, the running point
@@ -501,6 +682,7 @@ class Plant:
             float(self.soc_target),
             self.q_lhv_j_per_g,
             self.battery_energy_per_soc_j,
+            np.ascontiguousarray(self.restart_soc, float),
         )
 
     # -- reporting helpers -----------------------------------------------------------------

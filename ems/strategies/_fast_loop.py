@@ -95,6 +95,41 @@ if AVAILABLE:
         return sn, pb, fe
 
     @njit(cache=True, inline="always")
+    def _settle(
+        soc,
+        p_apu,
+        demand,
+        dt,
+        b_soc,
+        b_ocv,
+        b_rdis,
+        b_rchg,
+        lim,
+        eta_c,
+        cap_ah,
+        soc_min,
+        soc_max,
+        soc_ceiling,
+    ):
+        """The clipped step (:func:`battery_step.settle`) with the tables read at ``soc``."""
+        sn, pb, po, short, curt, fe, _ = battery_step.settle(
+            soc,
+            _interp(soc, b_soc, b_ocv),
+            _interp(soc, b_soc, b_rdis),
+            _interp(soc, b_soc, b_rchg),
+            p_apu,
+            demand,
+            dt,
+            lim,
+            eta_c,
+            cap_ah,
+            soc_min,
+            soc_max,
+            soc_ceiling,
+        )
+        return sn, pb, po, short, curt, fe
+
+    @njit(cache=True, inline="always")
     def _cost(
         kind,
         k,
@@ -165,8 +200,10 @@ if AVAILABLE:
     def run(kind, params, regen, pl, mdt, best, keep):
         """Advance every batch member over the cycle on the plant ``pl`` (:class:`PlantArrays`).
 
-        Returns fuel (B,), soc_final (B,), starts (B,), violations (B,) and, for member 0 when
-        ``keep``, the series soc (n+1), index (n+1), fuel (n), apu power (n), battery power (n).
+        Returns fuel (B,), soc_final (B,), starts (B,), violations (B,), overrides (B,),
+        derated steps (B,), derated energy [J] (B,), largest derate [W] (B,) and, for member 0
+        when ``keep``, the series soc (n+1), index (n+1), fuel (n), apu power (n), battery
+        power (n), derate [W] (n).
         """
         (
             demand,
@@ -192,6 +229,7 @@ if AVAILABLE:
             soc_target,
             q_lhv,
             e_per_soc,
+            restart_soc,
         ) = pl
         n, nb, m, nc = demand.size, params.shape[0], fuel_rate.size, shifts.size + 1
         fuel_out, soc_out = np.zeros(nb), np.zeros(nb)
@@ -200,6 +238,9 @@ if AVAILABLE:
         lk = n if keep else 1
         s_soc, s_idx = np.zeros(ls), np.zeros(ls, dtype=np.int64)
         s_fuel, s_papu, s_pbat = np.zeros(lk), np.zeros(lk), np.zeros(lk)
+        s_short = np.zeros(lk)
+        over_out, dsteps_out = np.zeros(nb, dtype=np.int64), np.zeros(nb, dtype=np.int64)
+        dj_out, dmax_out = np.zeros(nb), np.zeros(nb)
         half = 0.5 * (soc_max - soc_min)
         for b in prange(nb):
             soc = soc0
@@ -210,6 +251,10 @@ if AVAILABLE:
             fuel_tot = 0.0
             starts = 0
             viol = 0
+            over = 0
+            dsteps = 0
+            dj = 0.0
+            dmax = 0.0
             cand = np.zeros(nc, dtype=np.int64)
             c_soc, c_fuel, c_pbat = np.zeros(nc), np.zeros(nc), np.zeros(nc)
             c_ok = np.zeros(nc, dtype=np.bool_)
@@ -303,6 +348,44 @@ if AVAILABLE:
                     soc_max,
                     soc_ceiling,
                 )
+                short = 0.0
+                curt = 0.0
+                if not fe or (nxt == 0 and sn < restart_soc[k]):
+                    # the plant's safety layer (loop._override): the nearest feasible choice
+                    best_key = np.inf
+                    nx_best = nxt
+                    for j in range(nc):
+                        nx_j = apu_rules.follow(index, cand[j], idle)
+                        f_j, pa_j, st_j = apu_rules.stage(
+                            index, nx_j, dt[k], fuel_rate, power, kinetic, start_fuel
+                        )
+                        sn_r, pb_r, fe_r = _advance(
+                            soc, pa_j, demand[k], dt[k], b_soc, b_ocv, b_rdis, b_rchg, lim,
+                            eta_c, cap_ah, soc_min, soc_max, soc_ceiling,
+                        )
+                        sn_c, pb_c, po_c, sh_c, cu_c, fe_c = _settle(
+                            soc, pa_j, demand[k], dt[k], b_soc, b_ocv, b_rdis, b_rchg, lim,
+                            eta_c, cap_ah, soc_min, soc_max, soc_ceiling,
+                        )
+                        fine = fe_r and (nx_j > 0 or sn_r >= restart_soc[k])
+                        key = apu_rules.override_key(
+                            fine, sh_c, cu_c, abs(cand[j] - command), nx_j > 0
+                        )
+                        if key < best_key:
+                            best_key = key
+                            f, start = f_j, st_j
+                            if fe_r:
+                                sn, pb, fe, p_apu, short, curt = sn_r, pb_r, fe_r, pa_j, 0.0, 0.0
+                            else:
+                                sn, pb, fe, p_apu, short, curt = sn_c, pb_c, fe_c, po_c, sh_c, cu_c
+                            nx_best = nx_j
+                    if nx_best != nxt or curt > 0:
+                        over += 1
+                    nxt = nx_best
+                    if short > 0:
+                        dsteps += 1
+                        dj += short * dt[k]
+                        dmax = max(dmax, short)
                 if not fe:
                     viol += 1
                 fuel_tot += f
@@ -313,12 +396,28 @@ if AVAILABLE:
                 else:
                     since += dt[k]
                 if keep and b == 0:
-                    s_fuel[k], s_papu[k], s_pbat[k] = f, p_apu, pb
+                    s_fuel[k], s_papu[k], s_pbat[k], s_short[k] = f, p_apu, pb, short
                     s_soc[k + 1], s_idx[k + 1] = sn, nxt
                 soc = sn
                 index = nxt
             fuel_out[b], soc_out[b], starts_out[b], viol_out[b] = fuel_tot, soc, starts, viol
-        return fuel_out, soc_out, starts_out, viol_out, s_soc, s_idx, s_fuel, s_papu, s_pbat
+            over_out[b], dsteps_out[b], dj_out[b], dmax_out[b] = over, dsteps, dj, dmax
+        return (
+            fuel_out,
+            soc_out,
+            starts_out,
+            viol_out,
+            over_out,
+            dsteps_out,
+            dj_out,
+            dmax_out,
+            s_soc,
+            s_idx,
+            s_fuel,
+            s_papu,
+            s_pbat,
+            s_short,
+        )
 
 
 if AVAILABLE:

@@ -38,7 +38,7 @@ import numpy as np
 
 from drivelines.errors import ParameterError
 from drivelines.results import jsonable
-from drivelines.sim.plant import Plant, speed_shifts
+from drivelines.sim.plant import Plant, StepResult, speed_shifts
 from ems.strategies.problem import EnergyProblem
 
 
@@ -104,6 +104,9 @@ class EmsResult:
     battery_power_w: np.ndarray
     engine_torque_nm: np.ndarray
     summary: Summary = field(default_factory=Summary)
+    #: Demand the plant did not deliver at each step (the run's own derate, beyond the
+    #: plant's static ``shortfall_w``), W.
+    shortfall_w: np.ndarray | None = None
 
     def __setattr__(self, name: str, value: Any) -> None:
         if name == "summary" and not isinstance(value, Summary):
@@ -140,6 +143,21 @@ class BatchResult:
     engine_starts: np.ndarray
     window_violations: np.ndarray
     runtime_s: float
+    #: Steps at which the plant's safety layer overrode the strategy (another command or the
+    #: APU curtailed), steps and energy [Wh] of the run's own derate, and its largest [W]
+    #: (beyond the plant's static :attr:`~drivelines.sim.plant.Plant.shortfall_w`).
+    overrides: np.ndarray | None = None
+    derated_steps: np.ndarray | None = None
+    derated_wh: np.ndarray | None = None
+    derate_max_w: np.ndarray | None = None
+
+    @property
+    def interventions(self) -> np.ndarray:
+        """Steps at which the plant had to correct the strategy (overrides + derated steps)."""
+        zero = np.zeros(np.shape(self.fuel_g), np.int64)
+        o = zero if self.overrides is None else np.asarray(self.overrides, np.int64)
+        d = zero if self.derated_steps is None else np.asarray(self.derated_steps, np.int64)
+        return o + d
 
     def summary(self) -> dict[str, Any]:
         """JSON-ready per-member values and the batch size and runtime."""
@@ -151,6 +169,9 @@ class BatchResult:
                 "soc_deviation_pct": self.soc_deviation_pct,
                 "engine_starts": self.engine_starts,
                 "window_violations": self.window_violations,
+                "overrides": self.overrides,
+                "derated_steps": self.derated_steps,
+                "derated_wh": self.derated_wh,
                 "runtime_s": self.runtime_s,
             }
         )
@@ -223,8 +244,11 @@ def simulate(
     fuel_total = np.zeros(batch)
     starts = np.zeros(batch, dtype=np.int64)
     violations = np.zeros(batch, dtype=np.int64)
+    overrides, d_steps = np.zeros(batch, dtype=np.int64), np.zeros(batch, dtype=np.int64)
+    d_j, d_max = np.zeros(batch), np.zeros(batch)
     rows = np.arange(batch)
     if keep_series:
+        short_s = np.zeros(n)
         soc_s, idx_s = np.empty(n + 1), np.empty(n + 1, dtype=np.intp)
         fuel_s, papu_s, pbat_s = np.empty(n), np.empty(n), np.empty(n)
         soc_s[0], idx_s[0] = soc[0], 0
@@ -242,6 +266,17 @@ def simulate(
         # the plant: start (rest -> idle in one step) and stop rules, actual energy
         nxt = apu.follow(index, command)
         out = problem.step(k, soc, index, nxt)
+        stranded = (nxt == 0) & (out.soc_next < problem.restart_soc[k])
+        if not out.feasible.all() or stranded.any():  # the safety layer: the feasible choice nearest to it
+            out, nxt, overridden = _override(problem, k, soc, index, cand, command, nxt, out)
+            overrides += overridden
+            derate = np.broadcast_to(out.shortfall_w, soc.shape)
+            if derate.any():
+                d_steps += derate > 0
+                d_j += derate * dt[k]
+                d_max = np.maximum(d_max, derate)
+                if keep_series:
+                    short_s[k] = derate[0]
         violations += ~out.feasible
         soc_new = out.soc_next
         fuel_total += out.fuel_g
@@ -257,13 +292,72 @@ def simulate(
     runtime = time.perf_counter() - t0
     dev = (soc - problem.soc_initial) * 100.0
     if not keep_series:
-        return BatchResult(fuel_total, soc, dev, starts, violations, runtime)
+        return BatchResult(
+            fuel_total, soc, dev, starts, violations, runtime, overrides, d_steps, d_j / 3600.0,
+            d_max,
+        )
     if batch != 1:
         raise ParameterError("keep_series needs batch == 1")
     series = (soc_s, idx_s, fuel_s, papu_s, pbat_s)
     return _series_result(
-        problem, strategy, series, int(starts[0]), int(violations[0]), runtime, mdt_s
+        problem, strategy, series, int(starts[0]), int(violations[0]), runtime, mdt_s,
+        int(overrides[0]), short_s,
     )
+
+
+def _override(problem, k, soc, index, cand, command, nxt, out):
+    """The plant's safety layer for the members whose chosen step ``out`` breaks the window
+    (or leaves the engine off below :attr:`Plant.restart_soc`, where no start could follow).
+
+    Every candidate's actual step is clipped into the battery's window
+    (:meth:`Plant.settle`) and the best by :func:`~drivelines.components.apu_rules.override_key`
+    is taken: one feasible as it is, nearest to the strategy's command; else one needing no
+    derate; else the least derate. Returns the step of the whole batch, the next indices and
+    the overridden members (another command, or the APU curtailed).
+    """
+    from drivelines.components.apu_rules import override_key
+
+    floor = problem.restart_soc[k]
+    bad = np.flatnonzero(~out.feasible | ((nxt == 0) & (out.soc_next < floor)))
+    apu = problem.apu
+    nxt_c = apu.follow(index[bad, None], cand[bad])
+    raw = problem.step(k, soc[bad, None], index[bad, None], nxt_c)
+    clip = problem.settle(k, soc[bad, None], index[bad, None], nxt_c)
+    # feasible: the window kept and, with the engine off, a start still possible next step
+    fine = raw.feasible & ((nxt_c > 0) | (raw.soc_next >= floor))
+    key = override_key(
+        fine, clip.shortfall_w, clip.curtail_w, np.abs(cand[bad] - command[bad, None]), nxt_c > 0
+    )
+    j = np.argmin(key, axis=1)
+    r = np.arange(bad.size)
+    use_raw = raw.feasible[r, j]
+    shape = np.shape(soc)
+
+    def pick(a_raw, a_clip, full):
+        full = np.array(np.broadcast_to(full, shape), dtype=np.result_type(full, a_clip))
+        full[bad] = np.where(use_raw, a_raw[r, j], a_clip[r, j])
+        return full
+
+    zeros = np.zeros(shape)
+    new = StepResult(
+        pick(raw.soc_next, clip.soc_next, out.soc_next),
+        pick(np.broadcast_to(raw.fuel_g, nxt_c.shape), clip.fuel_g, out.fuel_g),
+        pick(np.broadcast_to(raw.apu_power_w, nxt_c.shape), clip.apu_power_w, out.apu_power_w),
+        pick(
+            np.broadcast_to(raw.battery_power_w, nxt_c.shape),
+            clip.battery_power_w,
+            out.battery_power_w,
+        ),
+        pick(np.broadcast_to(raw.start, nxt_c.shape), clip.start, out.start),
+        pick(raw.feasible, clip.feasible, out.feasible),
+        pick(np.broadcast_to(raw.spilled_j, nxt_c.shape), clip.spilled_j, out.spilled_j),
+        pick(np.zeros(nxt_c.shape), clip.shortfall_w, zeros),
+        pick(np.zeros(nxt_c.shape), clip.curtail_w, zeros),
+    )
+    nxt_new = nxt.copy()
+    nxt_new[bad] = nxt_c[r, j]
+    overridden = (nxt_new != nxt) | (new.curtail_w > 0)
+    return new, nxt_new, overridden
 
 
 def _check_run(problem: Plant, strategy, mdt_s: float) -> None:
@@ -310,7 +404,9 @@ def _choose(problem, strategy, k, soc, index, cand, since_switch, mdt_s, rows) -
     return cand[rows, col]
 
 
-def _series_result(problem, strategy, series, starts, violations, runtime, mdt_s) -> EmsResult:
+def _series_result(
+    problem, strategy, series, starts, violations, runtime, mdt_s, overrides, shortfall_w
+) -> EmsResult:
     """The :class:`EmsResult` of a single run from its recorded series."""
     soc_s, idx_s, fuel_s, papu_s, pbat_s = series
     t = np.concatenate(([0.0], np.cumsum(problem.dt_s)))
@@ -324,8 +420,9 @@ def _series_result(problem, strategy, series, starts, violations, runtime, mdt_s
         papu_s,
         pbat_s,
         problem.apu.engine_torque_nm[idx_s],
+        shortfall_w=shortfall_w,
     )
-    res.summary = summarize(problem, res, starts, violations, runtime, mdt_s)
+    res.summary = summarize(problem, res, starts, violations, runtime, mdt_s, overrides)
     return res
 
 
@@ -337,10 +434,14 @@ def _simulate_fast(problem, strategy, batch, mdt_s, shifts, keep_series, t0):
     out = _fast_loop.run(
         kind, params, regen, problem.arrays(shifts), float(mdt_s), int(best), bool(keep_series)
     )
-    fuel, soc, starts, viol, s_soc, s_idx, s_fuel, s_papu, s_pbat = out
+    fuel, soc, starts, viol, over, d_steps, d_j, d_max = out[:8]
+    s_soc, s_idx, s_fuel, s_papu, s_pbat, s_short = out[8:]
     runtime = time.perf_counter() - t0
     if not keep_series:
-        return BatchResult(fuel, soc, (soc - problem.soc_initial) * 100.0, starts, viol, runtime)
+        dev = (soc - problem.soc_initial) * 100.0
+        return BatchResult(
+            fuel, soc, dev, starts, viol, runtime, over, d_steps, d_j / 3600.0, d_max
+        )
     if batch != 1:
         raise ParameterError("keep_series needs batch == 1")
     t = np.concatenate(([0.0], np.cumsum(problem.dt_s)))
@@ -355,15 +456,30 @@ def _simulate_fast(problem, strategy, batch, mdt_s, shifts, keep_series, t0):
         s_papu,
         s_pbat,
         problem.apu.engine_torque_nm[idx],
+        shortfall_w=s_short,
     )
-    res.summary = summarize(problem, res, int(starts[0]), int(viol[0]), runtime, mdt_s)
+    res.summary = summarize(
+        problem, res, int(starts[0]), int(viol[0]), runtime, mdt_s, int(over[0])
+    )
     return res
 
 
 def summarize(
-    problem: Plant, res: EmsResult, starts: int, violations: int, runtime: float, mdt_s: float = 0.0
+    problem: Plant,
+    res: EmsResult,
+    starts: int,
+    violations: int,
+    runtime: float,
+    mdt_s: float = 0.0,
+    overrides: int = 0,
 ) -> Summary:
-    """The JSON-ready summary of one run."""
+    """The JSON-ready summary of one run.
+
+    Raises :class:`~drivelines.errors.InfeasibleError` when the run's derate (the plant's
+    static one plus the run's own, ``res.shortfall_w``) leaves the EPA trace tolerance
+    (:meth:`Plant.check_followable`).
+    """
+    derate = problem.derate(res.shortfall_w)
     fuel = float(res.fuel_g.sum())
     soc0, soc1 = float(res.soc[0]), float(res.soc[-1])
     e_soc = problem.battery_energy_per_soc_j
@@ -392,8 +508,8 @@ def summarize(
             "cranking_energy_wh": cranking_j / 3600.0,
             "start_fuel_g": starts * problem.start_fuel_g,
             "spilled_regen_wh": spilled_regen_j(problem, res) / 3600.0,
-            "derated_wh": problem.derated_wh,
-            "derated_steps": int(np.count_nonzero(problem.shortfall_w)),
+            "overrides": int(overrides),
+            **derate,
             "mdt_s": mdt_s,
             "runtime_s": runtime,
         }
