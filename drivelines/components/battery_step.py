@@ -20,7 +20,7 @@ import numpy as np
 
 from drivelines.components._jit import jitable, sel
 
-__all__ = ["SOC_FLOOR_TOL", "advance", "ceiling", "current", "power_window", "settle", "soc_rate"]
+__all__ = ["SOC_FLOOR_TOL", "advance", "ceiling", "current", "battery_side", "power_window", "settle", "soc_rate"]
 
 #: Slack on the SOC floor of the energy-management step (as it has always been).
 SOC_FLOOR_TOL = 1e-12
@@ -96,7 +96,17 @@ def advance(
 
     Returns ``(soc_next, p_batt, feasible, spilled_soc)``.
     """
-    p_batt = demand - p_apu
+    return battery_side(
+        soc, ocv, r_dis, r_chg, p_apu, demand - p_apu, dt, lim, eta_c, cap_ah, soc_min, soc_max,
+        soc_ceiling,
+    )
+
+
+@jitable
+def battery_side(
+    soc, ocv, r_dis, r_chg, p_apu, p_batt, dt, lim, eta_c, cap_ah, soc_min, soc_max, soc_ceiling
+):
+    """:func:`advance` for a given battery power ``p_batt`` [W] (and the APU's ``p_apu``)."""
     i, ok = current(soc, ocv, r_dis, r_chg, p_batt, lim)
     soc_raw = soc + soc_rate(i, eta_c, cap_ah) * dt
     soc_next, over = ceiling(soc, soc_raw, soc_ceiling)
@@ -155,8 +165,7 @@ def settle(
     shortfall = np.maximum(p_raw - p_b, 0.0)
     curtail = np.minimum(np.maximum(p_b - p_raw, 0.0), np.maximum(p_apu, 0.0))
     p_out = p_apu - curtail
-    soc_next, p_batt, feasible, spilled = advance(
-        soc, ocv, r_dis, r_chg, p_out, p_out + p_b, dt, lim, eta_c, cap_ah, soc_min, soc_max,
-        soc_ceiling,
+    soc_next, p_batt, feasible, spilled = battery_side(
+        soc, ocv, r_dis, r_chg, p_out, p_b, dt, lim, eta_c, cap_ah, soc_min, soc_max, soc_ceiling
     )
     return soc_next, p_batt, p_out, shortfall, curtail, feasible, spilled

@@ -389,12 +389,19 @@ class Plant:
         """Raise :class:`InfeasibleError` when a derate ``shortfall_w`` [W per step] is too much.
 
         The limit is the EPA driver's trace tolerance (±2 mph within ±1 s,
-        :func:`drivelines.cycles.check_trace`). The vehicle's speed is estimated from the
-        energy it was not given: the deficit, accumulated over the derated steps and paid back
-        by the braking energy of the trace (a slower vehicle brakes less) and the APU's spare
-        power beyond the demand (the vehicle catches up), is taken from its kinetic energy, ``v_driven = sqrt(v² - 2 E / m)`` (bus energy and the vehicle's mass
-        without rotating inertia: both overestimate the lag). A shortfall larger than the
-        step's traction power cannot be a derate at all: the auxiliaries are not supplied.
+        :func:`drivelines.cycles.check_trace`) applied to an estimate of the derated vehicle's
+        speed. The deficit at the bus times the share that would have reached the wheels
+        (road load and inertia of the trace over the bus power) accumulates over the derated
+        steps; it is paid back by the braking energy of the trace (a slower vehicle brakes
+        less), by the APU's spare power beyond the demand at steps not derated (the vehicle
+        catches up) and by the power a slower vehicle does not need (``P = F v``); it is
+        taken from the kinetic energy, ``v_driven = sqrt(v² - 2 E / m)`` (the mass without
+        rotating inertia, which overestimates the lag).
+
+        Where the auxiliary load alone exceeds the APU's largest output and the battery
+        cannot cover it (a shortfall beyond the step's traction power), no derate helps:
+        the auxiliaries cannot be supplied. A short shortfall of that kind (a start's cranking
+        step) counts with the traction deficit instead.
         """
         from drivelines.cycles.tolerance import check_trace
 
@@ -404,8 +411,9 @@ class Plant:
         name = getattr(self.vehicle, "name", "vehicle")
         cyc = getattr(self.cycle, "name", "cycle")
         t_end = np.cumsum(self.dt_s)
+        p_apu = float(np.max(self._apu.power_w)) if self._apu is not None else 0.0
         aux_short = short - np.maximum(self.traction_w, 0.0)
-        bad = np.flatnonzero(aux_short > 1e-6 * np.maximum(1.0, short))
+        bad = np.flatnonzero((aux_short > 1e-6 * np.maximum(1.0, short)) & (self.aux_w > p_apu))
         if bad.size:
             k = int(bad[0])
             raise InfeasibleError(
@@ -420,7 +428,6 @@ class Plant:
         v = np.asarray(self.speed_mps, float)
         # what pays the deficit back: the braking energy a slower vehicle does not need and
         # the APU's spare power beyond the demand (the APU alone delivers it at any SOC)
-        p_apu = float(np.max(self._apu.power_w)) if self._apu is not None else 0.0
         requested = self.traction_w + self.aux_w
         # (no spare APU power at a step derated itself: the APU did not have it there)
         spare = np.where(short > 0, 0.0, np.maximum(p_apu - requested, 0.0))
@@ -522,15 +529,19 @@ class Plant:
         """Lowest SOC at which the engine may be off after step ``k`` (one value per step).
 
         The safety layer keeps the energy of one start step in the window: the cranking
-        energy plus the step's demand held for one more step (the causal forecast), lossless
-        at the window's lowest open-circuit voltage. Below it an engine that stays off or
+        energy plus, over the next step, the step's demand held (the causal forecast; at
+        least the next step's auxiliary load), lossless at the window's lowest open-circuit
+        voltage. Below it an engine that stays off or
         stops could leave no feasible step (a start only cranks); without an APU: ``soc_min``.
         """
         if self._apu is None:
             return np.full(self.n_steps, self.soc_min)
         bat = self.vehicle.battery
         e_low = bat.capacity_ah * 3600.0 * float(bat.ocv(self.soc_min))
-        need = self.start_energy_j + np.maximum(self.demand_w, 0.0) * self.dt_s
+        # the next step: its length and auxiliary load are known, the traction is forecast
+        dt_next = np.append(self.dt_s[1:], self.dt_s[-1:])
+        aux_next = np.append(self.aux_w[1:], self.aux_w[-1:])
+        need = self.start_energy_j + np.maximum(self.demand_w, aux_next) * dt_next
         return self.soc_min + need / e_low
 
     # -- the APU ---------------------------------------------------------------------------

@@ -101,7 +101,8 @@ def evaluate_population(
     -------
     dict of ndarray
         ``fuel_g``, ``soc_deviation_pct`` (signed, percentage points), ``engine_starts``,
-        ``window_violations`` — one value per row.
+        ``window_violations`` (steps outside the window plus the steps the plant's safety
+        layer corrected: overrides and the run's own derate) — one value per row.
     """
     from ems.strategies import simulate
 
@@ -118,7 +119,10 @@ def evaluate_population(
         "fuel_g": np.asarray(res.fuel_g, float),
         "soc_deviation_pct": np.asarray(res.soc_deviation_pct, float),
         "engine_starts": np.asarray(res.engine_starts, np.int64),
-        "window_violations": np.asarray(res.window_violations, np.int64),
+        # a set the plant had to correct (the safety layer overrode it or derated the vehicle
+        # beyond the plant's static derate, which the DP shares) counts as breaking the window:
+        # the selection never takes it
+        "window_violations": np.asarray(res.window_violations, np.int64) + res.interventions,
     }
 
 

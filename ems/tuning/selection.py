@@ -252,6 +252,15 @@ def choose(
         # least total fuel; ties: the smaller worst |ΔSOC|, then the first row
         return int(idx[np.lexsort((worst[idx], total[idx]))[0]]), qualifying, False
     dirty = np.any(table.window_violations > 0, axis=1)
+    if dirty.all():
+        # a set the plant had to correct (override or derate) is never the answer
+        from drivelines.errors import InfeasibleError
+
+        raise InfeasibleError(
+            f"no candidate set keeps the SOC window on its own on every cycle "
+            f"({', '.join(table.cycles)}): each needed the plant's safety layer (an override "
+            f"or a derate) at some step; widen the bounds or add cycles' archives"
+        )
     if soc_value is None:
         return int(np.lexsort((total, worst, dirty))[0]), qualifying, True
     price = np.array([float(soc_value[c]) for c in table.cycles])
