@@ -358,12 +358,13 @@ class Plant:
             note = f"{note}; {derate}" if note else derate
         return note
 
-    def derate(self, extra_w: ArrayLike | None = None) -> dict[str, Any]:
+    def derate(self, extra_w: ArrayLike | None = None, check: bool = True) -> dict[str, Any]:
         """The derate of a run: the static :attr:`shortfall_w` plus the run's own
         ``extra_w`` [W per step] (the plant's safety layer, :meth:`settle`).
 
-        Raises :class:`InfeasibleError` (:meth:`check_followable`) when the vehicle so derated
-        can no longer follow the cycle within the EPA trace tolerance.
+        Raises :class:`InfeasibleError` (:meth:`check_followable`, unless ``check`` is false)
+        when the vehicle so derated can no longer follow the cycle within the EPA trace
+        tolerance.
 
         Returns
         -------
@@ -374,7 +375,8 @@ class Plant:
         total = self.shortfall_w.copy()
         if extra_w is not None:
             total = total + np.asarray(extra_w, float)
-        self.check_followable(total)
+        if check:
+            self.check_followable(total)
         hit = np.flatnonzero(total > 0)
         t_end = np.cumsum(self.dt_s)
         return {
@@ -650,17 +652,20 @@ class Plant:
         start = (np.asarray(index) == 0) & (np.asarray(command) > 0)
         return StepResult(soc_next, fuel, p_apu, p_batt, start, feasible, spilled)
 
-    def advance(self, k, soc, p_apu):
+    def advance(self, k, soc, p_apu, shortfall_w=None):
         """Battery side of step ``k`` for an APU electrical output ``p_apu`` [W].
 
-        ``k`` may be an index array (one step per element, e.g. a whole run replayed).
+        ``k`` may be an index array (one step per element, e.g. a whole run replayed);
+        ``shortfall_w`` [W], the demand a run did not deliver (:meth:`settle`), is taken off
+        the demand.
 
         Returns
         -------
         soc_next, battery_power_w, feasible, spilled_j
         """
+        demand = self.demand_w[k] if shortfall_w is None else self.demand_w[k] - shortfall_w
         soc_next, p_batt, feasible, spilled = self.vehicle.battery.advance(
-            soc, p_apu, self.demand_w[k], self.dt_s[k], self.soc_min, self.soc_max, self.soc_ceiling
+            soc, p_apu, demand, self.dt_s[k], self.soc_min, self.soc_max, self.soc_ceiling
         )
         return soc_next, p_batt, feasible, spilled * self.battery_energy_per_soc_j
 

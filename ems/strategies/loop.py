@@ -197,6 +197,7 @@ def simulate(
     keep_series: bool = True,
     progress: bool = False,
     backend: str = "auto",
+    check_trace: bool = True,
 ):
     """Run a strategy over the problem's cycle.
 
@@ -220,6 +221,10 @@ def simulate(
         ``"numpy"`` (this module's reference loop), ``"numba"`` (the compiled kernel of
         :mod:`ems.strategies._fast_loop`, for the built-in causal strategies) or ``"auto"`` (numba when
         available and the strategy supports it).
+    check_trace : bool
+        Single runs (``keep_series``): raise :class:`~drivelines.errors.InfeasibleError` when
+        the derate leaves the EPA trace tolerance (:meth:`Plant.check_followable`); ``False``
+        reports the derate without the check (diagnostics). Batch runs report it per member.
 
     Returns
     -------
@@ -237,7 +242,9 @@ def simulate(
     stop_any = opts.stop_from_any_speed
     strategy.reset(problem, batch)
     if _use_compiled(strategy, backend):
-        return _simulate_fast(problem, strategy, batch, mdt_s, shifts, keep_series, t0)
+        return _simulate_fast(
+            problem, strategy, batch, mdt_s, shifts, keep_series, t0, check_trace
+        )
     soc = np.full(batch, problem.soc_initial)
     index = np.zeros(batch, dtype=np.intp)
     since_switch = np.full(batch, np.inf)
@@ -301,7 +308,7 @@ def simulate(
     series = (soc_s, idx_s, fuel_s, papu_s, pbat_s)
     return _series_result(
         problem, strategy, series, int(starts[0]), int(violations[0]), runtime, mdt_s,
-        int(overrides[0]), short_s,
+        int(overrides[0]), short_s, check_trace,
     )
 
 
@@ -405,7 +412,7 @@ def _choose(problem, strategy, k, soc, index, cand, since_switch, mdt_s, rows) -
 
 
 def _series_result(
-    problem, strategy, series, starts, violations, runtime, mdt_s, overrides, shortfall_w
+    problem, strategy, series, starts, violations, runtime, mdt_s, overrides, shortfall_w, check
 ) -> EmsResult:
     """The :class:`EmsResult` of a single run from its recorded series."""
     soc_s, idx_s, fuel_s, papu_s, pbat_s = series
@@ -422,11 +429,11 @@ def _series_result(
         problem.apu.engine_torque_nm[idx_s],
         shortfall_w=shortfall_w,
     )
-    res.summary = summarize(problem, res, starts, violations, runtime, mdt_s, overrides)
+    res.summary = summarize(problem, res, starts, violations, runtime, mdt_s, overrides, check)
     return res
 
 
-def _simulate_fast(problem, strategy, batch, mdt_s, shifts, keep_series, t0):
+def _simulate_fast(problem, strategy, batch, mdt_s, shifts, keep_series, t0, check=True):
     """The same loop through the compiled kernel (see :mod:`ems.strategies._fast_loop`)."""
     from ems.strategies import _fast_loop
 
@@ -459,7 +466,7 @@ def _simulate_fast(problem, strategy, batch, mdt_s, shifts, keep_series, t0):
         shortfall_w=s_short,
     )
     res.summary = summarize(
-        problem, res, int(starts[0]), int(viol[0]), runtime, mdt_s, int(over[0])
+        problem, res, int(starts[0]), int(viol[0]), runtime, mdt_s, int(over[0]), check
     )
     return res
 
@@ -472,6 +479,7 @@ def summarize(
     runtime: float,
     mdt_s: float = 0.0,
     overrides: int = 0,
+    check_trace: bool = True,
 ) -> Summary:
     """The JSON-ready summary of one run.
 
@@ -479,7 +487,7 @@ def summarize(
     static one plus the run's own, ``res.shortfall_w``) leaves the EPA trace tolerance
     (:meth:`Plant.check_followable`).
     """
-    derate = problem.derate(res.shortfall_w)
+    derate = problem.derate(res.shortfall_w, check=check_trace)
     fuel = float(res.fuel_g.sum())
     soc0, soc1 = float(res.soc[0]), float(res.soc[-1])
     e_soc = problem.battery_energy_per_soc_j
@@ -522,7 +530,9 @@ def spilled_regen_j(problem: Plant, res: EmsResult) -> float:
     The plant's battery step (:meth:`Plant.advance`) replayed along the run (all steps at
     once): the charge that would have taken the SOC above ``soc_max``.
     """
-    _, _, _, spilled = problem.advance(np.arange(problem.n_steps), res.soc[:-1], res.apu_power_w)
+    _, _, _, spilled = problem.advance(
+        np.arange(problem.n_steps), res.soc[:-1], res.apu_power_w, res.shortfall_w
+    )
     return float(np.sum(spilled))
 
 

@@ -31,7 +31,7 @@ def test_single_runs_agree(problems, cycle, make, mdt):
     np.testing.assert_allclose(fast.soc, ref.soc, rtol=0, atol=1e-12)
     np.testing.assert_array_equal(fast.speed_rpm, ref.speed_rpm)
     np.testing.assert_allclose(fast.fuel_g, ref.fuel_g, rtol=1e-12, atol=1e-12)
-    for key in ("engine_starts", "window_violations"):
+    for key in ("engine_starts", "window_violations", "overrides", "derated_steps"):
         assert fast.summary[key] == ref.summary[key]
 
 
@@ -77,10 +77,13 @@ def test_plan_replays_agree(problems, cycle):
     rng = np.random.default_rng(3)
     plan = rng.integers(0, pr.speed_grid_rpm.size, pr.n_steps + 1)
     plan[:200] = 0
-    ref = simulate(pr, PlannedStrategy("plan", plan), backend="numpy")
-    fast = simulate(pr, PlannedStrategy("plan", plan), backend="numba")
+    # a random plan may not follow the trace: compare the loops without the trace check
+    ref = simulate(pr, PlannedStrategy("plan", plan), backend="numpy", check_trace=False)
+    fast = simulate(pr, PlannedStrategy("plan", plan), backend="numba", check_trace=False)
     np.testing.assert_allclose(fast.soc, ref.soc, rtol=0, atol=1e-12)
     np.testing.assert_array_equal(fast.speed_rpm, ref.speed_rpm)
     np.testing.assert_allclose(fast.fuel_g, ref.fuel_g, rtol=1e-12, atol=1e-12)
     assert fast.summary["engine_starts"] == ref.summary["engine_starts"] > 0
-    assert fast.summary["window_violations"] == ref.summary["window_violations"]
+    for key in ("window_violations", "overrides", "derated_steps"):
+        assert fast.summary[key] == ref.summary[key]
+    assert fast.summary["derated_wh"] == pytest.approx(ref.summary["derated_wh"], rel=1e-9)

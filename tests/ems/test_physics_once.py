@@ -288,7 +288,7 @@ def test_problem_spill_and_backward_soc_use_the_step(bevx_udds):
         bat,
         res.soc[:-1],
         res.apu_power_w,
-        pr.demand_w,
+        pr.demand_w - res.shortfall_w,  # the demand the plant delivered (its safety layer)
         pr.dt_s,
         pr.soc_min,
         pr.soc_max,
