@@ -81,7 +81,11 @@ class ApuTable:
         )
 
     def command_candidates(
-        self, command: NDArray[np.intp], shifts: NDArray[np.intp], stop_any: bool = True
+        self,
+        command: NDArray[np.intp],
+        shifts: NDArray[np.intp],
+        stop_any: bool = True,
+        reach: ArrayLike | None = None,
     ) -> NDArray[np.intp]:
         """Candidate speed commands around the previous command (thesis §5.3.2).
 
@@ -90,7 +94,8 @@ class ApuTable:
         engine stops only below idle). From off, the reference is idle: off, or a start towards
         idle ... idle + window, so that a start can be judged by the running point it leads to.
         ``command`` broadcasts against ``shifts`` along the last axis (one command per row).
-        Returns one more column than ``shifts``.
+        ``reach`` (grid steps, one per row or a scalar; default unlimited) limits the running
+        moves (the speed rate over the step). Returns one more column than ``shifts``.
         """
         sh = np.asarray(shifts).reshape(-1).astype(np.intp)
         cmd = np.asarray(command)
@@ -98,9 +103,16 @@ class ApuTable:
         rows = np.broadcast_to(cmd, shape + (cmd.shape[-1] if cmd.ndim else 1,))[..., 0]
         rows = rows.reshape(-1)
         out = np.empty((rows.size, sh.size + 1), dtype=np.intp)
+        lim = np.broadcast_to(np.asarray(-1 if reach is None else reach, np.intp), rows.shape)
         for k in range(rows.size):
             apu_rules.candidates(
-                int(rows[k]), sh, self.idle_index, self.speed_rpm.size, out[k], stop_any
+                int(rows[k]),
+                sh,
+                self.idle_index,
+                self.speed_rpm.size,
+                out[k],
+                stop_any,
+                int(lim[k]),
             )
         return out.reshape(shape + (sh.size + 1,))
 

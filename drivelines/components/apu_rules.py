@@ -87,13 +87,16 @@ def override_key(feasible, shortfall_w, curtail_w, distance, engine_on):
 
 
 @jitable(inline="never")
-def candidates(command, shifts, idle, n, out, stop_any=True):
+def candidates(command, shifts, idle, n, out, stop_any=True, reach=-1):
     """Candidate commands around the previous ``command`` (a scalar) into ``out``
     (``shifts.size + 1`` entries).
 
-    Running: ``command + shift`` (below idle = off) and, last, off when the engine may stop
-    from any speed (``stop_any``), else the command itself again. From off: off, then a start
-    towards idle + each non-negative shift (as many as fit), the rest off.
+    Running: ``command + shift`` (below idle = off), each shift limited to ``±reach`` grid
+    steps when ``reach >= 0`` (the speed rate over the step, see
+    :func:`ems.strategies.loop.simulate`), and, last, off when the engine may stop from any
+    speed (``stop_any``), else the command itself again. From off: off, then a start towards
+    idle + each non-negative shift (as many as fit; the running point a start leads to,
+    unlimited by ``reach``), the rest off.
     """
     ns = shifts.size
     for j in range(ns + 1):
@@ -106,7 +109,10 @@ def candidates(command, shifts, idle, n, out, stop_any=True):
                 jj += 1
     else:
         for j in range(ns):
-            c = min(max(command + shifts[j], 0), n - 1)
+            sh = shifts[j]
+            if reach >= 0:
+                sh = min(max(sh, -reach), reach)
+            c = min(max(command + sh, 0), n - 1)
             out[j] = 0 if c < idle else c
         if not stop_any:
             out[ns] = min(max(command, 0), n - 1)

@@ -89,23 +89,26 @@ def speed_shifts(
 class PlantOptions:
     """What a controller may choose from at each step (engine-speed moves, on/off rules).
 
-    Two configurations are in use, and each consumer keeps its own so that no figure moves
-    (issue 10 will unify them):
+    Every rate is per second, so that a run converges as the time step shrinks (at 1 s steps
+    the moves are those of the thesis). Two configurations are in use:
 
     * ``PlantOptions()`` — the causal strategies and the replay loop
-      (:func:`ems.strategies.loop.simulate`): moves of up to ±1000 rpm at 500 rpm resolution,
-      and the engine may stop from any speed ("off" is always a candidate);
-    * ``PlantOptions.thesis_dp()`` — the DP (:mod:`ems.dp.strategy`, thesis Table 5.5): moves of
-      ±500 rpm and no direct stop: the engine stops only when a move takes it below idle, so it
-      must pass through idle.
+      (:func:`ems.strategies.loop.simulate`): the engine speed changes by up to 1000 rpm/s at
+      500 rpm resolution (±1000 rpm per 1 s step; at 0.5 s steps ±500 rpm; below, one
+      500 rpm move once 0.5 s have passed since the last change), and the engine may stop from
+      any speed ("off" is always a candidate);
+    * ``PlantOptions.thesis_dp()`` — the DP (:mod:`ems.dp.strategy`, thesis Table 5.5):
+      500 rpm/s (±500 rpm per 1 s step) and no direct stop: the engine stops only when a move
+      takes it below idle, so it must pass through idle. The DP moves by whole grid steps:
+      at steps shorter than ``resolution / rate`` it still moves one grid step per step.
 
     Parameters
     ----------
     speed_grid_rpm : tuple of float
         Engine-speed grid, rpm: starts at 0, uniform, contains idle (default: the thesis' 10
         points over 0-4500 rpm).
-    speed_move_rpm : float
-        Largest engine-speed change per step, rpm (> 0).
+    speed_rate_rpm_s : float
+        Largest engine-speed rate, rpm/s (> 0).
     speed_resolution_rpm : float
         Resolution of the moves, rpm (a multiple of the grid step).
     stop_from_any_speed : bool
@@ -113,7 +116,7 @@ class PlantOptions:
     """
 
     speed_grid_rpm: tuple[float, ...] = tuple(float(x) for x in THESIS_SPEED_GRID_RPM)
-    speed_move_rpm: float = 1000.0
+    speed_rate_rpm_s: float = 1000.0
     speed_resolution_rpm: float = 500.0
     stop_from_any_speed: bool = True
 
@@ -124,17 +127,17 @@ class PlantOptions:
                 "plant options: speed_grid_rpm must be a list of at least two finite speeds, rpm"
             )
         object.__setattr__(self, "speed_grid_rpm", tuple(float(x) for x in grid))
-        for name in ("speed_move_rpm", "speed_resolution_rpm"):
+        for name, unit in (("speed_rate_rpm_s", "rpm/s"), ("speed_resolution_rpm", "rpm")):
             value = getattr(self, name)
             if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
                 raise ParameterError(
-                    f"plant options: {name} must be a number > 0 rpm, got {value!r}"
+                    f"plant options: {name} must be a number > 0 {unit}, got {value!r}"
                 )
 
     @classmethod
     def thesis_dp(cls, speed_grid_rpm=None) -> PlantOptions:
-        """The DP's configuration: one grid step per step (±500 rpm on the thesis grid), stop
-        only through idle."""
+        """The DP's configuration: one grid step per second (±500 rpm per 1 s step on the
+        thesis grid), stop only through idle."""
         grid = np.asarray(
             THESIS_SPEED_GRID_RPM if speed_grid_rpm is None else speed_grid_rpm, float
         )
@@ -142,13 +145,31 @@ class PlantOptions:
         return cls(tuple(float(x) for x in grid), step, step, False)
 
     @property
+    def speed_move_rpm(self) -> float:
+        """The largest move of a 1 s step, rpm (the thesis' per-step figure)."""
+        return float(self.speed_rate_rpm_s)
+
+    @property
     def grid(self) -> NDArray[np.float64]:
         """The engine-speed grid as an array, rpm."""
         return np.asarray(self.speed_grid_rpm, float)
 
-    def shifts(self) -> NDArray[np.int64]:
-        """Grid-index shifts of the allowed moves (``-2..2`` for ±1000 rpm at 500 rpm)."""
-        return speed_shifts(self.grid, self.speed_move_rpm, self.speed_resolution_rpm)
+    def shifts(self, dt_s: float = 1.0) -> NDArray[np.int64]:
+        """Grid-index shifts of the moves allowed over a step of ``dt_s`` [s] (``-2..2`` for
+        1000 rpm/s at 500 rpm over 1 s; at least one resolution step)."""
+        move = max(self.speed_rate_rpm_s * dt_s, self.speed_resolution_rpm)
+        return speed_shifts(self.grid, move, self.speed_resolution_rpm)
+
+    def reach(self, dt_s: ArrayLike) -> NDArray[np.int64]:
+        """Whole resolution steps the rate allows over each step ``dt_s`` [s] (0 where the
+        step is shorter than ``resolution / rate``)."""
+        moves = self.speed_rate_rpm_s * np.asarray(dt_s, float) / self.speed_resolution_rpm
+        return np.floor(moves + 1e-9).astype(np.int64)
+
+    @property
+    def move_time_s(self) -> float:
+        """Time one resolution step takes at the rate, s."""
+        return float(self.speed_resolution_rpm / self.speed_rate_rpm_s)
 
 
 @dataclass(frozen=True)

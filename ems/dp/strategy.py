@@ -55,7 +55,7 @@ def dp_shifts(problem: EnergyProblem, options: PlantOptions | None = None) -> np
     plant options, the same the causal strategies choose from), plus a shift to "off" when the
     engine may stop from any speed."""
     opts = problem.options if options is None else options
-    shifts = opts.shifts()
+    shifts = opts.shifts(float(np.max(problem.dt_s)))  # per step: the rate over the step
     if opts.stop_from_any_speed:  # a command below idle from every node: off
         shifts = np.concatenate(([-(problem.speed_grid_rpm.size - 1)], shifts))
     return shifts.astype(float)

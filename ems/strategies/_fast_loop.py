@@ -197,8 +197,12 @@ if AVAILABLE:
     # helpers taking the whole structure made this loop ~25 % slower.
     # long: one numba loop over the cycle; with the fields unpacked one per line it exceeds 100
     @njit(cache=True, parallel=True)
-    def run(kind, params, regen, pl, mdt, best, keep):
+    def run(kind, params, regen, pl, mdt, best, keep, reach, move_time, unit):
         """Advance every batch member over the cycle on the plant ``pl`` (:class:`PlantArrays`).
+
+        ``reach[k]`` is the grid steps the speed rate allows over step ``k`` (0: ``unit``
+        steps once ``move_time`` seconds have passed since the last speed change; see
+        ``loop._SpeedRate``).
 
         Returns fuel (B,), soc_final (B,), starts (B,), violations (B,), overrides (B,),
         derated steps (B,), derated energy [J] (B,), largest derate [W] (B,) and, for member 0
@@ -247,6 +251,7 @@ if AVAILABLE:
             index = 0
             command = 0
             since = np.inf
+            since_move = np.inf
             on = False
             fuel_tot = 0.0
             starts = 0
@@ -263,7 +268,10 @@ if AVAILABLE:
             for k in range(n):
                 # candidates around the previous command (ApuTable.command_candidates), each
                 # predicted as Plant.predict does (APU rules, battery step)
-                apu_rules.candidates(command, shifts, idle, m, cand, stop_any)
+                r_k = reach[k]
+                if r_k == 0 and since_move + dt[k] >= move_time * (1 - 1e-9):
+                    r_k = unit
+                apu_rules.candidates(command, shifts, idle, m, cand, stop_any, r_k)
                 for j in range(nc):
                     c = cand[j]
                     cf, pa = apu_rules.predict(
@@ -395,6 +403,10 @@ if AVAILABLE:
                     since = 0.0
                 else:
                     since += dt[k]
+                if nxt != index:
+                    since_move = 0.0
+                else:
+                    since_move += dt[k]
                 if keep and b == 0:
                     s_fuel[k], s_papu[k], s_pbat[k], s_short[k] = f, p_apu, pb, short
                     s_soc[k + 1], s_idx[k + 1] = sn, nxt

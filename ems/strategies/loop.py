@@ -12,9 +12,10 @@ same energy model, same fuel, same SOC.
 
 Shared rules applied by the loop, not by the strategies:
 
-* candidates: engine-speed commands within ``window_rpm`` of the previous command at
-  ``resolution_rpm`` (default: the plant's options, :class:`~drivelines.sim.plant.PlantOptions`;
-  thesis §5.3.2: 1000 / 500 rpm), and off when the engine may stop from any speed; from off: off
+* candidates: engine-speed commands within the rate ``window_rpm`` [rpm/s] over the step of
+  the previous command at ``resolution_rpm`` (default: the plant's options,
+  :class:`~drivelines.sim.plant.PlantOptions`; thesis §5.3.2: 1000 rpm per 1 s step at
+  500 rpm), and off when the engine may stop from any speed; from off: off
   or a start towards idle ... idle + window (:meth:`ApuTable.command_candidates`);
 * mean dwell time (MDT, §5.4.4): after an engine start or stop the engine keeps that state for
   at least ``mdt_s`` seconds;
@@ -30,7 +31,7 @@ import json
 import math
 import os
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any, Protocol
 
@@ -212,7 +213,8 @@ def simulate(
     mdt_s : float
         Mean (minimum) dwell time of engine on/off states [s].
     window_rpm, resolution_rpm : float, optional
-        Candidate engine-speed window and resolution [rpm] (default: the plant's options).
+        Engine-speed rate [rpm/s] and resolution [rpm] of the candidates (default: the plant's
+        options, :class:`~drivelines.sim.plant.PlantOptions`).
     keep_series : bool
         Return an :class:`EmsResult` (batch must be 1) instead of a :class:`BatchResult`.
     progress : bool
@@ -234,16 +236,22 @@ def simulate(
     _check_run(problem, strategy, mdt_s)
     n = problem.n_steps
     opts = problem.options
-    shifts = candidate_shifts(
-        problem,
-        opts.speed_move_rpm if window_rpm is None else window_rpm,
-        opts.speed_resolution_rpm if resolution_rpm is None else resolution_rpm,
-    )
+    if window_rpm is not None or resolution_rpm is not None:
+        opts = replace(
+            opts,
+            speed_rate_rpm_s=opts.speed_rate_rpm_s if window_rpm is None else window_rpm,
+            speed_resolution_rpm=(
+                opts.speed_resolution_rpm if resolution_rpm is None else resolution_rpm
+            ),
+        )
+    dt = problem.dt_s
+    shifts = opts.shifts(max(1.0, float(np.max(dt))))
+    rate = _SpeedRate(opts, problem)
     stop_any = opts.stop_from_any_speed
     strategy.reset(problem, batch)
     if _use_compiled(strategy, backend):
         return _simulate_fast(
-            problem, strategy, batch, mdt_s, shifts, keep_series, t0, check_trace
+            problem, strategy, batch, mdt_s, shifts, keep_series, t0, check_trace, rate
         )
     soc = np.full(batch, problem.soc_initial)
     index = np.zeros(batch, dtype=np.intp)
@@ -264,11 +272,12 @@ def simulate(
         from tqdm import tqdm
 
         steps = tqdm(steps, desc=f"{strategy.name} {problem.cycle.name}", unit="step")
-    dt = problem.dt_s
     apu = problem.apu
     command = np.zeros(batch, dtype=np.intp)
+    since_move = np.full(batch, np.inf)
     for k in steps:
-        cand = apu.command_candidates(command[:, None], shifts[None, :], stop_any)  # (B, C)
+        reach = rate.reach(k, since_move)
+        cand = apu.command_candidates(command[:, None], shifts[None, :], stop_any, reach)
         command = _choose(problem, strategy, k, soc, index, cand, since_switch, mdt_s, rows)
         # the plant: start (rest -> idle in one step) and stop rules, actual energy
         nxt = apu.follow(index, command)
@@ -290,6 +299,7 @@ def simulate(
         starts += out.start
         switched = (nxt > 0) != (index > 0)
         since_switch = np.where(switched, 0.0, since_switch + dt[k])
+        since_move = np.where(nxt != index, 0.0, since_move + dt[k])
         if keep_series:
             fuel_s[k] = out.fuel_g[0]
             papu_s[k] = out.apu_power_w[0]
@@ -367,6 +377,29 @@ def _override(problem, k, soc, index, cand, command, nxt, out):
     return new, nxt_new, overridden
 
 
+class _SpeedRate:
+    """The engine-speed rate over each step (:class:`PlantOptions`, rpm/s), in grid steps.
+
+    A step allows the whole resolution steps the rate covers over it; a step too short for
+    one allows a single one once ``resolution / rate`` seconds have passed since the engine
+    speed last changed, so that the rate holds at any time step (at 1 s steps: the thesis'
+    ±1000 rpm per step).
+    """
+
+    def __init__(self, opts, problem: Plant) -> None:
+        step = float(np.min(np.diff(opts.grid)))
+        self.unit = int(round(opts.speed_resolution_rpm / step))
+        self.steps = opts.reach(problem.dt_s) * self.unit  # grid steps per step
+        self.move_time_s = opts.move_time_s
+        self.dt = problem.dt_s
+
+    def reach(self, k: int, since_move: np.ndarray) -> np.ndarray:
+        if self.steps[k] > 0:
+            return np.full(since_move.shape, self.steps[k], dtype=np.intp)
+        due = since_move + self.dt[k] >= self.move_time_s * (1 - 1e-9)
+        return np.where(due, self.unit, 0).astype(np.intp)
+
+
 def _check_run(problem: Plant, strategy, mdt_s: float) -> None:
     """A run needs an engine to manage and a finite, non-negative dwell time."""
     problem.require_apu(f"strategy '{getattr(strategy, 'name', strategy)}'")
@@ -433,13 +466,22 @@ def _series_result(
     return res
 
 
-def _simulate_fast(problem, strategy, batch, mdt_s, shifts, keep_series, t0, check=True):
+def _simulate_fast(problem, strategy, batch, mdt_s, shifts, keep_series, t0, check, rate):
     """The same loop through the compiled kernel (see :mod:`ems.strategies._fast_loop`)."""
     from ems.strategies import _fast_loop
 
     kind, params, regen, best = strategy.fast_spec(batch)
     out = _fast_loop.run(
-        kind, params, regen, problem.arrays(shifts), float(mdt_s), int(best), bool(keep_series)
+        kind,
+        params,
+        regen,
+        problem.arrays(shifts),
+        float(mdt_s),
+        int(best),
+        bool(keep_series),
+        np.ascontiguousarray(rate.steps, np.int64),
+        float(rate.move_time_s),
+        int(rate.unit),
     )
     fuel, soc, starts, viol, over, d_steps, d_j, d_max = out[:8]
     s_soc, s_idx, s_fuel, s_papu, s_pbat, s_short = out[8:]
@@ -517,6 +559,9 @@ def summarize(
             "start_fuel_g": starts * problem.start_fuel_g,
             "spilled_regen_wh": spilled_regen_j(problem, res) / 3600.0,
             "overrides": int(overrides),
+            # steps the plant corrected the strategy: overrides + the run's own derate
+            "interventions": int(overrides)
+            + (0 if res.shortfall_w is None else int(np.count_nonzero(res.shortfall_w))),
             **derate,
             "mdt_s": mdt_s,
             "runtime_s": runtime,

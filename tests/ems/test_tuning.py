@@ -75,7 +75,8 @@ def test_batch_evaluation_equals_member_by_member_runs(vehicle, short_cycles, st
         assert batch["fuel_g"][i] == pytest.approx(s["fuel_g"], rel=1e-12, abs=1e-12)
         assert batch["soc_deviation_pct"][i] == pytest.approx(s["soc_deviation_pct"], abs=1e-10)
         assert batch["engine_starts"][i] == s["engine_starts"]
-        assert batch["window_violations"][i] == s["window_violations"]
+        # the tuning counts the steps the plant's safety layer corrected as violations
+        assert batch["window_violations"][i] == s["window_violations"] + s["interventions"]
     np.testing.assert_allclose(batch["fuel_g"], reference["fuel_g"], rtol=1e-12, atol=1e-12)
     np.testing.assert_allclose(
         batch["soc_deviation_pct"], reference["soc_deviation_pct"], atol=1e-10

@@ -194,7 +194,10 @@ def test_recms_runs_on_a_cell_parameter_pack(bevx, tmp_path):
 @pytest.mark.parametrize(
     "kwargs, match",
     [
-        ({"speed_move_rpm": 0.0}, r"plant options: speed_move_rpm must be a number > 0 rpm"),
+        (
+            {"speed_rate_rpm_s": 0.0},
+            r"plant options: speed_rate_rpm_s must be a number > 0 rpm/s",
+        ),
         ({"speed_resolution_rpm": float("nan")}, r"speed_resolution_rpm must be a number > 0"),
         ({"speed_grid_rpm": (0.0,)}, r"speed_grid_rpm must be a list of at least two"),
     ],
