@@ -11,7 +11,11 @@ import numpy as np
 
 from drivelines.components._jit import jitable, sel
 
-__all__ = ["candidates", "follow", "next_index", "override_key", "predict", "stage"]
+#: Least time over which the strategies' prediction spreads a start's fuel and cranking
+#: energy [s] (the thesis' 1 s step; see :func:`predict`).
+START_HORIZON_S = 1.0
+
+__all__ = ["START_HORIZON_S", "candidates", "follow", "next_index", "override_key", "predict", "stage"]
 
 
 @jitable
@@ -55,8 +59,9 @@ def predict(index, command, dt, fuel_g_per_s, power_w, kinetic_j, start_fuel_g, 
     Running (``index > 0``): the actual step to ``command`` (:func:`stage`, with the kinetic
     energy of the speed change). From off, a start is judged by the running point it leads
     to: the steady step at ``command`` charged with the start's own cost (its fuel, and the
-    cranking energy ``kinetic_j[idle]`` drawn over the step) — the physical start penalty
-    every strategy sees.
+    cranking energy ``kinetic_j[idle]``), spread over the step or :data:`START_HORIZON_S`,
+    whichever is longer (the rate of the cost, per second, does not depend on the step) —
+    the physical start penalty every strategy sees.
     """
     moving_f, moving_p, _ = stage(
         index, command, dt, fuel_g_per_s, power_w, kinetic_j, start_fuel_g
@@ -65,8 +70,11 @@ def predict(index, command, dt, fuel_g_per_s, power_w, kinetic_j, start_fuel_g, 
         command, command, dt, fuel_g_per_s, power_w, kinetic_j, start_fuel_g
     )
     starts = (index == 0) & (command > 0)
-    fuel = sel(index > 0, moving_f, steady_f + sel(starts, start_fuel_g, 0.0))
-    power = sel(index > 0, moving_p, steady_p - sel(starts, kinetic_j[idle] / dt, 0.0))
+    # the start's cost spread over at least START_HORIZON_S: judged per second, a start
+    # would otherwise look 1/dt times dearer as the step shrinks (at 1 s: the whole cost)
+    spread = np.maximum(dt, START_HORIZON_S)
+    fuel = sel(index > 0, moving_f, steady_f + sel(starts, start_fuel_g * (dt / spread), 0.0))
+    power = sel(index > 0, moving_p, steady_p - sel(starts, kinetic_j[idle] / spread, 0.0))
     return fuel, power
 
 

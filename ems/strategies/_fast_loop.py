@@ -176,6 +176,7 @@ if AVAILABLE:
                 params[b, 0],
                 params[b, 1],
                 q_lhv,
+                soc,
             )
         if kind == PLAN_KIND:  # a plan: regen[k, b] holds the planned index
             return costs.plan_cost(c, int(regen[k, b]))

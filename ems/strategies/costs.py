@@ -13,7 +13,7 @@ import numpy as np
 
 from drivelines.components._jit import jitable, sel
 
-__all__ = ["ecms_cost", "plan_cost", "recms_cost", "thermostat_cost", "thermostat_on"]
+__all__ = ["RESIDUAL_HORIZON_S", "ecms_cost", "plan_cost", "recms_cost", "thermostat_cost", "thermostat_on"]
 
 
 @jitable
@@ -30,12 +30,27 @@ def ecms_cost(
     return sel((soc > soc_target) & starting, cost + start_penalty_g, cost)
 
 
+#: Horizon over which the R-ECMS spreads the state's SOC deficit [s]: the thesis' 1 s step
+#: (Eq. 5.8 divides by the step, so at other steps the strategy would change with dt).
+RESIDUAL_HORIZON_S = 1.0
+
+
 @jitable
-def recms_cost(fuel_g, dt, soc_next, regen_soc, soc_target, energy_per_soc_j, r_chg, r_dis, q_lhv):
+def recms_cost(
+    fuel_g, dt, soc_next, regen_soc, soc_target, energy_per_soc_j, r_chg, r_dis, q_lhv, soc
+):
     """R-ECMS (thesis Eq. 5.7-5.9): ``m_f + r / Q_LHV * P_res`` [g/s] with the residual power
-    ``P_res = (target - (SOC_next + ΔSOC_regen)) * E_soc / dt``, ``r = r_dis`` for a deficit."""
-    final = soc_next + regen_soc
-    p_res = (soc_target - final) * energy_per_soc_j / dt
+    ``P_res = (target - (SOC_next + ΔSOC_regen)) * E_soc / dt``, ``r = r_dis`` for a deficit.
+
+    Written per second so that it converges as ``dt`` shrinks: the state's deficit
+    ``target - SOC - ΔSOC_regen`` over :data:`RESIDUAL_HORIZON_S` plus the candidate's own
+    SOC change over the step, ``(SOC - SOC_next) / dt``; at ``dt`` equal to the horizon this is
+    Eq. 5.8 itself (evaluated as written there)."""
+    at_horizon = (soc_target - (soc_next + regen_soc)) * energy_per_soc_j / dt
+    spread = (
+        (soc_target - soc - regen_soc) / RESIDUAL_HORIZON_S + (soc - soc_next) / dt
+    ) * energy_per_soc_j
+    p_res = sel(dt == RESIDUAL_HORIZON_S, at_horizon, spread)
     r = sel(p_res > 0, r_dis, r_chg)
     return fuel_g / dt + r / q_lhv * p_res
 

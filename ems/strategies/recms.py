@@ -233,6 +233,7 @@ class RECMS:
             self.r_chg_b,
             self.r_dis_b,
             pr.q_lhv_j_per_g,
+            soc[:, None],
         )
         return np.argmin(np.where(ok, cost, np.inf), axis=1)
 
