@@ -198,7 +198,7 @@ if AVAILABLE:
     # helpers taking the whole structure made this loop ~25 % slower.
     # long: one numba loop over the cycle; with the fields unpacked one per line it exceeds 100
     @njit(cache=True, parallel=True)
-    def run(kind, params, regen, pl, mdt, best, keep, reach, move_time, unit):
+    def run(kind, params, regen, pl, mdt, best, keep, reach, move_time, unit, window):
         """Advance every batch member over the cycle on the plant ``pl`` (:class:`PlantArrays`).
 
         ``reach[k]`` is the grid steps the speed rate allows over step ``k`` (0: ``unit``
@@ -272,7 +272,8 @@ if AVAILABLE:
                 r_k = reach[k]
                 if r_k == 0 and since_move + dt[k] >= move_time * (1 - 1e-9):
                     r_k = unit
-                apu_rules.candidates(command, shifts, idle, m, cand, stop_any, r_k)
+                base = index if (r_k < window and index > 0) else command
+                apu_rules.candidates(base, shifts, idle, m, cand, stop_any, r_k)
                 for j in range(nc):
                     c = cand[j]
                     cf, pa = apu_rules.predict(

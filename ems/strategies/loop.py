@@ -277,7 +277,9 @@ def simulate(
     since_move = np.full(batch, np.inf)
     for k in steps:
         reach = rate.reach(k, since_move)
-        cand = apu.command_candidates(command[:, None], shifts[None, :], stop_any, reach)
+        # a step shorter than the 1 s window moves from the engine's speed, not its command
+        base = np.where((reach < rate.window) & (index > 0), index, command)
+        cand = apu.command_candidates(base[:, None], shifts[None, :], stop_any, reach)
         command = _choose(problem, strategy, k, soc, index, cand, since_switch, mdt_s, rows)
         # the plant: start (rest -> idle in one step) and stop rules, actual energy
         nxt = apu.follow(index, command)
@@ -392,6 +394,7 @@ class _SpeedRate:
         self.steps = opts.reach(problem.dt_s) * self.unit  # grid steps per step
         self.move_time_s = opts.move_time_s
         self.dt = problem.dt_s
+        self.window = int(np.max(opts.shifts(1.0)))  # grid steps of the 1 s window
 
     def reach(self, k: int, since_move: np.ndarray) -> np.ndarray:
         if self.steps[k] > 0:
@@ -482,6 +485,7 @@ def _simulate_fast(problem, strategy, batch, mdt_s, shifts, keep_series, t0, che
         np.ascontiguousarray(rate.steps, np.int64),
         float(rate.move_time_s),
         int(rate.unit),
+        int(rate.window),
     )
     fuel, soc, starts, viol, over, d_steps, d_j, d_max = out[:8]
     s_soc, s_idx, s_fuel, s_papu, s_pbat, s_short = out[8:]
