@@ -15,7 +15,15 @@ from drivelines.components._jit import jitable, sel
 #: energy [s] (the thesis' 1 s step; see :func:`predict`).
 START_HORIZON_S = 1.0
 
-__all__ = ["START_HORIZON_S", "candidates", "follow", "next_index", "override_key", "predict", "stage"]
+__all__ = [
+    "START_HORIZON_S",
+    "candidates",
+    "follow",
+    "next_index",
+    "override_key",
+    "predict",
+    "stage",
+]
 
 
 @jitable

@@ -20,7 +20,16 @@ import numpy as np
 
 from drivelines.components._jit import jitable, sel
 
-__all__ = ["SOC_FLOOR_TOL", "advance", "ceiling", "current", "battery_side", "power_window", "settle", "soc_rate"]
+__all__ = [
+    "SOC_FLOOR_TOL",
+    "advance",
+    "ceiling",
+    "current",
+    "battery_side",
+    "power_window",
+    "settle",
+    "soc_rate",
+]
 
 #: Slack on the SOC floor of the energy-management step (as it has always been).
 SOC_FLOOR_TOL = 1e-12
@@ -97,7 +106,18 @@ def advance(
     Returns ``(soc_next, p_batt, feasible, spilled_soc)``.
     """
     return battery_side(
-        soc, ocv, r_dis, r_chg, p_apu, demand - p_apu, dt, lim, eta_c, cap_ah, soc_min, soc_max,
+        soc,
+        ocv,
+        r_dis,
+        r_chg,
+        p_apu,
+        demand - p_apu,
+        dt,
+        lim,
+        eta_c,
+        cap_ah,
+        soc_min,
+        soc_max,
         soc_ceiling,
     )
 

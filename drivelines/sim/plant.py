@@ -37,7 +37,7 @@ from typing import Any, NamedTuple
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from drivelines.errors import InfeasibleError, ParameterError
+from drivelines.errors import ParameterError
 from drivelines.sim.demand import TractionDemand, traction_demand
 from drivelines.units import LITRES_PER_GALLON, M_PER_MI
 
@@ -380,131 +380,18 @@ class Plant:
         return note
 
     def derate(self, extra_w: ArrayLike | None = None, check: bool = True) -> dict[str, Any]:
-        """The derate of a run: the static :attr:`shortfall_w` plus the run's own
-        ``extra_w`` [W per step] (the plant's safety layer, :meth:`settle`).
+        """The derate of a run, static plus the run's own ``extra_w`` [W per step], checked
+        against the trace tolerance (:func:`drivelines.sim.derate.derate_report`)."""
+        from drivelines.sim.derate import derate_report
 
-        Raises :class:`InfeasibleError` (:meth:`check_followable`, unless ``check`` is false)
-        when the vehicle so derated can no longer follow the cycle within the EPA trace
-        tolerance.
+        return derate_report(self, extra_w, check)
 
-        Returns
-        -------
-        dict
-            ``derated_wh``, ``derated_steps``, ``derate_first_s`` (time at the end of the first
-            derated step, or None) and ``derate_max_kw``.
-        """
-        total = self.shortfall_w.copy()
-        if extra_w is not None:
-            total = total + np.asarray(extra_w, float)
-        if check:
-            self.check_followable(total)
-        hit = np.flatnonzero(total > 0)
-        t_end = np.cumsum(self.dt_s)
-        return {
-            "derated_wh": float(np.sum(total * self.dt_s)) / 3600.0,
-            "derated_steps": int(hit.size),
-            "derate_first_s": float(t_end[hit[0]]) if hit.size else None,
-            "derate_max_kw": float(np.max(total)) / 1e3 if total.size else 0.0,
-        }
-
-    # long: one sequential estimate (the deficit carried from step to step) and its message
     def check_followable(self, shortfall_w: ArrayLike) -> None:
-        """Raise :class:`InfeasibleError` when a derate ``shortfall_w`` [W per step] is too much.
+        """Raise :class:`InfeasibleError` when a derate ``shortfall_w`` [W per step] leaves the
+        EPA trace tolerance (:func:`drivelines.sim.derate.check_followable`)."""
+        from drivelines.sim.derate import check_followable
 
-        The limit is the EPA driver's trace tolerance (±2 mph within ±1 s,
-        :func:`drivelines.cycles.check_trace`) applied to an estimate of the derated vehicle's
-        speed. The deficit at the bus times the share that would have reached the wheels
-        (road load and inertia of the trace over the bus power) accumulates over the derated
-        steps; it is paid back by the braking energy of the trace (a slower vehicle brakes
-        less), by the APU's spare power beyond the demand at steps not derated (the vehicle
-        catches up) and by the power a slower vehicle does not need (``P = F v``); it is
-        taken from the kinetic energy, ``v_driven = sqrt(v² - 2 E / m)`` (the mass without
-        rotating inertia, which overestimates the lag).
-
-        Where the auxiliary load alone exceeds the APU's largest output and the battery
-        cannot cover it (a shortfall beyond the step's traction power), no derate helps:
-        the auxiliaries cannot be supplied. A short shortfall of that kind (a start's cranking
-        step) counts with the traction deficit instead.
-        """
-        from drivelines.cycles.tolerance import check_trace
-
-        short = np.asarray(shortfall_w, float)
-        if not np.any(short > 0):
-            return
-        name = getattr(self.vehicle, "name", "vehicle")
-        cyc = getattr(self.cycle, "name", "cycle")
-        t_end = np.cumsum(self.dt_s)
-        p_apu = float(np.max(self._apu.power_w)) if self._apu is not None else 0.0
-        aux_short = short - np.maximum(self.traction_w, 0.0)
-        bad = np.flatnonzero((aux_short > 1e-6 * np.maximum(1.0, short)) & (self.aux_w > p_apu))
-        if bad.size:
-            k = int(bad[0])
-            raise InfeasibleError(
-                f"'{name}' on '{cyc}': at t = {t_end[k]:g} s the powertrain cannot supply the "
-                f"auxiliary load of {self.aux_w[k] / 1e3:.1f} kW even with the vehicle derated "
-                f"to no traction: {aux_short[k] / 1e3:.1f} kW short (SOC window "
-                f"[{self.soc_min:g}, {self.soc_max:g}] exhausted, APU at most "
-                f"{float(np.max(self._apu.power_w)) / 1e3 if self._apu is not None else 0.0:.1f}"
-                f" kW)"
-            )
-        mass = float(self.vehicle.mass_kg)
-        v = np.asarray(self.speed_mps, float)
-        # what pays the deficit back: the braking energy a slower vehicle does not need and
-        # the APU's spare power beyond the demand (the APU alone delivers it at any SOC)
-        requested = self.traction_w + self.aux_w
-        # (no spare APU power at a step derated itself: the APU did not have it there)
-        spare = np.where(short > 0, 0.0, np.maximum(p_apu - requested, 0.0))
-        braking = np.maximum(-self.traction_w, 0.0) + spare
-        share, p_wheel = self._wheel_share()
-        deficit = 0.0
-        v_est = v.copy()
-        lag_j = np.zeros(short.size)
-        for k, (s, b, pw, dt) in enumerate(
-            zip(
-                (short * share).tolist(),
-                braking.tolist(),
-                p_wheel.tolist(),
-                self.dt_s.tolist(),
-                strict=True,
-            )
-        ):
-            # the slower vehicle needs less power at the same force (P = F v)
-            slower = max(pw, 0.0) * (1.0 - v_est[k] / v[k]) if v[k] > 0 else 0.0
-            deficit = max(0.0, deficit + (s - b - slower) * dt)
-            v_est[k + 1] = math.sqrt(max(0.0, v[k + 1] ** 2 - 2.0 * deficit / mass))
-            deficit = min(deficit, 0.5 * mass * v[k + 1] ** 2)  # at most: standing still
-            lag_j[k] = deficit
-        check = check_trace(self.cycle, self.demand.time_s, v_est)
-        if check.ok:
-            return
-        t_bad, driven, low, _ = check.violations[0]
-        k = min(int(np.searchsorted(t_end, t_bad - 1e-9)), short.size - 1)
-        raise InfeasibleError(
-            f"'{name}' cannot follow '{cyc}' within the EPA trace tolerance (±2 mph, ±1 s): "
-            f"the demand exceeds the battery inside its SOC window [{self.soc_min:g}, "
-            f"{self.soc_max:g}] plus the APU; at t = {t_bad:g} s the derated vehicle is "
-            f"estimated at {driven:.1f} mph, {low - driven:.1f} mph below the band "
-            f"({lag_j[k] / 3600.0:.0f} Wh short by then, "
-            f"{float(np.sum(short * self.dt_s)) / 3600.0:.0f} Wh over the cycle)"
-        )
-
-    def _wheel_share(self) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-        """Share of the traction power at the bus that reaches the wheels, per step (the
-        road-load and inertial power of the trace over the bus power, in [0.5, 1]; 1 where
-        the estimate does not apply: the drive's losses are not part of the lag), and that
-        wheel power [W]."""
-        road = getattr(self.vehicle, "road_load", None)
-        if road is None or not hasattr(road, "force"):
-            return np.ones(self.n_steps), np.zeros(self.n_steps)
-        v = np.asarray(self.speed_mps, float)
-        v_mid = 0.5 * (v[1:] + v[:-1])
-        grade = np.asarray(getattr(self.cycle, "grade", 0.0), float)
-        g_mid = 0.5 * (grade[1:] + grade[:-1]) if grade.ndim and grade.size == v.size else 0.0
-        p_wheel = (float(self.vehicle.mass_kg) * self.accel_mps2 + road.force(v_mid, g_mid)) * v_mid
-        bus = self.traction_w
-        share = np.where(bus > 0, p_wheel / np.where(bus > 0, bus, 1.0), 1.0)
-        share = np.clip(np.where(np.isfinite(share), share, 1.0), 0.5, 1.0)
-        return share, np.where(np.isfinite(p_wheel), p_wheel, 0.0)
+        check_followable(self, shortfall_w)
 
     @cached_property
     def soc_reach_max(self) -> float:

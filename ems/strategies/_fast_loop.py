@@ -370,12 +370,36 @@ if AVAILABLE:
                             index, nx_j, dt[k], fuel_rate, power, kinetic, start_fuel
                         )
                         sn_r, pb_r, fe_r = _advance(
-                            soc, pa_j, demand[k], dt[k], b_soc, b_ocv, b_rdis, b_rchg, lim,
-                            eta_c, cap_ah, soc_min, soc_max, soc_ceiling,
+                            soc,
+                            pa_j,
+                            demand[k],
+                            dt[k],
+                            b_soc,
+                            b_ocv,
+                            b_rdis,
+                            b_rchg,
+                            lim,
+                            eta_c,
+                            cap_ah,
+                            soc_min,
+                            soc_max,
+                            soc_ceiling,
                         )
                         sn_c, pb_c, po_c, sh_c, cu_c, fe_c = _settle(
-                            soc, pa_j, demand[k], dt[k], b_soc, b_ocv, b_rdis, b_rchg, lim,
-                            eta_c, cap_ah, soc_min, soc_max, soc_ceiling,
+                            soc,
+                            pa_j,
+                            demand[k],
+                            dt[k],
+                            b_soc,
+                            b_ocv,
+                            b_rdis,
+                            b_rchg,
+                            lim,
+                            eta_c,
+                            cap_ah,
+                            soc_min,
+                            soc_max,
+                            soc_ceiling,
                         )
                         fine = fe_r and (nx_j > 0 or sn_r >= restart_soc[k])
                         key = apu_rules.override_key(

@@ -13,7 +13,14 @@ import numpy as np
 
 from drivelines.components._jit import jitable, sel
 
-__all__ = ["RESIDUAL_HORIZON_S", "ecms_cost", "plan_cost", "recms_cost", "thermostat_cost", "thermostat_on"]
+__all__ = [
+    "RESIDUAL_HORIZON_S",
+    "ecms_cost",
+    "plan_cost",
+    "recms_cost",
+    "thermostat_cost",
+    "thermostat_on",
+]
 
 
 @jitable

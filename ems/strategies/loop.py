@@ -187,6 +187,7 @@ def candidate_shifts(problem: Plant, window_rpm: float, resolution_rpm: float) -
     return speed_shifts(problem.speed_grid_rpm, window_rpm, resolution_rpm)
 
 
+# long: the reference loop, one step per iteration with the plant's safety layer, in one piece
 def simulate(
     problem: Plant,
     strategy,
@@ -285,7 +286,9 @@ def simulate(
         nxt = apu.follow(index, command)
         out = problem.step(k, soc, index, nxt)
         stranded = (nxt == 0) & (out.soc_next < problem.restart_soc[k])
-        if not out.feasible.all() or stranded.any():  # the safety layer: the feasible choice nearest to it
+        if (
+            not out.feasible.all() or stranded.any()
+        ):  # the safety layer: the feasible choice nearest to it
             out, nxt, overridden = _override(problem, k, soc, index, cand, command, nxt, out)
             overrides += overridden
             derate = np.broadcast_to(out.shortfall_w, soc.shape)
@@ -312,15 +315,31 @@ def simulate(
     dev = (soc - problem.soc_initial) * 100.0
     if not keep_series:
         return BatchResult(
-            fuel_total, soc, dev, starts, violations, runtime, overrides, d_steps, d_j / 3600.0,
+            fuel_total,
+            soc,
+            dev,
+            starts,
+            violations,
+            runtime,
+            overrides,
+            d_steps,
+            d_j / 3600.0,
             d_max,
         )
     if batch != 1:
         raise ParameterError("keep_series needs batch == 1")
     series = (soc_s, idx_s, fuel_s, papu_s, pbat_s)
     return _series_result(
-        problem, strategy, series, int(starts[0]), int(violations[0]), runtime, mdt_s,
-        int(overrides[0]), short_s, check_trace,
+        problem,
+        strategy,
+        series,
+        int(starts[0]),
+        int(violations[0]),
+        runtime,
+        mdt_s,
+        int(overrides[0]),
+        short_s,
+        check_trace,
     )
 
 

@@ -121,8 +121,18 @@ def test_the_clipped_step_is_always_feasible(bevx):
     demand = rng.uniform(-150e3, 200e3, soc.size)
     dt = rng.choice([0.1, 1.0, 10.0, 3600.0], soc.size)
     out = battery_step.settle(
-        soc, bat.ocv(soc), bat.r_discharge(soc), bat.r_charge(soc), p_apu, demand, dt,
-        bat.kernel_limits(), bat.coulombic_efficiency, bat.capacity_ah, pr.soc_min, pr.soc_max,
+        soc,
+        bat.ocv(soc),
+        bat.r_discharge(soc),
+        bat.r_charge(soc),
+        p_apu,
+        demand,
+        dt,
+        bat.kernel_limits(),
+        bat.coulombic_efficiency,
+        bat.capacity_ah,
+        pr.soc_min,
+        pr.soc_max,
         pr.soc_ceiling,
     )
     soc_next, p_batt, p_out, short, curtail, feasible, _ = out
@@ -168,7 +178,15 @@ def test_cli_grade_case_is_one_line_and_exit_2(tmp_path, capsys):
     path.write_text("time_s,speed_mps,grade\n" + rows + "\n")
     csv = tmp_path / "out.csv"
     code, out, err = run_cli(
-        capsys, "run", "bevx", str(path), "--strategy", "recms", "--json", "--csv", str(csv),
+        capsys,
+        "run",
+        "bevx",
+        str(path),
+        "--strategy",
+        "recms",
+        "--json",
+        "--csv",
+        str(csv),
         main=main,
     )
     assert code == 2 and out == ""
