@@ -588,6 +588,10 @@ def summarize(
             **derate,
             "mdt_s": mdt_s,
             "runtime_s": runtime,
+            # why mpg and the NEC fraction are null in the JSON of a run burning no fuel
+            "fuel_note": ""
+            if fuel_energy > 0
+            else "no fuel burnt: mpg and nec_fraction_of_fuel_energy do not apply",
         }
     )
 

@@ -193,3 +193,12 @@ def test_cli_grade_case_is_one_line_and_exit_2(tmp_path, capsys):
     assert err.count("\n") == 1 and "Traceback" not in err
     assert "cannot follow 'grade' within the EPA trace tolerance" in err
     assert not csv.exists()
+
+def test_a_run_without_fuel_explains_its_null_mpg(bevx):
+    """Downhill: no fuel burnt; the JSON's null mpg comes with a note (fuzz finding F3)."""
+    t = np.arange(37.0)
+    v = np.minimum(t, 15.0) * np.where(t < 30, 1.0, (36 - t) / 6)
+    pr = EnergyProblem(bevx, Cycle("down", t, v, grade=np.full(t.size, -0.3)))
+    s = simulate(pr, RECMS()).summary()
+    assert s["fuel_g"] == 0 and s["mpg"] is None
+    assert s["fuel_note"] == "no fuel burnt: mpg and nec_fraction_of_fuel_energy do not apply"
