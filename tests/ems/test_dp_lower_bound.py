@@ -52,7 +52,9 @@ def _check(bevx, cycle: str, strategy: str, n: int, seed: int) -> dict:
     params = _random_sets(strategy, n, seed)
     maker = RECMS if strategy == "recms" else ECMS
     out = simulate(problem, maker(**params), batch=n, keep_series=False)
-    fine = out.window_violations == 0
+    # a set the plant's safety layer corrected (an override or its own derate) is not the
+    # strategy's own run: a derated vehicle needs less energy than the DP's
+    fine = (out.window_violations == 0) & (out.interventions == 0)
     fuel, soc = out.fuel_g[fine], out.soc_final[fine]
     assert fine.sum() >= n // 2, "most random sets should keep the SOC window"
     front = _front(fuel, soc)
