@@ -45,10 +45,12 @@ def _ecms_compiled(f, dt, p, soc, tgt, half, s_chg, s_dis, q, starting, pen):
 
 
 @njit
-def _recms_compiled(f, dt, soc_next, regen, tgt, e_soc, r_chg, r_dis, q):
+def _recms_compiled(f, dt, soc_next, regen, tgt, e_soc, r_chg, r_dis, q, soc):
     out = np.empty(f.size)
     for k in range(f.size):
-        out[k] = costs.recms_cost(f[k], dt, soc_next[k], regen[k], tgt, e_soc, r_chg, r_dis, q)
+        out[k] = costs.recms_cost(
+            f[k], dt, soc_next[k], regen[k], tgt, e_soc, r_chg, r_dis, q, soc[k]
+        )
     return out
 
 
@@ -397,19 +399,22 @@ def test_strategy_costs_numpy_and_compiled_are_one_function():
     assert (np_cost > 900).any()  # the start penalty applies
     soc_next = RNG.uniform(0.05, 0.065, (nb, nc))
     regen = RNG.uniform(0, 2e-4, (nb, 1))
-    np_cost = costs.recms_cost(fuel, 1.0, soc_next, regen, 0.06, 1e8, 1.6, 5.0, 43e3)
-    c_cost = _recms_compiled(
-        fuel.ravel(),
-        1.0,
-        soc_next.ravel(),
-        np.broadcast_to(regen, (nb, nc)).ravel(),
-        0.06,
-        1e8,
-        1.6,
-        5.0,
-        43e3,
-    )
-    np.testing.assert_array_equal(np_cost.ravel(), c_cost)
+    soc = RNG.uniform(0.05, 0.065, (nb, 1))
+    for dt in (1.0, 0.5):  # Eq. 5.8 as written at 1 s, the per-second form below
+        np_cost = costs.recms_cost(fuel, dt, soc_next, regen, 0.06, 1e8, 1.6, 5.0, 43e3, soc)
+        c_cost = _recms_compiled(
+            fuel.ravel(),
+            dt,
+            soc_next.ravel(),
+            np.broadcast_to(regen, (nb, nc)).ravel(),
+            0.06,
+            1e8,
+            1.6,
+            5.0,
+            43e3,
+            np.broadcast_to(soc, (nb, nc)).ravel(),
+        )
+        np.testing.assert_array_equal(np_cost.ravel(), c_cost)
     on0 = RNG.random(nb) < 0.5
     cand = RNG.integers(0, 10, nb)
     s1 = soc[:, 0]
