@@ -22,7 +22,9 @@ __all__ = ["check_followable", "derate_report"]
 
 
 # long: one sequential estimate (the deficit carried from step to step) and its messages
-def check_followable(plant: Any, shortfall_w: ArrayLike) -> None:
+def check_followable(
+    plant: Any, shortfall_w: ArrayLike, baseline_w: ArrayLike | None = None
+) -> None:
     """Raise :class:`InfeasibleError` when a derate ``shortfall_w`` [W per step] is too much.
 
     The limit is the EPA driver's trace tolerance (±2 mph within ±1 s,
@@ -39,6 +41,11 @@ def check_followable(plant: Any, shortfall_w: ArrayLike) -> None:
     cannot cover it (a shortfall beyond the step's traction power), no derate helps:
     the auxiliaries cannot be supplied. A short shortfall of that kind (a start's cranking
     step) counts with the traction deficit instead.
+
+    ``baseline_w`` [W per step], the plant's static derate (demand beyond the battery at
+    ``soc_min`` plus the APU at full power, which every controller and the DP share; the
+    demand's own trace check accepted the cycle), is not held against the run: the trace
+    estimate uses the shortfall beyond it, the auxiliary check the whole shortfall.
     """
 
     short = np.asarray(shortfall_w, float)
@@ -57,7 +64,7 @@ def check_followable(plant: Any, shortfall_w: ArrayLike) -> None:
             f"auxiliary load of {plant.aux_w[k] / 1e3:.1f} kW even with the vehicle derated "
             f"to no traction: {aux_short[k] / 1e3:.1f} kW short (SOC window "
             f"[{plant.soc_min:g}, {plant.soc_max:g}] exhausted, APU at most "
-            f"{float(np.max(plant._apu.power_w)) / 1e3 if plant._apu is not None else 0.0:.1f}"
+            f"{p_apu / 1e3:.1f}"
             f" kW)"
         )
     mass = float(plant.vehicle.mass_kg)
@@ -69,6 +76,8 @@ def check_followable(plant: Any, shortfall_w: ArrayLike) -> None:
     spare = np.where(short > 0, 0.0, np.maximum(p_apu - requested, 0.0))
     braking = np.maximum(-plant.traction_w, 0.0) + spare
     share, p_wheel = _wheel_share(plant)
+    if baseline_w is not None:
+        short = np.maximum(short - np.asarray(baseline_w, float), 0.0)
     deficit = 0.0
     v_est = v.copy()
     lag_j = np.zeros(short.size)
@@ -95,7 +104,7 @@ def check_followable(plant: Any, shortfall_w: ArrayLike) -> None:
     raise InfeasibleError(
         f"'{name}' cannot follow '{cyc}' within the EPA trace tolerance (±2 mph, ±1 s): "
         f"the demand exceeds the battery inside its SOC window [{plant.soc_min:g}, "
-        f"{plant.soc_max:g}] plus the APU; at t = {t_bad:g} s the derated vehicle is "
+        f"{plant.soc_max:g}] plus the APU; at t = {t_bad:g} s the vehicle derated is "
         f"estimated at {driven:.1f} mph, {low - driven:.1f} mph below the band "
         f"({lag_j[k] / 3600.0:.0f} Wh short by then, "
         f"{float(np.sum(short * plant.dt_s)) / 3600.0:.0f} Wh over the cycle)"
@@ -132,7 +141,7 @@ def derate_report(plant: Any, extra_w: ArrayLike | None = None, check: bool = Tr
     if extra_w is not None:
         total = total + np.asarray(extra_w, float)
     if check:
-        check_followable(plant, total)
+        check_followable(plant, total, plant.shortfall_w)
     hit = np.flatnonzero(total > 0)
     t_end = np.cumsum(plant.dt_s)
     return {

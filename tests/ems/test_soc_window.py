@@ -148,7 +148,7 @@ def test_the_grade_is_infeasible_with_where_and_how_much(bevx):
     with pytest.raises(
         InfeasibleError,
         match=r"'bevx' cannot follow 'grade' within the EPA trace tolerance .* at t = \d+ s the "
-        r"derated vehicle is estimated at [\d.]+ mph, [\d.]+ mph below the band",
+        r"vehicle derated is estimated at [\d.]+ mph, [\d.]+ mph below the band",
     ):
         simulate(pr, RECMS())
 
