@@ -36,41 +36,44 @@ PINNED_DP = {
     "us06": (556.9075, -0.006849),
 }
 # (strategy, parameter set): {cycle: (fuel / DP fuel, final SOC deviation %)}
+# Re-pinned in issue 11 (the plant's SOC window guarantee): the US06 runs and the rule on
+# UDDS used to take the battery below its floor (8-23 window violations); they are now
+# derated instead, and their fuel moved (docs/ems.md, "SOC window guarantee").
 PINNED = {
     ("recms", "tuned"): {
         "udds": (1.081791, -0.002195),
         "hwfet": (1.035746, -0.006744),
-        "us06": (1.022757, 0.009475),
+        "us06": (1.019540, 0.027611),
     },
     ("recms", "thesis"): {
         "udds": (1.154802, 0.017990),
         "hwfet": (1.059886, 0.184932),
-        "us06": (1.026004, 0.034274),
+        "us06": (1.022053, 0.031908),
     },
     ("ecms", "tuned"): {
         "udds": (0.942160, -0.567410),
         "hwfet": (1.034600, 0.119689),
-        "us06": (1.024482, -0.025289),
+        "us06": (1.015185, -0.007010),
     },
     ("ecms", "thesis"): {
         "udds": (1.008155, -0.476389),
         "hwfet": (1.019697, -0.134615),
-        "us06": (1.033179, -0.083767),
+        "us06": (1.022663, -0.083461),
     },
     ("rule", "shipped"): {
-        "udds": (0.880646, -0.944321),
+        "udds": (0.872924, -0.943562),
         "hwfet": (1.068701, 0.345660),
-        "us06": (1.055655, 0.092869),
+        "us06": (1.050327, 0.138032),
     },
 }
 # (strategy, parameter set): {cycle: fuel / fuel of the DP solved to the strategy's own final
 # SOC (ems.dp.reference.dp_at_final_soc: final SOC in [s, s + 1e-4])}; every one >= 1.
 PINNED_EQUAL_SOC = {
-    ("recms", "tuned"): {"udds": 1.080589, "hwfet": 1.035465, "us06": 1.021394},
-    ("recms", "thesis"): {"udds": 1.149482, "hwfet": 1.039577, "us06": 1.022292},
-    ("ecms", "tuned"): {"udds": 1.039454, "hwfet": 1.021403, "us06": 1.026102},
-    ("ecms", "thesis"): {"udds": 1.093657, "hwfet": 1.032548, "us06": 1.040621},
-    ("rule", "shipped"): {"udds": 1.043769, "hwfet": 1.031367, "us06": 1.046265},
+    ("recms", "tuned"): {"udds": 1.080589, "hwfet": 1.035465, "us06": 1.016643},
+    ("recms", "thesis"): {"udds": 1.149482, "hwfet": 1.039577, "us06": 1.018574},
+    ("ecms", "tuned"): {"udds": 1.039454, "hwfet": 1.021403, "us06": 1.015210},
+    ("ecms", "thesis"): {"udds": 1.093657, "hwfet": 1.032548, "us06": 1.029860},
+    ("rule", "shipped"): {"udds": 1.034616, "hwfet": 1.031367, "us06": 1.036881},
 }
 # R-ECMS 5-cycle MPG / DP MPG (slow test; docs/ems.md "5-cycle test").
 PINNED_FIVE_CYCLE = {"tuned": 0.948193, "thesis": 0.924019}
