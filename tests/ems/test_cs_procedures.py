@@ -84,9 +84,11 @@ def test_five_cycle_j1711_field(five):
     assert j["fuel_energy_wh"] == pytest.approx(tot["fuel_g"] * 43.0e3 / 3600.0)
     assert j["nec_ratio"] == pytest.approx(abs(j["nec_wh"]) / j["fuel_energy_wh"])
     assert abs(tot["soc_deviation_pct"]) <= 0.01
-    # the US06 segment's peaks at the documented 3.0 V cell floor (docs/validation.md)
-    assert tot["window_violations"] <= 12
-    assert all(s["j1711_ok"] for s in five["segments"])
+    # issue 11: the plant keeps the window (the US06 peaks used to break the 3.0 V cell floor:
+    # 8 violations); the derated US06 leaves the SOC so that the SC03 segment's NEC is 1.2 %
+    # of its fuel energy (-0.165 % SOC), the other segments and the total within 1 %
+    assert tot["window_violations"] == 0
+    assert [s["cycle"] for s in five["segments"] if not s["j1711_ok"]] == ["sc03"]
 
 
 def test_five_cycle_sequence_is_one_run_not_five(bevx, five):
