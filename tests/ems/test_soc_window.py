@@ -194,6 +194,7 @@ def test_cli_grade_case_is_one_line_and_exit_2(tmp_path, capsys):
     assert "cannot follow 'grade' within the EPA trace tolerance" in err
     assert not csv.exists()
 
+
 def test_a_run_without_fuel_explains_its_null_mpg(bevx):
     """Downhill: no fuel burnt; the JSON's null mpg comes with a note (fuzz finding F3)."""
     t = np.arange(37.0)
