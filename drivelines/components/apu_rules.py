@@ -11,7 +11,19 @@ import numpy as np
 
 from drivelines.components._jit import jitable, sel
 
-__all__ = ["candidates", "follow", "next_index", "predict", "stage"]
+#: Least time over which the strategies' prediction spreads a start's fuel and cranking
+#: energy [s] (the thesis' 1 s step; see :func:`predict`).
+START_HORIZON_S = 1.0
+
+__all__ = [
+    "START_HORIZON_S",
+    "candidates",
+    "follow",
+    "next_index",
+    "override_key",
+    "predict",
+    "stage",
+]
 
 
 @jitable
@@ -55,8 +67,9 @@ def predict(index, command, dt, fuel_g_per_s, power_w, kinetic_j, start_fuel_g, 
     Running (``index > 0``): the actual step to ``command`` (:func:`stage`, with the kinetic
     energy of the speed change). From off, a start is judged by the running point it leads
     to: the steady step at ``command`` charged with the start's own cost (its fuel, and the
-    cranking energy ``kinetic_j[idle]`` drawn over the step) — the physical start penalty
-    every strategy sees.
+    cranking energy ``kinetic_j[idle]``), spread over the step or :data:`START_HORIZON_S`,
+    whichever is longer (the rate of the cost, per second, does not depend on the step) —
+    the physical start penalty every strategy sees.
     """
     moving_f, moving_p, _ = stage(
         index, command, dt, fuel_g_per_s, power_w, kinetic_j, start_fuel_g
@@ -65,19 +78,41 @@ def predict(index, command, dt, fuel_g_per_s, power_w, kinetic_j, start_fuel_g, 
         command, command, dt, fuel_g_per_s, power_w, kinetic_j, start_fuel_g
     )
     starts = (index == 0) & (command > 0)
-    fuel = sel(index > 0, moving_f, steady_f + sel(starts, start_fuel_g, 0.0))
-    power = sel(index > 0, moving_p, steady_p - sel(starts, kinetic_j[idle] / dt, 0.0))
+    # the start's cost spread over at least START_HORIZON_S: judged per second, a start
+    # would otherwise look 1/dt times dearer as the step shrinks (at 1 s: the whole cost)
+    spread = np.maximum(dt, START_HORIZON_S)
+    fuel = sel(index > 0, moving_f, steady_f + sel(starts, start_fuel_g * (dt / spread), 0.0))
+    power = sel(index > 0, moving_p, steady_p - sel(starts, kinetic_j[idle] / spread, 0.0))
     return fuel, power
 
 
+@jitable
+def override_key(feasible, shortfall_w, curtail_w, distance, engine_on):
+    """Rank of a candidate for the plant's override of an infeasible choice (smallest first).
+
+    Feasible as chosen first (nearest ``distance`` to the strategy's command first); then those
+    that need neither a derate nor a curtailed APU once clipped into the battery's window
+    (regeneration beyond the charge limits goes to the friction brakes), then a curtailed APU;
+    last, those that need a derate: with the engine on after the step (``engine_on``: running
+    or starting, the only way out of a derate) before off, then the least derate
+    ``shortfall_w`` [W].
+    """
+    derate = 10.0 + sel(engine_on, 0.0, 1e12) + shortfall_w
+    rank = sel(feasible, 0.0, sel(shortfall_w > 0, derate, sel(curtail_w > 0, 2.0, 1.0)))
+    return rank + 1e-6 * distance
+
+
 @jitable(inline="never")
-def candidates(command, shifts, idle, n, out, stop_any=True):
+def candidates(command, shifts, idle, n, out, stop_any=True, reach=-1):
     """Candidate commands around the previous ``command`` (a scalar) into ``out``
     (``shifts.size + 1`` entries).
 
-    Running: ``command + shift`` (below idle = off) and, last, off when the engine may stop
-    from any speed (``stop_any``), else the command itself again. From off: off, then a start
-    towards idle + each non-negative shift (as many as fit), the rest off.
+    Running: ``command + shift`` (below idle = off), each shift limited to ``±reach`` grid
+    steps when ``reach >= 0`` (the speed rate over the step, see
+    :func:`ems.strategies.loop.simulate`), and, last, off when the engine may stop from any
+    speed (``stop_any``), else the command itself again. From off: off, then a start towards
+    idle + each non-negative shift (as many as fit; the running point a start leads to,
+    unlimited by ``reach``), the rest off.
     """
     ns = shifts.size
     for j in range(ns + 1):
@@ -90,7 +125,10 @@ def candidates(command, shifts, idle, n, out, stop_any=True):
                 jj += 1
     else:
         for j in range(ns):
-            c = min(max(command + shifts[j], 0), n - 1)
+            sh = shifts[j]
+            if reach >= 0:
+                sh = min(max(sh, -reach), reach)
+            c = min(max(command + sh, 0), n - 1)
             out[j] = 0 if c < idle else c
         if not stop_any:
             out[ns] = min(max(command, 0), n - 1)

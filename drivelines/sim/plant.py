@@ -30,7 +30,7 @@ controller can reach on the cycle (the DP grid's top).
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from functools import cached_property
 from typing import Any, NamedTuple
 
@@ -89,23 +89,26 @@ def speed_shifts(
 class PlantOptions:
     """What a controller may choose from at each step (engine-speed moves, on/off rules).
 
-    Two configurations are in use, and each consumer keeps its own so that no figure moves
-    (issue 10 will unify them):
+    Every rate is per second, so that a run converges as the time step shrinks (at 1 s steps
+    the moves are those of the thesis). Two configurations are in use:
 
     * ``PlantOptions()`` — the causal strategies and the replay loop
-      (:func:`ems.strategies.loop.simulate`): moves of up to ±1000 rpm at 500 rpm resolution,
-      and the engine may stop from any speed ("off" is always a candidate);
-    * ``PlantOptions.thesis_dp()`` — the DP (:mod:`ems.dp.strategy`, thesis Table 5.5): moves of
-      ±500 rpm and no direct stop: the engine stops only when a move takes it below idle, so it
-      must pass through idle.
+      (:func:`ems.strategies.loop.simulate`): the engine speed changes by up to 1000 rpm/s at
+      500 rpm resolution (±1000 rpm per 1 s step; at 0.5 s steps ±500 rpm; below, one
+      500 rpm move once 0.5 s have passed since the last change), and the engine may stop from
+      any speed ("off" is always a candidate);
+    * ``PlantOptions.thesis_dp()`` — the DP (:mod:`ems.dp.strategy`, thesis Table 5.5):
+      500 rpm/s (±500 rpm per 1 s step) and no direct stop: the engine stops only when a move
+      takes it below idle, so it must pass through idle. The DP moves by whole grid steps:
+      at steps shorter than ``resolution / rate`` it still moves one grid step per step.
 
     Parameters
     ----------
     speed_grid_rpm : tuple of float
         Engine-speed grid, rpm: starts at 0, uniform, contains idle (default: the thesis' 10
         points over 0-4500 rpm).
-    speed_move_rpm : float
-        Largest engine-speed change per step, rpm (> 0).
+    speed_rate_rpm_s : float
+        Largest engine-speed rate, rpm/s (> 0).
     speed_resolution_rpm : float
         Resolution of the moves, rpm (a multiple of the grid step).
     stop_from_any_speed : bool
@@ -113,7 +116,7 @@ class PlantOptions:
     """
 
     speed_grid_rpm: tuple[float, ...] = tuple(float(x) for x in THESIS_SPEED_GRID_RPM)
-    speed_move_rpm: float = 1000.0
+    speed_rate_rpm_s: float = 1000.0
     speed_resolution_rpm: float = 500.0
     stop_from_any_speed: bool = True
 
@@ -124,17 +127,17 @@ class PlantOptions:
                 "plant options: speed_grid_rpm must be a list of at least two finite speeds, rpm"
             )
         object.__setattr__(self, "speed_grid_rpm", tuple(float(x) for x in grid))
-        for name in ("speed_move_rpm", "speed_resolution_rpm"):
+        for name, unit in (("speed_rate_rpm_s", "rpm/s"), ("speed_resolution_rpm", "rpm")):
             value = getattr(self, name)
             if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
                 raise ParameterError(
-                    f"plant options: {name} must be a number > 0 rpm, got {value!r}"
+                    f"plant options: {name} must be a number > 0 {unit}, got {value!r}"
                 )
 
     @classmethod
     def thesis_dp(cls, speed_grid_rpm=None) -> PlantOptions:
-        """The DP's configuration: one grid step per step (±500 rpm on the thesis grid), stop
-        only through idle."""
+        """The DP's configuration: one grid step per second (±500 rpm per 1 s step on the
+        thesis grid), stop only through idle."""
         grid = np.asarray(
             THESIS_SPEED_GRID_RPM if speed_grid_rpm is None else speed_grid_rpm, float
         )
@@ -142,13 +145,31 @@ class PlantOptions:
         return cls(tuple(float(x) for x in grid), step, step, False)
 
     @property
+    def speed_move_rpm(self) -> float:
+        """The largest move of a 1 s step, rpm (the thesis' per-step figure)."""
+        return float(self.speed_rate_rpm_s)
+
+    @property
     def grid(self) -> NDArray[np.float64]:
         """The engine-speed grid as an array, rpm."""
         return np.asarray(self.speed_grid_rpm, float)
 
-    def shifts(self) -> NDArray[np.int64]:
-        """Grid-index shifts of the allowed moves (``-2..2`` for ±1000 rpm at 500 rpm)."""
-        return speed_shifts(self.grid, self.speed_move_rpm, self.speed_resolution_rpm)
+    def shifts(self, dt_s: float = 1.0) -> NDArray[np.int64]:
+        """Grid-index shifts of the moves allowed over a step of ``dt_s`` [s] (``-2..2`` for
+        1000 rpm/s at 500 rpm over 1 s; at least one resolution step)."""
+        move = max(self.speed_rate_rpm_s * dt_s, self.speed_resolution_rpm)
+        return speed_shifts(self.grid, move, self.speed_resolution_rpm)
+
+    def reach(self, dt_s: ArrayLike) -> NDArray[np.int64]:
+        """Whole resolution steps the rate allows over each step ``dt_s`` [s] (0 where the
+        step is shorter than ``resolution / rate``)."""
+        moves = self.speed_rate_rpm_s * np.asarray(dt_s, float) / self.speed_resolution_rpm
+        return np.floor(moves + 1e-9).astype(np.int64)
+
+    @property
+    def move_time_s(self) -> float:
+        """Time one resolution step takes at the rate, s."""
+        return float(self.speed_resolution_rpm / self.speed_rate_rpm_s)
 
 
 @dataclass(frozen=True)
@@ -162,6 +183,10 @@ class StepResult:
     start: np.ndarray
     feasible: np.ndarray
     spilled_j: np.ndarray
+    #: Demand not delivered (the vehicle derated) [W] and APU output curtailed [W] by
+    #: :meth:`Plant.settle`; ``None`` from :meth:`Plant.step` / :meth:`Plant.predict`.
+    shortfall_w: np.ndarray | None = field(default=None)
+    curtail_w: np.ndarray | None = field(default=None)
 
 
 class PlantArrays(NamedTuple):
@@ -193,6 +218,7 @@ class PlantArrays(NamedTuple):
     soc_target: float
     q_lhv: float
     e_per_soc: float
+    restart_soc: NDArray[np.float64]
 
 
 def battery_arrays(bat) -> tuple:
@@ -353,6 +379,20 @@ class Plant:
             note = f"{note}; {derate}" if note else derate
         return note
 
+    def derate(self, extra_w: ArrayLike | None = None, check: bool = True) -> dict[str, Any]:
+        """The derate of a run, static plus the run's own ``extra_w`` [W per step], checked
+        against the trace tolerance (:func:`drivelines.sim.derate.derate_report`)."""
+        from drivelines.sim.derate import derate_report
+
+        return derate_report(self, extra_w, check)
+
+    def check_followable(self, shortfall_w: ArrayLike) -> None:
+        """Raise :class:`InfeasibleError` when a derate ``shortfall_w`` [W per step] leaves the
+        EPA trace tolerance (:func:`drivelines.sim.derate.check_followable`)."""
+        from drivelines.sim.derate import check_followable
+
+        check_followable(self, shortfall_w)
+
     @cached_property
     def soc_reach_max(self) -> float:
         """An upper bound of the SOC any controller reaches on this cycle (the DP grid's top).
@@ -393,6 +433,26 @@ class Plant:
             run = run + g if g > 0 else 0.0
             best = max(best, run)
         return float(best)
+
+    @cached_property
+    def restart_soc(self) -> NDArray[np.float64]:
+        """Lowest SOC at which the engine may be off after step ``k`` (one value per step).
+
+        The safety layer keeps the energy of one start step in the window: the cranking
+        energy plus, over the next step, the step's demand held (the causal forecast; at
+        least the next step's auxiliary load), lossless at the window's lowest open-circuit
+        voltage. Below it an engine that stays off or
+        stops could leave no feasible step (a start only cranks); without an APU: ``soc_min``.
+        """
+        if self._apu is None:
+            return np.full(self.n_steps, self.soc_min)
+        bat = self.vehicle.battery
+        e_low = bat.capacity_ah * 3600.0 * float(bat.ocv(self.soc_min))
+        # the next step: its length and auxiliary load are known, the traction is forecast
+        dt_next = np.append(self.dt_s[1:], self.dt_s[-1:])
+        aux_next = np.append(self.aux_w[1:], self.aux_w[-1:])
+        need = self.start_energy_j + np.maximum(self.demand_w, aux_next) * dt_next
+        return self.soc_min + need / e_low
 
     # -- the APU ---------------------------------------------------------------------------
     @property
@@ -449,6 +509,48 @@ class Plant:
         soc_next, p_batt, feasible, spilled = self.advance(k, soc, p_apu)
         return StepResult(soc_next, fuel, p_apu, p_batt, start, feasible, spilled)
 
+    def settle(self, k: int, soc, index, next_index) -> StepResult:
+        """:meth:`step` clipped into the battery's window (the plant's safety layer).
+
+        The battery delivers at most what keeps the SOC at or above ``soc_min`` over the step
+        within its power limits (:func:`drivelines.components.battery_step.settle`): demand
+        beyond it is not delivered (``shortfall_w``, the vehicle derated), charge beyond its
+        limits is taken off the APU (``curtail_w``) or goes to the friction brakes. The
+        result is always ``feasible``.
+        """
+        from drivelines.components import battery_step
+
+        fuel, p_apu, start = self.apu.stage(index, next_index, self.dt_s[k])
+        bat = self.vehicle.battery
+        soc = np.asarray(soc, float)
+        out = battery_step.settle(
+            soc,
+            bat.ocv(soc),
+            bat.r_discharge(soc),
+            bat.r_charge(soc),
+            p_apu,
+            self.demand_w[k],
+            self.dt_s[k],
+            bat.kernel_limits(),
+            float(bat.coulombic_efficiency),
+            float(bat.capacity_ah),
+            self.soc_min,
+            self.soc_max,
+            self.soc_ceiling,
+        )
+        soc_next, p_batt, p_out, shortfall, curtail, feasible, spilled = out
+        return StepResult(
+            soc_next,
+            np.broadcast_to(fuel, np.shape(soc_next)),
+            p_out,
+            p_batt,
+            np.broadcast_to(start, np.shape(soc_next)),
+            feasible,
+            spilled * self.battery_energy_per_soc_j,
+            shortfall,
+            curtail,
+        )
+
     def predict(self, k: int, soc, index, command) -> StepResult:
         """The strategies' one-step prediction of each candidate ``command`` from ``index``
         (:meth:`ApuTable.predict`: the actual step while running; from off, the running point
@@ -458,17 +560,20 @@ class Plant:
         start = (np.asarray(index) == 0) & (np.asarray(command) > 0)
         return StepResult(soc_next, fuel, p_apu, p_batt, start, feasible, spilled)
 
-    def advance(self, k, soc, p_apu):
+    def advance(self, k, soc, p_apu, shortfall_w=None):
         """Battery side of step ``k`` for an APU electrical output ``p_apu`` [W].
 
-        ``k`` may be an index array (one step per element, e.g. a whole run replayed).
+        ``k`` may be an index array (one step per element, e.g. a whole run replayed);
+        ``shortfall_w`` [W], the demand a run did not deliver (:meth:`settle`), is taken off
+        the demand.
 
         Returns
         -------
         soc_next, battery_power_w, feasible, spilled_j
         """
+        demand = self.demand_w[k] if shortfall_w is None else self.demand_w[k] - shortfall_w
         soc_next, p_batt, feasible, spilled = self.vehicle.battery.advance(
-            soc, p_apu, self.demand_w[k], self.dt_s[k], self.soc_min, self.soc_max, self.soc_ceiling
+            soc, p_apu, demand, self.dt_s[k], self.soc_min, self.soc_max, self.soc_ceiling
         )
         return soc_next, p_batt, feasible, spilled * self.battery_energy_per_soc_j
 
@@ -501,6 +606,7 @@ class Plant:
             float(self.soc_target),
             self.q_lhv_j_per_g,
             self.battery_energy_per_soc_j,
+            np.ascontiguousarray(self.restart_soc, float),
         )
 
     # -- reporting helpers -----------------------------------------------------------------

@@ -12,9 +12,10 @@ same energy model, same fuel, same SOC.
 
 Shared rules applied by the loop, not by the strategies:
 
-* candidates: engine-speed commands within ``window_rpm`` of the previous command at
-  ``resolution_rpm`` (default: the plant's options, :class:`~drivelines.sim.plant.PlantOptions`;
-  thesis §5.3.2: 1000 / 500 rpm), and off when the engine may stop from any speed; from off: off
+* candidates: engine-speed commands within the rate ``window_rpm`` [rpm/s] over the step of
+  the previous command at ``resolution_rpm`` (default: the plant's options,
+  :class:`~drivelines.sim.plant.PlantOptions`; thesis §5.3.2: 1000 rpm per 1 s step at
+  500 rpm), and off when the engine may stop from any speed; from off: off
   or a start towards idle ... idle + window (:meth:`ApuTable.command_candidates`);
 * mean dwell time (MDT, §5.4.4): after an engine start or stop the engine keeps that state for
   at least ``mdt_s`` seconds;
@@ -30,7 +31,7 @@ import json
 import math
 import os
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any, Protocol
 
@@ -38,7 +39,7 @@ import numpy as np
 
 from drivelines.errors import ParameterError
 from drivelines.results import jsonable
-from drivelines.sim.plant import Plant, speed_shifts
+from drivelines.sim.plant import Plant, StepResult, speed_shifts
 from ems.strategies.problem import EnergyProblem
 
 
@@ -104,6 +105,9 @@ class EmsResult:
     battery_power_w: np.ndarray
     engine_torque_nm: np.ndarray
     summary: Summary = field(default_factory=Summary)
+    #: Demand the plant did not deliver at each step (the run's own derate, beyond the
+    #: plant's static ``shortfall_w``), W.
+    shortfall_w: np.ndarray | None = None
 
     def __setattr__(self, name: str, value: Any) -> None:
         if name == "summary" and not isinstance(value, Summary):
@@ -140,6 +144,21 @@ class BatchResult:
     engine_starts: np.ndarray
     window_violations: np.ndarray
     runtime_s: float
+    #: Steps at which the plant's safety layer overrode the strategy (another command or the
+    #: APU curtailed), steps and energy [Wh] of the run's own derate, and its largest [W]
+    #: (beyond the plant's static :attr:`~drivelines.sim.plant.Plant.shortfall_w`).
+    overrides: np.ndarray | None = None
+    derated_steps: np.ndarray | None = None
+    derated_wh: np.ndarray | None = None
+    derate_max_w: np.ndarray | None = None
+
+    @property
+    def interventions(self) -> np.ndarray:
+        """Steps at which the plant had to correct the strategy (overrides + derated steps)."""
+        zero = np.zeros(np.shape(self.fuel_g), np.int64)
+        o = zero if self.overrides is None else np.asarray(self.overrides, np.int64)
+        d = zero if self.derated_steps is None else np.asarray(self.derated_steps, np.int64)
+        return o + d
 
     def summary(self) -> dict[str, Any]:
         """JSON-ready per-member values and the batch size and runtime."""
@@ -151,6 +170,9 @@ class BatchResult:
                 "soc_deviation_pct": self.soc_deviation_pct,
                 "engine_starts": self.engine_starts,
                 "window_violations": self.window_violations,
+                "overrides": self.overrides,
+                "derated_steps": self.derated_steps,
+                "derated_wh": self.derated_wh,
                 "runtime_s": self.runtime_s,
             }
         )
@@ -165,6 +187,7 @@ def candidate_shifts(problem: Plant, window_rpm: float, resolution_rpm: float) -
     return speed_shifts(problem.speed_grid_rpm, window_rpm, resolution_rpm)
 
 
+# long: the reference loop, one step per iteration with the plant's safety layer, in one piece
 def simulate(
     problem: Plant,
     strategy,
@@ -176,6 +199,7 @@ def simulate(
     keep_series: bool = True,
     progress: bool = False,
     backend: str = "auto",
+    check_trace: bool = True,
 ):
     """Run a strategy over the problem's cycle.
 
@@ -190,7 +214,8 @@ def simulate(
     mdt_s : float
         Mean (minimum) dwell time of engine on/off states [s].
     window_rpm, resolution_rpm : float, optional
-        Candidate engine-speed window and resolution [rpm] (default: the plant's options).
+        Engine-speed rate [rpm/s] and resolution [rpm] of the candidates (default: the plant's
+        options, :class:`~drivelines.sim.plant.PlantOptions`).
     keep_series : bool
         Return an :class:`EmsResult` (batch must be 1) instead of a :class:`BatchResult`.
     progress : bool
@@ -199,6 +224,10 @@ def simulate(
         ``"numpy"`` (this module's reference loop), ``"numba"`` (the compiled kernel of
         :mod:`ems.strategies._fast_loop`, for the built-in causal strategies) or ``"auto"`` (numba when
         available and the strategy supports it).
+    check_trace : bool
+        Single runs (``keep_series``): raise :class:`~drivelines.errors.InfeasibleError` when
+        the derate leaves the EPA trace tolerance (:meth:`Plant.check_followable`); ``False``
+        reports the derate without the check (diagnostics). Batch runs report it per member.
 
     Returns
     -------
@@ -208,23 +237,34 @@ def simulate(
     _check_run(problem, strategy, mdt_s)
     n = problem.n_steps
     opts = problem.options
-    shifts = candidate_shifts(
-        problem,
-        opts.speed_move_rpm if window_rpm is None else window_rpm,
-        opts.speed_resolution_rpm if resolution_rpm is None else resolution_rpm,
-    )
+    if window_rpm is not None or resolution_rpm is not None:
+        opts = replace(
+            opts,
+            speed_rate_rpm_s=opts.speed_rate_rpm_s if window_rpm is None else window_rpm,
+            speed_resolution_rpm=(
+                opts.speed_resolution_rpm if resolution_rpm is None else resolution_rpm
+            ),
+        )
+    dt = problem.dt_s
+    shifts = opts.shifts(max(1.0, float(np.max(dt))))
+    rate = _SpeedRate(opts, problem)
     stop_any = opts.stop_from_any_speed
     strategy.reset(problem, batch)
     if _use_compiled(strategy, backend):
-        return _simulate_fast(problem, strategy, batch, mdt_s, shifts, keep_series, t0)
+        return _simulate_fast(
+            problem, strategy, batch, mdt_s, shifts, keep_series, t0, check_trace, rate
+        )
     soc = np.full(batch, problem.soc_initial)
     index = np.zeros(batch, dtype=np.intp)
     since_switch = np.full(batch, np.inf)
     fuel_total = np.zeros(batch)
     starts = np.zeros(batch, dtype=np.int64)
     violations = np.zeros(batch, dtype=np.int64)
+    overrides, d_steps = np.zeros(batch, dtype=np.int64), np.zeros(batch, dtype=np.int64)
+    d_j, d_max = np.zeros(batch), np.zeros(batch)
     rows = np.arange(batch)
     if keep_series:
+        short_s = np.zeros(n)
         soc_s, idx_s = np.empty(n + 1), np.empty(n + 1, dtype=np.intp)
         fuel_s, papu_s, pbat_s = np.empty(n), np.empty(n), np.empty(n)
         soc_s[0], idx_s[0] = soc[0], 0
@@ -233,21 +273,38 @@ def simulate(
         from tqdm import tqdm
 
         steps = tqdm(steps, desc=f"{strategy.name} {problem.cycle.name}", unit="step")
-    dt = problem.dt_s
     apu = problem.apu
     command = np.zeros(batch, dtype=np.intp)
+    since_move = np.full(batch, np.inf)
     for k in steps:
-        cand = apu.command_candidates(command[:, None], shifts[None, :], stop_any)  # (B, C)
+        reach = rate.reach(k, since_move)
+        # a step shorter than the 1 s window moves from the engine's speed, not its command
+        base = np.where((reach < rate.window) & (index > 0), index, command)
+        cand = apu.command_candidates(base[:, None], shifts[None, :], stop_any, reach)
         command = _choose(problem, strategy, k, soc, index, cand, since_switch, mdt_s, rows)
         # the plant: start (rest -> idle in one step) and stop rules, actual energy
         nxt = apu.follow(index, command)
         out = problem.step(k, soc, index, nxt)
+        stranded = (nxt == 0) & (out.soc_next < problem.restart_soc[k])
+        if (
+            not out.feasible.all() or stranded.any()
+        ):  # the safety layer: the feasible choice nearest to it
+            out, nxt, overridden = _override(problem, k, soc, index, cand, command, nxt, out)
+            overrides += overridden
+            derate = np.broadcast_to(out.shortfall_w, soc.shape)
+            if derate.any():
+                d_steps += derate > 0
+                d_j += derate * dt[k]
+                d_max = np.maximum(d_max, derate)
+                if keep_series:
+                    short_s[k] = derate[0]
         violations += ~out.feasible
         soc_new = out.soc_next
         fuel_total += out.fuel_g
         starts += out.start
         switched = (nxt > 0) != (index > 0)
         since_switch = np.where(switched, 0.0, since_switch + dt[k])
+        since_move = np.where(nxt != index, 0.0, since_move + dt[k])
         if keep_series:
             fuel_s[k] = out.fuel_g[0]
             papu_s[k] = out.apu_power_w[0]
@@ -257,13 +314,112 @@ def simulate(
     runtime = time.perf_counter() - t0
     dev = (soc - problem.soc_initial) * 100.0
     if not keep_series:
-        return BatchResult(fuel_total, soc, dev, starts, violations, runtime)
+        return BatchResult(
+            fuel_total,
+            soc,
+            dev,
+            starts,
+            violations,
+            runtime,
+            overrides,
+            d_steps,
+            d_j / 3600.0,
+            d_max,
+        )
     if batch != 1:
         raise ParameterError("keep_series needs batch == 1")
     series = (soc_s, idx_s, fuel_s, papu_s, pbat_s)
     return _series_result(
-        problem, strategy, series, int(starts[0]), int(violations[0]), runtime, mdt_s
+        problem,
+        strategy,
+        series,
+        int(starts[0]),
+        int(violations[0]),
+        runtime,
+        mdt_s,
+        int(overrides[0]),
+        short_s,
+        check_trace,
     )
+
+
+def _override(problem, k, soc, index, cand, command, nxt, out):
+    """The plant's safety layer for the members whose chosen step ``out`` breaks the window
+    (or leaves the engine off below :attr:`Plant.restart_soc`, where no start could follow).
+
+    Every candidate's actual step is clipped into the battery's window
+    (:meth:`Plant.settle`) and the best by :func:`~drivelines.components.apu_rules.override_key`
+    is taken: one feasible as it is, nearest to the strategy's command; else one needing no
+    derate; else the least derate. Returns the step of the whole batch, the next indices and
+    the overridden members (another command, or the APU curtailed).
+    """
+    from drivelines.components.apu_rules import override_key
+
+    floor = problem.restart_soc[k]
+    bad = np.flatnonzero(~out.feasible | ((nxt == 0) & (out.soc_next < floor)))
+    apu = problem.apu
+    nxt_c = apu.follow(index[bad, None], cand[bad])
+    raw = problem.step(k, soc[bad, None], index[bad, None], nxt_c)
+    clip = problem.settle(k, soc[bad, None], index[bad, None], nxt_c)
+    # feasible: the window kept and, with the engine off, a start still possible next step
+    fine = raw.feasible & ((nxt_c > 0) | (raw.soc_next >= floor))
+    key = override_key(
+        fine, clip.shortfall_w, clip.curtail_w, np.abs(cand[bad] - command[bad, None]), nxt_c > 0
+    )
+    j = np.argmin(key, axis=1)
+    r = np.arange(bad.size)
+    use_raw = raw.feasible[r, j]
+    shape = np.shape(soc)
+
+    def pick(a_raw, a_clip, full):
+        full = np.array(np.broadcast_to(full, shape), dtype=np.result_type(full, a_clip))
+        full[bad] = np.where(use_raw, a_raw[r, j], a_clip[r, j])
+        return full
+
+    zeros = np.zeros(shape)
+    new = StepResult(
+        pick(raw.soc_next, clip.soc_next, out.soc_next),
+        pick(np.broadcast_to(raw.fuel_g, nxt_c.shape), clip.fuel_g, out.fuel_g),
+        pick(np.broadcast_to(raw.apu_power_w, nxt_c.shape), clip.apu_power_w, out.apu_power_w),
+        pick(
+            np.broadcast_to(raw.battery_power_w, nxt_c.shape),
+            clip.battery_power_w,
+            out.battery_power_w,
+        ),
+        pick(np.broadcast_to(raw.start, nxt_c.shape), clip.start, out.start),
+        pick(raw.feasible, clip.feasible, out.feasible),
+        pick(np.broadcast_to(raw.spilled_j, nxt_c.shape), clip.spilled_j, out.spilled_j),
+        pick(np.zeros(nxt_c.shape), clip.shortfall_w, zeros),
+        pick(np.zeros(nxt_c.shape), clip.curtail_w, zeros),
+    )
+    nxt_new = nxt.copy()
+    nxt_new[bad] = nxt_c[r, j]
+    overridden = (nxt_new != nxt) | (new.curtail_w > 0)
+    return new, nxt_new, overridden
+
+
+class _SpeedRate:
+    """The engine-speed rate over each step (:class:`PlantOptions`, rpm/s), in grid steps.
+
+    A step allows the whole resolution steps the rate covers over it; a step too short for
+    one allows a single one once ``resolution / rate`` seconds have passed since the engine
+    speed last changed, so that the rate holds at any time step (at 1 s steps: the thesis'
+    ±1000 rpm per step).
+    """
+
+    def __init__(self, opts, problem: Plant) -> None:
+        step = float(np.min(np.diff(opts.grid)))
+        self.unit = int(round(opts.speed_resolution_rpm / step))
+        self.steps = opts.reach(problem.dt_s) * self.unit  # grid steps per step
+        self.move_time_s = opts.move_time_s
+        self.dt = problem.dt_s
+        self.window = int(np.max(opts.shifts(1.0)))  # grid steps of the 1 s window
+
+    def reach(self, k: int, since_move: np.ndarray) -> np.ndarray:
+        if self.steps[k] > 0:
+            return np.full(since_move.shape, self.steps[k], dtype=np.intp)
+        due = since_move + self.dt[k] >= self.move_time_s * (1 - 1e-9)
+        return np.where(due, self.unit, 0).astype(np.intp)
 
 
 def _check_run(problem: Plant, strategy, mdt_s: float) -> None:
@@ -310,7 +466,9 @@ def _choose(problem, strategy, k, soc, index, cand, since_switch, mdt_s, rows) -
     return cand[rows, col]
 
 
-def _series_result(problem, strategy, series, starts, violations, runtime, mdt_s) -> EmsResult:
+def _series_result(
+    problem, strategy, series, starts, violations, runtime, mdt_s, overrides, shortfall_w, check
+) -> EmsResult:
     """The :class:`EmsResult` of a single run from its recorded series."""
     soc_s, idx_s, fuel_s, papu_s, pbat_s = series
     t = np.concatenate(([0.0], np.cumsum(problem.dt_s)))
@@ -324,23 +482,38 @@ def _series_result(problem, strategy, series, starts, violations, runtime, mdt_s
         papu_s,
         pbat_s,
         problem.apu.engine_torque_nm[idx_s],
+        shortfall_w=shortfall_w,
     )
-    res.summary = summarize(problem, res, starts, violations, runtime, mdt_s)
+    res.summary = summarize(problem, res, starts, violations, runtime, mdt_s, overrides, check)
     return res
 
 
-def _simulate_fast(problem, strategy, batch, mdt_s, shifts, keep_series, t0):
+def _simulate_fast(problem, strategy, batch, mdt_s, shifts, keep_series, t0, check, rate):
     """The same loop through the compiled kernel (see :mod:`ems.strategies._fast_loop`)."""
     from ems.strategies import _fast_loop
 
     kind, params, regen, best = strategy.fast_spec(batch)
     out = _fast_loop.run(
-        kind, params, regen, problem.arrays(shifts), float(mdt_s), int(best), bool(keep_series)
+        kind,
+        params,
+        regen,
+        problem.arrays(shifts),
+        float(mdt_s),
+        int(best),
+        bool(keep_series),
+        np.ascontiguousarray(rate.steps, np.int64),
+        float(rate.move_time_s),
+        int(rate.unit),
+        int(rate.window),
     )
-    fuel, soc, starts, viol, s_soc, s_idx, s_fuel, s_papu, s_pbat = out
+    fuel, soc, starts, viol, over, d_steps, d_j, d_max = out[:8]
+    s_soc, s_idx, s_fuel, s_papu, s_pbat, s_short = out[8:]
     runtime = time.perf_counter() - t0
     if not keep_series:
-        return BatchResult(fuel, soc, (soc - problem.soc_initial) * 100.0, starts, viol, runtime)
+        dev = (soc - problem.soc_initial) * 100.0
+        return BatchResult(
+            fuel, soc, dev, starts, viol, runtime, over, d_steps, d_j / 3600.0, d_max
+        )
     if batch != 1:
         raise ParameterError("keep_series needs batch == 1")
     t = np.concatenate(([0.0], np.cumsum(problem.dt_s)))
@@ -355,15 +528,31 @@ def _simulate_fast(problem, strategy, batch, mdt_s, shifts, keep_series, t0):
         s_papu,
         s_pbat,
         problem.apu.engine_torque_nm[idx],
+        shortfall_w=s_short,
     )
-    res.summary = summarize(problem, res, int(starts[0]), int(viol[0]), runtime, mdt_s)
+    res.summary = summarize(
+        problem, res, int(starts[0]), int(viol[0]), runtime, mdt_s, int(over[0]), check
+    )
     return res
 
 
 def summarize(
-    problem: Plant, res: EmsResult, starts: int, violations: int, runtime: float, mdt_s: float = 0.0
+    problem: Plant,
+    res: EmsResult,
+    starts: int,
+    violations: int,
+    runtime: float,
+    mdt_s: float = 0.0,
+    overrides: int = 0,
+    check_trace: bool = True,
 ) -> Summary:
-    """The JSON-ready summary of one run."""
+    """The JSON-ready summary of one run.
+
+    Raises :class:`~drivelines.errors.InfeasibleError` when the run's derate (the plant's
+    static one plus the run's own, ``res.shortfall_w``) leaves the EPA trace tolerance
+    (:meth:`Plant.check_followable`).
+    """
+    derate = problem.derate(res.shortfall_w, check=check_trace)
     fuel = float(res.fuel_g.sum())
     soc0, soc1 = float(res.soc[0]), float(res.soc[-1])
     e_soc = problem.battery_energy_per_soc_j
@@ -392,10 +581,17 @@ def summarize(
             "cranking_energy_wh": cranking_j / 3600.0,
             "start_fuel_g": starts * problem.start_fuel_g,
             "spilled_regen_wh": spilled_regen_j(problem, res) / 3600.0,
-            "derated_wh": problem.derated_wh,
-            "derated_steps": int(np.count_nonzero(problem.shortfall_w)),
+            "overrides": int(overrides),
+            # steps the plant corrected the strategy: overrides + the run's own derate
+            "interventions": int(overrides)
+            + (0 if res.shortfall_w is None else int(np.count_nonzero(res.shortfall_w))),
+            **derate,
             "mdt_s": mdt_s,
             "runtime_s": runtime,
+            # why mpg and the NEC fraction are null in the JSON of a run burning no fuel
+            "fuel_note": ""
+            if fuel_energy > 0
+            else "no fuel burnt: mpg and nec_fraction_of_fuel_energy do not apply",
         }
     )
 
@@ -406,7 +602,9 @@ def spilled_regen_j(problem: Plant, res: EmsResult) -> float:
     The plant's battery step (:meth:`Plant.advance`) replayed along the run (all steps at
     once): the charge that would have taken the SOC above ``soc_max``.
     """
-    _, _, _, spilled = problem.advance(np.arange(problem.n_steps), res.soc[:-1], res.apu_power_w)
+    _, _, _, spilled = problem.advance(
+        np.arange(problem.n_steps), res.soc[:-1], res.apu_power_w, res.shortfall_w
+    )
     return float(np.sum(spilled))
 
 
