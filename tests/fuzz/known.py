@@ -14,7 +14,6 @@ import re
 
 #: Owners whose branches are not merged yet (issue 11).
 PENDING = {
-    "window",
     "lead",
 }  # merged into main: messages (c38938a), limits (320a98f), files (b0016b1)
 
