@@ -182,10 +182,8 @@ def _print_ems(args, summary, vehicle, name, problem) -> None:
         )
         if "vs_dp" in summary:
             v = summary["vs_dp"]
-            print(
-                f"  DP at the same final SOC: {v['dp']['fuel_g']:.1f} g; this run / DP = "
-                f"{v['fuel_ratio']:.4f}"
-            )
+            ratio = v.get("fuel_ratio_note") or f"this run / DP = {v['fuel_ratio']:.4f}"
+            print(f"  DP at the same final SOC: {v['dp']['fuel_g']:.1f} g; {ratio}")
         if problem.trace_note:
             print(f"  note: {problem.trace_note}")
 

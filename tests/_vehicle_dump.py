@@ -97,7 +97,6 @@ def dump(v) -> dict:
         out["apu"] = {
             "ratio": apu.generator_ratio,
             "J": apu.inertia_kgm2,
-            "start": apu.start_time_s,
             "repr": repr(apu),
             "fuel": _list(apu.engine.fuel_rate_or_inf(WE, TE).clip(max=1e99)),
             "gen": _list(np.where(gok, gp, -1e99)),

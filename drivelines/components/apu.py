@@ -164,8 +164,6 @@ class Apu:
         Generator speed per engine speed [-] (from the compiled driveline's speed map).
     inertia_kgm2 : float
         Inertia of the APU reduced to the engine shaft [kg·m²] (from the compiled driveline).
-    start_time_s : float
-        Time from rest to idle [s] (informative: a start completes within one control step).
     friction_nms : float
         Viscous friction of the APU reduced to the engine shaft [N·m·s/rad] (from the
         compiled driveline's damping, ``b_ice``).
@@ -177,12 +175,11 @@ class Apu:
     generator: ElectricMachine
     generator_ratio: float
     inertia_kgm2: float
-    start_time_s: float = 1.0
     friction_nms: float = 0.0
     start_fuel_idle_s: float = 10.0
 
     def __post_init__(self):
-        for name in ("generator_ratio", "inertia_kgm2", "start_time_s"):
+        for name in ("generator_ratio", "inertia_kgm2"):
             value = getattr(self, name)
             if not (np.isfinite(value) and value > 0):
                 raise ParameterError(f"APU: {name} must be > 0, got {value!r}")

@@ -113,12 +113,19 @@ class PlantOptions:
         Resolution of the moves, rpm (a multiple of the grid step).
     stop_from_any_speed : bool
         Whether "off" is a choice at every running speed (else only below idle).
+    control_period_s : float
+        How often a causal strategy decides, s (> 0; default 1 s, the thesis' step). At
+        steps shorter than this the engine holds its state and speed between decisions (the
+        plant's safety layer still acts at every step), so that a run at 0.1 s steps makes
+        the same kind of decisions as one at 1 s; at steps of 1 s or longer every step is a
+        decision. The DP decides at every step.
     """
 
     speed_grid_rpm: tuple[float, ...] = tuple(float(x) for x in THESIS_SPEED_GRID_RPM)
     speed_rate_rpm_s: float = 1000.0
     speed_resolution_rpm: float = 500.0
     stop_from_any_speed: bool = True
+    control_period_s: float = 1.0
 
     def __post_init__(self) -> None:
         grid = np.asarray(self.speed_grid_rpm, float)
@@ -127,7 +134,11 @@ class PlantOptions:
                 "plant options: speed_grid_rpm must be a list of at least two finite speeds, rpm"
             )
         object.__setattr__(self, "speed_grid_rpm", tuple(float(x) for x in grid))
-        for name, unit in (("speed_rate_rpm_s", "rpm/s"), ("speed_resolution_rpm", "rpm")):
+        for name, unit in (
+            ("speed_rate_rpm_s", "rpm/s"),
+            ("speed_resolution_rpm", "rpm"),
+            ("control_period_s", "s"),
+        ):
             value = getattr(self, name)
             if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
                 raise ParameterError(
@@ -165,6 +176,21 @@ class PlantOptions:
         step is shorter than ``resolution / rate``)."""
         moves = self.speed_rate_rpm_s * np.asarray(dt_s, float) / self.speed_resolution_rpm
         return np.floor(moves + 1e-9).astype(np.int64)
+
+    def decisions(self, dt_s: ArrayLike) -> NDArray[np.bool_]:
+        """Which steps of lengths ``dt_s`` [s] are decisions: the first, then each step that
+        starts at least :attr:`control_period_s` after the last decision (every step when the
+        steps are at least that long)."""
+        dt = np.atleast_1d(np.asarray(dt_s, float))
+        start = np.concatenate(([0.0], np.cumsum(dt)[:-1]))
+        decide = np.zeros(dt.size, dtype=np.bool_)
+        due = 0.0
+        period = float(self.control_period_s)
+        for k, t in enumerate(start):
+            if t >= due - 1e-9 * period:
+                decide[k] = True
+                due = t + period
+        return decide
 
     @property
     def move_time_s(self) -> float:
@@ -219,6 +245,8 @@ class PlantArrays(NamedTuple):
     q_lhv: float
     e_per_soc: float
     restart_soc: NDArray[np.float64]
+    span_dt_s: NDArray[np.float64]
+    span_demand_w: NDArray[np.float64]
 
 
 def battery_arrays(bat) -> tuple:
@@ -435,6 +463,24 @@ class Plant:
         return float(best)
 
     @cached_property
+    def decision_span(self) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """Length [s] and mean demand [W] of the interval each step's decision is judged over.
+
+        A decision step (:meth:`PlantOptions.decisions`) is judged over the steps it holds
+        until the next decision (its length and its energy-mean demand: at 0.1 s steps, the
+        same 1 s a decision at 1 s steps covers); any other step over itself.
+        """
+        dt, demand = self.dt_s, self.demand_w
+        decide = self.options.decisions(dt)
+        first = np.flatnonzero(decide)
+        ends = np.append(first[1:], dt.size)
+        span_dt, span_demand = dt.copy(), demand.copy()
+        for a, b in zip(first.tolist(), ends.tolist(), strict=True):
+            span_dt[a] = dt[a:b].sum()
+            span_demand[a] = float(np.dot(demand[a:b], dt[a:b]) / span_dt[a])
+        return span_dt, span_demand
+
+    @cached_property
     def restart_soc(self) -> NDArray[np.float64]:
         """Lowest SOC at which the engine may be off after step ``k`` (one value per step).
 
@@ -554,9 +600,14 @@ class Plant:
     def predict(self, k: int, soc, index, command) -> StepResult:
         """The strategies' one-step prediction of each candidate ``command`` from ``index``
         (:meth:`ApuTable.predict`: the actual step while running; from off, the running point
-        the start leads to, charged with the start's fuel and cranking energy)."""
-        fuel, p_apu = self.apu.predict(index, command, self.dt_s[k])
-        soc_next, p_batt, feasible, spilled = self.advance(k, soc, p_apu)
+        the start leads to, charged with the start's fuel and cranking energy), over the
+        interval the decision at step ``k`` holds (:attr:`decision_span`)."""
+        span_dt, span_demand = self.decision_span
+        fuel, p_apu = self.apu.predict(index, command, span_dt[k])
+        soc_next, p_batt, feasible, spilled = self.vehicle.battery.advance(
+            soc, p_apu, span_demand[k], span_dt[k], self.soc_min, self.soc_max, self.soc_ceiling
+        )
+        spilled = spilled * self.battery_energy_per_soc_j
         start = (np.asarray(index) == 0) & (np.asarray(command) > 0)
         return StepResult(soc_next, fuel, p_apu, p_batt, start, feasible, spilled)
 
@@ -607,6 +658,8 @@ class Plant:
             self.q_lhv_j_per_g,
             self.battery_energy_per_soc_j,
             np.ascontiguousarray(self.restart_soc, float),
+            np.ascontiguousarray(self.decision_span[0], float),
+            np.ascontiguousarray(self.decision_span[1], float),
         )
 
     # -- reporting helpers -----------------------------------------------------------------

@@ -290,7 +290,6 @@ def build_vehicle(spec: VehicleSpec, values: Mapping[str, float], overridden: fr
         generator,
         ratio,
         inertia,
-        _p(p, checks, "engine_start_s"),
         friction,
         _p(p, checks, "engine_start_fuel_idle_s"),
     )

@@ -112,7 +112,6 @@ COMPONENT_MAPS: dict[tuple[str, str], dict[str, str]] = {
     ("engine", "apu_engine"): {
         "q_lhv_j_per_kg": POSITIVE,
         "fuel_density_kg_per_l": POSITIVE,
-        "engine_start_s": POSITIVE,
         "engine_start_fuel_idle_s": NONNEGATIVE,
     },
     ("battery", "spark_ev"): {"battery_capacity_ah": POSITIVE, "coulombic_eff": FRACTION},

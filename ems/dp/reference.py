@@ -95,9 +95,14 @@ def compare_with_dp(
     """
     dp = dp_at_final_soc(problem, float(summary["soc_final"]), soc_points, progress)
     fuel = float(summary["fuel_g"])
-    return {
+    out = {
         "dp": dp,
         "fuel_ratio": fuel / dp["fuel_g"] if dp["fuel_g"] > 0 else None,
         "basis": "the DP solved to the run's final SOC (final SOC in [s, s + tol]) on the "
         "same plant with the same options; no SOC correction",
     }
+    if out["fuel_ratio"] is None:
+        out["fuel_ratio_note"] = (
+            f"no ratio: the DP burns no fuel to reach this final SOC (the run burns {fuel:.3g} g)"
+        )
+    return out

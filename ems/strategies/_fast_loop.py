@@ -199,12 +199,13 @@ if AVAILABLE:
     # helpers taking the whole structure made this loop ~25 % slower.
     # long: one numba loop over the cycle; with the fields unpacked one per line it exceeds 100
     @njit(cache=True, parallel=True)
-    def run(kind, params, regen, pl, mdt, best, keep, reach, move_time, unit, window):
+    def run(kind, params, regen, pl, mdt, best, keep, reach, move_time, unit, window, decide):
         """Advance every batch member over the cycle on the plant ``pl`` (:class:`PlantArrays`).
 
         ``reach[k]`` is the grid steps the speed rate allows over step ``k`` (0: ``unit``
         steps once ``move_time`` seconds have passed since the last speed change; see
-        ``loop._SpeedRate``).
+        ``loop._SpeedRate``); between decisions (``decide[k]`` False,
+        ``PlantOptions.decisions``) the engine keeps its state and speed where feasible.
 
         Returns fuel (B,), soc_final (B,), starts (B,), violations (B,), overrides (B,),
         derated steps (B,), derated energy [J] (B,), largest derate [W] (B,) and, for member 0
@@ -236,6 +237,8 @@ if AVAILABLE:
             q_lhv,
             e_per_soc,
             restart_soc,
+            span_dt,
+            span_demand,
         ) = pl
         n, nb, m, nc = demand.size, params.shape[0], fuel_rate.size, shifts.size + 1
         fuel_out, soc_out = np.zeros(nb), np.zeros(nb)
@@ -278,13 +281,13 @@ if AVAILABLE:
                 for j in range(nc):
                     c = cand[j]
                     cf, pa = apu_rules.predict(
-                        index, c, dt[k], fuel_rate, power, kinetic, start_fuel, idle
+                        index, c, span_dt[k], fuel_rate, power, kinetic, start_fuel, idle
                     )
                     sn, pb, fe = _advance(
                         soc,
                         pa,
-                        demand[k],
-                        dt[k],
+                        span_demand[k],
+                        span_dt[k],
                         b_soc,
                         b_ocv,
                         b_rdis,
@@ -324,7 +327,7 @@ if AVAILABLE:
                             c_fuel[j],
                             c_pbat[j],
                             c_soc[j],
-                            dt[k],
+                            span_dt[k],
                             soc_target,
                             e_per_soc,
                             q_lhv,
@@ -337,6 +340,11 @@ if AVAILABLE:
                     for j in range(1, nc):
                         if c_soc[j] > c_soc[col]:
                             col = j
+                if not decide[k]:  # between decisions: hold the engine where feasible
+                    for j in range(nc):
+                        if cand[j] == index and c_ok[j]:
+                            col = j
+                            break
                 command = cand[col]
                 # the plant: ApuTable.follow, then the actual step
                 nxt = apu_rules.follow(index, command, idle)

@@ -62,7 +62,7 @@ class ECMS:
         pr = self.problem
         cost = ecms_cost(
             out.fuel_g,
-            pr.dt_s[k],
+            pr.decision_span[0][k],
             out.battery_power_w,
             soc[:, None],
             pr.soc_target,

@@ -249,10 +249,11 @@ def simulate(
     shifts = opts.shifts(max(1.0, float(np.max(dt))))
     rate = _SpeedRate(opts, problem)
     stop_any = opts.stop_from_any_speed
+    decide = opts.decisions(dt)
     strategy.reset(problem, batch)
     if _use_compiled(strategy, backend):
         return _simulate_fast(
-            problem, strategy, batch, mdt_s, shifts, keep_series, t0, check_trace, rate
+            problem, strategy, batch, mdt_s, shifts, keep_series, t0, check_trace, rate, decide
         )
     soc = np.full(batch, problem.soc_initial)
     index = np.zeros(batch, dtype=np.intp)
@@ -281,7 +282,9 @@ def simulate(
         # a step shorter than the 1 s window moves from the engine's speed, not its command
         base = np.where((reach < rate.window) & (index > 0), index, command)
         cand = apu.command_candidates(base[:, None], shifts[None, :], stop_any, reach)
-        command = _choose(problem, strategy, k, soc, index, cand, since_switch, mdt_s, rows)
+        command = _choose(
+            problem, strategy, k, soc, index, cand, since_switch, mdt_s, rows, not decide[k]
+        )
         # the plant: start (rest -> idle in one step) and stop rules, actual energy
         nxt = apu.follow(index, command)
         out = problem.step(k, soc, index, nxt)
@@ -446,9 +449,13 @@ def _use_compiled(strategy, backend: str) -> bool:
     return False
 
 
-def _choose(problem, strategy, k, soc, index, cand, since_switch, mdt_s, rows) -> np.ndarray:
+def _choose(
+    problem, strategy, k, soc, index, cand, since_switch, mdt_s, rows, hold=False
+) -> np.ndarray:
     """The strategy's command per batch member among the candidates ``cand`` (B, C) at step
-    ``k``: feasible ones only, the dwell rule applied, the most charging one when none is."""
+    ``k``: feasible ones only, the dwell rule applied, the most charging one when none is.
+    Between decisions (``hold``, :meth:`PlantOptions.decisions`) the engine keeps its state
+    and speed where that is feasible."""
     # the strategies' view (Plant.predict): the actual step while running; a start judged by
     # the running point it leads to, charged with the start's fuel and cranking energy
     pred = problem.predict(k, soc[:, None], index[:, None], cand)
@@ -463,6 +470,9 @@ def _choose(problem, strategy, k, soc, index, cand, since_switch, mdt_s, rows) -
     none_ok = ~ok[rows, col]
     if none_ok.any():  # nothing feasible: take the command that charges most
         col = np.where(none_ok, np.argmax(pred.soc_next, axis=1), col)
+    if hold:
+        keep = (cand == index[:, None]) & ok
+        col = np.where(keep.any(axis=1), np.argmax(keep, axis=1), col)
     return cand[rows, col]
 
 
@@ -488,7 +498,7 @@ def _series_result(
     return res
 
 
-def _simulate_fast(problem, strategy, batch, mdt_s, shifts, keep_series, t0, check, rate):
+def _simulate_fast(problem, strategy, batch, mdt_s, shifts, keep_series, t0, check, rate, decide):
     """The same loop through the compiled kernel (see :mod:`ems.strategies._fast_loop`)."""
     from ems.strategies import _fast_loop
 
@@ -505,6 +515,7 @@ def _simulate_fast(problem, strategy, batch, mdt_s, shifts, keep_series, t0, che
         float(rate.move_time_s),
         int(rate.unit),
         int(rate.window),
+        np.ascontiguousarray(decide, np.bool_),
     )
     fuel, soc, starts, viol, over, d_steps, d_j, d_max = out[:8]
     s_soc, s_idx, s_fuel, s_papu, s_pbat, s_short = out[8:]

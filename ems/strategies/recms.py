@@ -225,7 +225,7 @@ class RECMS:
         pr = self.problem
         cost = recms_cost(
             out.fuel_g,
-            pr.dt_s[k],
+            pr.decision_span[0][k],
             out.soc_next,
             self.regen[k][:, None],
             pr.soc_target,

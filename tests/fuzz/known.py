@@ -13,9 +13,7 @@ import os
 import re
 
 #: Owners whose branches are not merged yet (issue 11).
-PENDING = {
-    "lead",
-}  # merged into main: messages (c38938a), limits (320a98f), files (b0016b1)
+PENDING: set[str] = set()  # every branch of issue 11 is merged into main
 
 #: ``(owner, regex on "broken clause || argv")`` of the causes the issue (or FUZZ_FINDINGS.md)
 #: already lists.

@@ -631,28 +631,24 @@ def test_results_converge_as_dt_shrinks(tmp_path, capsys):
     assert abs(starts[0] - starts[1]) <= max(3, 0.5 * max(starts)), starts
 
 
-def test_start_energy_independent_of_engine_start_s(tmp_path, capsys):
-    """The cranking energy of one start does not scale with 1 / engine_start_s (issue: 0.001 s
-    cost 228 Wh per start)."""
-    (tmp_path / "u1.csv").write_text(_udds_head(1.0))
+def test_start_energy_independent_of_the_step(tmp_path, capsys):
+    """The cranking energy of one start does not depend on the time step (issue: it was
+    kinetic energy x dt / engine_start_s, 228 Wh per start at engine_start_s = 0.001); the
+    start-duration key is gone, so the issue's override is refused naming it."""
     per_start = []
-    for value in ("0.001", "1", "10"):
-        s = _summary(
-            capsys,
-            tmp_path,
-            "run",
-            "bevx",
-            "u1.csv",
-            "--param",
-            f"engine_start_s={value}",
-            "--json",
-        )
+    for dt in (1.0, 0.5, 0.1):
+        name = f"u{int(dt * 10)}.csv"
+        (tmp_path / name).write_text(_udds_head(dt))
+        s = _summary(capsys, tmp_path, "run", "bevx", name, "--json")
         assert s["engine_starts"] > 0
         per_start.append(s["cranking_energy_wh"] / s["engine_starts"])
-    assert max(per_start) < 5.0 and max(per_start) <= 2 * min(per_start), per_start
+    assert max(per_start) < 5.0 and max(per_start) <= 1.0001 * min(per_start), per_start
+    argv = ("run", "bevx", "u10.csv", "--param", "engine_start_s=0.001", "--json")
+    outcome = assert_contract(capsys, ems_cli.main, argv, tmp_path)
+    assert outcome.code == 2 and "engine_start_s" in outcome.err, outcome.describe()
 
 
-@_open("lead")  # window declined (F5): "a start completes within one control step"
+# F5: the dead key engine_start_s was removed (lead); an override of it is refused
 def test_engine_start_s_has_an_effect(tmp_path, capsys):
     """F5: ``--param engine_start_s`` is accepted, so it must change the start cost (or be
     refused); on main it is read nowhere."""
