@@ -111,6 +111,7 @@ def _run_ems(args, vehicle, cycle, plan) -> int:
                 soc_points=args.soc_grid,
                 progress=args.progress,
                 dp_options=args.dp_options or "plant",
+                check_trace=not args.allow_infeasible,
             )
     except KeyboardInterrupt:
         if args.checkpoint is None:
@@ -437,7 +438,8 @@ def _add_run(sub) -> None:
     r.add_argument(
         "--allow-infeasible",
         action="store_true",
-        help="report a cycle the vehicle cannot follow instead of failing",
+        help="report a cycle the vehicle cannot follow (a BEV's shortfall, a strategy's derate "
+        "beyond the trace tolerance) instead of failing",
     )
     r.add_argument(
         "--strategy",

@@ -34,6 +34,12 @@ def refuse_ems_run(args: argparse.Namespace, name: str) -> None:
         refuse_options(
             args, ("vs_dp",), "compares a causal strategy with the DP; got --strategy dp"
         )
+        refuse_options(
+            args,
+            ("allow_infeasible",),
+            "applies to a causal strategy or a vehicle without an APU (the DP has no plan "
+            "when the demand cannot be met)",
+        )
     else:
         refuse_options(args, ("dp_options",), "applies to --strategy dp only")
         if not args.vs_dp:

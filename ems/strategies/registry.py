@@ -75,6 +75,7 @@ def run_strategy(
     soc_points: int | None = None,
     progress: bool = False,
     dp_options: str = "plant",
+    check_trace: bool = True,
 ) -> EmsResult:
     """Run one strategy on a problem (DP solves and replays its plan).
 
@@ -95,6 +96,10 @@ def run_strategy(
         The DP's engine-speed moves: ``"plant"`` (the problem's options, the same the causal
         strategies choose from) or ``"thesis"`` (thesis Table 5.5: ±500 rpm, stop only through
         idle; :meth:`PlantOptions.thesis_dp`), for comparison with the thesis' tables.
+    check_trace : bool
+        Causal strategies: raise :class:`~drivelines.errors.InfeasibleError` when the
+        derated vehicle leaves the EPA trace tolerance (default); ``False`` reports the
+        derate instead.
     """
     check_name(name)
     if dp_options not in ("plant", "thesis"):
@@ -118,7 +123,7 @@ def run_strategy(
             options = PlantOptions.thesis_dp(problem.speed_grid_rpm)
         return run_dp(problem, points, progress=progress, options=options)
     strategy = make_strategy(name, params)
-    res = simulate(problem, strategy, mdt_s=mdt_s, progress=progress)
+    res = simulate(problem, strategy, mdt_s=mdt_s, progress=progress, check_trace=check_trace)
     res.summary["parameters"] = default_parameters(name) | {
         k: float(v) for k, v in (params or {}).items()
     }

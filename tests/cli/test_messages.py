@@ -155,6 +155,12 @@ NOT_APPLY = [
         ["--checkpoint", "dp.npz"],
         "--checkpoint applies to --strategy dp only",
     ),
+    (
+        "ems",
+        ["run", "bevx", "udds", "--strategy", "dp"],
+        ["--allow-infeasible"],
+        "--allow-infeasible applies to a causal strategy",
+    ),
     # ems cs
     ("ems", ["cs", "bevx"], ["--no-dp"], "--no-dp applies to --procedure five-cycle only"),
     ("ems", ["cs", "bevx"], ["--soc-grid", "30"], "--soc-grid applies to a DP"),
@@ -209,7 +215,7 @@ NOT_APPLY = [
 
 # options that apply to every use of their command (each other option has a case above)
 ALWAYS = {
-    # ems run --allow-infeasible: its meaning with an APU is the SOC-window work (helper "window")
+    # ems run --allow-infeasible: a BEV shortfall or a causal strategy's derate reported, not an error
     ("ems", "run"): "--param --soc0 --cycle-dir --json --csv --plot --strategy --allow-infeasible",
     ("ems", "label"): "--param --soc-end --json",
     ("ems", "vehicles"): "--json",

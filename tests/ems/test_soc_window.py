@@ -8,6 +8,8 @@ feasible one, derates the vehicle when none is, and the run is infeasible
 
 from __future__ import annotations
 
+import json
+
 import numpy as np
 import pytest
 
@@ -193,6 +195,22 @@ def test_cli_grade_case_is_one_line_and_exit_2(tmp_path, capsys):
     assert err.count("\n") == 1 and "Traceback" not in err
     assert "cannot follow 'grade' within the EPA trace tolerance" in err
     assert not csv.exists()
+    # --allow-infeasible reports the derated run instead: SOC inside its window
+    code, out, err = run_cli(
+        capsys,
+        "run",
+        "bevx",
+        str(path),
+        "--strategy",
+        "recms",
+        "--json",
+        "--allow-infeasible",
+        main=main,
+    )
+    assert code == 0, err
+    s = json.loads(out)
+    assert s["derated_wh"] > 1000 and s["window_violations"] == 0
+    assert 0.05 - 1e-12 <= s["soc_min_reached"] and s["soc_final"] >= 0.05 - 1e-12
 
 
 def test_a_run_without_fuel_explains_its_null_mpg(bevx):
