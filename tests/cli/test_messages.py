@@ -215,7 +215,7 @@ NOT_APPLY = [
 
 # options that apply to every use of their command (each other option has a case above)
 ALWAYS = {
-    # ems run --allow-infeasible: a BEV shortfall or a causal strategy's derate reported, not an error
+    # ems run --allow-infeasible: a BEV shortfall or a strategy's derate reported, not an error
     ("ems", "run"): "--param --soc0 --cycle-dir --json --csv --plot --strategy --allow-infeasible",
     ("ems", "label"): "--param --soc-end --json",
     ("ems", "vehicles"): "--json",
