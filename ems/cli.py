@@ -32,6 +32,14 @@ from drivelines.results import jsonable
 from ems import cli_options
 from ems.plots import plot_run  # its former home (examples import it from here)
 
+_ENERGY_KEYS = (
+    "traction_energy_wh",
+    "regen_energy_wh",
+    "friction_brake_energy_wh",
+    "aux_energy_wh",
+    "motor_loss_wh",
+    "battery_loss_wh",
+)
 _VEHICLE_HELP = "bundled vehicle name (see 'ems vehicles') or a .toml vehicle file"
 _UNIT_NOTE = (
     "wh_per_mi: battery DC (terminal) energy per mile; wh_per_mi_ac: energy from the "
@@ -206,11 +214,12 @@ def _print_run(s: dict) -> None:
             f"{s['charger_eff']:.2f})"
         )
     print(f"  SOC          {s['soc_initial']:.4f} -> {s['soc_final']:.4f}")
+    wh = {k: round(float(s[k])) for k in _ENERGY_KEYS}  # integers: no "-0" for a tiny negative
     print(
-        f"  traction {s['traction_energy_wh']:.0f} Wh, regenerated {s['regen_energy_wh']:.0f} Wh,"
-        f" friction brakes {s['friction_brake_energy_wh']:.0f} Wh, aux {s['aux_energy_wh']:.0f}"
-        f" Wh, motor losses {s['motor_loss_wh']:.0f} Wh, battery losses "
-        f"{s['battery_loss_wh']:.0f} Wh"
+        f"  traction {wh['traction_energy_wh']} Wh, regenerated {wh['regen_energy_wh']} Wh,"
+        f" friction brakes {wh['friction_brake_energy_wh']} Wh, aux {wh['aux_energy_wh']}"
+        f" Wh, motor losses {wh['motor_loss_wh']} Wh, battery losses "
+        f"{wh['battery_loss_wh']} Wh"
     )
     print(f"  forward run: {s['trace']}")
     if not s["feasible"]:

@@ -53,3 +53,13 @@ def test_overflowing_parameter_is_a_parameter_error(capsys):
     assert "i_fd=1e+300" in err  # the message names the parameter that overflows
     with pytest.raises(ParameterError, match=r"\(i_fd=1e\+300\) overflow"):
         templates.get("bev").compile().numeric({"i_fd": 1e300})
+
+
+def test_standstill_energy_report_has_no_negative_zero(capsys, tmp_path):
+    """A standstill cycle's text report: no 'nan' and no '-0 Wh' (a tiny negative rounded)."""
+    path = tmp_path / "still.csv"
+    path.write_text("time_s,speed_mps\n0,0\n1,0\n2,0\n")
+    code, out, err = run_cli(capsys, "run", "spark_ev", str(path), main=ems_cli.main)
+    assert code == 0, err
+    assert "regenerated 0 Wh" in out
+    assert "-0 " not in out and "nan" not in out
