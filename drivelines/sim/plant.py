@@ -459,10 +459,7 @@ class Plant:
         interval the decision at step ``k`` holds (:attr:`decision_span`)."""
         span_dt, span_demand = self.decision_span
         fuel, p_apu = self.apu.predict(index, command, span_dt[k])
-        soc_next, p_batt, feasible, spilled = self.vehicle.battery.advance(
-            soc, p_apu, span_demand[k], span_dt[k], self.soc_min, self.soc_max, self.soc_ceiling
-        )
-        spilled = spilled * self.battery_energy_per_soc_j
+        soc_next, p_batt, feasible, spilled = self._battery(soc, p_apu, span_demand[k], span_dt[k])
         start = (np.asarray(index) == 0) & (np.asarray(command) > 0)
         return StepResult(soc_next, fuel, p_apu, p_batt, start, feasible, spilled)
 
@@ -478,8 +475,12 @@ class Plant:
         soc_next, battery_power_w, feasible, spilled_j
         """
         demand = self.demand_w[k] if shortfall_w is None else self.demand_w[k] - shortfall_w
+        return self._battery(soc, p_apu, demand, self.dt_s[k])
+
+    def _battery(self, soc, p_apu, demand_w, dt_s):
+        """The battery step inside the plant's SOC levels; spilled regeneration in J."""
         soc_next, p_batt, feasible, spilled = self.vehicle.battery.advance(
-            soc, p_apu, demand, self.dt_s[k], self.soc_min, self.soc_max, self.soc_ceiling
+            soc, p_apu, demand_w, dt_s, self.soc_min, self.soc_max, self.soc_ceiling
         )
         return soc_next, p_batt, feasible, spilled * self.battery_energy_per_soc_j
 
