@@ -20,7 +20,7 @@ from ems.strategies.rule_based import Thermostat
 from ems.strategies.settings import SETTINGS, ECMSSettings, RECMSSettings
 
 #: Strategy names accepted by :func:`run_strategy` and the CLI.
-STRATEGIES = ("dp", "ecms", "recms", "rule")
+STRATEGIES = ("dp", "ecms", "recms", "rule", "mpc")
 #: Thesis parameters (Table 5.1 R-ECMS, Table 5.3 ECMS medians): the settings' defaults of
 #: the tunable parameters (:mod:`ems.strategies.settings`).
 THESIS_PARAMETERS = {
@@ -28,6 +28,7 @@ THESIS_PARAMETERS = {
     "ecms": {k: v for k, v in ECMSSettings().as_dict().items() if k in ("s_chg", "s_dis")},
     "rule": {},
     "dp": {},
+    "mpc": {},
 }
 TUNED_FILE = "tuned_parameters.json"
 
@@ -63,6 +64,10 @@ def make_strategy(name: str, params: dict | None = None):
         SETTINGS[name].from_overrides(params)
         raise ParameterError("dp is not a causal strategy; use run_strategy(problem, 'dp')")
     values = SETTINGS[name].from_overrides(params, base=default_parameters(name)).as_dict()
+    if name == "mpc":
+        from ems.strategies.mpc import EnergyMPC
+
+        return EnergyMPC(**values)
     return {"recms": RECMS, "ecms": ECMS, "rule": Thermostat}[name](**values)
 
 
@@ -83,7 +88,7 @@ def run_strategy(
     ----------
     problem : EnergyProblem
     name : str
-        ``dp``, ``ecms``, ``recms`` or ``rule``.
+        ``dp``, ``ecms``, ``recms``, ``rule`` or ``mpc`` (:mod:`ems.strategies.mpc`).
     params : dict, optional
         Strategy parameter overrides.
     mdt_s : float
@@ -124,9 +129,13 @@ def run_strategy(
         return run_dp(problem, points, progress=progress, options=options)
     strategy = make_strategy(name, params)
     res = simulate(problem, strategy, mdt_s=mdt_s, progress=progress, check_trace=check_trace)
-    res.summary["parameters"] = default_parameters(name) | {
-        k: float(v) for k, v in (params or {}).items()
-    }
+    if hasattr(strategy, "report"):  # the MPC: its settings, solve times and fallbacks
+        res.summary["parameters"] = strategy.settings.as_dict()
+        res.summary.update(strategy.report())
+    else:
+        res.summary["parameters"] = default_parameters(name) | {
+            k: float(v) for k, v in (params or {}).items()
+        }
     return res
 
 

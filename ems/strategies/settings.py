@@ -24,6 +24,8 @@ __all__ = [
     "ECMSSettings",
     "ThermostatSettings",
     "DPSettings",
+    "MPCSettings",
+    "choice",
     "SETTINGS",
     "settings_help",
 ]
@@ -31,23 +33,40 @@ __all__ = [
 
 @dataclass(frozen=True)
 class Setting:
-    """One parameter: name, default (``None``: derived from the problem), domain, help."""
+    """One parameter: name, default (``None``: derived from the problem), domain, help.
+
+    A choice (``choices`` not empty) takes one of those names instead of a number; an
+    ``integer`` one a whole number in the domain."""
 
     name: str
-    default: float | None
+    default: float | str | None
     low: float
     high: float
     help: str
+    choices: tuple[str, ...] = ()
+    integer: bool = False
 
     def describe(self) -> str:
         """``name=default in [low, high]: help`` (one line)."""
+        if self.choices:
+            return f"{self.name}={self.default} in {{{', '.join(self.choices)}}}: {self.help}"
         default = "auto" if self.default is None else f"{self.default:g}"
         return f"{self.name}={default} in [{self.low:g}, {self.high:g}]: {self.help}"
 
 
-def setting(default: float | None, low: float, high: float, help: str) -> Any:
-    """A settings field with its default, domain ``[low, high]`` and one-line help."""
-    return field(default=default, metadata={"low": low, "high": high, "help": help})
+def setting(
+    default: float | None, low: float, high: float, help: str, integer: bool = False
+) -> Any:
+    """A settings field with its default, domain ``[low, high]`` and one-line help
+    (``integer``: whole numbers only)."""
+    meta = {"low": low, "high": high, "help": help, "integer": integer}
+    return field(default=default, metadata=meta)
+
+
+def choice(default: str, choices: tuple[str, ...], help: str) -> Any:
+    """A settings field that takes one of the names ``choices``."""
+    meta = {"low": 0.0, "high": 0.0, "help": help, "choices": tuple(choices)}
+    return field(default=default, metadata=meta)
 
 
 class StrategySettings:
@@ -65,6 +84,8 @@ class StrategySettings:
                 f.metadata["low"],
                 f.metadata["high"],
                 f.metadata["help"],
+                f.metadata.get("choices", ()),
+                f.metadata.get("integer", False),
             )
             for f in fields(cast(Any, cls))
         )
@@ -81,28 +102,41 @@ class StrategySettings:
             Unknown parameter (with a close-match hint), not a number, or outside the domain.
         """
         known = {s.name: s for s in cls.settings()}
-        values: dict[str, float | None] = dict(base or {})
+        values: dict[str, Any] = dict(base or {})
         for key, value in (overrides or {}).items():
             if key not in known:
                 raise ParameterError(
                     f"strategy '{cls.strategy}': unknown parameter '{key}' ({suggest(key, known)})"
                 )
+            s = known[key]
+            if s.choices:
+                if value not in s.choices:
+                    raise ParameterError(
+                        f"strategy '{cls.strategy}': parameter '{key}' = {value!r} is not one "
+                        f"of {', '.join(s.choices)} ({suggest(str(value), s.choices)})"
+                    )
+                values[key] = value
+                continue
             try:
                 x = float(value)
             except (TypeError, ValueError):
                 raise ParameterError(
                     f"strategy '{cls.strategy}': parameter '{key}' must be a number, got {value!r}"
                 ) from None
-            s = known[key]
             if not (math.isfinite(x) and s.low <= x <= s.high):
                 raise ParameterError(
                     f"strategy '{cls.strategy}': parameter '{key}' = {x:g} is "
                     f"outside its domain [{s.low:g}, {s.high:g}] ({s.help})"
                 )
-            values[key] = x
+            if s.integer and x != int(x):
+                raise ParameterError(
+                    f"strategy '{cls.strategy}': parameter '{key}' must be a whole number, "
+                    f"got {x:g} ({s.help})"
+                )
+            values[key] = int(x) if s.integer else x
         return cls(**values)
 
-    def as_dict(self) -> dict[str, float | None]:
+    def as_dict(self) -> dict[str, Any]:
         """The values by name."""
         return {f.name: getattr(self, f.name) for f in fields(cast(Any, self))}
 
@@ -166,12 +200,44 @@ class DPSettings(StrategySettings):
     strategy: ClassVar[str] = "dp"
 
 
+@dataclass(frozen=True)
+class MPCSettings(StrategySettings):
+    """Energy MPC (:mod:`ems.strategies.mpc`, docs/mpc_energy.md): horizon, preview, terminal
+    cost and the local SOC grid of the DP inside the horizon."""
+
+    strategy: ClassVar[str] = "mpc"
+    horizon_s: float = setting(
+        30.0, 1.0, 600.0, "preview and planning horizon [s] (--horizon)"
+    )
+    preview: str = choice(
+        "perfect", ("perfect", "noisy"), "the demand preview: the plant's own, or noisy (--preview)"
+    )
+    noise: float = setting(
+        0.1, 0.0, 2.0, "noisy preview: std of the relative traction-power error 10 s ahead [-]"
+    )
+    noise_seed: int = setting(0, 0, 2**31 - 1, "noisy preview: seed of the errors", True)
+    lambda_scale: float = setting(
+        1.0,
+        0.1,
+        10.0,
+        "terminal fuel value of SOC / that at the APU's best efficiency [-]",
+    )
+    soc_weight: float = setting(
+        20.0, 0.0, 1.0e5, "terminal quadratic term: g per (percentage point of SOC)^2 off target"
+    )
+    end_weight: float = setting(
+        20.0, 1.0, 1.0e4, "cycle end inside the horizon: final-SOC penalty / terminal value [-]"
+    )
+    soc_points: int = setting(61, 5, 1001, "SOC nodes per stage of the local grid", True)
+
+
 #: Settings class of each strategy name.
 SETTINGS: dict[str, type[StrategySettings]] = {
     "recms": RECMSSettings,
     "ecms": ECMSSettings,
     "rule": ThermostatSettings,
     "dp": DPSettings,
+    "mpc": MPCSettings,
 }
 
 
