@@ -26,6 +26,7 @@ counted in ``mpc_fallbacks``, never an exception or a NaN.
 from __future__ import annotations
 
 import time
+from dataclasses import replace
 from typing import Any
 
 import numpy as np
@@ -91,6 +92,12 @@ class EnergyMPC:
             end_g=st.end_weight * self.lam_g,
             engine_on_g=10.0 * float(problem.start_fuel_g) if standstill else 0.0,
         )
+        self.regen = None
+        if st.regen_credit > 0:
+            from ems.strategies.recms import MIN_BRAKING_DECEL_MPS2, _predictor
+
+            table = _predictor(problem.vehicle, float(problem.soc_target))
+            self.regen = lambda v: st.regen_credit * float(table(v, MIN_BRAKING_DECEL_MPS2))
         self.rule = Thermostat()
         self.rule.reset(problem, batch)
         self.plans: list[tuple[int, HorizonPlan] | None] = [None] * batch
@@ -103,6 +110,9 @@ class EnergyMPC:
         dt, demand = self.preview.window(k, n)
         end = k + n >= self.problem.n_steps
         terminal = self.end_terminal if end else self.cs_terminal
+        if not end and self.regen is not None:  # the kinetic energy that braking will return
+            credit = self.regen(self.preview.end_speed(k, n))
+            terminal = replace(terminal, target=terminal.target - credit)
         if self.solver_hook is not None:
             return self.solver_hook(k, soc, index, cand, ok, dt, demand, terminal)
         return self.dp.solve(k, soc, index, cand, ok, dt, demand, terminal)

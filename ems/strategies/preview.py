@@ -59,6 +59,10 @@ class PerfectPreview:
         end = min(k + n, self.dt_s.size)
         return self.dt_s[k:end], self.demand_w[k:end]
 
+    def end_speed(self, k: int, n: int) -> float:
+        """Vehicle speed [m/s] at the end of step ``k + n - 1`` (the horizon's end)."""
+        return float(self.plant.speed_mps[min(k + n, self.dt_s.size)])
+
 
 class NoisyPreview(PerfectPreview):
     """The plant's demand with a seeded error growing with the preview distance (see module).
@@ -84,16 +88,27 @@ class NoisyPreview(PerfectPreview):
         self.aux_w = np.asarray(plant.aux_w, float)
         self.ceiling_w = float(plant.deliverable_w)
 
+    def errors(self, k: int, n: int) -> NDArray[np.float64]:
+        """Relative errors of the predictions made at step ``k`` of steps ``k .. k + n`` (the
+        last: the horizon's end; ``errors[0] = 0``)."""
+        end = min(k + n, self.dt_s.size)
+        dt = self.dt_s[k:end]
+        rng = np.random.default_rng([self.seed, int(k)])
+        steps = rng.standard_normal(dt.size) * np.sqrt(dt / NOISE_REFERENCE_S)
+        return np.concatenate(([0.0], self.sigma * np.cumsum(steps)))
+
     def window(self, k: int, n: int) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
         dt, demand = super().window(k, n)
-        if dt.size < 2 or self.sigma == 0:
-            return dt, demand
-        rng = np.random.default_rng([self.seed, int(k)])
-        steps = rng.standard_normal(dt.size - 1) * np.sqrt(dt[:-1] / NOISE_REFERENCE_S)
-        error = np.concatenate(([0.0], self.sigma * np.cumsum(steps)))
+        error = self.errors(k, n)[: dt.size]
         aux = self.aux_w[k : k + dt.size]
         predicted = aux + (demand - aux) * (1.0 + error)
         return dt, np.minimum(predicted, self.ceiling_w)
+
+    def end_speed(self, k: int, n: int) -> float:
+        """The speed at the horizon's end with the kinetic energy off by the same relative
+        error as the traction power there."""
+        error = float(self.errors(k, n)[-1])
+        return super().end_speed(k, n) * math.sqrt(max(0.0, 1.0 + error))
 
 
 def make_preview(plant, name: str, sigma: float = 0.1, seed: int = 0) -> PerfectPreview:

@@ -225,6 +225,13 @@ class MPCSettings(StrategySettings):
     soc_weight: float = setting(
         20.0, 0.0, 1.0e5, "terminal quadratic term: g per (percentage point of SOC)^2 off target"
     )
+    regen_credit: float = setting(
+        1.0,
+        0.0,
+        1.0,
+        "share of the regeneration predicted from the speed at the horizon's end (R-ECMS's "
+        "table at 1 m/s^2) counted as SOC in the terminal cost [-]",
+    )
     end_weight: float = setting(
         20.0, 1.0, 1.0e4, "cycle end inside the horizon: final-SOC penalty / terminal value [-]"
     )
