@@ -104,7 +104,7 @@ def _run_ems(args, vehicle, cycle, plan) -> int:
 
     name = args.strategy or "recms"
     cli_options.refuse_ems_run(args, name)
-    overrides = parse_pairs(args.set, "--set")
+    overrides = cli_options.mpc_overrides(args, parse_pairs(args.set, "--set"))
     SETTINGS[name].from_overrides(overrides)  # bad --set: fail before the simulation
     problem = EnergyProblem(vehicle, cycle, soc_initial=args.soc0, soc_target=args.target_soc)
     from ems.dp.checkpoint import dp_checkpoint, request_key
@@ -189,6 +189,12 @@ def _print_ems(args, summary, vehicle, name, problem) -> None:
             f"(deviation {summary['soc_deviation_pct']:+.4f} points); {summary['engine_starts']}"
             f" engine starts; {summary['runtime_s'] * 1000:.0f} ms"
         )
+        if "solve_time_ms_median" in summary:  # the MPC
+            print(
+                f"  horizon {summary['horizon_s']:g} s, {summary['preview']} preview: solve "
+                f"{summary['solve_time_ms_median']:.1f} ms median, "
+                f"{summary['solve_time_ms_max']:.1f} max; {summary['mpc_fallbacks']} fallbacks"
+            )
         if "vs_dp" in summary:
             v = summary["vs_dp"]
             ratio = v.get("fuel_ratio_note") or f"this run / DP = {v['fuel_ratio']:.4f}"
@@ -452,10 +458,12 @@ def _add_run(sub) -> None:
     )
     r.add_argument(
         "--strategy",
-        choices=("dp", "ecms", "recms", "rule"),
+        choices=("dp", "ecms", "recms", "rule", "mpc"),
         default=None,
         help="energy management of a vehicle with an APU (bevx; default recms)",
     )
+    r.add_argument("--horizon", type=float, metavar="S", help="--strategy mpc: horizon, s (30)")
+    r.add_argument("--preview", choices=("perfect", "noisy"), help="--strategy mpc: demand preview")
     r.add_argument("--set", action="append", default=[], metavar="NAME=VALUE", help=_set_help())
     r.add_argument(
         "--mdt",

@@ -13,11 +13,22 @@ from __future__ import annotations
 import argparse
 
 from drivelines.cli_support import refuse_options
+from drivelines.errors import ParameterError
 
-__all__ = ["EMS_ONLY", "refuse_bev_run", "refuse_cs", "refuse_ems_run", "refuse_executor"]
+__all__ = [
+    "EMS_ONLY",
+    "MPC_ONLY",
+    "mpc_overrides",
+    "refuse_bev_run",
+    "refuse_cs",
+    "refuse_ems_run",
+    "refuse_executor",
+]
 
+#: ``ems run`` options of the energy MPC only (``--strategy mpc``) and the settings they set.
+MPC_ONLY = {"horizon": "horizon_s", "preview": "preview"}
 #: ``ems run`` options of the energy management only (a vehicle with an APU).
-EMS_ONLY = ("set", "mdt", "target_soc", "soc_grid", "dp_options", "vs_dp", "progress")
+EMS_ONLY = ("set", "mdt", "target_soc", "soc_grid", "dp_options", "vs_dp", "progress", *MPC_ONLY)
 _NO_DWELL = "applies to the causal strategies (the DP has no dwell)"
 
 
@@ -42,8 +53,24 @@ def refuse_ems_run(args: argparse.Namespace, name: str) -> None:
         )
     else:
         refuse_options(args, ("dp_options",), "applies to --strategy dp only")
+        if name != "mpc":
+            refuse_options(args, tuple(MPC_ONLY), "applies to --strategy mpc only")
         if not args.vs_dp:
             refuse_options(args, ("soc_grid",), "applies to --strategy dp or --vs-dp only")
+
+
+def mpc_overrides(args: argparse.Namespace, overrides: dict) -> dict:
+    """The ``--set`` overrides with ``--horizon`` and ``--preview`` (``--strategy mpc``) added
+    as the settings ``horizon_s`` and ``preview``; one given both ways is an error."""
+    out = dict(overrides)
+    for dest, key in MPC_ONLY.items():
+        value = getattr(args, dest, None)
+        if value is None:
+            continue
+        if key in out:
+            raise ParameterError(f"--{dest} and --set {key}=...: give the {key} once")
+        out[key] = value
+    return out
 
 
 def refuse_cs(args: argparse.Namespace) -> None:

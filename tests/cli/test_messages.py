@@ -130,8 +130,18 @@ NOT_APPLY = [
             ["--dp-options", "thesis"],
             ["--vs-dp"],
             ["--progress"],
+            ["--horizon", "10"],
+            ["--preview", "noisy"],
         )
     ],
+    # ems run --strategy mpc only
+    ("ems", ["run", "bevx", "udds"], ["--horizon", "10"], "--horizon applies to --strategy mpc"),
+    (
+        "ems",
+        ["run", "bevx", "udds", "--strategy", "dp"],
+        ["--preview", "noisy"],
+        "--preview applies to --strategy mpc",
+    ),
     # ems run with energy management (bevx: recms by default)
     ("ems", ["run", "bevx", "udds"], ["--dt", "0.5"], "--dt applies to the forward run"),
     ("ems", ["run", "bevx", "udds", "--strategy", "dp"], ["--dt", "0.5"], "--dt applies"),
