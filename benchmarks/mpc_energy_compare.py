@@ -154,9 +154,12 @@ def discrete(settings: dict, every: int = 10) -> dict:
     mpc.solver_hook = both
     simulate(problem, mpc)
     arr = np.array([s[1:] for s in samples])
-    gap = arr[:, 1] - arr[:, 0]  # enumeration minus DP, g over the horizon
+    finite = np.isfinite(arr[:, 0]) & np.isfinite(arr[:, 1])
+    gap = (arr[:, 1] - arr[:, 0])[finite]  # enumeration minus DP, g over the horizon
     out = {
         "samples": len(samples),
+        "dp_rollout_infeasible": int(np.sum(~np.isfinite(arr[:, 0]))),
+        "enum_infeasible": int(np.sum(~np.isfinite(arr[:, 1]))),
         "dp_better": int(np.sum(gap > 1e-9)),
         "enum_better": int(np.sum(gap < -1e-9)),
         "gap_g_median": float(np.median(gap)),
@@ -185,7 +188,9 @@ def discrete(settings: dict, every: int = 10) -> dict:
     out["closed_loop"] = closed
     print(
         f"\nsampled UDDS decisions (every {every}th, 30 s horizon, the MPC's own states): "
-        f"{out['samples']}; exact horizon cost, enumeration - DP: median {out['gap_g_median']:+.3f} g, "
+        f"{out['samples']} (the DP's nearest-node roll-out infeasible in {out['dp_rollout_infeasible']}, "
+        f"no feasible pattern in {out['enum_infeasible']}; compared on the rest); "
+        f"exact horizon cost, enumeration - DP: median {out['gap_g_median']:+.3f} g, "
         f"min {out['gap_g_min']:+.3f}, max {out['gap_g_max']:+.3f}; DP cheaper in "
         f"{out['dp_better']}, enumeration cheaper in {out['enum_better']}; solve time median "
         f"DP {out['dp_ms_median']:.1f} ms, enumeration {out['enum_ms_median']:.1f} ms"
