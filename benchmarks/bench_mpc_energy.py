@@ -71,7 +71,10 @@ def run(
 
 
 def _print(out: dict) -> None:
-    print(f"energy MPC on {out['vehicle']} {out['cycle']}, {out['preview']} preview ({out['machine_note']})")
+    print(
+        f"energy MPC on {out['vehicle']} {out['cycle']}, {out['preview']} preview "
+        f"({out['machine_note']})"
+    )
     print("horizon s | solves | median ms | p90 ms | max ms | fuel g | dSOC % | fallbacks | run s")
     for r in out["horizons"].values():
         print(
@@ -83,8 +86,10 @@ def _print(out: dict) -> None:
     if h30:
         ratio = h30["median_ms"] / GOAL_MEDIAN_MS
         verdict = "met" if ratio <= 1 else "MISSED"
-        print(f"goal median <= {GOAL_MEDIAN_MS:g} ms at 30 s: {h30['median_ms']:.2f} ms, "
-              f"ratio {ratio:.2f} ({verdict})")
+        print(
+            f"goal median <= {GOAL_MEDIAN_MS:g} ms at 30 s: {h30['median_ms']:.2f} ms, "
+            f"ratio {ratio:.2f} ({verdict})"
+        )
 
 
 def main(argv=None) -> int:

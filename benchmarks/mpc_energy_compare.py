@@ -79,7 +79,10 @@ def goals(cycles, settings: dict) -> dict:
             rows[f"{preview}/{c}"] = _run(
                 c, "mpc", {**settings, "horizon_s": 30.0, "preview": preview}
             )
-    print("\n| preview | cycle | fuel g | ΔSOC % | starts | / DP at equal final SOC | solve ms median / max | fallbacks |")
+    print(
+        "\n| preview | cycle | fuel g | ΔSOC % | starts | / DP at equal final SOC | "
+        "solve ms median / max | fallbacks |"
+    )
     print("|---|---|---|---|---|---|---|---|")
     for key, r in rows.items():
         preview, c = key.split("/")
@@ -126,8 +129,8 @@ def horizons(cycles, settings: dict) -> dict:
 def discrete(settings: dict, every: int = 10) -> dict:
     """DP inside the horizon against pattern enumeration on sampled UDDS decisions."""
     from ems.strategies.horizon_enum import EnumerationSolver, evaluate
-    from ems.strategies.mpc import EnergyMPC
     from ems.strategies.loop import simulate
+    from ems.strategies.mpc import EnergyMPC
 
     problem = _problem("udds")
     mpc = EnergyMPC(**{**settings, "horizon_s": 30.0})
@@ -188,14 +191,18 @@ def discrete(settings: dict, every: int = 10) -> dict:
     out["closed_loop"] = closed
     print(
         f"\nsampled UDDS decisions (every {every}th, 30 s horizon, the MPC's own states): "
-        f"{out['samples']} (the DP's nearest-node roll-out infeasible in {out['dp_rollout_infeasible']}, "
+        f"{out['samples']} (the DP's nearest-node roll-out infeasible in "
+        f"{out['dp_rollout_infeasible']}, "
         f"no feasible pattern in {out['enum_infeasible']}; compared on the rest); "
         f"exact horizon cost, enumeration - DP: median {out['gap_g_median']:+.3f} g, "
         f"min {out['gap_g_min']:+.3f}, max {out['gap_g_max']:+.3f}; DP cheaper in "
         f"{out['dp_better']}, enumeration cheaper in {out['enum_better']}; solve time median "
         f"DP {out['dp_ms_median']:.1f} ms, enumeration {out['enum_ms_median']:.1f} ms"
     )
-    print("\n| solver inside the horizon | UDDS fuel g | ΔSOC % | / DP at equal final SOC | solve ms median / max |")
+    print(
+        "\n| solver inside the horizon | UDDS fuel g | ΔSOC % | / DP at equal final SOC | "
+        "solve ms median / max |"
+    )
     print("|---|---|---|---|---|")
     for name, r in closed.items():
         print(
@@ -226,8 +233,10 @@ def main(argv=None) -> int:
     if args.discrete or every:
         out["discrete"] = discrete(settings)
     out["elapsed_s"] = time.perf_counter() - t0
-    print(f"\n(command: python benchmarks/mpc_energy_compare.py {' '.join(sys.argv[1:])}; "
-          f"{out['elapsed_s']:.0f} s)")
+    print(
+        f"\n(command: python benchmarks/mpc_energy_compare.py {' '.join(sys.argv[1:])}; "
+        f"{out['elapsed_s']:.0f} s)"
+    )
     if args.json:
         with open(args.json, "w", encoding="utf-8") as fh:
             json.dump(out, fh, indent=2)

@@ -40,6 +40,8 @@ def refuse_bev_run(args: argparse.Namespace) -> None:
 def refuse_ems_run(args: argparse.Namespace, name: str) -> None:
     """``ems run`` with the energy management ``name`` (a vehicle with an APU)."""
     refuse_options(args, ("dt",), "applies to the forward run of a vehicle without an APU")
+    if name != "mpc":
+        refuse_options(args, tuple(MPC_ONLY), "applies to --strategy mpc only")
     if name == "dp":
         refuse_options(args, ("mdt",), _NO_DWELL)
         refuse_options(
@@ -53,8 +55,6 @@ def refuse_ems_run(args: argparse.Namespace, name: str) -> None:
         )
     else:
         refuse_options(args, ("dp_options",), "applies to --strategy dp only")
-        if name != "mpc":
-            refuse_options(args, tuple(MPC_ONLY), "applies to --strategy mpc only")
         if not args.vs_dp:
             refuse_options(args, ("soc_grid",), "applies to --strategy dp or --vs-dp only")
 

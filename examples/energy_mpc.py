@@ -48,15 +48,23 @@ def main(argv=None) -> int:
             runs[f"mpc {h:g}s {preview}"] = run_strategy(problem, "mpc", params)
     for name in ("recms", "ecms"):
         runs[name] = run_strategy(problem, name)
-    print(f"{'run':20s} {'fuel g':>8s} {'ΔSOC %':>8s} {'DP@SOC g':>8s} {'/ DP':>6s} "
-          f"{'starts':>6s} {'solve ms':>9s}")
+    print(
+        f"{'run':20s} {'fuel g':>8s} {'ΔSOC %':>8s} {'DP@SOC g':>8s} {'/ DP':>6s} "
+        f"{'starts':>6s} {'solve ms':>9s}"
+    )
     for name, res in runs.items():
         s = res.summary
         dp = dp_at_final_soc(problem, s["soc_final"], args.soc_grid)["fuel_g"]
         solve = f"{s['solve_time_ms_median']:9.2f}" if "solve_time_ms_median" in s else f"{'-':>9s}"
-        print(f"{name:20s} {s['fuel_g']:8.1f} {s['soc_deviation_pct']:+8.4f} {dp:8.1f} "
-              f"{s['fuel_g'] / dp:6.3f} {s['engine_starts']:6d} {solve}")
-    print("DP@SOC g: the DP solved to the run's own final SOC; solve ms: median per decision")
+        ratio = f"{s['fuel_g'] / dp:6.3f}" if dp > 0 else f"{'-':>6s}"  # DP without fuel
+        print(
+            f"{name:20s} {s['fuel_g']:8.1f} {s['soc_deviation_pct']:+8.4f} {dp:8.1f} "
+            f"{ratio} {s['engine_starts']:6d} {solve}"
+        )
+    print(
+        "DP@SOC g: the DP solved to the run's own final SOC ('-': it needs no fuel); "
+        "solve ms: median per decision"
+    )
     if args.plot:
         from ems.plots import plot_runs
 

@@ -270,7 +270,7 @@ class HorizonDP:
         if not feasible0.any():
             return HorizonPlan(np.full(cand.shape, np.inf), -1)
         lo, hi = self._funnel(s1[feasible0], dt, demand)
-        grids = [None] + [np.linspace(lo[j], hi[j], self.m) for j in range(1, n + 1)]
+        grids = [np.zeros(0)] + [np.linspace(lo[j], hi[j], self.m) for j in range(1, n + 1)]
         J = terminal.cost(grids[n], self.n_nodes)
         policy: list = [None] * (n + 1)
         socs: list = [None] * (n + 1)

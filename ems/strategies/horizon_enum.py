@@ -65,7 +65,12 @@ def evaluate(plant, k, soc, index, nodes, dt, demand, terminal: Terminal) -> NDA
     for j in range(1, n):
         fuel, power, _ = plant.apu.stage(nodes[:, j - 1], nodes[:, j], float(dt[j]))
         s, _, good, _ = bat.advance(
-            s, power, float(demand[j]), float(dt[j]), plant.soc_min, plant.soc_max,
+            s,
+            power,
+            float(demand[j]),
+            float(dt[j]),
+            plant.soc_min,
+            plant.soc_max,
             plant.soc_ceiling,
         )
         cost += fuel

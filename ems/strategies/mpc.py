@@ -27,7 +27,7 @@ from __future__ import annotations
 
 import time
 from dataclasses import replace
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 
@@ -64,8 +64,7 @@ class EnergyMPC:
     name = "mpc"
 
     def __init__(self, **settings: Any) -> None:
-        self.settings = MPCSettings.from_overrides(settings)
-        assert isinstance(self.settings, MPCSettings)
+        self.settings: MPCSettings = cast(MPCSettings, MPCSettings.from_overrides(settings))
         #: replaces the horizon solve (tests inject failures here)
         self.solver_hook = None
 
@@ -77,12 +76,10 @@ class EnergyMPC:
         self.steps = horizon_steps(np.asarray(problem.dt_s, float), st.horizon_s)
         self.decide = problem.options.decisions(problem.dt_s)
         eta = best_efficiency(problem)
-        self.lam_g = st.lambda_scale * problem.battery_energy_per_soc_j / (
-            problem.q_lhv_j_per_g * eta
+        self.lam_g = (
+            st.lambda_scale * problem.battery_energy_per_soc_j / (problem.q_lhv_j_per_g * eta)
         )
-        self.cs_terminal = Terminal(
-            float(problem.soc_target), self.lam_g, st.soc_weight * 1.0e4
-        )
+        self.cs_terminal = Terminal(float(problem.soc_target), self.lam_g, st.soc_weight * 1.0e4)
         standstill = bool(problem.speed_mps[-1] <= 0.01)
         self.end_terminal = Terminal(
             float(problem.soc_target),
@@ -177,4 +174,3 @@ class EnergyMPC:
             "mpc_lambda_g_per_pct_soc": self.lam_g / 100.0,
             "mpc_settings": st.as_dict(),
         }
-

@@ -206,9 +206,7 @@ class MPCSettings(StrategySettings):
     cost and the local SOC grid of the DP inside the horizon."""
 
     strategy: ClassVar[str] = "mpc"
-    horizon_s: float = setting(
-        30.0, 1.0, 600.0, "preview and planning horizon [s] (--horizon)"
-    )
+    horizon_s: float = setting(30.0, 1.0, 600.0, "preview and planning horizon [s] (--horizon)")
     preview: str = choice(
         "perfect", ("perfect", "noisy"), "the demand preview: the plant's own, or noisy (--preview)"
     )

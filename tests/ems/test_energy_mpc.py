@@ -15,11 +15,11 @@ from ems import cli
 from ems.dp.reference import compare_with_dp
 from ems.dp.strategy import run_dp
 from ems.strategies.horizon_dp import INFEASIBLE_G, HorizonDP, HorizonPlan, Terminal
+from ems.strategies.loop import simulate
 from ems.strategies.mpc import EnergyMPC, horizon_steps
 from ems.strategies.preview import NOISE_REFERENCE_S, NoisyPreview, PerfectPreview
 from ems.strategies.problem import EnergyProblem
 from ems.strategies.registry import make_strategy, run_strategy
-from ems.strategies.loop import simulate
 
 
 def _piece(name: str, start: int, seconds: int) -> Cycle:
@@ -194,7 +194,8 @@ def test_cli_json_keys(capsys, tmp_path):
     c = _piece("udds", 0, 40)
     path = tmp_path / "piece.csv"
     path.write_text(
-        "time_s,speed_mps\n" + "".join(f"{t:g},{v:.6f}\n" for t, v in zip(c.time_s, c.speed_mps))
+        "time_s,speed_mps\n"
+        + "".join(f"{t:g},{v:.6f}\n" for t, v in zip(c.time_s, c.speed_mps, strict=True))
     )
     code = cli.main(["run", "bevx", str(path), "--strategy", "mpc", "--horizon", "5", "--json"])
     assert code == 0

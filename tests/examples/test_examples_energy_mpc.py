@@ -17,7 +17,7 @@ def test_energy_mpc_example(tmp_path):
             sys.executable,
             str(ROOT / "examples" / "energy_mpc.py"),
             "--seconds",
-            "120",
+            "300",
             "--horizons",
             "10",
             "--soc-grid",
