@@ -66,6 +66,7 @@ MAX_JOBS = 2
 # Wall-clock measurements in the JSON outputs: never figures.
 TIMING_KEYS = frozenset(
     {"runtime_s", "solve_s", "dp_solve_s", "optimisation_s", "evaluations_per_s"}
+    | {"solve_time_ms_median", "solve_time_ms_p90", "solve_time_ms_max"}  # the energy MPC
 )
 
 # Thesis Tables 5.1 and 5.3, pinned with --set as in docs/ems.md.
@@ -145,6 +146,13 @@ def _commands() -> dict[str, list[str]]:
         c[f"mdt.{s}.tuned"] = f"{cs} --procedure mdt --strategy {s}"
     c["cs_label.recms.tuned"] = f"{cs} --procedure label"
     c["cs_label.recms.thesis"] = f"{cs} --procedure label {THESIS['recms']}"
+    # Energy MPC (issue 12, docs/mpc_energy.md): 30 s horizon, both previews, against the DP
+    # solved to each run's own final SOC.
+    for cyc in ("udds", "hwfet", "us06"):
+        for pv in ("perfect", "noisy"):
+            c[f"mpc.bevx.{cyc}.{pv}.vs_dp"] = (
+                f"ems run bevx {cyc} --strategy mpc --horizon 30 --preview {pv} --vs-dp"
+            )
     # Tuning (docs/tuning.md: seed 0, pop 200, 15 generations, with the DP ratios).
     for s in ("recms", "ecms"):
         c[f"tune.{s}"] = f"ems tune bevx --strategy {s} --dp --no-progress"

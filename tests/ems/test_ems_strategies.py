@@ -407,7 +407,7 @@ def test_settings_own_defaults_domain_and_help():
 
     assert RECMS().r_dis[0] == RECMSSettings().r_dis == THESIS_PARAMETERS["recms"]["r_dis"]
     assert ECMS().s_chg[0] == ECMSSettings().s_chg == THESIS_PARAMETERS["ecms"]["s_chg"]
-    assert set(SETTINGS) == {"dp", "ecms", "recms", "rule"}
+    assert set(SETTINGS) == {"dp", "ecms", "recms", "rule", "mpc"}
     text = settings_help()
     assert "r_chg=1.5577 in [0, 100]: regen-equivalence factor" in text
     assert "soc_on=auto in [0, 1]" in text and "dp: none" in text
