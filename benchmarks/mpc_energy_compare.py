@@ -14,6 +14,7 @@ Sections (each prints one markdown table; ``--json FILE`` also writes every figu
 * ``--discrete``: the discrete-decision solver inside the horizon, DP against the enumeration of
   switching patterns (:mod:`ems.strategies.horizon_enum`) on a sample of UDDS decisions (the
   same states, exact roll-out cost and time) and closed loop;
+* ``--ablation``: each terminal-cost setting changed alone (a sensitivity, not a tuning);
 * ``--settings K=V ...``: MPC settings for every MPC run (a calibration is run as one setting
   for every cycle, e.g. ``--settings soc_weight=40``).
 
@@ -126,6 +127,34 @@ def horizons(cycles, settings: dict) -> dict:
     return rows
 
 
+#: The terminal cost's terms one at a time (30 s, perfect preview): sensitivity, not tuning.
+ABLATION = (
+    ("defaults", {}),
+    ("soc_weight 0", {"soc_weight": 0.0}),
+    ("soc_weight 5", {"soc_weight": 5.0}),
+    ("soc_weight 80", {"soc_weight": 80.0}),
+    ("lambda_scale 0.9", {"lambda_scale": 0.9}),
+    ("lambda_scale 1.1", {"lambda_scale": 1.1}),
+    ("regen_credit 0", {"regen_credit": 0.0}),
+    ("end_weight 5", {"end_weight": 5.0}),
+    ("noise 0.3 (noisy)", {"preview": "noisy", "noise": 0.3}),
+)
+
+
+def ablation(cycles, settings: dict) -> dict:
+    """Each terminal-cost setting changed alone (30 s, perfect preview unless named)."""
+    rows = {
+        name: {c: _run(c, "mpc", {**settings, "horizon_s": 30.0, **change}) for c in cycles}
+        for name, change in ABLATION
+    }
+    print("\n| MPC 30 s, one setting changed | " + " | ".join(c.upper() for c in cycles) + " |")
+    print("|---|" + "---|" * len(cycles))
+    for name, per in rows.items():
+        cells = [f"{per[c]['ratio']:.3f} ({per[c]['soc_deviation_pct']:+.4f} %)" for c in cycles]
+        print(f"| {name} | " + " | ".join(cells) + " |")
+    return rows
+
+
 def discrete(settings: dict, every: int = 10) -> dict:
     """DP inside the horizon against pattern enumeration on sampled UDDS decisions."""
     from ems.strategies.horizon_enum import EnumerationSolver, evaluate
@@ -212,18 +241,26 @@ def discrete(settings: dict, every: int = 10) -> dict:
     return out
 
 
+def _value(text: str):
+    try:
+        return float(text)
+    except ValueError:
+        return text
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--goals", action="store_true")
     ap.add_argument("--horizons", action="store_true")
     ap.add_argument("--discrete", action="store_true")
+    ap.add_argument("--ablation", action="store_true", help="terminal-cost sensitivity")
     ap.add_argument("--cycles", default=",".join(CYCLES))
     ap.add_argument("--settings", nargs="*", default=[], metavar="K=V")
     ap.add_argument("--json", default=None, metavar="FILE")
     args = ap.parse_args(argv)
     cycles = [c for c in args.cycles.split(",") if c]
-    settings = {k: float(v) for k, v in (s.split("=", 1) for s in args.settings)}
-    every = not (args.goals or args.horizons or args.discrete)
+    settings = {k: _value(v) for k, v in (s.split("=", 1) for s in args.settings)}
+    every = not (args.goals or args.horizons or args.discrete or args.ablation)
     out: dict = {"settings": settings, "cycles": cycles}
     t0 = time.perf_counter()
     if args.goals or every:
@@ -232,6 +269,8 @@ def main(argv=None) -> int:
         out["horizons"] = horizons(cycles, settings)
     if args.discrete or every:
         out["discrete"] = discrete(settings)
+    if args.ablation:
+        out["ablation"] = ablation(cycles, settings)
     out["elapsed_s"] = time.perf_counter() - t0
     print(
         f"\n(command: python benchmarks/mpc_energy_compare.py {' '.join(sys.argv[1:])}; "
