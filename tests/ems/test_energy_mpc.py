@@ -197,9 +197,11 @@ def test_cli_json_keys(capsys, tmp_path):
         "time_s,speed_mps\n"
         + "".join(f"{t:g},{v:.6f}\n" for t, v in zip(c.time_s, c.speed_mps, strict=True))
     )
-    code = cli.main(["run", "bevx", str(path), "--strategy", "mpc", "--horizon", "5", "--json"])
+    argv = ["run", "bevx", str(path), "--strategy", "mpc", "--horizon", "5", "--json"]
+    code = cli.main([*argv, "--vs-dp", "--soc-grid", "300"])
     assert code == 0
     s = json.loads(capsys.readouterr().out)
+    assert s["vs_dp"]["dp"]["fuel_g"] <= s["fuel_g"] + 1e-9  # the DP at the run's final SOC
     for key in ("fuel_g", "soc_deviation_pct", "engine_starts", "window_violations"):
         assert key in s
     assert s["horizon_s"] == 5 and s["preview"] == "perfect" and s["mpc_fallbacks"] == 0
