@@ -221,7 +221,11 @@ class MPCSettings(StrategySettings):
         "terminal fuel value of SOC / that at the APU's best efficiency [-]",
     )
     soc_weight: float = setting(
-        20.0, 0.0, 1.0e5, "terminal quadratic term: g per (percentage point of SOC)^2 off target"
+        5.0,
+        0.0,
+        1.0e5,
+        "terminal quadratic term: g per (percentage point of SOC)^2 off target (a calibration "
+        "on UDDS + HWFET, docs/mpc_energy.md; uncalibrated 20)",
     )
     regen_credit: float = setting(
         1.0,
