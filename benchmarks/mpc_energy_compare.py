@@ -15,6 +15,7 @@ Sections (each prints one markdown table; ``--json FILE`` also writes every figu
   switching patterns (:mod:`ems.strategies.horizon_enum`) on a sample of UDDS decisions (the
   same states, exact roll-out cost and time) and closed loop;
 * ``--ablation``: each terminal-cost setting changed alone (a sensitivity, not a tuning);
+* ``--calibration``: the ``soc_weight`` sweep on UDDS and HWFET that chose its default;
 * ``--settings K=V ...``: MPC settings for every MPC run (a calibration is run as one setting
   for every cycle, e.g. ``--settings soc_weight=40``).
 
@@ -155,6 +156,32 @@ def ablation(cycles, settings: dict) -> dict:
     return rows
 
 
+#: The calibration of ``soc_weight`` (g per percentage point² of SOC): one value for every cycle,
+#: chosen by the mean fuel ratio on UDDS and HWFET with |ΔSOC| <= 0.01 % on both.
+CALIBRATION_WEIGHTS = (0.0, 2.0, 5.0, 10.0, 20.0, 80.0)
+
+
+def calibration(settings: dict) -> dict:
+    """Fuel / DP at equal final SOC on UDDS and HWFET per ``soc_weight`` (30 s, perfect)."""
+    cycles = ("udds", "hwfet")
+    rows = {}
+    for w in CALIBRATION_WEIGHTS:
+        params = {**settings, "horizon_s": 30.0, "soc_weight": w}
+        rows[f"{w:g}"] = {c: _run(c, "mpc", params) for c in cycles}
+    print("\n| soc_weight g/(%)² | UDDS | HWFET | mean ratio | charge sustaining (≤ 0.01 %) |")
+    print("|---|---|---|---|---|")
+    best, best_mean = None, float("inf")
+    for w, per in rows.items():
+        mean = float(np.mean([per[c]["ratio"] for c in cycles]))
+        cs = all(abs(per[c]["soc_deviation_pct"]) <= 0.01 for c in cycles)
+        cells = [f"{per[c]['ratio']:.3f} ({per[c]['soc_deviation_pct']:+.4f} %)" for c in cycles]
+        print(f"| {w} | " + " | ".join(cells) + f" | {mean:.4f} | {'yes' if cs else 'no'} |")
+        if cs and mean < best_mean:
+            best, best_mean = w, mean
+    print(f"chosen soc_weight = {best} (mean ratio {best_mean:.4f})")
+    return {"rows": rows, "chosen": best}
+
+
 def discrete(settings: dict, every: int = 10) -> dict:
     """DP inside the horizon against pattern enumeration on sampled UDDS decisions."""
     from ems.strategies.horizon_enum import EnumerationSolver, evaluate
@@ -254,13 +281,14 @@ def main(argv=None) -> int:
     ap.add_argument("--horizons", action="store_true")
     ap.add_argument("--discrete", action="store_true")
     ap.add_argument("--ablation", action="store_true", help="terminal-cost sensitivity")
+    ap.add_argument("--calibration", action="store_true", help="the soc_weight sweep")
     ap.add_argument("--cycles", default=",".join(CYCLES))
     ap.add_argument("--settings", nargs="*", default=[], metavar="K=V")
     ap.add_argument("--json", default=None, metavar="FILE")
     args = ap.parse_args(argv)
     cycles = [c for c in args.cycles.split(",") if c]
     settings = {k: _value(v) for k, v in (s.split("=", 1) for s in args.settings)}
-    every = not (args.goals or args.horizons or args.discrete or args.ablation)
+    every = not (args.goals or args.horizons or args.discrete or args.ablation or args.calibration)
     out: dict = {"settings": settings, "cycles": cycles}
     t0 = time.perf_counter()
     if args.goals or every:
@@ -271,6 +299,8 @@ def main(argv=None) -> int:
         out["discrete"] = discrete(settings)
     if args.ablation:
         out["ablation"] = ablation(cycles, settings)
+    if args.calibration:
+        out["calibration"] = calibration(settings)
     out["elapsed_s"] = time.perf_counter() - t0
     print(
         f"\n(command: python benchmarks/mpc_energy_compare.py {' '.join(sys.argv[1:])}; "
