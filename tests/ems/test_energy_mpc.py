@@ -144,6 +144,22 @@ def test_without_the_end_condition_the_run_misses_the_target(highway):
     assert abs(weak.summary["soc_deviation_pct"]) > 0.01
 
 
+def test_the_terminal_cost_keeps_the_soc_near_the_target(bevx):
+    """Away from the cycle's end the terminal cost is what keeps the run charge sustaining:
+    without its quadratic pull (or with half the fuel value of SOC) the SOC strays twice as far
+    on the first 300 s of UDDS at a 10 s horizon."""
+    problem = EnergyProblem(bevx, _piece("udds", 0, 300))
+
+    def stray(**params) -> float:
+        res = run_strategy(problem, "mpc", {"horizon_s": 10, **params})
+        return float(np.max(np.abs(res.soc[:260] - problem.soc_target)))
+
+    near = stray()
+    assert near < 0.008
+    assert stray(soc_weight=0.0) > 1.5 * near
+    assert stray(lambda_scale=0.5) > 1.5 * near
+
+
 # ---- fallback ----------------------------------------------------------------------------------
 def test_failed_plans_fall_back_and_are_counted(highway):
     mpc = EnergyMPC(horizon_s=8)
