@@ -132,12 +132,6 @@ class HorizonDP:
         apu = plant.apu
         opts = plant.options
         self.n_nodes = int(apu.speed_rpm.size)
-        shifts = opts.shifts(max(1.0, float(np.max(plant.dt_s))))
-        if opts.stop_from_any_speed:
-            shifts = np.concatenate(([-(self.n_nodes - 1)], shifts))
-        nodes = np.arange(self.n_nodes)
-        #: next engine node of control c from node e, (C, E)
-        self.next_node = apu.next_index(nodes[None, :], shifts.astype(np.intp)[:, None])
         self.m = int(soc_points)
         self.e_soc = float(plant.battery_energy_per_soc_j)
         self.p_max = float(np.max(apu.power_w))
@@ -153,15 +147,26 @@ class HorizonDP:
                 # load (or compile) the kernel now, not inside the first timed solve
                 self.soc_next(np.array([plant.soc_initial]), np.zeros(1), 0.0, 1.0)
 
+    def next_node(self, dt: float) -> NDArray[np.intp]:
+        """Next engine node of control ``c`` from node ``e`` over a step of ``dt`` s, (C, E):
+        the moves the options' rate allows over the step (:meth:`PlantOptions.shifts`), and a
+        stop when the engine may stop from any speed, through the start/stop rules."""
+        return self._transitions(dt)[3]
+
     def _transitions(self, dt: float) -> tuple:
-        """Fuel [g] and APU power [W] of every (control, node), the distinct powers and the
-        map onto them, for a step of ``dt`` s (cached)."""
+        """Fuel [g] and APU power [W] of every (control, node), the distinct powers, the map
+        onto them and the next nodes, for a step of ``dt`` s (cached)."""
         if dt not in self._by_dt:
+            opts, apu = self.plant.options, self.plant.apu
+            shifts = opts.shifts(dt)
+            if opts.stop_from_any_speed:
+                shifts = np.concatenate(([-(self.n_nodes - 1)], shifts))
             nodes = np.arange(self.n_nodes)[None, :]
-            fuel, power, _ = self.plant.apu.stage(nodes, self.next_node, dt)
-            fuel = np.broadcast_to(fuel, self.next_node.shape).astype(float)
+            nxt = apu.next_index(nodes, shifts.astype(np.intp)[:, None])
+            fuel, power, _ = apu.stage(nodes, nxt, dt)
+            fuel = np.broadcast_to(fuel, nxt.shape).astype(float)
             powers, which = np.unique(power, return_inverse=True)
-            self._by_dt[dt] = (fuel, powers, which.reshape(self.next_node.shape))
+            self._by_dt[dt] = (fuel, powers, which.reshape(nxt.shape), nxt)
         return self._by_dt[dt]
 
     def soc_next(self, soc, powers, demand_w: float, dt_s: float) -> NDArray[np.float64]:
@@ -274,10 +279,12 @@ class HorizonDP:
         J = terminal.cost(grids[n], self.n_nodes)
         policy: list = [None] * (n + 1)
         socs: list = [None] * (n + 1)
+        moves: list = [None] * (n + 1)
         for j in range(n - 1, 0, -1):
-            fuel, powers, which = self._transitions(float(dt[j]))
+            fuel, powers, which, nxt = self._transitions(float(dt[j]))
             sn = self.soc_next(grids[j], powers, float(demand[j]), float(dt[j]))[:, which]
-            cost = fuel[None] + self._interp(J, lo[j + 1], hi[j + 1], sn, self.next_node[None])
+            cost = fuel[None] + self._interp(J, lo[j + 1], hi[j + 1], sn, nxt[None])
+            moves[j] = nxt
             best = np.argmin(cost, axis=1)  # (M, E)
             J = np.minimum(np.take_along_axis(cost, best[:, None, :], axis=1)[:, 0], INFEASIBLE_G)
             policy[j], socs[j] = best, sn
@@ -295,7 +302,7 @@ class HorizonDP:
             c = int(policy[j][i, e])
             row = socs[j][:, c, e]
             s_next = float(np.interp(s, g, row)) if np.all(np.isfinite(row)) else float(row[i])
-            e = int(self.next_node[c, e])
+            e = int(moves[j][c, e])
             s = s_next
             plan_nodes[j], plan_soc[j] = e, s
         return HorizonPlan(total, col, plan_nodes, plan_soc)
