@@ -130,7 +130,6 @@ class HorizonDP:
         plant.require_apu("the energy MPC")
         self.plant = plant
         apu = plant.apu
-        opts = plant.options
         self.n_nodes = int(apu.speed_rpm.size)
         self.m = int(soc_points)
         self.e_soc = float(plant.battery_energy_per_soc_j)
