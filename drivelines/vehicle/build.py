@@ -133,22 +133,26 @@ def read_efficiency_csv(path: Path, file: str, key: str):
     return speed, torque, table
 
 
-def _traction_inputs(model, input_matrix) -> dict[str, str]:
-    """Mover input -> block for the movers whose input moves the wheel speed state."""
+def _traction_inputs(model, nm) -> dict[str, str]:
+    """Mover input -> block for the movers whose input moves the wheel speed state, directly
+    or through a flexible shaft (the wheel row of ``B, AB, A²B, ...``)."""
     out = {}
     wheel_state = f"w_{model.wheel}"
     j = model.states.index(wheel_state) if wheel_state in model.states else None
-    # ``input_matrix`` is numeric (positive ratios: a structural zero is the only zero), so a
+    # ``nm`` is numeric (positive ratios: a structural zero is the only zero), so a
     # model read from the compile cache needs no SymPy
+    reach = np.abs(np.asarray(nm.B, dtype=float))
+    for _ in range(len(model.states)):
+        reach = reach + np.abs(np.asarray(nm.A, dtype=float)) @ reach
     for k, name in enumerate(model.inputs):
         if not name.startswith("U_"):
             raise TopologyError(f"driveline '{model.name}': input '{name}' is not named U_<block>")
-        if j is None or input_matrix[j, k] != 0:
+        if j is None or reach[j, k] != 0:
             out[name] = name[2:]
     return out
 
 
-def _check_roles(spec: VehicleSpec, model, topology, input_matrix) -> dict[str, str]:
+def _check_roles(spec: VehicleSpec, model, topology, nm) -> dict[str, str]:
     """The declared roles against the topology; returns the traction input -> block map."""
     from drivelines.model.blocks import Mover
 
@@ -167,7 +171,7 @@ def _check_roles(spec: VehicleSpec, model, topology, input_matrix) -> dict[str, 
                 f"'{block}' needs a role (traction, apu_engine or "
                 f"apu_generator)"
             )
-    traction = _traction_inputs(model, input_matrix)
+    traction = _traction_inputs(model, nm)
     driving = set(traction.values())
     for block, mover in spec.movers.items():
         role = mover["role"]
@@ -222,7 +226,7 @@ def build_vehicle(spec: VehicleSpec, values: Mapping[str, float], overridden: fr
         driveline["m"] = derived_mass_kg(p)
     # from here on the mass exists once: the driveline's m at this parameter set (nm)
     nm = model.numeric(driveline)
-    blocks = _check_roles(spec, model, topology, nm.input_matrix)
+    blocks = _check_roles(spec, model, topology, nm)
 
     kinds = {c["kind"]: name for name, c in spec.components.items()}
     motors = {
