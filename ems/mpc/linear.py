@@ -1,0 +1,363 @@
+"""Linear MPC as one condensed dense QP, solved each step by a CasADi conic solver.
+
+Decision ``z = [dU; s]``: the input moves ``du_0 .. du_{N-1}`` (``u_k = u_prev + sum du``,
+thesis Eq. 3.9) and one slack per soft-bounded output, shared over the horizon. With the
+parameter vector ``p = [x0; u_prev; l; ref]`` every predicted quantity is affine in ``(z, p)``,
+so the QP (thesis Eq. 3.7-3.8 with the typo fixed: ``min 1/2 z'Hz + f'z``, ``A z <= b``)
+
+    min 1/2 z' H z + (G p)' z   s.t.  La p + la <= Ac z <= Ua p + ua,   lbz <= z <= ubz
+
+has constant ``H``, ``Ac`` built once; per step only the vectors ``G p`` and the row bounds
+change. Stage cost over ``k = 1..N``: output tracking ``|y_k - ref|_Q``, output rates
+``|(y_k - y_{k-1}) / dt|_S`` (jerk = rate of the acceleration), ``|du_k|_R``; terminal cost
+``|xa_N - xa_s|_P`` with ``P`` from the discrete Riccati equation of the same stage cost on the
+augmented state ``xa = [x; u]`` and ``xa_s`` the quasi-steady target of ``(l, ref)`` (the rigid
+drift direction projected out). Soft bounds ``lo - s <= y_k <= hi + s`` cost
+``rho_1 s + rho_2 s^2``, so the QP is feasible whenever the hard input and rate bounds are.
+See docs/mpc.md.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Mapping, Sequence
+
+import numpy as np
+
+from drivelines.errors import ParameterError, suggest
+from ems.mpc.checks import check_bounds, check_horizon, check_weight
+from ems.mpc.model import DiscreteModel
+
+__all__ = ["SOLVERS", "LinearMPC"]
+
+#: conic plugins accepted, with the options that make them quiet and error-free on failure
+SOLVERS: dict[str, dict] = {
+    "qpoases": {"printLevel": "none", "sparse": False, "error_on_fail": False},
+    "daqp": {"error_on_fail": False},
+    "hpipm": {"error_on_fail": False, "hpipm": {"iter_max": 100, "warm_start": 1}},
+    "osqp": {
+        "error_on_fail": False,
+        "warm_start_primal": True,
+        "osqp": {"verbose": False, "eps_abs": 1e-7, "eps_rel": 1e-7, "max_iter": 20000},
+    },
+}
+DEFAULT_SOLVER = "daqp"
+
+
+def _affine_predictions(m: DiscreteModel, N: int, n_ref: int):
+    """``X_k = Xz[k] z + Xp[k] p`` and ``U_k`` likewise, for k = 0..N (dU part of z only)."""
+    nx, nu = m.nx, m.nu
+    n_du, n_p = N * nu, nx + nu + 1 + n_ref
+    Xz = [np.zeros((nx, n_du))]
+    Xp = [np.hstack([np.eye(nx), np.zeros((nx, n_p - nx))])]
+    Uz, Up = [], []
+    up = np.zeros((nu, n_p))
+    up[:, nx : nx + nu] = np.eye(nu)
+    lp = np.zeros((nx, n_p))
+    lp[:, nx + nu] = m.Ed
+    for k in range(N):
+        uz = np.zeros((nu, n_du))
+        for j in range(k + 1):
+            uz[:, j * nu : (j + 1) * nu] = np.eye(nu)
+        Uz.append(uz)
+        Up.append(up)
+        Xz.append(m.Ad @ Xz[k] + m.Bd @ uz)
+        Xp.append(m.Ad @ Xp[k] + m.Bd @ up + lp)
+    return Xz, Xp, Uz, Up
+
+
+def _sqrt_psd(name: str, W: np.ndarray) -> np.ndarray:
+    """``L`` with ``L' L = W`` for a symmetric PSD weight (eigen-decomposition)."""
+    w, V = np.linalg.eigh(W)
+    return (V * np.sqrt(np.clip(w, 0.0, None))).T
+
+
+class LinearMPC:
+    """Linear MPC on a :class:`~ems.mpc.model.DiscreteModel` (condensed dense QP, CasADi conic).
+
+    Parameters
+    ----------
+    model : DiscreteModel
+    horizon : int
+        Prediction horizon N [steps], 1 <= N <= ``max_horizon``.
+    track : mapping
+        Output name -> weight (a scalar >= 0) on ``(y - ref)^2``; the refs are given per step,
+        in this order.
+    rate_weights : mapping, optional
+        Output name -> weight on ``((y_k - y_{k-1}) / dt)^2`` [per (unit/s)^2].
+    du_weight : float or (nu, nu) array
+        Weight on ``du^2`` [1/(N·m)^2]; a matrix must be symmetric PSD.
+    u_bounds : (lo, hi)
+        Hard input bounds [N·m], arrays of ``nu`` or scalars.
+    du_max : float or array
+        Hard rate bound per step [N·m/step] (``torque_rate_nm_s * dt``); ``inf`` for none.
+    soft : sequence of (output, lo, hi)
+        Soft output bounds (``-inf``/``inf`` allowed on one side).
+    soft_penalty : (linear, quadratic)
+        Slack cost ``rho_1 s + rho_2 s^2`` (>= 0, and not both 0).
+    terminal : bool
+        Riccati terminal cost (``solve_discrete_are``) if True.
+    solver : str
+        Conic plugin, one of :data:`SOLVERS`.
+    max_horizon : int
+        Largest horizon accepted (dense QP budget).
+    """
+
+    def __init__(
+        self,
+        model: DiscreteModel,
+        horizon: int,
+        track: Mapping[str, float],
+        *,
+        rate_weights: Mapping[str, float] | None = None,
+        du_weight=1e-6,
+        u_bounds=(-np.inf, np.inf),
+        du_max=np.inf,
+        soft: Sequence[tuple[str, float, float]] = (),
+        soft_penalty: tuple[float, float] = (1e3, 1e5),
+        terminal: bool = True,
+        solver: str = DEFAULT_SOLVER,
+        max_horizon: int = 200,
+    ):
+        nu = model.nu
+        self.model, self.N = model, check_horizon(horizon, max_horizon)
+        if solver not in SOLVERS:
+            raise ParameterError(f"solver: unknown conic solver '{solver}' ({suggest(solver, SOLVERS)})")
+        self.solver = solver
+        self.track = {n: check_weight(f"track[{n}]", w) for n, w in dict(track).items()}
+        self.rate_weights = {
+            n: check_weight(f"rate_weights[{n}]", w) for n, w in dict(rate_weights or {}).items()
+        }
+        for n in (*self.track, *self.rate_weights):
+            model.output(n)
+        R = np.atleast_2d(np.asarray(du_weight, dtype=float))
+        self.R = check_weight("du_weight", R if R.shape == (nu, nu) else R.ravel()[0] * np.eye(nu))
+        self.u_lo, self.u_hi = check_bounds("u_bounds", *u_bounds, size=nu)
+        _, self.du_max = check_bounds("du_max", -np.asarray(du_max, float), du_max, size=nu)
+        if np.any(self.du_max <= 0):
+            raise ParameterError(f"du_max: must be > 0 N·m per step, got {self.du_max}")
+        self.soft = []
+        for name, lo, hi in soft:
+            model.output(name)
+            lo_, hi_ = check_bounds(f"soft[{name}]", lo, hi, size=1)
+            self.soft.append((name, float(lo_[0]), float(hi_[0])))
+        self.rho = tuple(check_weight(f"soft_penalty[{i}]", v) for i, v in enumerate(soft_penalty))
+        if self.soft and self.rho[0] + self.rho[1] <= 0:
+            raise ParameterError("soft_penalty: at least one of (linear, quadratic) must be > 0")
+        self.terminal = bool(terminal)
+        self.n_ref = len(self.track)
+        self.nx, self.nu = model.nx, nu
+        self.np = self.nx + nu + 1 + self.n_ref
+        self.n_du, self.n_s = self.N * nu, len(self.soft)
+        self.nz = self.n_du + self.n_s
+        self._build()
+        self.fallbacks = 0
+        self.solve_times_s: list[float] = []
+        self.reset()
+
+    # -- construction ----------------------------------------------------------------------
+    def _residuals(self):
+        """Stacked cost residuals ``r = Wz z + Wp p`` (cost ``|r|^2``) and the output maps."""
+        m, N, nu = self.model, self.N, self.nu
+        Xz, Xp, Uz, Up = _affine_predictions(m, N, self.n_ref)
+        n_p = self.np
+        self._pred = (Xz, Xp, Uz, Up)
+        Wz, Wp = [], []
+
+        def y_of(name, k):  # y_k = Cy x_k + Dy u_{k-1} + Fy l (u_prev for k = 0)
+            c, d, f = m.output(name)
+            lp = np.zeros(n_p)
+            lp[self.nx + nu] = f
+            uz = Uz[k - 1] if k > 0 else np.zeros((nu, self.n_du))
+            upp = Up[k - 1] if k > 0 else Up[0]
+            return c @ Xz[k] + d @ uz, c @ Xp[k] + d @ upp + lp
+
+        for i, (name, w) in enumerate(self.track.items()):
+            ref = np.zeros(n_p)
+            ref[self.nx + nu + 1 + i] = 1.0
+            for k in range(1, N + 1):
+                yz, yp = y_of(name, k)
+                Wz.append(np.sqrt(w) * yz), Wp.append(np.sqrt(w) * (yp - ref))
+        for name, w in self.rate_weights.items():
+            prev = y_of(name, 0)
+            for k in range(1, N + 1):
+                cur = y_of(name, k)
+                s = np.sqrt(w) / m.dt_s
+                Wz.append(s * (cur[0] - prev[0])), Wp.append(s * (cur[1] - prev[1]))
+                prev = cur
+        Lr = _sqrt_psd("du_weight", self.R)
+        for k in range(N):
+            e = np.zeros((nu, self.n_du))
+            e[:, k * nu : (k + 1) * nu] = Lr
+            Wz.extend(e), Wp.extend(np.zeros((nu, n_p)))
+        if self.terminal:
+            L, Ms, proj = self._terminal()
+            xz = np.vstack([Xz[N], Uz[N - 1]])
+            xp = np.vstack([Xp[N], Up[N - 1]]) - Ms
+            Wz.extend(L @ proj @ xz), Wp.extend(L @ proj @ xp)
+        Wz = np.array(Wz).reshape(-1, self.n_du)
+        Wp = np.array(Wp).reshape(-1, n_p)
+        return Wz, Wp, y_of
+
+    def _terminal(self):
+        """``(L, Ms, proj)``: ``P = L'L`` (DARE), target ``xa_s = Ms p``, drift projector."""
+        from scipy.linalg import solve_discrete_are
+
+        m, nx, nu = self.model, self.nx, self.nu
+        Aa = np.block([[m.Ad, m.Bd], [np.zeros((nu, nx)), np.eye(nu)]])
+        Ba = np.vstack([m.Bd, np.eye(nu)])
+        Mx, Mu = [], []  # stage residual rows in (xa, du)
+        for name, w in self.track.items():
+            c, d, _ = m.output(name)
+            Mx.append(np.sqrt(w) * np.concatenate([c @ m.Ad, c @ m.Bd + d]))
+            Mu.append(np.sqrt(w) * (c @ m.Bd + d))
+        for name, w in self.rate_weights.items():
+            c, d, _ = m.output(name)
+            s = np.sqrt(w) / m.dt_s
+            Mx.append(s * np.concatenate([c @ (m.Ad - np.eye(nx)), c @ m.Bd]))
+            Mu.append(s * (c @ m.Bd + d))
+        Mx, Mu = np.array(Mx).reshape(-1, nx + nu), np.array(Mu).reshape(-1, nu)
+        Q = Mx.T @ Mx + 1e-9 * np.eye(nx + nu)
+        P = solve_discrete_are(Aa, Ba, Q, Mu.T @ Mu + self.R + 1e-12 * np.eye(nu), s=Mx.T @ Mu)
+        L = _sqrt_psd("P", 0.5 * (P + P.T))
+        # quasi-steady target: (Ad - I) x + Bd u + Ed l = alpha v, tracked outputs at their refs
+        ev, V = np.linalg.eig(m.Ad)
+        v = np.real(V[:, np.argmin(np.abs(ev - 1.0))])
+        C, D, F = m.output_matrix(list(self.track))
+        sq = np.sqrt(np.array(list(self.track.values()), float))
+        lhs = np.block(
+            [
+                [1e3 * (m.Ad - np.eye(nx)), 1e3 * m.Bd, -1e3 * v[:, None]],
+                [sq[:, None] * C, sq[:, None] * D, np.zeros((len(sq), 1))],
+            ]
+        )
+        rhs = np.zeros((lhs.shape[0], self.np))
+        rhs[:nx, nx + nu] = -1e3 * m.Ed
+        rhs[nx:, nx + nu] = -sq * F
+        rhs[nx:, nx + nu + 1 :] = np.diag(sq)
+        Ms = (np.linalg.pinv(lhs) @ rhs)[: nx + nu]
+        va = np.concatenate([v, np.zeros(nu)])
+        proj = np.eye(nx + nu) - np.outer(va, va) / (va @ va)
+        return L, Ms, proj
+
+    def _build(self) -> None:
+        """The constant ``H``, ``Ac``, the affine vector maps and the CasADi solver Function."""
+        import casadi as ca
+
+        N, nu, n_du, n_s, n_p = self.N, self.nu, self.n_du, self.n_s, self.np
+        Wz, Wp, y_of = self._residuals()
+        H = np.zeros((self.nz, self.nz))
+        H[:n_du, :n_du] = 2.0 * Wz.T @ Wz
+        H[n_du:, n_du:] = 2.0 * self.rho[1] * np.eye(n_s)
+        self.H = 0.5 * (H + H.T)
+        self.G = np.zeros((self.nz, n_p))
+        self.G[:n_du] = 2.0 * Wz.T @ Wp
+        self.g0 = np.concatenate([np.zeros(n_du), self.rho[0] * np.ones(n_s)])
+        rows, La, la, Ua, ua = [], [], [], [], []
+        _, _, Uz, Up = self._pred
+        for k in range(N):  # hard input bounds on u_k = u_prev + sum du
+            rows.append(np.hstack([Uz[k], np.zeros((nu, n_s))]))
+            La.append(-Up[k]), la.append(self.u_lo), Ua.append(-Up[k]), ua.append(self.u_hi)
+        for i, (name, lo, hi) in enumerate(self.soft):
+            e = np.zeros(n_s)
+            e[i] = 1.0
+            for k in range(1, N + 1):
+                yz, yp = y_of(name, k)
+                rows.append(np.concatenate([yz, e])[None]), La.append(-yp[None])
+                la.append([lo]), Ua.append(np.full((1, n_p), 0.0)), ua.append([np.inf])
+                rows.append(np.concatenate([yz, -e])[None]), La.append(np.zeros((1, n_p)))
+                la.append([-np.inf]), Ua.append(-yp[None]), ua.append([hi])
+        self.Ac = np.vstack(rows)
+        self.La, self.la = np.vstack(La), np.concatenate(la).astype(float)
+        self.Ua, self.ua = np.vstack(Ua), np.concatenate(ua).astype(float)
+        self.lbz = np.concatenate([np.tile(-self.du_max, N), np.zeros(n_s)])
+        self.ubz = np.concatenate([np.tile(self.du_max, N), np.full(n_s, np.inf)])
+        opts = dict(SOLVERS[self.solver])
+        qp = {"h": ca.DM(self.H).sparsity(), "a": ca.DM(self.Ac).sparsity()}
+        self.conic = ca.conic("mpc_conic", self.solver, qp, opts)
+        p, z0 = ca.MX.sym("p", n_p), ca.MX.sym("z0", self.nz)
+        big = 1e20  # plugins take +-inf as "no bound" differently; a large finite value works for all
+        lba = ca.fmax(ca.mtimes(ca.DM(self.La), p) + ca.DM(np.nan_to_num(self.la, neginf=-big)), -big)
+        uba = ca.fmin(ca.mtimes(ca.DM(self.Ua), p) + ca.DM(np.nan_to_num(self.ua, posinf=big)), big)
+        sol = self.conic(
+            h=ca.DM(self.H), g=ca.mtimes(ca.DM(self.G), p) + ca.DM(self.g0), a=ca.DM(self.Ac),
+            lba=lba, uba=uba, lbx=ca.DM(self.lbz), ubx=ca.DM(np.minimum(self.ubz, big)), x0=z0,
+        )  # fmt: skip
+        self.qp_function = ca.Function("mpc_qp", [p, z0], [sol["x"], sol["cost"]], ["p", "z0"], ["z", "cost"])
+        self._lba_fin = np.nan_to_num(self.la, neginf=-big)
+        self._uba_fin = np.nan_to_num(self.ua, posinf=big)
+
+    # -- per step --------------------------------------------------------------------------
+    def qp_matrices(self) -> dict[str, np.ndarray]:
+        """The constant QP data ``H, A, lbz, ubz`` (numpy) for an external solver."""
+        return {"H": self.H, "A": self.Ac, "lbz": self.lbz, "ubz": self.ubz}
+
+    def qp_vectors(self, p) -> dict[str, np.ndarray]:
+        """The per-step QP vectors ``g, lba, uba`` at parameter ``p`` (numpy)."""
+        p = np.asarray(p, float)
+        return {
+            "g": self.G @ p + self.g0,
+            "lba": self.La @ p + self.la,
+            "uba": self.Ua @ p + self.ua,
+        }
+
+    def parameter(self, x0, u_prev, l, ref) -> np.ndarray:
+        """``p = [x0; u_prev; l; ref]`` checked for shape and finiteness."""
+        p = np.concatenate(
+            [np.ravel(x0), np.ravel(u_prev), np.atleast_1d(l).ravel(), np.ravel(ref)]
+        ).astype(float)
+        if p.shape != (self.np,):
+            raise ParameterError(
+                f"parameter: expected {self.nx} states, {self.nu} inputs, 1 road force and "
+                f"{self.n_ref} refs ({self.np} values), got {p.size}"
+            )
+        if not np.all(np.isfinite(p)):
+            raise ParameterError(f"parameter: non-finite value in [x0, u_prev, l, ref] = {p}")
+        return p
+
+    def reset(self) -> None:
+        """Forget the previous plan (warm start from zero)."""
+        self._z = np.zeros(self.nz)
+        self._have_plan = False
+
+    def _feasible(self, z: np.ndarray, p: np.ndarray, tol: float = 1e-5) -> bool:
+        if not np.all(np.isfinite(z)):
+            return False
+        az = self.Ac @ z
+        scale = 1.0 + np.abs(az)
+        lo, hi = self.La @ p + self._lba_fin, self.Ua @ p + self._uba_fin
+        return bool(
+            np.all(az >= lo - tol * scale)
+            and np.all(az <= hi + tol * scale)
+            and np.all(z >= self.lbz - tol * (1 + np.abs(z)))
+            and np.all(z <= self.ubz + tol * (1 + np.abs(z)))
+        )
+
+    def solve(self, p: np.ndarray) -> tuple[np.ndarray, bool]:
+        """One QP at ``p``: ``(z, ok)``; timed into :attr:`solve_times_s`."""
+        t0 = time.perf_counter()
+        z = np.asarray(self.qp_function(p, self._z)[0]).ravel()
+        self.solve_times_s.append(time.perf_counter() - t0)
+        return z, self._feasible(z, p)
+
+    def step(self, x0, u_prev, l, ref) -> np.ndarray:
+        """The first control of the optimal plan at state ``x0``, previous input ``u_prev``
+        [N·m], road force ``l`` [N] and refs ``ref``; never NaN.
+
+        A failed or infeasible solve falls back to the shifted previous plan (or holds
+        ``u_prev`` when there is none), clipped to the input and rate bounds, and counts one
+        :attr:`fallbacks`.
+        """
+        p = self.parameter(x0, u_prev, l, ref)
+        z, ok = self.solve(p)
+        u_prev = p[self.nx : self.nx + self.nu]
+        if ok:
+            du = z[: self.nu]
+            self._z = np.concatenate([z[self.nu : self.n_du], np.zeros(self.nu), z[self.n_du :]])
+            self._have_plan = True
+        else:
+            self.fallbacks += 1
+            du = self._z[: self.nu] if self._have_plan else np.zeros(self.nu)
+            self._z = np.concatenate([self._z[self.nu : self.n_du], np.zeros(self.nu), self._z[self.n_du :]])
+        du = np.clip(np.nan_to_num(du), -self.du_max, self.du_max)
+        return np.clip(u_prev + du, self.u_lo, self.u_hi)
