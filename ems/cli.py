@@ -663,7 +663,9 @@ def build_parser() -> argparse.ArgumentParser:
     """The argument parser of the ``ems`` command."""
     p = OneLineParser(prog="ems", description=__doc__.splitlines()[0])
     sub = p.add_subparsers(dest="command", required=True, parser_class=OneLineParser)
-    for add in (_add_run, _add_label, _add_vehicles, _add_tune, _add_cs):
+    from ems.cli_antijerk import add_antijerk
+
+    for add in (_add_run, _add_label, _add_vehicles, _add_tune, _add_cs, add_antijerk):
         add(sub)
     return p
 

@@ -93,6 +93,9 @@ class LinearMPC:
         Hard rate bound per step [N·m/step] (``torque_rate_nm_s * dt``); ``inf`` for none.
     soft : sequence of (output, lo, hi)
         Soft output bounds (``-inf``/``inf`` allowed on one side).
+    soft_rate : sequence of (output, lo, hi)
+        Soft bounds on output rates ``(y_k - y_{k-1}) / dt`` [unit/s] (a jerk limit on
+        ``a_veh``).
     soft_penalty : (linear, quadratic)
         Slack cost ``rho_1 s + rho_2 s^2`` (>= 0, and not both 0).
     terminal : bool
@@ -114,6 +117,7 @@ class LinearMPC:
         u_bounds=(-np.inf, np.inf),
         du_max=np.inf,
         soft: Sequence[tuple[str, float, float]] = (),
+        soft_rate: Sequence[tuple[str, float, float]] = (),
         soft_penalty: tuple[float, float] = (1e3, 1e5),
         terminal: bool = True,
         solver: str = DEFAULT_SOLVER,
@@ -137,10 +141,11 @@ class LinearMPC:
         if np.any(self.du_max <= 0):
             raise ParameterError(f"du_max: must be > 0 N·m per step, got {self.du_max}")
         self.soft = []
-        for name, lo, hi in soft:
-            model.output(name)
-            lo_, hi_ = check_bounds(f"soft[{name}]", lo, hi, size=1)
-            self.soft.append((name, float(lo_[0]), float(hi_[0])))
+        for kind, items in (("soft", soft), ("soft_rate", soft_rate)):
+            for name, lo, hi in items:
+                model.output(name)
+                lo_, hi_ = check_bounds(f"{kind}[{name}]", lo, hi, size=1)
+                self.soft.append((name, float(lo_[0]), float(hi_[0]), kind == "soft_rate"))
         self.rho = tuple(check_weight(f"soft_penalty[{i}]", v) for i, v in enumerate(soft_penalty))
         if self.soft and self.rho[0] + self.rho[1] <= 0:
             raise ParameterError("soft_penalty: at least one of (linear, quadratic) must be > 0")
@@ -151,6 +156,7 @@ class LinearMPC:
         self.n_du, self.n_s = self.N * nu, len(self.soft)
         self.nz = self.n_du + self.n_s
         self._build()
+        self.qp_function(np.zeros(self.np), np.zeros(self.nz))  # first call allocates: untimed
         self.fallbacks = 0
         self.solve_times_s: list[float] = []
         self.reset()
@@ -258,11 +264,14 @@ class LinearMPC:
         for k in range(N):  # hard input bounds on u_k = u_prev + sum du
             rows.append(np.hstack([Uz[k], np.zeros((nu, n_s))]))
             La.append(-Up[k]), la.append(self.u_lo), Ua.append(-Up[k]), ua.append(self.u_hi)
-        for i, (name, lo, hi) in enumerate(self.soft):
+        for i, (name, lo, hi, rate) in enumerate(self.soft):
             e = np.zeros(n_s)
             e[i] = 1.0
             for k in range(1, N + 1):
                 yz, yp = y_of(name, k)
+                if rate:
+                    pz, pp = y_of(name, k - 1)
+                    yz, yp = (yz - pz) / self.model.dt_s, (yp - pp) / self.model.dt_s
                 rows.append(np.concatenate([yz, e])[None]), La.append(-yp[None])
                 la.append([lo]), Ua.append(np.full((1, n_p), 0.0)), ua.append([np.inf])
                 rows.append(np.concatenate([yz, -e])[None]), La.append(np.zeros((1, n_p)))

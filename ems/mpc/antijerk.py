@@ -1,0 +1,367 @@
+"""Drivability (anti-jerk) MPC on a BEV with a flexible drive shaft: scenario, plant, metrics.
+
+The "truth" plant is the vehicle's continuous driveline ``x' = A x + B u + H F_road(v)`` with
+its nonlinear road load (coast-down ``a + b v + c v^2``), integrated by exact zero-order hold
+at ``fine_dt_s`` with the road force held over each fine step; the motor speed and the wheel
+speed are measured at every control sample with white noise. Three controllers turn the
+driver's torque request (tip-in step, then tip-out) into the motor torque, held over the
+control period ``dt_s``:
+
+- ``open_loop``: the request itself;
+- ``rate_limited``: the request through a rate limiter, its rate tuned to the rise-time
+  budget (the slowest rate whose rise time is within ``rise_budget`` of the open loop's);
+- ``mpc``: :class:`~ems.mpc.linear.LinearMPC` on the exact discretisation of the same
+  driveline, with the state and road force from :class:`~ems.mpc.kalman.SteadyKalman`;
+  tracks the quasi-static acceleration of the request, penalises jerk (the rate of the
+  acceleration), with the motor torque and torque-rate limits hard and a soft twist bound;
+  its jerk weight tuned to the same rise-time budget.
+
+Metrics (docs/mpc.md): peak jerk [m/s^3] over the run; rise time [s] from the tip-in until the
+vehicle acceleration first covers 90 % of its step to the quasi-static acceleration (the open
+loop's mean over the last two shuffle periods of the hold, one reference for all three);
+twist overshoot [%] over the same quasi-static twist, relative to the twist step; constraint
+violations (motor torque, torque rate, twist bound) and the QP solve times.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from drivelines.errors import ParameterError
+from drivelines.model.numeric_form import zoh_step
+from ems.mpc.kalman import SteadyKalman
+from ems.mpc.linear import DEFAULT_SOLVER, LinearMPC
+from ems.mpc.model import discretize, flexible_shafts
+
+__all__ = ["AntijerkScenario", "antijerk_problem", "run_antijerk", "simulate_controller"]
+
+
+@dataclass(frozen=True)
+class AntijerkScenario:
+    """The tip-in/tip-out manoeuvre and the controller settings (SI units).
+
+    Motor torque-rate limit 20 kN·m/s (assumed: the full 444 N·m in 22 ms); noise: a 12-bit
+    resolver differentiated over 10 ms (quantisation 2 pi / 4096 / 0.01 s, std = q / sqrt(12)
+    = 0.044 rad/s) and 0.05 rad/s on the wheel speed (assumed).
+    """
+
+    speed_kph: float = 30.0
+    torque_nm: float = 200.0
+    t_tip_in_s: float = 0.3
+    t_tip_out_s: float = 1.8
+    t_end_s: float = 3.0
+    dt_s: float = 0.01
+    horizon: int = 20
+    fine_dt_s: float = 1e-3
+    torque_rate_nm_s: float = 20000.0
+    noise_std: tuple[float, float] = (0.044, 0.05)
+    twist_bound_factor: float = 1.0
+    rise_budget: float = 1.2
+    rise_metric: str = "rise_time_s"
+    jerk_limits: tuple[float, ...] = (0.3, 0.4, 0.5, 0.6, 0.7, 0.8, 1.0)
+    jerk_weight: float = 1e-5
+    solver: str = DEFAULT_SOLVER
+    seed: int = 0
+
+    def __post_init__(self):
+        for name in ("speed_kph", "t_end_s", "dt_s", "fine_dt_s", "torque_rate_nm_s"):
+            v = getattr(self, name)
+            if not (np.isfinite(v) and v > 0):
+                raise ParameterError(f"{name}: must be finite and > 0, got {v!r}")
+        if not (0 < self.t_tip_in_s < self.t_tip_out_s < self.t_end_s):
+            raise ParameterError("scenario: need 0 < t_tip_in_s < t_tip_out_s < t_end_s")
+        if self.rise_metric not in ("rise_time_s", "settling_time_s"):
+            raise ParameterError(
+                f"rise_metric: 'rise_time_s' or 'settling_time_s', got {self.rise_metric!r}"
+            )
+        ratio = self.dt_s / self.fine_dt_s
+        if abs(ratio - round(ratio)) > 1e-9 or round(ratio) < 1:
+            raise ParameterError(
+                f"dt_s: must be a whole multiple of fine_dt_s = {self.fine_dt_s:g} s, got {self.dt_s!r}"
+            )
+
+
+@dataclass
+class Problem:
+    """Everything one vehicle's anti-jerk comparison needs (built once)."""
+
+    vehicle: object
+    scenario: AntijerkScenario
+    model: object  # DiscreteModel at dt_s
+    shaft: str
+    u_max: float
+    twist_bound: float
+    substeps: int
+    fine: tuple = field(repr=False, default=())
+
+    def mpc(self, jerk_limit: float) -> LinearMPC:
+        """The anti-jerk MPC at one jerk limit [m/s³] (a soft bound on the acceleration rate;
+        acceleration tracked, a small jerk and torque weight)."""
+        sc, m = self.scenario, self.model
+        return LinearMPC(
+            m,
+            sc.horizon,
+            {"a_veh": 1.0, m.inputs[0]: 1e-6},
+            rate_weights={"a_veh": sc.jerk_weight},
+            du_weight=1e-7,
+            u_bounds=(-self.u_max, self.u_max),
+            du_max=sc.torque_rate_nm_s * sc.dt_s,
+            soft=[(f"dtheta_{self.shaft}", -self.twist_bound, self.twist_bound)],
+            soft_rate=[("a_veh", -jerk_limit, jerk_limit)],
+            solver=sc.solver,
+        )
+
+
+def antijerk_problem(vehicle, scenario: AntijerkScenario | None = None) -> Problem:
+    """Check the vehicle (one traction motor, a flexible shaft) and build the problem."""
+    sc = scenario or AntijerkScenario()
+    nm = vehicle.numeric
+    shafts = flexible_shafts(nm.states)
+    if not shafts:
+        raise ParameterError(f"vehicle '{vehicle.name}': has no flexible drive shaft")
+    if len(nm.inputs) != 1:
+        raise ParameterError(f"vehicle '{vehicle.name}': anti-jerk needs exactly one mover")
+    model = discretize(nm, sc.dt_s)
+    motor = vehicle.motor
+    u_max = float(motor.max_torque_nm) if hasattr(motor, "max_torque_nm") else 444.0
+    k = nm.parameters[f"k_{shafts[0]}"]
+    n = float(nm.speed_map[nm.inputs[0][2:]] @ _rigid_direction(nm))
+    twist_bound = sc.twist_bound_factor * u_max * n / k
+    Af, BHf = zoh_step(nm.A, np.hstack([nm.B, nm.H]), sc.fine_dt_s)
+    return Problem(
+        vehicle, sc, model, shafts[0], u_max, twist_bound, round(sc.dt_s / sc.fine_dt_s),
+        (Af, BHf[:, :1], BHf[:, 1]),
+    )  # fmt: skip
+
+
+def _request(sc: AntijerkScenario, t: np.ndarray) -> np.ndarray:
+    return np.where((t >= sc.t_tip_in_s) & (t < sc.t_tip_out_s), sc.torque_nm, 0.0)
+
+
+def _initial_state(pb: Problem) -> np.ndarray:
+    """Coasting at the scenario speed with the twist settled (2 s pre-roll at zero torque)."""
+    nm, r = pb.vehicle.numeric, pb.vehicle.numeric.parameters["r_wh"]
+    w = pb.scenario.speed_kph / 3.6 / r
+    x = np.zeros(nm.A.shape[0])
+    x[: nm.mass_matrix.shape[0]] = w
+    Af, Bf, Hf = pb.fine
+    road = pb.vehicle.road_load
+    for _ in range(round(2.0 / pb.scenario.fine_dt_s)):
+        x = Af @ x + Hf * float(road.force(r * x[nm.states.index("w_wh")]))
+    return x
+
+
+def simulate_controller(pb: Problem, kind: str, *, rate_nm_s=None, jerk_limit=None):
+    """One closed-loop run on the truth plant; returns the time series (SI) and counters."""
+    sc, nm = pb.scenario, pb.vehicle.numeric
+    r = nm.parameters["r_wh"]
+    iw, ith = nm.states.index("w_wh"), nm.states.index(f"dtheta_{pb.shaft}")
+    n_ctrl = round(sc.t_end_s / sc.dt_s)
+    t_ctrl = np.arange(n_ctrl) * sc.dt_s
+    req = _request(sc, t_ctrl)
+    Af, Bf, Hf = pb.fine
+    road = pb.vehicle.road_load
+    rng = np.random.default_rng(sc.seed)
+    meas_rows = np.array([pb.model.output(n)[0] for n in ("w_mot", "w_wh")])
+    x = _initial_state(pb)
+    mpc = kf = None
+    if kind == "mpc":
+        mpc = pb.mpc(jerk_limit)
+        kf = SteadyKalman(pb.model, ("w_mot", "w_wh"), sc.noise_std)
+        kf.reset(x + np.array([2.0, 0.0, 0.0])[: len(x)], 0.0)  # a wrong start on purpose
+    u = 0.0
+    fine_x, fine_u, fine_l, twist_err = [], [], [], []
+    u_ctrl = np.zeros(n_ctrl)
+    for k in range(n_ctrl):
+        y = meas_rows @ x + rng.normal(0.0, sc.noise_std)
+        if kind == "open_loop":
+            u = req[k]
+        elif kind == "rate_limited":
+            step = rate_nm_s * sc.dt_s
+            u = u + float(np.clip(req[k] - u, -step, step))
+        else:
+            xh, lh = kf.update(y)
+            twist_err.append(xh[ith] - x[ith])
+            a_ref = _quasi_static_accel(pb, req[k], lh)
+            u = float(mpc.step(xh, [u], lh, [a_ref, req[k]])[0])
+            kf.predict([u])
+        u_ctrl[k] = u
+        for _ in range(pb.substeps):
+            lf = float(road.force(r * x[iw]))
+            fine_x.append(x), fine_u.append(u), fine_l.append(lf)
+            x = Af @ x + Bf[:, 0] * u + Hf * lf
+    X, U, L = np.array(fine_x), np.array(fine_u), np.array(fine_l)
+    accel = r * (X @ nm.A[iw] + nm.B[iw, 0] * U + nm.H[iw, 0] * L)
+    return {
+        "t": np.arange(len(U)) * sc.fine_dt_s,
+        "request": _request(sc, np.arange(len(U)) * sc.fine_dt_s),
+        "u": U,
+        "u_ctrl": u_ctrl,
+        "accel": accel,
+        "jerk": np.gradient(accel, sc.fine_dt_s),
+        "twist": X[:, ith],
+        "shaft_torque": X @ pb.model.output(f"T_{pb.shaft}")[0],
+        "twist_est_error": np.array(twist_err),
+        "solve_times_s": np.array(mpc.solve_times_s if mpc else []),
+        "fallbacks": mpc.fallbacks if mpc else 0,
+    }
+
+
+def _rigid_direction(nm) -> np.ndarray:
+    """Speeds of the rigid motion (no twist rate), the wheel speed 1: the kernel of the twist
+    rows of ``A``."""
+    from scipy.linalg import null_space
+
+    nq = nm.mass_matrix.shape[0]
+    rows = [nm.A[i, :nq] for i, s in enumerate(nm.states) if s.startswith("dtheta_")]
+    q = null_space(np.array(rows))[:, 0]
+    return q / q[nm.states.index("w_wh")]
+
+
+def _quasi_static_accel(pb: Problem, torque_nm: float, road_n: float) -> float:
+    """The rigid-body acceleration of a motor torque against a road force [m/s²]."""
+    nm = pb.vehicle.numeric
+    r = nm.parameters["r_wh"]
+    q = _rigid_direction(nm)
+    n = float(nm.speed_map[nm.inputs[0][2:]] @ q)
+    j_tot = float(q @ nm.mass_matrix @ q)
+    return r * (n * torque_nm - r * road_n) / j_tot
+
+
+def metrics(pb: Problem, run: dict, reference: dict) -> dict:
+    """Peak jerk, rise time, twist overshoot and violations of one run (module docstring)."""
+    sc = pb.scenario
+    t, a, tw = run["t"], run["accel"], run["twist"]
+    f_d = pb.vehicle.model.modal(pb.vehicle.numeric.parameters).shuffle.damped_frequency_hz
+    before = t < sc.t_tip_in_s
+    hold = (t >= sc.t_tip_in_s) & (t < sc.t_tip_out_s)
+    window = hold & (t >= sc.t_tip_out_s - 2.0 / f_d)
+    ref = reference or run
+    a0, a_qs = float(a[before][-1]), float(np.mean(ref["accel"][window]))
+    tw0, tw_qs = float(tw[before][-1]), float(np.mean(ref["twist"][window]))
+    reached = np.nonzero(hold & (a - a0 >= 0.9 * (a_qs - a0)))[0]
+    rise = float(t[reached[0]] - sc.t_tip_in_s) if reached.size else float("inf")
+    inside = np.abs(a - a_qs) <= 0.1 * abs(a_qs - a0)
+    out_idx = np.nonzero(hold & ~inside)[0]
+    settle = float(t[out_idx[-1]] + sc.fine_dt_s - sc.t_tip_in_s) if out_idx.size else 0.0
+    du = np.diff(np.concatenate([[0.0], run["u_ctrl"]]))
+    tol = 1e-6
+    violations = {
+        "motor_torque": int(np.sum(np.abs(run["u_ctrl"]) > pb.u_max + tol)),
+        "torque_rate": int(np.sum(np.abs(du) > sc.torque_rate_nm_s * sc.dt_s * (1 + tol))),
+        "twist_bound": int(np.sum(np.abs(tw) > pb.twist_bound * (1 + tol))),
+    }
+    return {
+        "peak_jerk_mps3": float(np.max(np.abs(run["jerk"]))),
+        "rise_time_s": rise,
+        "settling_time_s": settle,
+        "twist_overshoot_pct": 100.0 * (float(np.max(tw[hold])) - tw_qs) / (tw_qs - tw0),
+        "violations": violations,
+    }
+
+
+def _tune_rate(pb: Problem, budget_s: float) -> tuple[float, dict, dict]:
+    """The slowest rate limit [N·m/s] whose rise (or settling) time is within ``budget_s``
+    (bisection)."""
+    ol = simulate_controller(pb, "open_loop")
+    lo, hi = 100.0, pb.scenario.torque_rate_nm_s  # the fastest is the actuator's own limit
+    best = hi
+    for _ in range(14):
+        mid = np.sqrt(lo * hi)
+        run = simulate_controller(pb, "rate_limited", rate_nm_s=mid)
+        if metrics(pb, run, ol)[pb.scenario.rise_metric] <= budget_s:
+            best, hi = mid, mid
+        else:
+            lo = mid
+    run = simulate_controller(pb, "rate_limited", rate_nm_s=best)
+    return best, run, ol
+
+
+def run_antijerk(vehicle, scenario: AntijerkScenario | None = None, progress=None) -> dict:
+    """The three controllers on one vehicle, tuned to the same rise-time budget (SI units).
+
+    Returns the figures (``peak_jerk_mps3``, ``rise_time_s``, ``twist_overshoot_pct``, ... each
+    ``{open_loop, rate_limited, mpc}``), the solve times, the tuning and the runs themselves.
+    """
+    pb = antijerk_problem(vehicle, scenario)
+    sc = pb.scenario
+    ol = simulate_controller(pb, "open_loop")
+    m_ol = metrics(pb, ol, ol)
+    key = sc.rise_metric
+    budget = sc.rise_budget * m_ol[key]
+    rate, rl, _ = _tune_rate(pb, budget)
+    tried, chosen = [], None
+    for frac in sc.jerk_limits:  # jerk limit as a fraction of the open loop's peak jerk
+        lim = frac * m_ol["peak_jerk_mps3"]
+        run = simulate_controller(pb, "mpc", jerk_limit=lim)
+        m = metrics(pb, run, ol)
+        tried.append({"jerk_limit_mps3": lim, "peak_jerk_mps3": m["peak_jerk_mps3"], key: m[key]})
+        if progress:
+            progress(lim)
+        if m[key] <= budget and (chosen is None or m["peak_jerk_mps3"] < chosen[1]["peak_jerk_mps3"]):
+            chosen = (lim, m, run)
+    if chosen is None:  # none within budget: the fastest one, reported as such
+        chosen = (lim, m, run)
+    runs = {"open_loop": ol, "rate_limited": rl, "mpc": chosen[2]}
+    ms = {"open_loop": m_ol, "rate_limited": metrics(pb, rl, ol), "mpc": chosen[1]}
+    before = ol["t"] < sc.t_tip_in_s
+    hold = (ol["t"] >= sc.t_tip_in_s) & (ol["t"] < sc.t_tip_out_s)
+    a_step = float(np.mean(ol["accel"][hold][-200:]) - ol["accel"][before][-1])
+    return {"problem": pb, "runs": runs, "metrics": ms, "rate_nm_s": rate, "accel_step_mps2": a_step,
+            "jerk_limit_mps3": chosen[0], "tried": tried, "rise_budget_s": budget}  # fmt: skip
+
+
+def summary(out: dict) -> dict:
+    """The JSON figures of :func:`run_antijerk` (SI units, goal verdicts)."""
+    pb, ms, sc = out["problem"], out["metrics"], out["problem"].scenario
+    kinds = ("open_loop", "rate_limited", "mpc")
+
+    def shape(key):
+        return {k: ms[k][key] for k in kinds}
+
+    st = out["runs"]["mpc"]["solve_times_s"] * 1e3
+    ol, mp = ms["open_loop"], ms["mpc"]
+    err = out["runs"]["mpc"]["twist_est_error"]
+    half = err[len(err) // 2 :]
+    reduction = 1.0 - mp["peak_jerk_mps3"] / ol["peak_jerk_mps3"]
+    key = sc.rise_metric
+    violations = sum(mp["violations"].values())
+    # no controller can beat a ramp: covering 90 % of the step by the budget needs this jerk
+    a_step = out["accel_step_mps2"]
+    bound = 0.9 * abs(a_step) / out["rise_budget_s"] if key == "rise_time_s" else None
+    return {
+        "vehicle": pb.vehicle.name,
+        "shaft": pb.shaft,
+        "dt_s": sc.dt_s,
+        "horizon": sc.horizon,
+        "solver": sc.solver,
+        "scenario": {"speed_kph": sc.speed_kph, "torque_nm": sc.torque_nm,
+                     "t_tip_in_s": sc.t_tip_in_s, "t_tip_out_s": sc.t_tip_out_s,
+                     "torque_rate_limit_nm_s": sc.torque_rate_nm_s, "motor_max_torque_nm": pb.u_max,
+                     "twist_bound_rad": pb.twist_bound, "noise_std_rad_s": list(sc.noise_std)},  # fmt: skip
+        "peak_jerk_mps3": shape("peak_jerk_mps3"),
+        "rise_time_s": shape("rise_time_s"),
+        "settling_time_s": shape("settling_time_s"),
+        "twist_overshoot_pct": shape("twist_overshoot_pct"),
+        "violations": {k: ms[k]["violations"] for k in kinds},
+        "constraint_violations": violations,
+        "fallbacks": out["runs"]["mpc"]["fallbacks"],
+        "solve_time_ms_median": float(np.median(st)),
+        "solve_time_ms_max": float(np.max(st)),
+        "solve_steps": int(st.size),
+        "twist_estimate_rms_error_rad": float(np.sqrt(np.mean(half**2))),
+        "tuning": {"budget_metric": key, "budget_s": out["rise_budget_s"],
+                   "rate_limit_nm_s": out["rate_nm_s"], "mpc_jerk_limit_mps3": out["jerk_limit_mps3"],
+                   "mpc_tried": out["tried"]},  # fmt: skip
+        "peak_jerk_bound_at_budget_mps3": bound,
+        "goals": {
+            "jerk_reduction_pct": 100.0 * reduction,
+            "jerk_reduction_ge_50pct": bool(reduction >= 0.5),
+            f"{key}_within_budget": bool(mp[key] <= out["rise_budget_s"] + 1e-12),
+            "no_violations": violations == 0,
+            "solve_median_le_0.1ms": bool(np.median(st) <= 0.1),
+            "solve_max_le_0.5ms": bool(np.max(st) <= 0.5),
+        },
+    }
