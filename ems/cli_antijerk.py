@@ -95,7 +95,9 @@ def _print(f: dict) -> None:
         ("settling_time_s", "settling time [ms]", 1e3),
         ("twist_overshoot_pct", "twist overshoot [%]", 1.0),
     ):
-        vals = "".join(f"{scale * f[key][k]:>{w}.1f}" for k, w in zip(kinds, (12, 14, 12), strict=True))
+        vals = "".join(
+            f"{scale * f[key][k]:>{w}.1f}" for k, w in zip(kinds, (12, 14, 12), strict=True)
+        )
         print(f"{label:22s}{vals}")
     g, tu = f["goals"], f["tuning"]
     print(
@@ -123,17 +125,41 @@ def add_antijerk(sub) -> None:
     from ems.mpc.linear import DEFAULT_SOLVER, SOLVERS
 
     a = sub.add_parser("antijerk", help="drivability MPC on a flexible drive shaft (tip-in/out)")
-    a.add_argument("vehicle", help="vehicle with a flexible shaft (examples/vehicles/spark_ev_flexible.toml)")
-    a.add_argument("--horizon", type=int, default=20, metavar="N", help="MPC horizon, steps (default 20)")
-    a.add_argument("--dt", type=float, default=0.01, metavar="S", help="control period, s (default 0.01)")
-    a.add_argument("--solver", choices=tuple(SOLVERS), default=DEFAULT_SOLVER, help=f"conic solver (default {DEFAULT_SOLVER})")
+    a.add_argument(
+        "vehicle", help="vehicle with a flexible shaft (examples/vehicles/spark_ev_flexible.toml)"
+    )
+    a.add_argument(
+        "--horizon", type=int, default=20, metavar="N", help="MPC horizon, steps (default 20)"
+    )
+    a.add_argument(
+        "--dt", type=float, default=0.01, metavar="S", help="control period, s (default 0.01)"
+    )
+    a.add_argument(
+        "--solver",
+        choices=tuple(SOLVERS),
+        default=DEFAULT_SOLVER,
+        help=f"conic solver (default {DEFAULT_SOLVER})",
+    )
     a.add_argument(
         "--budget",
         choices=("rise_time_s", "settling_time_s"),
         default="rise_time_s",
         help="the time both tuned controllers must reach within 1.2x the open loop's (default rise_time_s)",
     )
-    a.add_argument("--param", action="append", default=[], metavar="NAME=VALUE", help="vehicle parameter override (repeatable)")
-    a.add_argument("--json", nargs="?", const="-", default=None, metavar="FILE", help="JSON object (to FILE if given)")
+    a.add_argument(
+        "--param",
+        action="append",
+        default=[],
+        metavar="NAME=VALUE",
+        help="vehicle parameter override (repeatable)",
+    )
+    a.add_argument(
+        "--json",
+        nargs="?",
+        const="-",
+        default=None,
+        metavar="FILE",
+        help="JSON object (to FILE if given)",
+    )
     a.add_argument("--plot", default=None, metavar="FILE", help="save the figure (png, pdf, svg)")
     a.set_defaults(func=_cmd_antijerk)

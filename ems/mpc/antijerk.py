@@ -26,6 +26,7 @@ violations (motor torque, torque rate, twist bound) and the QP solve times.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
@@ -33,7 +34,7 @@ from drivelines.errors import ParameterError
 from drivelines.model.numeric_form import zoh_step
 from ems.mpc.kalman import SteadyKalman
 from ems.mpc.linear import DEFAULT_SOLVER, LinearMPC
-from ems.mpc.model import discretize, flexible_shafts
+from ems.mpc.model import DiscreteModel, discretize, flexible_shafts
 
 __all__ = ["AntijerkScenario", "antijerk_problem", "run_antijerk", "simulate_controller"]
 
@@ -60,8 +61,10 @@ class AntijerkScenario:
     twist_bound_factor: float = 1.0
     rise_budget: float = 1.2
     rise_metric: str = "rise_time_s"
-    jerk_limits: tuple[float, ...] = (0.3, 0.4, 0.5, 0.6, 0.7, 0.8, 1.0)
+    jerk_limits: tuple[float, ...] = (0.05, 0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.7, 0.8, 1.0)
     jerk_weight: float = 1e-5
+    du_weight: float = 1e-7
+    rate_substeps: int = 2
     solver: str = DEFAULT_SOLVER
     seed: int = 0
 
@@ -87,9 +90,9 @@ class AntijerkScenario:
 class Problem:
     """Everything one vehicle's anti-jerk comparison needs (built once)."""
 
-    vehicle: object
+    vehicle: Any
     scenario: AntijerkScenario
-    model: object  # DiscreteModel at dt_s
+    model: DiscreteModel  # at dt_s
     shaft: str
     u_max: float
     twist_bound: float
@@ -105,11 +108,12 @@ class Problem:
             sc.horizon,
             {"a_veh": 1.0, m.inputs[0]: 1e-6},
             rate_weights={"a_veh": sc.jerk_weight},
-            du_weight=1e-7,
+            du_weight=sc.du_weight,
             u_bounds=(-self.u_max, self.u_max),
             du_max=sc.torque_rate_nm_s * sc.dt_s,
             soft=[(f"dtheta_{self.shaft}", -self.twist_bound, self.twist_bound)],
             soft_rate=[("a_veh", -jerk_limit, jerk_limit)],
+            rate_substeps=sc.rate_substeps,
             solver=sc.solver,
         )
 
@@ -153,57 +157,83 @@ def _initial_state(pb: Problem) -> np.ndarray:
     return x
 
 
-def simulate_controller(pb: Problem, kind: str, *, rate_nm_s=None, jerk_limit=None):
-    """One closed-loop run on the truth plant; returns the time series (SI) and counters."""
+def _mpc_controller(pb: Problem, jerk_limit: float, x_true0: np.ndarray, y0: np.ndarray):
+    """The MPC + Kalman filter as ``control(k, y, u_prev, request) -> u`` and its MPC and log.
+
+    It starts as a real controller would: the speeds from the first measurement, twist and
+    road force unknown (0); the filter converges before the tip-in."""
+    nm, sc = pb.vehicle.numeric, pb.scenario
+    mpc = pb.mpc(jerk_limit)
+    kf = SteadyKalman(pb.model, ("w_mot", "w_wh"), sc.noise_std)
+    nq = nm.mass_matrix.shape[0]
+    meas = np.array([pb.model.output(n)[0] for n in ("w_mot", "w_wh")])
+    x_start = np.zeros_like(x_true0)
+    x_start[:nq] = np.linalg.lstsq(meas[:, :nq], y0, rcond=None)[0]
+    kf.reset(x_start, 0.0)
+    estimates: list[np.ndarray] = []
+
+    def control(y: np.ndarray, u_prev: float, request: float) -> float:
+        xh, lh = kf.update(y)
+        estimates.append(xh)
+        a_ref = _quasi_static_accel(pb, request, lh)
+        u = float(mpc.step(xh, [u_prev], lh, [a_ref, request])[0])
+        kf.predict([u])
+        return u
+
+    return control, mpc, estimates
+
+
+def simulate_controller(pb: Problem, kind: str, *, rate_nm_s=None, jerk_limit=None) -> dict:
+    """One closed-loop run of ``kind`` (``open_loop``, ``rate_limited`` at ``rate_nm_s``
+    [N·m/s], ``mpc`` at ``jerk_limit`` [m/s³]) on the truth plant: time series (SI), counters."""
     sc, nm = pb.scenario, pb.vehicle.numeric
     r = nm.parameters["r_wh"]
     iw, ith = nm.states.index("w_wh"), nm.states.index(f"dtheta_{pb.shaft}")
     n_ctrl = round(sc.t_end_s / sc.dt_s)
-    t_ctrl = np.arange(n_ctrl) * sc.dt_s
-    req = _request(sc, t_ctrl)
+    req = _request(sc, np.arange(n_ctrl) * sc.dt_s)
     Af, Bf, Hf = pb.fine
     road = pb.vehicle.road_load
     rng = np.random.default_rng(sc.seed)
-    meas_rows = np.array([pb.model.output(n)[0] for n in ("w_mot", "w_wh")])
+    meas = np.array([pb.model.output(n)[0] for n in ("w_mot", "w_wh")])
     x = _initial_state(pb)
-    mpc = kf = None
+    mpc, estimates, control = None, [], None
     if kind == "mpc":
-        mpc = pb.mpc(jerk_limit)
-        kf = SteadyKalman(pb.model, ("w_mot", "w_wh"), sc.noise_std)
-        kf.reset(x + np.array([2.0, 0.0, 0.0])[: len(x)], 0.0)  # a wrong start on purpose
-    u = 0.0
-    fine_x, fine_u, fine_l, twist_err = [], [], [], []
+        control, mpc, estimates = _mpc_controller(
+            pb, jerk_limit, x, meas @ x + rng.normal(0.0, sc.noise_std)
+        )
+    u, twist_true = 0.0, []
+    fine_x, fine_u, fine_l = [], [], []
     u_ctrl = np.zeros(n_ctrl)
     for k in range(n_ctrl):
-        y = meas_rows @ x + rng.normal(0.0, sc.noise_std)
-        if kind == "open_loop":
-            u = req[k]
+        y = meas @ x + rng.normal(0.0, sc.noise_std)
+        if control is not None:
+            twist_true.append(x[ith])
+            u = control(y, u, req[k])
         elif kind == "rate_limited":
             step = rate_nm_s * sc.dt_s
             u = u + float(np.clip(req[k] - u, -step, step))
         else:
-            xh, lh = kf.update(y)
-            twist_err.append(xh[ith] - x[ith])
-            a_ref = _quasi_static_accel(pb, req[k], lh)
-            u = float(mpc.step(xh, [u], lh, [a_ref, req[k]])[0])
-            kf.predict([u])
+            u = req[k]
         u_ctrl[k] = u
         for _ in range(pb.substeps):
             lf = float(road.force(r * x[iw]))
-            fine_x.append(x), fine_u.append(u), fine_l.append(lf)
+            fine_x.append(x)
+            fine_u.append(u)
+            fine_l.append(lf)
             x = Af @ x + Bf[:, 0] * u + Hf * lf
     X, U, L = np.array(fine_x), np.array(fine_u), np.array(fine_l)
     accel = r * (X @ nm.A[iw] + nm.B[iw, 0] * U + nm.H[iw, 0] * L)
+    t = np.arange(len(U)) * sc.fine_dt_s
     return {
-        "t": np.arange(len(U)) * sc.fine_dt_s,
-        "request": _request(sc, np.arange(len(U)) * sc.fine_dt_s),
+        "t": t,
+        "request": _request(sc, t),
         "u": U,
         "u_ctrl": u_ctrl,
         "accel": accel,
         "jerk": np.gradient(accel, sc.fine_dt_s),
         "twist": X[:, ith],
         "shaft_torque": X @ pb.model.output(f"T_{pb.shaft}")[0],
-        "twist_est_error": np.array(twist_err),
+        "twist_est_error": np.array([e[ith] for e in estimates]) - np.array(twist_true),
         "solve_times_s": np.array(mpc.solve_times_s if mpc else []),
         "fallbacks": mpc.fallbacks if mpc else 0,
     }
@@ -300,7 +330,9 @@ def run_antijerk(vehicle, scenario: AntijerkScenario | None = None, progress=Non
         tried.append({"jerk_limit_mps3": lim, "peak_jerk_mps3": m["peak_jerk_mps3"], key: m[key]})
         if progress:
             progress(lim)
-        if m[key] <= budget and (chosen is None or m["peak_jerk_mps3"] < chosen[1]["peak_jerk_mps3"]):
+        if m[key] <= budget and (
+            chosen is None or m["peak_jerk_mps3"] < chosen[1]["peak_jerk_mps3"]
+        ):
             chosen = (lim, m, run)
     if chosen is None:  # none within budget: the fastest one, reported as such
         chosen = (lim, m, run)
@@ -337,10 +369,16 @@ def summary(out: dict) -> dict:
         "dt_s": sc.dt_s,
         "horizon": sc.horizon,
         "solver": sc.solver,
-        "scenario": {"speed_kph": sc.speed_kph, "torque_nm": sc.torque_nm,
-                     "t_tip_in_s": sc.t_tip_in_s, "t_tip_out_s": sc.t_tip_out_s,
-                     "torque_rate_limit_nm_s": sc.torque_rate_nm_s, "motor_max_torque_nm": pb.u_max,
-                     "twist_bound_rad": pb.twist_bound, "noise_std_rad_s": list(sc.noise_std)},  # fmt: skip
+        "scenario": {
+            "speed_kph": sc.speed_kph,
+            "torque_nm": sc.torque_nm,
+            "t_tip_in_s": sc.t_tip_in_s,
+            "t_tip_out_s": sc.t_tip_out_s,
+            "torque_rate_limit_nm_s": sc.torque_rate_nm_s,
+            "motor_max_torque_nm": pb.u_max,
+            "twist_bound_rad": pb.twist_bound,
+            "noise_std_rad_s": list(sc.noise_std),
+        },  # fmt: skip
         "peak_jerk_mps3": shape("peak_jerk_mps3"),
         "rise_time_s": shape("rise_time_s"),
         "settling_time_s": shape("settling_time_s"),
@@ -350,11 +388,16 @@ def summary(out: dict) -> dict:
         "fallbacks": out["runs"]["mpc"]["fallbacks"],
         "solve_time_ms_median": float(np.median(st)),
         "solve_time_ms_max": float(np.max(st)),
+        "solve_time_ms_p99": float(np.percentile(st, 99)),
         "solve_steps": int(st.size),
         "twist_estimate_rms_error_rad": float(np.sqrt(np.mean(half**2))),
-        "tuning": {"budget_metric": key, "budget_s": out["rise_budget_s"],
-                   "rate_limit_nm_s": out["rate_nm_s"], "mpc_jerk_limit_mps3": out["jerk_limit_mps3"],
-                   "mpc_tried": out["tried"]},  # fmt: skip
+        "tuning": {
+            "budget_metric": key,
+            "budget_s": out["rise_budget_s"],
+            "rate_limit_nm_s": out["rate_nm_s"],
+            "mpc_jerk_limit_mps3": out["jerk_limit_mps3"],
+            "mpc_tried": out["tried"],
+        },  # fmt: skip
         "peak_jerk_bound_at_budget_mps3": bound,
         "goals": {
             "jerk_reduction_pct": 100.0 * reduction,

@@ -11,17 +11,19 @@ from drivelines.errors import ParameterError
 __all__ = ["check_bounds", "check_horizon", "check_weight"]
 
 
-def check_horizon(horizon: object, max_horizon: int) -> int:
-    """A horizon [steps]: a positive integer no larger than ``max_horizon``."""
+def check_horizon(horizon: object, max_horizon: int, name: str = "horizon") -> int:
+    """A horizon [steps] (or another count ``name``): a positive integer no larger than
+    ``max_horizon``."""
     if isinstance(horizon, bool) or not isinstance(horizon, numbers.Integral):
-        raise ParameterError(f"horizon: must be a positive integer number of steps, got {horizon!r}")
+        raise ParameterError(f"{name}: must be a positive integer number of steps, got {horizon!r}")
+    horizon = int(horizon)
     if horizon < 1:
-        raise ParameterError(f"horizon: must be >= 1 step, got {horizon}")
+        raise ParameterError(f"{name}: must be >= 1 step, got {horizon}")
     if horizon > max_horizon:
         raise ParameterError(
-            f"horizon: {horizon} steps is beyond the dense-QP budget of {max_horizon} steps"
+            f"{name}: {horizon} steps is beyond the dense-QP budget of {max_horizon} steps"
         )
-    return int(horizon)
+    return horizon
 
 
 def check_weight(name: str, value: object):

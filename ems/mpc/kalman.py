@@ -41,13 +41,15 @@ class SteadyKalman:
         measured: Sequence[str] = ("w_mot", "w_wh"),
         noise_std: Sequence[float] = (0.05, 0.05),
         process_std: float = 1e-3,
-        road_std_n: float = 20.0,
+        road_std_n: float = 2.0,
     ):
         from scipy.linalg import solve_discrete_are
 
         r = np.asarray(noise_std, dtype=float)
         if r.shape != (len(measured),) or not np.all(np.isfinite(r)) or np.any(r <= 0):
-            raise ParameterError(f"noise_std: one finite value > 0 per measurement, got {noise_std!r}")
+            raise ParameterError(
+                f"noise_std: one finite value > 0 per measurement, got {noise_std!r}"
+            )
         for name, val in (("process_std", process_std), ("road_std_n", road_std_n)):
             if not (np.isfinite(val) and val > 0):
                 raise ParameterError(f"{name}: must be finite and > 0, got {val!r}")

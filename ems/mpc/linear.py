@@ -96,6 +96,8 @@ class LinearMPC:
     soft_rate : sequence of (output, lo, hi)
         Soft bounds on output rates ``(y_k - y_{k-1}) / dt`` [unit/s] (a jerk limit on
         ``a_veh``).
+    rate_substeps : int
+        Points per sample at which the soft rate bounds hold (1: the samples only).
     soft_penalty : (linear, quadratic)
         Slack cost ``rho_1 s + rho_2 s^2`` (>= 0, and not both 0).
     terminal : bool
@@ -118,6 +120,7 @@ class LinearMPC:
         du_max=np.inf,
         soft: Sequence[tuple[str, float, float]] = (),
         soft_rate: Sequence[tuple[str, float, float]] = (),
+        rate_substeps: int = 1,
         soft_penalty: tuple[float, float] = (1e3, 1e5),
         terminal: bool = True,
         solver: str = DEFAULT_SOLVER,
@@ -126,7 +129,9 @@ class LinearMPC:
         nu = model.nu
         self.model, self.N = model, check_horizon(horizon, max_horizon)
         if solver not in SOLVERS:
-            raise ParameterError(f"solver: unknown conic solver '{solver}' ({suggest(solver, SOLVERS)})")
+            raise ParameterError(
+                f"solver: unknown conic solver '{solver}' ({suggest(solver, SOLVERS)})"
+            )
         self.solver = solver
         self.track = {n: check_weight(f"track[{n}]", w) for n, w in dict(track).items()}
         self.rate_weights = {
@@ -134,20 +139,23 @@ class LinearMPC:
         }
         for n in (*self.track, *self.rate_weights):
             model.output(n)
-        R = np.atleast_2d(np.asarray(du_weight, dtype=float))
-        self.R = check_weight("du_weight", R if R.shape == (nu, nu) else R.ravel()[0] * np.eye(nu))
-        self.u_lo, self.u_hi = check_bounds("u_bounds", *u_bounds, size=nu)
+        R = check_weight("du_weight", du_weight)
+        self.R = R * np.eye(nu) if np.ndim(R) == 0 else R
+        if self.R.shape != (nu, nu):
+            raise ParameterError(f"du_weight: a scalar or a {nu}x{nu} matrix, got {self.R.shape}")
+        self.u_lo, self.u_hi = check_bounds("u_bounds", u_bounds[0], u_bounds[1], size=nu)
         _, self.du_max = check_bounds("du_max", -np.asarray(du_max, float), du_max, size=nu)
         if np.any(self.du_max <= 0):
             raise ParameterError(f"du_max: must be > 0 N·m per step, got {self.du_max}")
-        self.soft = []
+        self.soft: list[tuple[str, float, float, bool]] = []
         for kind, items in (("soft", soft), ("soft_rate", soft_rate)):
             for name, lo, hi in items:
                 model.output(name)
                 lo_, hi_ = check_bounds(f"{kind}[{name}]", lo, hi, size=1)
                 self.soft.append((name, float(lo_[0]), float(hi_[0]), kind == "soft_rate"))
+        self.rate_substeps = check_horizon(rate_substeps, 50, "rate_substeps")
         self.rho = tuple(check_weight(f"soft_penalty[{i}]", v) for i, v in enumerate(soft_penalty))
-        if self.soft and self.rho[0] + self.rho[1] <= 0:
+        if self.rho[0] + self.rho[1] <= 0:
             raise ParameterError("soft_penalty: at least one of (linear, quadratic) must be > 0")
         self.terminal = bool(terminal)
         self.n_ref = len(self.track)
@@ -156,7 +164,7 @@ class LinearMPC:
         self.n_du, self.n_s = self.N * nu, len(self.soft)
         self.nz = self.n_du + self.n_s
         self._build()
-        self.qp_function(np.zeros(self.np), np.zeros(self.nz))  # first call allocates: untimed
+        self._eval()  # the first call allocates the solver's memory: not timed
         self.fallbacks = 0
         self.solve_times_s: list[float] = []
         self.reset()
@@ -246,6 +254,38 @@ class LinearMPC:
         proj = np.eye(nx + nu) - np.outer(va, va) / (va @ va)
         return L, Ms, proj
 
+    def _soft_values(self, name: str, rate: bool, y_of):
+        """The affine maps ``(yz, yp)`` a soft bound applies to: the output at k = 1..N, or its
+        rate between samples, or between ``rate_substeps`` points inside each sample (exact
+        ZOH from x_k with u_k held: the jerk between the samples is bounded too)."""
+        m, N, dt = self.model, self.N, self.model.dt_s
+        if not rate:
+            return [y_of(name, k) for k in range(1, N + 1)]
+        if self.rate_substeps == 1:
+            out = []
+            for k in range(1, N + 1):
+                (yz, yp), (pz, pp) = y_of(name, k), y_of(name, k - 1)
+                out.append(((yz - pz) / dt, (yp - pp) / dt))
+            return out
+        from drivelines.model.numeric_form import zoh_step
+
+        Xz, Xp, Uz, Up = self._pred
+        c, d, f = m.output(name)
+        lp = np.zeros(self.np)
+        lp[self.nx + self.nu] = 1.0
+        n, h = self.rate_substeps, dt / self.rate_substeps
+        sub = [zoh_step(m.A, np.column_stack([m.B, m.H]), j * h) for j in range(n + 1)]
+        out = []
+        for k in range(N):
+            pts = []
+            for As, BHs in sub:  # y at t_k + j h: C (As x_k + Bs u_k + Hs l) + D u_k + F l
+                bs, hs = BHs[:, : self.nu], BHs[:, self.nu]
+                yz = c @ (As @ Xz[k] + bs @ Uz[k]) + d @ Uz[k]
+                yp = c @ (As @ Xp[k] + bs @ Up[k]) + (c @ hs) * lp + d @ Up[k] + f * lp
+                pts.append((yz, yp))
+            out.extend(((b[0] - a[0]) / h, (b[1] - a[1]) / h) for a, b in zip(pts, pts[1:]))
+        return out
+
     def _build(self) -> None:
         """The constant ``H``, ``Ac``, the affine vector maps and the CasADi solver Function."""
         import casadi as ca
@@ -259,42 +299,59 @@ class LinearMPC:
         self.G = np.zeros((self.nz, n_p))
         self.G[:n_du] = 2.0 * Wz.T @ Wp
         self.g0 = np.concatenate([np.zeros(n_du), self.rho[0] * np.ones(n_s)])
-        rows, La, la, Ua, ua = [], [], [], [], []
+        # rows r z with  La p + la <= r z <= Ua p + ua
+        rows: list[tuple[np.ndarray, np.ndarray, float, np.ndarray, float]] = []
         _, _, Uz, Up = self._pred
+        zero_p = np.zeros(n_p)
         for k in range(N):  # hard input bounds on u_k = u_prev + sum du
-            rows.append(np.hstack([Uz[k], np.zeros((nu, n_s))]))
-            La.append(-Up[k]), la.append(self.u_lo), Ua.append(-Up[k]), ua.append(self.u_hi)
+            for j in range(nu):
+                r = np.concatenate([Uz[k][j], np.zeros(n_s)])
+                rows.append((r, -Up[k][j], float(self.u_lo[j]), -Up[k][j], float(self.u_hi[j])))
         for i, (name, lo, hi, rate) in enumerate(self.soft):
             e = np.zeros(n_s)
             e[i] = 1.0
-            for k in range(1, N + 1):
-                yz, yp = y_of(name, k)
-                if rate:
-                    pz, pp = y_of(name, k - 1)
-                    yz, yp = (yz - pz) / self.model.dt_s, (yp - pp) / self.model.dt_s
-                rows.append(np.concatenate([yz, e])[None]), La.append(-yp[None])
-                la.append([lo]), Ua.append(np.full((1, n_p), 0.0)), ua.append([np.inf])
-                rows.append(np.concatenate([yz, -e])[None]), La.append(np.zeros((1, n_p)))
-                la.append([-np.inf]), Ua.append(-yp[None]), ua.append([hi])
-        self.Ac = np.vstack(rows)
-        self.La, self.la = np.vstack(La), np.concatenate(la).astype(float)
-        self.Ua, self.ua = np.vstack(Ua), np.concatenate(ua).astype(float)
+            for yz, yp in self._soft_values(name, rate, y_of):  # y + s >= lo,  y - s <= hi
+                rows.append((np.concatenate([yz, e]), -yp, lo, zero_p, np.inf))
+                rows.append((np.concatenate([yz, -e]), zero_p, -np.inf, -yp, hi))
+        self.Ac = np.array([r[0] for r in rows])
+        self.La, self.la = np.array([r[1] for r in rows]), np.array([r[2] for r in rows])
+        self.Ua, self.ua = np.array([r[3] for r in rows]), np.array([r[4] for r in rows])
         self.lbz = np.concatenate([np.tile(-self.du_max, N), np.zeros(n_s)])
         self.ubz = np.concatenate([np.tile(self.du_max, N), np.full(n_s, np.inf)])
         opts = dict(SOLVERS[self.solver])
         qp = {"h": ca.DM(self.H).sparsity(), "a": ca.DM(self.Ac).sparsity()}
         self.conic = ca.conic("mpc_conic", self.solver, qp, opts)
         p, z0 = ca.MX.sym("p", n_p), ca.MX.sym("z0", self.nz)
-        big = 1e20  # plugins take +-inf as "no bound" differently; a large finite value works for all
-        lba = ca.fmax(ca.mtimes(ca.DM(self.La), p) + ca.DM(np.nan_to_num(self.la, neginf=-big)), -big)
+        big = (
+            1e20  # plugins take +-inf as "no bound" differently; a large finite value works for all
+        )
+        lba = ca.fmax(
+            ca.mtimes(ca.DM(self.La), p) + ca.DM(np.nan_to_num(self.la, neginf=-big)), -big
+        )
         uba = ca.fmin(ca.mtimes(ca.DM(self.Ua), p) + ca.DM(np.nan_to_num(self.ua, posinf=big)), big)
         sol = self.conic(
             h=ca.DM(self.H), g=ca.mtimes(ca.DM(self.G), p) + ca.DM(self.g0), a=ca.DM(self.Ac),
             lba=lba, uba=uba, lbx=ca.DM(self.lbz), ubx=ca.DM(np.minimum(self.ubz, big)), x0=z0,
         )  # fmt: skip
-        self.qp_function = ca.Function("mpc_qp", [p, z0], [sol["x"], sol["cost"]], ["p", "z0"], ["z", "cost"])
-        self._lba_fin = np.nan_to_num(self.la, neginf=-big)
-        self._uba_fin = np.nan_to_num(self.ua, posinf=big)
+        self.qp_function = ca.Function(
+            "mpc_qp", [p, z0], [sol["x"], sol["cost"]], ["p", "z0"], ["z", "cost"]
+        )
+        lba_fin, uba_fin = np.nan_to_num(self.la, neginf=-big), np.nan_to_num(self.ua, posinf=big)
+        # feasibility check of a returned z in one product: [Ac; I] z against affine bounds in p
+        self._M = np.vstack([self.Ac, np.eye(self.nz)])
+        self._Lo = np.vstack([self.La, np.zeros((self.nz, n_p))])
+        self._Hi = np.vstack([self.Ua, np.zeros((self.nz, n_p))])
+        self._lo0 = np.concatenate([lba_fin, self.lbz])
+        self._hi0 = np.concatenate([uba_fin, np.minimum(self.ubz, big)])
+        # low-overhead calls: the Function evaluated on pre-allocated numpy memory
+        self._p_buf, self._z0_buf = np.zeros(n_p), np.zeros(self.nz)
+        self._z_out, self._cost_out = np.zeros(self.nz), np.zeros(1)
+        self._buffer, self._eval = self.qp_function.buffer()
+        # (the stubs want a size too; the wrapper takes it from the buffer)
+        self._buffer.set_arg(0, memoryview(self._p_buf))  # type: ignore[call-arg, arg-type]
+        self._buffer.set_arg(1, memoryview(self._z0_buf))  # type: ignore[call-arg, arg-type]
+        self._buffer.set_res(0, memoryview(self._z_out))  # type: ignore[call-arg, arg-type]
+        self._buffer.set_res(1, memoryview(self._cost_out))  # type: ignore[call-arg, arg-type]
 
     # -- per step --------------------------------------------------------------------------
     def qp_matrices(self) -> dict[str, np.ndarray]:
@@ -310,10 +367,10 @@ class LinearMPC:
             "uba": self.Ua @ p + self.ua,
         }
 
-    def parameter(self, x0, u_prev, l, ref) -> np.ndarray:
+    def parameter(self, x0, u_prev, road_n, ref) -> np.ndarray:
         """``p = [x0; u_prev; l; ref]`` checked for shape and finiteness."""
         p = np.concatenate(
-            [np.ravel(x0), np.ravel(u_prev), np.atleast_1d(l).ravel(), np.ravel(ref)]
+            [np.ravel(x0), np.ravel(u_prev), np.atleast_1d(road_n).ravel(), np.ravel(ref)]
         ).astype(float)
         if p.shape != (self.np,):
             raise ParameterError(
@@ -330,26 +387,28 @@ class LinearMPC:
         self._have_plan = False
 
     def _feasible(self, z: np.ndarray, p: np.ndarray, tol: float = 1e-5) -> bool:
+        """``z`` finite and within every row and simple bound at ``p`` (relative ``tol``)."""
         if not np.all(np.isfinite(z)):
             return False
-        az = self.Ac @ z
-        scale = 1.0 + np.abs(az)
-        lo, hi = self.La @ p + self._lba_fin, self.Ua @ p + self._uba_fin
+        mz = self._M @ z
+        slack = tol * (1.0 + np.abs(mz))
         return bool(
-            np.all(az >= lo - tol * scale)
-            and np.all(az <= hi + tol * scale)
-            and np.all(z >= self.lbz - tol * (1 + np.abs(z)))
-            and np.all(z <= self.ubz + tol * (1 + np.abs(z)))
+            np.all(mz >= self._Lo @ p + self._lo0 - slack)
+            and np.all(mz <= self._Hi @ p + self._hi0 + slack)
         )
 
     def solve(self, p: np.ndarray) -> tuple[np.ndarray, bool]:
-        """One QP at ``p``: ``(z, ok)``; timed into :attr:`solve_times_s`."""
+        """One QP at ``p`` warm-started from the shifted plan: ``(z, ok)``; the call of the
+        solver Function (on pre-allocated memory) is timed into :attr:`solve_times_s`."""
+        self._p_buf[:] = p
+        self._z0_buf[:] = self._z
         t0 = time.perf_counter()
-        z = np.asarray(self.qp_function(p, self._z)[0]).ravel()
+        self._eval()
         self.solve_times_s.append(time.perf_counter() - t0)
+        z = self._z_out.copy()
         return z, self._feasible(z, p)
 
-    def step(self, x0, u_prev, l, ref) -> np.ndarray:
+    def step(self, x0, u_prev, road_n, ref) -> np.ndarray:
         """The first control of the optimal plan at state ``x0``, previous input ``u_prev``
         [N·m], road force ``l`` [N] and refs ``ref``; never NaN.
 
@@ -357,7 +416,7 @@ class LinearMPC:
         ``u_prev`` when there is none), clipped to the input and rate bounds, and counts one
         :attr:`fallbacks`.
         """
-        p = self.parameter(x0, u_prev, l, ref)
+        p = self.parameter(x0, u_prev, road_n, ref)
         z, ok = self.solve(p)
         u_prev = p[self.nx : self.nx + self.nu]
         if ok:
@@ -367,6 +426,8 @@ class LinearMPC:
         else:
             self.fallbacks += 1
             du = self._z[: self.nu] if self._have_plan else np.zeros(self.nu)
-            self._z = np.concatenate([self._z[self.nu : self.n_du], np.zeros(self.nu), self._z[self.n_du :]])
+            self._z = np.concatenate(
+                [self._z[self.nu : self.n_du], np.zeros(self.nu), self._z[self.n_du :]]
+            )
         du = np.clip(np.nan_to_num(du), -self.du_max, self.du_max)
         return np.clip(u_prev + du, self.u_lo, self.u_hi)

@@ -79,14 +79,14 @@ class DiscreteModel:
             np.array([r[2] for r in rows], dtype=float),
         )
 
-    def evaluate(self, name: str, x, u, l) -> float:
+    def evaluate(self, name: str, x, u, road_n) -> float:
         """One output at ``x`` [states], ``u`` [N·m], road force ``l`` [N]."""
         c, d, f = self.output(name)
-        return float(c @ np.asarray(x, float) + d @ np.atleast_1d(u) + f * float(l))
+        return float(c @ np.asarray(x, float) + d @ np.atleast_1d(u) + f * float(road_n))
 
-    def step(self, x, u, l) -> np.ndarray:
+    def step(self, x, u, road_n) -> np.ndarray:
         """One exact step ``Ad x + Bd u + Ed l``."""
-        return self.Ad @ np.asarray(x, float) + self.Bd @ np.atleast_1d(u) + self.Ed * float(l)
+        return self.Ad @ np.asarray(x, float) + self.Bd @ np.atleast_1d(u) + self.Ed * float(road_n)
 
 
 def flexible_shafts(states) -> list[str]:
