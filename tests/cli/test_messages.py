@@ -106,7 +106,7 @@ def test_misspelt_choice_gets_a_hint(capsys, prog, command, positional, flag, ch
         ("ems", ["run", "spark_ev", "udds", "--soc-gird", "5"], r"did you mean '--soc-grid'\?"),
         ("drivelines", ["show", "bev", "--parm", "x=1"], r"did you mean '--param'\?"),
         ("ems", ["run", "spark_ev", "udds", "--bogus"], r"--bogus \(see 'ems run --help'\)$"),
-        ("ems", [], r"required: command \(one of run, label, vehicles, tune, cs\)"),
+        ("ems", [], r"required: command \(one of run, label, vehicles, tune, cs, antijerk\)"),
         ("drivelines", [], r"required: command \(one of show, "),
     ],
 )
