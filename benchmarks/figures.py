@@ -66,6 +66,10 @@ MAX_JOBS = 2
 # Wall-clock measurements in the JSON outputs: never figures.
 TIMING_KEYS = frozenset(
     {"runtime_s", "solve_s", "dp_solve_s", "optimisation_s", "evaluations_per_s"}
+    # MPC solve times and their verdicts (issue 12): machine-dependent, not figures
+    | {"solve_time_ms_median", "solve_time_ms_max", "solve_time_ms_p99"}
+    | {"solve_time_ms_repeat", "solve_median_le_0.1ms", "solve_max_le_0.5ms"}
+    | {"solve_repeat_max_le_0.5ms"}
 )
 
 # Thesis Tables 5.1 and 5.3, pinned with --set as in docs/ems.md.
@@ -148,6 +152,10 @@ def _commands() -> dict[str, list[str]]:
     # Tuning (docs/tuning.md: seed 0, pop 200, 15 generations, with the DP ratios).
     for s in ("recms", "ecms"):
         c[f"tune.{s}"] = f"ems tune bevx --strategy {s} --dp --no-progress"
+    # Anti-jerk MPC on the Spark EV with a flexible shaft (docs/mpc.md): both budgets.
+    flex = "examples/vehicles/spark_ev_flexible.toml"
+    c["antijerk.spark_ev_flexible"] = f"ems antijerk {flex}"
+    c["antijerk.spark_ev_flexible.settling"] = f"ems antijerk {flex} --budget settling_time_s"
     return {name: [*cmd.split(), "--json"] for name, cmd in c.items()}
 
 

@@ -105,8 +105,12 @@ def _print(f: dict) -> None:
         f"{tu['rate_limit_nm_s']:.0f} N·m/s; MPC jerk limit {tu['mpc_jerk_limit_mps3']:.1f} m/s^3"
     )
     print(
-        f"MPC: solve median {f['solve_time_ms_median']:.3f} ms, max {f['solve_time_ms_max']:.3f} ms "
-        f"({f['solve_steps']} steps); violations {f['constraint_violations']}; fallbacks "
+        f"MPC: solve median {f['solve_time_ms_median']:.3f} ms, p99 {f['solve_time_ms_p99']:.3f} ms, "
+        f"max {f['solve_time_ms_max']:.3f} ms ({f['solve_steps']} steps; each QP again, fastest of 5: "
+        f"median {f['solve_time_ms_repeat']['median']:.3f}, max {f['solve_time_ms_repeat']['max']:.3f} ms)"
+    )
+    print(
+        f"violations {f['constraint_violations']}; fallbacks "
         f"{f['fallbacks']}; twist estimate rms error {1e3 * f['twist_estimate_rms_error_rad']:.3f} mrad"
     )
     if f["peak_jerk_bound_at_budget_mps3"] is not None:

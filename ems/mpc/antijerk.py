@@ -164,6 +164,7 @@ def _mpc_controller(pb: Problem, jerk_limit: float, x_true0: np.ndarray, y0: np.
     road force unknown (0); the filter converges before the tip-in."""
     nm, sc = pb.vehicle.numeric, pb.scenario
     mpc = pb.mpc(jerk_limit)
+    mpc.record = True
     kf = SteadyKalman(pb.model, ("w_mot", "w_wh"), sc.noise_std)
     nq = nm.mass_matrix.shape[0]
     meas = np.array([pb.model.output(n)[0] for n in ("w_mot", "w_wh")])
@@ -235,6 +236,7 @@ def simulate_controller(pb: Problem, kind: str, *, rate_nm_s=None, jerk_limit=No
         "shaft_torque": X @ pb.model.output(f"T_{pb.shaft}")[0],
         "twist_est_error": np.array([e[ith] for e in estimates]) - np.array(twist_true),
         "solve_times_s": np.array(mpc.solve_times_s if mpc else []),
+        "mpc": mpc,
         "fallbacks": mpc.fallbacks if mpc else 0,
     }
 
@@ -354,6 +356,7 @@ def summary(out: dict) -> dict:
         return {k: ms[k][key] for k in kinds}
 
     st = out["runs"]["mpc"]["solve_times_s"] * 1e3
+    st_min = out["runs"]["mpc"]["mpc"].retime(5) * 1e3
     ol, mp = ms["open_loop"], ms["mpc"]
     err = out["runs"]["mpc"]["twist_est_error"]
     half = err[len(err) // 2 :]
@@ -389,6 +392,7 @@ def summary(out: dict) -> dict:
         "solve_time_ms_median": float(np.median(st)),
         "solve_time_ms_max": float(np.max(st)),
         "solve_time_ms_p99": float(np.percentile(st, 99)),
+        "solve_time_ms_repeat": {"median": float(np.median(st_min)), "max": float(np.max(st_min))},
         "solve_steps": int(st.size),
         "twist_estimate_rms_error_rad": float(np.sqrt(np.mean(half**2))),
         "tuning": {
@@ -406,5 +410,6 @@ def summary(out: dict) -> dict:
             "no_violations": violations == 0,
             "solve_median_le_0.1ms": bool(np.median(st) <= 0.1),
             "solve_max_le_0.5ms": bool(np.max(st) <= 0.5),
+            "solve_repeat_max_le_0.5ms": bool(np.max(st_min) <= 0.5),
         },
     }

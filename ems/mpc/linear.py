@@ -19,6 +19,9 @@ See docs/mpc.md.
 
 from __future__ import annotations
 
+import contextlib
+import os
+import sys
 import time
 from collections.abc import Mapping, Sequence
 
@@ -64,6 +67,24 @@ def _affine_predictions(m: DiscreteModel, N: int, n_ref: int):
         Xz.append(m.Ad @ Xz[k] + m.Bd @ uz)
         Xp.append(m.Ad @ Xp[k] + m.Bd @ up + lp)
     return Xz, Xp, Uz, Up
+
+
+@contextlib.contextmanager
+def _quiet_c_stdout(active: bool):
+    """Send the process' file descriptor 1 to the null device while ``active`` (a C library's
+    banner must not end up in a ``--json`` on standard output)."""
+    if not active:
+        yield
+        return
+    sys.stdout.flush()
+    saved, null = os.dup(1), os.open(os.devnull, os.O_WRONLY)
+    try:
+        os.dup2(null, 1)
+        yield
+    finally:
+        os.dup2(saved, 1)
+        os.close(saved)
+        os.close(null)
 
 
 def _sqrt_psd(name: str, W: np.ndarray) -> np.ndarray:
@@ -163,10 +184,13 @@ class LinearMPC:
         self.np = self.nx + nu + 1 + self.n_ref
         self.n_du, self.n_s = self.N * nu, len(self.soft)
         self.nz = self.n_du + self.n_s
-        self._build()
-        self._eval()  # the first call allocates the solver's memory: not timed
+        with _quiet_c_stdout(solver == "qpoases"):  # qpOASES prints its banner on C stdout
+            self._build()
+            self._eval()  # the first call allocates the solver's memory: not timed
         self.fallbacks = 0
         self.solve_times_s: list[float] = []
+        self.record = False  # keep every (p, z0) solved, for :meth:`retime`
+        self.recorded: list[tuple[np.ndarray, np.ndarray]] = []
         self.reset()
 
     # -- construction ----------------------------------------------------------------------
@@ -319,6 +343,9 @@ class LinearMPC:
         self.lbz = np.concatenate([np.tile(-self.du_max, N), np.zeros(n_s)])
         self.ubz = np.concatenate([np.tile(self.du_max, N), np.full(n_s, np.inf)])
         opts = dict(SOLVERS[self.solver])
+        if self.solver == "hpipm":  # a dense QP as a one-stage OCP (all decisions are "inputs")
+            na = self.Ac.shape[0]
+            opts.update(N=1, nx=[0, 0], nu=[self.nz, 0], ng=[na, 0])
         qp = {"h": ca.DM(self.H).sparsity(), "a": ca.DM(self.Ac).sparsity()}
         self.conic = ca.conic("mpc_conic", self.solver, qp, opts)
         p, z0 = ca.MX.sym("p", n_p), ca.MX.sym("z0", self.nz)
@@ -402,11 +429,31 @@ class LinearMPC:
         solver Function (on pre-allocated memory) is timed into :attr:`solve_times_s`."""
         self._p_buf[:] = p
         self._z0_buf[:] = self._z
+        if self.record:
+            self.recorded.append((self._p_buf.copy(), self._z0_buf.copy()))
         t0 = time.perf_counter()
         self._eval()
         self.solve_times_s.append(time.perf_counter() - t0)
         z = self._z_out.copy()
         return z, self._feasible(z, p)
+
+    def retime(self, repeats: int = 5) -> np.ndarray:
+        """Solve the recorded QPs again, in their order, ``repeats`` times: each one's fastest
+        time [s].
+
+        On a shared machine a step's wall-clock time includes the time the process was not
+        running; the minimum over repeated passes is the cost without preemption. Passes keep
+        the order of the run, so a solver that hot-starts from its previous QP (qpOASES) sees
+        the same sequence as in the loop.
+        """
+        out = np.full(len(self.recorded), np.inf)
+        for _ in range(repeats):
+            for i, (p, z0) in enumerate(self.recorded):
+                self._p_buf[:], self._z0_buf[:] = p, z0
+                t0 = time.perf_counter()
+                self._eval()
+                out[i] = min(out[i], time.perf_counter() - t0)
+        return out
 
     def step(self, x0, u_prev, road_n, ref) -> np.ndarray:
         """The first control of the optimal plan at state ``x0``, previous input ``u_prev``
