@@ -7,7 +7,10 @@ comparison (:func:`ems.mpc.antijerk.run_antijerk`), print the table and the goal
 ``--budget settling_time_s`` tunes both the rate limiter and the MPC to the time to settle
 within 10 % of the request instead of the first 90 % crossing (docs/mpc.md).
 
-Run: ``python examples/mpc_antijerk.py [--budget settling_time_s] [--quick] [--plot out.png]``.
+``--nonlinear`` reruns the chosen MPC with the quadratic road law in its prediction (ipopt).
+
+Run: ``python examples/mpc_antijerk.py [--budget settling_time_s] [--quick] [--nonlinear]
+[--plot out.png]``.
 """
 
 from __future__ import annotations
@@ -18,10 +21,37 @@ from pathlib import Path
 import numpy as np
 
 from drivelines.vehicle.vehicle import get_vehicle
-from ems.mpc.antijerk import AntijerkScenario, run_antijerk, summary
+from ems.mpc.antijerk import (
+    AntijerkScenario,
+    antijerk_problem,
+    metrics,
+    run_antijerk,
+    simulate_controller,
+    summary,
+)
 from ems.mpc.model import discretize
 
 VEHICLE = Path(__file__).resolve().parent / "vehicles" / "spark_ev_flexible.toml"
+
+
+def _nonlinear(out: dict) -> None:
+    """The chosen MPC again with the coast-down law in the prediction, solved by ipopt (jerk
+    bound at the samples only, so the linear MPC is rerun the same way beside it)."""
+    import dataclasses
+
+    pb0 = out["problem"]
+    pb = antijerk_problem(pb0.vehicle, dataclasses.replace(pb0.scenario, rate_substeps=1))
+    ol = out["runs"]["open_loop"]
+    for kind in ("mpc", "nmpc"):
+        run = simulate_controller(pb, kind, jerk_limit=out["jerk_limit_mps3"])
+        m = metrics(pb, run, ol)
+        st = run["solve_times_s"] * 1e3
+        print(
+            f"{'ipopt (nonlinear road law)' if kind == 'nmpc' else 'QP (linear, same bounds)':27s}"
+            f" peak jerk {m['peak_jerk_mps3']:.2f} m/s3, rise {1e3 * m['rise_time_s']:.0f} ms, "
+            f"solve median {np.median(st):.3f} ms, max {np.max(st):.3f} ms, "
+            f"fallbacks {run['fallbacks']}"
+        )
 
 
 def main(argv=None) -> int:
@@ -29,6 +59,11 @@ def main(argv=None) -> int:
     ap.add_argument("--budget", choices=("rise_time_s", "settling_time_s"), default="rise_time_s")
     ap.add_argument("--quick", action="store_true", help="three MPC jerk limits instead of ten")
     ap.add_argument("--plot", help="save the figure (PNG) here")
+    ap.add_argument(
+        "--nonlinear",
+        action="store_true",
+        help="also run the MPC with the quadratic road law in its prediction (ipopt)",
+    )
     args = ap.parse_args(argv)
     vehicle = get_vehicle(VEHICLE)
     model = discretize(vehicle.numeric, 0.01)
@@ -60,6 +95,8 @@ def main(argv=None) -> int:
     st = out["runs"]["mpc"]["solve_times_s"] * 1e3
     print(f"QP solve ({f['solver']}): median {np.median(st):.3f} ms, max {np.max(st):.3f} ms")
     print(f"twist estimate rms error {1e3 * f['twist_estimate_rms_error_rad']:.3f} mrad")
+    if args.nonlinear:
+        _nonlinear(out)
     if args.plot:
         from ems.mpc.plot import plot_antijerk
 

@@ -99,23 +99,45 @@ class Problem:
     substeps: int
     fine: tuple = field(repr=False, default=())
 
-    def mpc(self, jerk_limit: float) -> LinearMPC:
-        """The anti-jerk MPC at one jerk limit [m/s³] (a soft bound on the acceleration rate;
-        acceleration tracked, a small jerk and torque weight)."""
-        sc, m = self.scenario, self.model
-        return LinearMPC(
-            m,
-            sc.horizon,
-            {"a_veh": 1.0, m.inputs[0]: 1e-6},
+    def _options(self, jerk_limit: float) -> dict:
+        sc = self.scenario
+        return dict(
             rate_weights={"a_veh": sc.jerk_weight},
             du_weight=sc.du_weight,
             u_bounds=(-self.u_max, self.u_max),
             du_max=sc.torque_rate_nm_s * sc.dt_s,
             soft=[(f"dtheta_{self.shaft}", -self.twist_bound, self.twist_bound)],
             soft_rate=[("a_veh", -jerk_limit, jerk_limit)],
-            rate_substeps=sc.rate_substeps,
-            solver=sc.solver,
         )
+
+    def mpc(self, jerk_limit: float) -> LinearMPC:
+        """The anti-jerk MPC at one jerk limit [m/s³] (a soft bound on the acceleration rate;
+        acceleration tracked, a small jerk and torque weight)."""
+        sc, m = self.scenario, self.model
+        track = {"a_veh": 1.0, m.inputs[0]: 1e-6}
+        opts = self._options(jerk_limit)
+        return LinearMPC(
+            m, sc.horizon, track, rate_substeps=sc.rate_substeps, solver=sc.solver, **opts
+        )
+
+    def nmpc(self, jerk_limit: float):
+        """The same MPC with the vehicle's coast-down road law in the prediction (ipopt;
+        rate bounds at the samples only)."""
+        from ems.mpc.nonlinear import NonlinearMPC
+
+        road = self.vehicle.road_load
+        coeffs = (road.a_n, road.b_n_per_mps, road.c_n_per_mps2)
+        r = self.vehicle.numeric.parameters["r_wh"]
+        track = {"a_veh": 1.0, self.model.inputs[0]: 1e-6}
+        opts = self._options(jerk_limit)
+        return NonlinearMPC(
+            self.model, self.scenario.horizon, track, road=coeffs, wheel_radius_m=r, **opts
+        )
+
+    def road_law(self, x: np.ndarray) -> float:
+        """The coast-down force at the wheel speed of ``x`` [N]."""
+        r = self.vehicle.numeric.parameters["r_wh"]
+        return float(self.vehicle.road_load.force(r * x[self.model.states.index("w_wh")]))
 
 
 def antijerk_problem(vehicle, scenario: AntijerkScenario | None = None) -> Problem:
@@ -157,13 +179,15 @@ def _initial_state(pb: Problem) -> np.ndarray:
     return x
 
 
-def _mpc_controller(pb: Problem, jerk_limit: float, x_true0: np.ndarray, y0: np.ndarray):
+def _mpc_controller(
+    pb: Problem, jerk_limit: float, x_true0: np.ndarray, y0: np.ndarray, nonlinear: bool = False
+):
     """The MPC + Kalman filter as ``control(k, y, u_prev, request) -> u`` and its MPC and log.
 
     It starts as a real controller would: the speeds from the first measurement, twist and
     road force unknown (0); the filter converges before the tip-in."""
     nm, sc = pb.vehicle.numeric, pb.scenario
-    mpc = pb.mpc(jerk_limit)
+    mpc: Any = pb.nmpc(jerk_limit) if nonlinear else pb.mpc(jerk_limit)
     mpc.record = True
     kf = SteadyKalman(pb.model, ("w_mot", "w_wh"), sc.noise_std)
     nq = nm.mass_matrix.shape[0]
@@ -177,7 +201,9 @@ def _mpc_controller(pb: Problem, jerk_limit: float, x_true0: np.ndarray, y0: np.
         xh, lh = kf.update(y)
         estimates.append(xh)
         a_ref = _quasi_static_accel(pb, request, lh)
-        u = float(mpc.step(xh, [u_prev], lh, [a_ref, request])[0])
+        # the nonlinear MPC takes the residual beyond its road law (grade, model error)
+        l_mpc = lh - pb.road_law(xh) if nonlinear else lh
+        u = float(mpc.step(xh, [u_prev], l_mpc, [a_ref, request])[0])
         kf.predict([u])
         return u
 
@@ -186,7 +212,8 @@ def _mpc_controller(pb: Problem, jerk_limit: float, x_true0: np.ndarray, y0: np.
 
 def simulate_controller(pb: Problem, kind: str, *, rate_nm_s=None, jerk_limit=None) -> dict:
     """One closed-loop run of ``kind`` (``open_loop``, ``rate_limited`` at ``rate_nm_s``
-    [N·m/s], ``mpc`` at ``jerk_limit`` [m/s³]) on the truth plant: time series (SI), counters."""
+    [N·m/s], ``mpc`` or ``nmpc`` (ipopt) at ``jerk_limit`` [m/s³]) on the truth plant: time
+    series (SI), counters."""
     sc, nm = pb.scenario, pb.vehicle.numeric
     r = nm.parameters["r_wh"]
     iw, ith = nm.states.index("w_wh"), nm.states.index(f"dtheta_{pb.shaft}")
@@ -198,10 +225,9 @@ def simulate_controller(pb: Problem, kind: str, *, rate_nm_s=None, jerk_limit=No
     meas = np.array([pb.model.output(n)[0] for n in ("w_mot", "w_wh")])
     x = _initial_state(pb)
     mpc, estimates, control = None, [], None
-    if kind == "mpc":
-        control, mpc, estimates = _mpc_controller(
-            pb, jerk_limit, x, meas @ x + rng.normal(0.0, sc.noise_std)
-        )
+    if kind in ("mpc", "nmpc"):
+        y0 = meas @ x + rng.normal(0.0, sc.noise_std)
+        control, mpc, estimates = _mpc_controller(pb, jerk_limit, x, y0, kind == "nmpc")
     u, twist_true = 0.0, []
     fine_x, fine_u, fine_l = [], [], []
     u_ctrl = np.zeros(n_ctrl)

@@ -54,6 +54,7 @@ class NonlinearMPC:
         self.nz, self.np = self.lin.nz, self.lin.np
         self.fallbacks = 0
         self.solve_times_s: list[float] = []
+        self.record = False  # the interface of LinearMPC (nothing recorded here)
         self._build(ipopt or {})
         self._z = np.zeros(self.nz)
         self._have_plan = False
