@@ -20,6 +20,9 @@ See docs/mpc.md.
 from __future__ import annotations
 
 import contextlib
+import ctypes
+import io
+import math
 import os
 import sys
 import time
@@ -71,17 +74,22 @@ def _affine_predictions(m: DiscreteModel, N: int, n_ref: int):
 
 @contextlib.contextmanager
 def _quiet_c_stdout(active: bool):
-    """Send the process' file descriptor 1 to the null device while ``active`` (a C library's
-    banner must not end up in a ``--json`` on standard output)."""
+    """Silence standard output while ``active``: Python's and the process' file descriptor 1
+    (a solver's banner must not end up in a ``--json`` on standard output)."""
     if not active:
         yield
         return
     sys.stdout.flush()
     saved, null = os.dup(1), os.open(os.devnull, os.O_WRONLY)
+    libc = ctypes.CDLL(None)
+    libc.fflush(None)  # what C stdio holds goes out first
     try:
         os.dup2(null, 1)
-        yield
+        # CasADi routes C++ output through Python's sys.stdout: swallow that too
+        with contextlib.redirect_stdout(io.StringIO()):
+            yield
     finally:
+        libc.fflush(None)  # what is still in C stdio's buffer goes to the null device
         os.dup2(saved, 1)
         os.close(saved)
         os.close(null)
@@ -168,6 +176,11 @@ class LinearMPC:
         _, self.du_max = check_bounds("du_max", -np.asarray(du_max, float), du_max, size=nu)
         if np.any(self.du_max <= 0):
             raise ParameterError(f"du_max: must be > 0 N·m per step, got {self.du_max}")
+        self._du1, self._lo1, self._hi1 = (
+            float(self.du_max[0]),
+            float(self.u_lo[0]),
+            float(self.u_hi[0]),
+        )
         self.soft: list[tuple[str, float, float, bool]] = []
         for kind, items in (("soft", soft), ("soft_rate", soft_rate)):
             for name, lo, hi in items:
@@ -373,12 +386,32 @@ class LinearMPC:
         # low-overhead calls: the Function evaluated on pre-allocated numpy memory
         self._p_buf, self._z0_buf = np.zeros(n_p), np.zeros(self.nz)
         self._z_out, self._cost_out = np.zeros(self.nz), np.zeros(1)
-        self._buffer, self._eval = self.qp_function.buffer()
+        self._bind(self.qp_function)
+
+    def _bind(self, fn) -> None:
+        self._buffer, self._eval = fn.buffer()
         # (the stubs want a size too; the wrapper takes it from the buffer)
-        self._buffer.set_arg(0, memoryview(self._p_buf))  # type: ignore[call-arg, arg-type]
-        self._buffer.set_arg(1, memoryview(self._z0_buf))  # type: ignore[call-arg, arg-type]
-        self._buffer.set_res(0, memoryview(self._z_out))  # type: ignore[call-arg, arg-type]
-        self._buffer.set_res(1, memoryview(self._cost_out))  # type: ignore[call-arg, arg-type]
+        self._buffer.set_arg(0, memoryview(self._p_buf))  # type: ignore[arg-type]
+        self._buffer.set_arg(1, memoryview(self._z0_buf))  # type: ignore[arg-type]
+        self._buffer.set_res(0, memoryview(self._z_out))  # type: ignore[arg-type]
+        self._buffer.set_res(1, memoryview(self._cost_out))  # type: ignore[arg-type]
+
+    def use_qp_function(self, fn) -> None:
+        """Solve with another Function of :attr:`qp_function`'s signature (``(p, z0) -> (z,
+        cost)``, e.g. its generated and compiled code, :mod:`ems.mpc.codegen`)."""
+        n_io = (fn.n_in(), fn.n_out())
+        shapes = (
+            [(fn.numel_in(0), fn.numel_in(1)), (fn.numel_out(0), fn.numel_out(1))]
+            if n_io == (2, 2)
+            else None
+        )
+        if shapes != [(self.np, self.nz), (self.nz, 1)]:
+            raise ParameterError(
+                f"use_qp_function: expected (p[{self.np}], z0[{self.nz}]) -> (z[{self.nz}], "
+                f"cost[1]), got {n_io[0]} inputs, {n_io[1]} outputs, sizes {shapes}"
+            )
+        self.qp_function = fn
+        self._bind(fn)
 
     # -- per step --------------------------------------------------------------------------
     def qp_matrices(self) -> dict[str, np.ndarray]:
@@ -465,16 +498,22 @@ class LinearMPC:
         """
         p = self.parameter(x0, u_prev, road_n, ref)
         z, ok = self.solve(p)
-        u_prev = p[self.nx : self.nx + self.nu]
+        nu, n_du, plan = self.nu, self.n_du, self._z
         if ok:
-            du = z[: self.nu]
-            self._z = np.concatenate([z[self.nu : self.n_du], np.zeros(self.nu), z[self.n_du :]])
+            du = z[:nu]
             self._have_plan = True
         else:
             self.fallbacks += 1
-            du = self._z[: self.nu] if self._have_plan else np.zeros(self.nu)
-            self._z = np.concatenate(
-                [self._z[self.nu : self.n_du], np.zeros(self.nu), self._z[self.n_du :]]
-            )
+            du = plan[:nu].copy() if self._have_plan else np.zeros(nu)
+            z = plan.copy()
+        # the shifted plan (last move 0, slacks kept), in place: the next warm start
+        plan[: n_du - nu] = z[nu:n_du]
+        plan[n_du - nu : n_du] = 0.0
+        plan[n_du:] = z[n_du:]
+        u0 = p[self.nx : self.nx + nu]
+        if nu == 1:  # plain floats: a few microseconds less per step than 1-element arrays
+            d = float(du[0]) if math.isfinite(du[0]) else 0.0
+            d = min(max(d, -self._du1), self._du1)
+            return np.array([min(max(float(u0[0]) + d, self._lo1), self._hi1)])
         du = np.clip(np.nan_to_num(du), -self.du_max, self.du_max)
-        return np.clip(u_prev + du, self.u_lo, self.u_hi)
+        return np.clip(u0 + du, self.u_lo, self.u_hi)

@@ -170,3 +170,23 @@ def test_kalman_estimates_the_twist_from_two_noisy_speeds(vehicle, model):
     assert np.sqrt(np.mean(road_errs**2)) < 1.5 * kf.std()[-1]
     with pytest.raises(ParameterError, match="noise_std"):
         SteadyKalman(model, ("w_mot", "w_wh"), (0.0, 0.05))
+
+
+def test_another_qp_function_can_be_bound_and_a_wrong_one_is_refused(model):
+    import casadi as ca
+
+    mpc = _mpc(model)
+    x = np.array([28.0, 28.0, -0.002])
+    u_ref = mpc.step(x, [10.0], 150.0, [1.5, 200.0])
+    twin = _mpc(model)
+    twin.use_qp_function(mpc.qp_function)  # same signature: same control
+    assert twin.step(x, [10.0], 150.0, [1.5, 200.0])[0] == pytest.approx(u_ref[0], abs=1e-9)
+    p = ca.MX.sym("p", 3)
+    with pytest.raises(ParameterError, match="use_qp_function: expected"):
+        twin.use_qp_function(ca.Function("f", [p], [p]))
+
+
+def test_qpoases_banner_stays_off_standard_output(model, capfd):
+    _mpc(model, solver="qpoases")
+    out, _ = capfd.readouterr()
+    assert "qpOASES" not in out
