@@ -43,7 +43,7 @@ def flexible_vehicles() -> list[str]:
 
 def _cmd_antijerk(args) -> int:
     from drivelines.vehicle.vehicle import get_vehicle
-    from ems.mpc.antijerk import AntijerkScenario, run_antijerk, summary
+    from ems.mpc.antijerk import AntijerkScenario, antijerk_problem, run_antijerk, summary
 
     plan = OutputPlan(command_inputs(args.vehicle, ()))
     json_file = args.json if args.json not in (None, "-") else None
@@ -62,6 +62,7 @@ def _cmd_antijerk(args) -> int:
             f"vehicle '{vehicle.name}' has no flexible drive shaft (states "
             f"{', '.join(vehicle.model.states)}); vehicles with one: {have}"
         )
+    antijerk_problem(vehicle, scenario)  # the vehicle against the scenario, before any solve
     out = run_antijerk(vehicle, scenario)
     figures = summary(out)
     with plan:  # all outputs or none

@@ -94,6 +94,7 @@ class Problem:
     scenario: AntijerkScenario
     model: DiscreteModel  # at dt_s
     shaft: str
+    u_min: float
     u_max: float
     twist_bound: float
     substeps: int
@@ -104,7 +105,7 @@ class Problem:
         return dict(
             rate_weights={"a_veh": sc.jerk_weight},
             du_weight=sc.du_weight,
-            u_bounds=(-self.u_max, self.u_max),
+            u_bounds=(self.u_min, self.u_max),
             du_max=sc.torque_rate_nm_s * sc.dt_s,
             soft=[(f"dtheta_{self.shaft}", -self.twist_bound, self.twist_bound)],
             soft_rate=[("a_veh", -jerk_limit, jerk_limit)],
@@ -150,16 +151,36 @@ def antijerk_problem(vehicle, scenario: AntijerkScenario | None = None) -> Probl
     if len(nm.inputs) != 1:
         raise ParameterError(f"vehicle '{vehicle.name}': anti-jerk needs exactly one mover")
     model = discretize(nm, sc.dt_s)
-    motor = vehicle.motor
-    u_max = float(motor.max_torque_nm) if hasattr(motor, "max_torque_nm") else 444.0
+    u_min, u_max = _torque_envelope(vehicle, sc)
+    if not u_min <= sc.torque_nm <= u_max:
+        raise ParameterError(
+            f"torque_nm: {sc.torque_nm:g} N·m is beyond the motor's [{u_min:g}, {u_max:g}] N·m"
+        )
     k = nm.parameters[f"k_{shafts[0]}"]
     n = float(nm.speed_map[nm.inputs[0][2:]] @ _rigid_direction(nm))
-    twist_bound = sc.twist_bound_factor * u_max * n / k
+    twist_bound = sc.twist_bound_factor * max(u_max, -u_min) * n / k
     Af, BHf = zoh_step(nm.A, np.hstack([nm.B, nm.H]), sc.fine_dt_s)
     return Problem(
-        vehicle, sc, model, shafts[0], u_max, twist_bound, round(sc.dt_s / sc.fine_dt_s),
-        (Af, BHf[:, :1], BHf[:, 1]),
+        vehicle, sc, model, shafts[0], u_min, u_max, twist_bound,
+        round(sc.dt_s / sc.fine_dt_s), (Af, BHf[:, :1], BHf[:, 1]),
     )  # fmt: skip
+
+
+def _torque_envelope(vehicle, sc: AntijerkScenario) -> tuple[float, float]:
+    """The motor's torque limits [N·m] at the highest speed of the scenario: the start speed
+    plus the quasi-static acceleration of the request over the hold (the power limit binds
+    above its corner speed)."""
+    nm = vehicle.numeric
+    r = nm.parameters["r_wh"]
+    q = _rigid_direction(nm)
+    n = float(nm.speed_map[nm.inputs[0][2:]] @ q)
+    v0 = sc.speed_kph / 3.6
+    j_tot = float(q @ nm.mass_matrix @ q)
+    accel = r * (n * sc.torque_nm - r * float(vehicle.road_load.force(v0))) / j_tot
+    v_top = v0 + max(accel, 0.0) * (sc.t_tip_out_s - sc.t_tip_in_s)
+    w_motor = n * v_top / r
+    motor = vehicle.motor
+    return float(motor.min_torque(w_motor)), float(motor.max_torque(w_motor))
 
 
 def _request(sc: AntijerkScenario, t: np.ndarray) -> np.ndarray:
@@ -307,7 +328,9 @@ def metrics(pb: Problem, run: dict, reference: dict) -> dict:
     du = np.diff(np.concatenate([[0.0], run["u_ctrl"]]))
     tol = 1e-6
     violations = {
-        "motor_torque": int(np.sum(np.abs(run["u_ctrl"]) > pb.u_max + tol)),
+        "motor_torque": int(
+            np.sum((run["u_ctrl"] > pb.u_max + tol) | (run["u_ctrl"] < pb.u_min - tol))
+        ),
         "torque_rate": int(np.sum(np.abs(du) > sc.torque_rate_nm_s * sc.dt_s * (1 + tol))),
         "twist_bound": int(np.sum(np.abs(tw) > pb.twist_bound * (1 + tol))),
     }
@@ -404,7 +427,7 @@ def summary(out: dict) -> dict:
             "t_tip_in_s": sc.t_tip_in_s,
             "t_tip_out_s": sc.t_tip_out_s,
             "torque_rate_limit_nm_s": sc.torque_rate_nm_s,
-            "motor_max_torque_nm": pb.u_max,
+            "motor_torque_limits_nm": [pb.u_min, pb.u_max],
             "twist_bound_rad": pb.twist_bound,
             "noise_std_rad_s": list(sc.noise_std),
         },  # fmt: skip

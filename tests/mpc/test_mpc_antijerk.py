@@ -91,6 +91,8 @@ def test_vehicle_without_a_flexible_shaft_is_one_line_naming_those_with_one(caps
         (["--horizon", "1000"], "beyond the dense-QP budget"),
         (["--dt", "-0.01"], "dt_s: must be finite and > 0"),
         (["--dt", "0.0105"], "whole multiple"),
+        (["--param", "motor_max_torque_nm=150"], "torque_nm: 200 N·m is beyond the motor's"),
+        (["--solver", "qpoasis"], "invalid choice"),
     ],
 )
 def test_bad_horizon_or_dt_is_refused_before_any_work(capsys, monkeypatch, argv, match):
