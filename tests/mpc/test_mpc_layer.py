@@ -190,3 +190,31 @@ def test_qpoases_banner_stays_off_standard_output(model, capfd):
     _mpc(model, solver="qpoases")
     out, _ = capfd.readouterr()
     assert "qpOASES" not in out
+
+
+def test_inter_sample_jerk_rows_are_the_exact_response(vehicle, model):
+    """The soft jerk rows with ``rate_substeps = 2`` are the acceleration differences of the
+    exact continuous response at the sample midpoints (checked against a fine simulation)."""
+    mpc = LinearMPC(
+        model, 5, {"a_veh": 1.0}, u_bounds=(-444.0, 444.0), du_max=200.0,
+        soft_rate=[("a_veh", -30.0, 30.0)], rate_substeps=2,
+    )  # fmt: skip
+    rng = np.random.default_rng(3)
+    x0, u_prev, road = np.array([28.0, 27.9, 0.01]), 20.0, 150.0
+    du = rng.uniform(-50.0, 50.0, 5)
+    p = mpc.parameter(x0, [u_prev], road, [1.0])
+    z = np.concatenate([du, [0.0]])
+    rows = slice(5, None, 2)  # after the 5 input rows: the "+ s >= lo" row of each value
+    predicted = mpc.Ac[rows] @ z - mpc.La[rows] @ p
+    nm = vehicle.numeric
+    fine = discretize(nm, 0.005)  # exact half-sample steps
+    # acceleration at t_k, t_k + dt/2, t_k+1 with u_k held over [t_k, t_k+1)
+    x, u, exact = x0.copy(), u_prev, []
+    for k in range(5):
+        u += du[k]
+        pts = [fine.evaluate("a_veh", x, u, road)]
+        for _ in range(2):
+            x = fine.step(x, u, road)
+            pts.append(fine.evaluate("a_veh", x, u, road))
+        exact.extend(np.diff(pts) / 0.005)
+    assert np.allclose(predicted, exact, rtol=1e-9, atol=1e-9)
