@@ -16,7 +16,7 @@ import numpy as np
 from drivelines.errors import ParameterError
 from ems.mpc.model import DiscreteModel
 
-__all__ = ["SteadyKalman"]
+__all__ = ["SteadyKalman", "TimeVaryingKalman"]
 
 
 class SteadyKalman:
@@ -63,9 +63,11 @@ class SteadyKalman:
         self.Ca = np.hstack([C, np.zeros((len(measured), 1))])
         Qn = np.diag(np.concatenate([np.full(nx, process_std**2), [road_std_n**2]]))
         Rn = np.diag(r**2)
+        self.Qn, self.Rn = Qn, Rn
         P = solve_discrete_are(self.Aa.T, self.Ca.T, Qn, Rn)  # a-priori covariance
         S = self.Ca @ P @ self.Ca.T + Rn
         self.K = P @ self.Ca.T @ np.linalg.inv(S)
+        self.K_steady = self.K.copy()
         self.P_prior = P
         self.P_post = (np.eye(nx + 1) - self.K @ self.Ca) @ P
         self.reset(np.zeros(nx), 0.0)
@@ -88,3 +90,51 @@ class SteadyKalman:
     def std(self) -> np.ndarray:
         """Stationary a-posteriori standard deviation of ``[x; l]``."""
         return np.sqrt(np.diag(self.P_post))
+
+
+class TimeVaryingKalman(SteadyKalman):
+    """The same filter with the gain from the propagated covariance (Riccati recursion): from
+    a wide initial covariance it trusts the first measurements more, then tends to the
+    stationary gain of :class:`SteadyKalman`.
+
+    Parameters
+    ----------
+    initial_std : sequence of float, optional
+        Standard deviation of the initial estimate per state and of the road force [state
+        units, N]; default 1 rad/s on speeds, 0.05 rad on twists, 300 N on the road force.
+    **kwargs
+        As :class:`SteadyKalman`.
+    """
+
+    def __init__(
+        self, model: DiscreteModel, *args, initial_std: Sequence[float] | None = None, **kwargs
+    ):
+        super().__init__(model, *args, **kwargs)
+        if initial_std is None:
+            initial_std = [0.05 if s.startswith("dtheta_") else 1.0 for s in model.states] + [300.0]
+        sd = np.asarray(initial_std, dtype=float)
+        if sd.shape != (model.nx + 1,) or not np.all(np.isfinite(sd)) or np.any(sd <= 0):
+            raise ParameterError(
+                f"initial_std: {model.nx + 1} finite values > 0, got {initial_std!r}"
+            )
+        self.P0 = np.diag(sd**2)
+        self._P = self.P0.copy()
+
+    def reset(self, x0, l0: float = 0.0) -> None:
+        """Start from ``x0``, ``l0`` with the initial covariance."""
+        super().reset(x0, l0)
+        if hasattr(self, "P0"):
+            self._P = self.P0.copy()
+
+    def update(self, y) -> tuple[np.ndarray, float]:
+        """Correct with ``y`` using the gain of the current covariance."""
+        C = self.Ca
+        S = C @ self._P @ C.T + self.Rn
+        self.K = self._P @ C.T @ np.linalg.inv(S)
+        self._P = (np.eye(len(self._P)) - self.K @ C) @ self._P
+        return super().update(y)
+
+    def predict(self, u) -> None:
+        """Propagate the estimate and its covariance over one step."""
+        super().predict(u)
+        self._P = self.Aa @ self._P @ self.Aa.T + self.Qn

@@ -218,3 +218,29 @@ def test_inter_sample_jerk_rows_are_the_exact_response(vehicle, model):
             pts.append(fine.evaluate("a_veh", x, u, road))
         exact.extend(np.diff(pts) / 0.005)
     assert np.allclose(predicted, exact, rtol=1e-9, atol=1e-9)
+
+
+def test_time_varying_kalman_starts_faster_and_tends_to_the_stationary_gain(vehicle, model):
+    from ems.mpc.kalman import TimeVaryingKalman
+
+    C = np.array([model.output("w_mot")[0], model.output("w_wh")[0]])
+    runs = {}
+    for cls in (SteadyKalman, TimeVaryingKalman):
+        rng = np.random.default_rng(2)
+        kf = cls(model, ("w_mot", "w_wh"), (0.044, 0.05))
+        x = np.array([28.0, 28.0, 0.0])
+        kf.reset(x + np.array([1.0, -1.0, 0.05]), 0.0)
+        road_err = []
+        for _ in range(400):
+            road = float(vehicle.road_load.force(0.297 * x[1]))
+            xh, lh = kf.update(C @ x + rng.normal(0.0, [0.044, 0.05]))
+            road_err.append(abs(lh - road))
+            kf.predict([0.0])
+            x = model.step(x, 0.0, road)
+        runs[cls.__name__] = (np.array(road_err), kf)
+    steady, tv = runs["SteadyKalman"], runs["TimeVaryingKalman"]
+    # the road force (the slowest estimate) is found much sooner from the wide covariance
+    assert np.mean(tv[0][20:100]) < 0.5 * np.mean(steady[0][20:100])
+    assert np.allclose(tv[1].K, steady[1].K_steady, rtol=0.05, atol=1e-6)
+    with pytest.raises(ParameterError, match="initial_std"):
+        TimeVaryingKalman(model, initial_std=[1.0, 1.0])
