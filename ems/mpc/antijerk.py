@@ -336,6 +336,7 @@ def metrics(pb: Problem, run: dict, reference: dict) -> dict:
     }
     return {
         "peak_jerk_mps3": float(np.max(np.abs(run["jerk"]))),
+        "accel_step_mps2": a_qs - a0,
         "rise_time_s": rise,
         "settling_time_s": settle,
         "twist_overshoot_pct": 100.0 * (float(np.max(tw[hold])) - tw_qs) / (tw_qs - tw0),
@@ -389,9 +390,7 @@ def run_antijerk(vehicle, scenario: AntijerkScenario | None = None, progress=Non
         chosen = (lim, m, run)
     runs = {"open_loop": ol, "rate_limited": rl, "mpc": chosen[2]}
     ms = {"open_loop": m_ol, "rate_limited": metrics(pb, rl, ol), "mpc": chosen[1]}
-    before = ol["t"] < sc.t_tip_in_s
-    hold = (ol["t"] >= sc.t_tip_in_s) & (ol["t"] < sc.t_tip_out_s)
-    a_step = float(np.mean(ol["accel"][hold][-200:]) - ol["accel"][before][-1])
+    a_step = m_ol["accel_step_mps2"]
     return {"problem": pb, "runs": runs, "metrics": ms, "rate_nm_s": rate, "accel_step_mps2": a_step,
             "jerk_limit_mps3": chosen[0], "tried": tried, "rise_budget_s": budget}  # fmt: skip
 
