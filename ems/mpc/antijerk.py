@@ -61,7 +61,8 @@ class AntijerkScenario:
     twist_bound_factor: float = 1.0
     rise_budget: float = 1.2
     rise_metric: str = "rise_time_s"
-    jerk_limits: tuple[float, ...] = (0.05, 0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.7, 0.8, 1.0)
+    jerk_limits: tuple[float, ...] | None = None
+    jerk_bisections: int = 9
     jerk_weight: float = 1e-5
     du_weight: float = 1e-7
     rate_substeps: int = 2
@@ -374,20 +375,35 @@ def run_antijerk(vehicle, scenario: AntijerkScenario | None = None, progress=Non
     key = sc.rise_metric
     budget = sc.rise_budget * m_ol[key]
     rate, rl, _ = _tune_rate(pb, budget)
-    tried, chosen = [], None
-    for frac in sc.jerk_limits:  # jerk limit as a fraction of the open loop's peak jerk
+    tried: list[dict] = []
+    runs_tried: list[tuple[float, dict, dict]] = []  # (limit, metrics, run)
+
+    def attempt(frac: float) -> bool:  # a jerk limit as a fraction of the open loop's peak
         lim = frac * m_ol["peak_jerk_mps3"]
         run = simulate_controller(pb, "mpc", jerk_limit=lim)
         m = metrics(pb, run, ol)
         tried.append({"jerk_limit_mps3": lim, "peak_jerk_mps3": m["peak_jerk_mps3"], key: m[key]})
+        runs_tried.append((lim, m, run))
         if progress:
             progress(lim)
-        if m[key] <= budget and (
-            chosen is None or m["peak_jerk_mps3"] < chosen[1]["peak_jerk_mps3"]
-        ):
-            chosen = (lim, m, run)
-    if chosen is None:  # none within budget: the fastest one, reported as such
-        chosen = (lim, m, run)
+        return m[key] <= budget
+
+    if sc.jerk_limits is not None:
+        for frac in sc.jerk_limits:
+            attempt(frac)
+    else:  # bisection on the limit, as for the rate limiter (the time grows as it tightens)
+        lo, hi = 0.02, 1.2
+        attempt(hi)
+        for _ in range(sc.jerk_bisections):
+            mid = float(np.sqrt(lo * hi))
+            lo, hi = (lo, mid) if attempt(mid) else (mid, hi)
+    within = [r for r in runs_tried if r[1][key] <= budget]
+    # the lowest peak jerk within the budget; none within it: the fastest, reported as such
+    chosen = (
+        min(within, key=lambda r: r[1]["peak_jerk_mps3"])
+        if within
+        else min(runs_tried, key=lambda r: r[1][key])
+    )
     runs = {"open_loop": ol, "rate_limited": rl, "mpc": chosen[2]}
     ms = {"open_loop": m_ol, "rate_limited": metrics(pb, rl, ol), "mpc": chosen[1]}
     a_step = m_ol["accel_step_mps2"]
