@@ -244,3 +244,15 @@ def test_time_varying_kalman_starts_faster_and_tends_to_the_stationary_gain(vehi
     assert np.allclose(tv[1].K, steady[1].K_steady, rtol=0.05, atol=1e-6)
     with pytest.raises(ParameterError, match="initial_std"):
         TimeVaryingKalman(model, initial_std=[1.0, 1.0])
+
+
+def test_a_solver_returning_nan_falls_back_and_the_torque_stays_finite(model):
+    mpc = _mpc(model)
+    x = np.array([28.0, 28.0, 0.0])
+    u1 = mpc.step(x, [50.0], 150.0, [1.0, 100.0])
+    mpc._eval = lambda: mpc._z_out.fill(np.nan)  # a solver that fails silently
+    for _ in range(3):
+        u = mpc.step(x, u1, 150.0, [1.0, 100.0])
+        assert np.all(np.isfinite(u)) and abs(u[0] - u1[0]) <= 200.0 + 1e-9
+        u1 = u
+    assert mpc.fallbacks == 3
