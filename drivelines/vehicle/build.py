@@ -141,9 +141,11 @@ def _traction_inputs(model, nm) -> dict[str, str]:
     j = model.states.index(wheel_state) if wheel_state in model.states else None
     # ``nm`` is numeric (positive ratios: a structural zero is the only zero), so a
     # model read from the compile cache needs no SymPy
-    reach = np.abs(np.asarray(nm.B, dtype=float))
+    # structural reachability on booleans (products of large entries could overflow to inf/nan)
+    coupled = np.asarray(nm.A, dtype=float) != 0
+    reach = np.asarray(nm.B, dtype=float) != 0
     for _ in range(len(model.states)):
-        reach = reach + np.abs(np.asarray(nm.A, dtype=float)) @ reach
+        reach = reach | ((coupled.astype(int) @ reach.astype(int)) > 0)
     for k, name in enumerate(model.inputs):
         if not name.startswith("U_"):
             raise TopologyError(f"driveline '{model.name}': input '{name}' is not named U_<block>")
