@@ -1,0 +1,595 @@
+"""Speed of the anti-jerk MPC (:mod:`ems.mpc`) against do-mpc on the same problem, with and
+without code generation, and the energy MPC's solve-time distribution per horizon.
+
+Problem: the anti-jerk MPC of ``ems antijerk`` (:func:`ems.mpc.antijerk.antijerk_problem` on
+``examples/vehicles/spark_ev_flexible.toml``: Spark EV with a flexible drive shaft, control
+period 10 ms, horizon 20, the condensed dense QP of :class:`ems.mpc.linear.LinearMPC`:
+decision ``[du_0..du_19, s]``, acceleration tracking, jerk (acceleration rate) weight, torque
+weight, Riccati terminal cost, hard torque and torque-rate bounds, a soft twist bound with one
+slack shared over the horizon, cost ``rho_1 s + rho_2 s^2``).
+
+Closed loop: the tip-in/tip-out of :class:`ems.mpc.antijerk.AntijerkScenario` on the exact
+discretisation of the same driveline (``DiscreteModel.step``), the road force of the vehicle's
+road load at the current speed held over each step, the full state fed back (no Kalman filter,
+no noise: both controllers see identical states). Each controller runs its own closed loop.
+
+do-mpc (:func:`dompc_controller`) is given the SAME QP, written in do-mpc's terms: discrete
+model in velocity form (states ``[x; u_prev; s_prev]``, inputs ``[du; s]``), every stage cost of
+``LinearMPC`` (outputs at ``k = 1..N`` written through ``x_{k+1} = Ad x_k + Bd u_k + Ed l``) in
+``lterm``, the Riccati terminal cost in ``mterm`` (its target as a time-varying parameter), the
+torque bounds as bounds on ``u_prev``, the rate bounds as input bounds, the soft twist bound as
+hard nonlinear constraints on the slack input, and the slack shared over the horizon by
+``s_k = s_{k-1}`` for ``k >= 1`` (a time-varying 0/1 factor). do-mpc's own soft constraints
+(linear penalty only) are therefore not used; nothing of the problem is changed. do-mpc
+solves it with ipopt (MUMPS), tolerance ``--tol`` (default 1e-8, ipopt's default), warm-started
+from its previous solution (do-mpc's default), printing off.
+
+Timing: ``time.perf_counter_ns`` around one controller call (``LinearMPC.step``; do-mpc's
+``make_step``); the QP call alone from ``LinearMPC.solve_times_s``, ipopt's ``t_wall_total``
+for do-mpc. ``--warmup`` calls at the initial state are made and not timed before each run.
+Ours runs as built (CasADi Function), with the QP Function code-generated and loaded by
+``casadi.external``, and code-generated and called through ctypes
+(:func:`ems.mpc.codegen.fast_function`); per conic solver of ``--solvers``.
+
+Accuracy: max over the closed loop of ``|u_ours - u_dompc|`` relative to the torque range
+(``2 u_max``), and at every state of do-mpc's closed loop the QP cost of do-mpc's plan minus the
+optimum of ours at the same parameters, relative to the full objective (goal for "the same
+accuracy": both below 1e-4).
+
+Goals (issue 12): ours median <= 0.1 ms and max <= 0.5 ms per step at N = 20, >= 10x faster
+than do-mpc. Printed with the machine load (``os.getloadavg``) before and after.
+
+Energy MPC: ``run(horizons)`` of ``benchmarks/bench_mpc_energy.py`` when it is present.
+
+Run: ``python benchmarks/bench_mpc.py [--solvers daqp,qpoases] [--tol 1e-8] [--warmup 10]
+[--jerk-limit W] [--no-dompc] [--horizons 10,30,60] [--no-energy] [--json]``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import sys
+import time
+import warnings
+from pathlib import Path
+
+import numpy as np
+
+from ems.mpc import antijerk as aj
+from ems.mpc import codegen
+
+VEHICLE = Path(__file__).resolve().parents[1] / "examples" / "vehicles" / "spark_ev_flexible.toml"
+GOAL_MEDIAN_MS, GOAL_MAX_MS, GOAL_RATIO, GOAL_ACCURACY = 0.1, 0.5, 10.0, 1e-4
+MODES = ("casadi", "codegen")
+
+
+# -- the problem and the closed loop -------------------------------------------------------
+def load_problem(solver: str, jerk_limit: float | None):
+    """``(problem, mpc, jerk_limit)``: the anti-jerk problem of ``ems antijerk`` and its MPC at
+    the jerk limit :func:`ems.mpc.antijerk.run_antijerk` tunes (or the one given) [m/s³]."""
+    from drivelines.vehicle.vehicle import get_vehicle
+
+    vehicle = get_vehicle(VEHICLE)
+    sc = aj.AntijerkScenario(solver=solver)
+    pb = aj.antijerk_problem(vehicle, sc)
+    if jerk_limit is None:
+        jerk_limit = float(aj.run_antijerk(vehicle, sc)["jerk_limit_mps3"])
+    return pb, pb.mpc(jerk_limit), jerk_limit
+
+
+def _initial_state(pb) -> np.ndarray:
+    fn = getattr(pb, "initial_state", None)
+    return np.asarray(fn() if callable(fn) else aj._initial_state(pb), float)
+
+
+def _refs(pb, request_nm: float, road_n: float) -> list[float]:
+    fn = getattr(pb, "references", None)
+    if callable(fn):
+        return [float(v) for v in fn(request_nm, road_n)]
+    return [aj._quasi_static_accel(pb, request_nm, road_n), request_nm]
+
+
+def scenario(pb) -> np.ndarray:
+    """The driver's torque request at each control step [N·m]."""
+    sc = pb.scenario
+    t = np.arange(round(sc.t_end_s / sc.dt_s)) * sc.dt_s
+    return np.where((t >= sc.t_tip_in_s) & (t < sc.t_tip_out_s), sc.torque_nm, 0.0)
+
+
+def closed_loop(pb, mpc, control, warmup: int) -> dict:
+    """Run ``control(p) -> u`` over the scenario; the inputs, parameters and call times.
+
+    ``p = [x; u_prev; l; refs]`` as :meth:`LinearMPC.parameter` builds it; the plant is the
+    exact discrete model with the road force of the current speed held over the step.
+    """
+    nm = pb.vehicle.numeric
+    r, iw = nm.parameters["r_wh"], nm.states.index("w_wh")
+    road = pb.vehicle.road_load
+    x0 = _initial_state(pb)
+    req = scenario(pb)
+    l0 = float(road.force(r * x0[iw]))
+    p0 = mpc.parameter(x0, [0.0], l0, _refs(pb, req[0], l0))
+    for _ in range(warmup):
+        control(p0)
+    if hasattr(control, "reset"):
+        control.reset()
+    x, u = x0, 0.0
+    us, ps, ns = [], [], []
+    for k in range(len(req)):
+        road_n = float(road.force(r * x[iw]))
+        p = mpc.parameter(x, [u], road_n, _refs(pb, req[k], road_n))
+        t0 = time.perf_counter_ns()
+        u = control(p)
+        ns.append(time.perf_counter_ns() - t0)
+        us.append(u), ps.append(p)
+        x = pb.model.step(x, [u], road_n)
+    return {"u": np.array(us), "p": np.array(ps), "ns": np.array(ns, dtype=np.int64)}
+
+
+# -- our controller --------------------------------------------------------------------------
+def _bind(mpc, fn) -> None:
+    """Make ``mpc`` solve with ``fn`` (same inputs/outputs as its ``qp_function``)."""
+    mpc.qp_function = fn
+    if hasattr(mpc, "_buffer"):  # LinearMPC calls its Function through Function.buffer()
+        mpc._buffer, mpc._eval = fn.buffer()
+        mpc._buffer.set_arg(0, memoryview(mpc._p_buf))
+        mpc._buffer.set_arg(1, memoryview(mpc._z0_buf))
+        mpc._buffer.set_res(0, memoryview(mpc._z_out))
+        mpc._buffer.set_res(1, memoryview(mpc._cost_out))
+
+
+class Ours:
+    """``LinearMPC.step`` as a ``p -> u`` call, with the QP Function as built (``casadi``) or
+    code-generated, compiled and loaded by ``casadi.external`` (``codegen``)."""
+
+    def __init__(self, mpc, mode: str):
+        self.mpc, self.mode, self.note, self.compiled = mpc, mode, None, False
+        self.original = mpc.qp_function
+        if mode == "codegen":
+            res = codegen.compile_function(self.original, f"bench_mpc_{mpc.solver}")
+            self.note, self.compiled = res.note, res.compiled
+            self.compile_s = res.seconds
+            if res.compiled:
+                _bind(mpc, res.function)
+        self.nx, self.nu = mpc.nx, mpc.nu
+
+    def reset(self) -> None:
+        self.mpc.reset()
+        self.mpc.solve_times_s.clear()
+
+    def __call__(self, p: np.ndarray) -> float:
+        nx, nu = self.nx, self.nu
+        return float(self.mpc.step(p[:nx], p[nx : nx + nu], p[nx + nu], p[nx + nu + 1 :])[0])
+
+    def restore(self) -> None:
+        if self.mpc.qp_function is not self.original:
+            _bind(self.mpc, self.original)
+
+
+def qp_cost(mpc, z: np.ndarray, p: np.ndarray) -> float:
+    """``1/2 z'Hz + (G p + g0)'z``: the QP objective of ``LinearMPC`` (constant dropped)."""
+    return float(0.5 * z @ mpc.H @ z + (mpc.G @ p + mpc.g0) @ z)
+
+
+def qp_optimum(mpc, p: np.ndarray) -> np.ndarray:
+    """Our optimal decision at ``p`` (cold start), for the accuracy check."""
+    return np.asarray(mpc.qp_function(p, np.zeros(mpc.nz))[0], float).ravel()
+
+
+# -- do-mpc on the same QP ---------------------------------------------------------------------
+def _terminal(mpc):
+    fn = getattr(mpc, "terminal_cost", None) or mpc._terminal
+    return fn()
+
+
+def _dompc_model(mpc):
+    """do-mpc discrete model in velocity form and the symbols the costs are written in."""
+    import casadi as ca
+    import do_mpc
+
+    m, nx, nu, ns = mpc.model, mpc.nx, mpc.nu, max(mpc.n_s, 1)
+    model = do_mpc.model.Model("discrete", "SX")
+    for name, size in (("x", nx), ("u_prev", nu), ("s_prev", ns)):
+        model.set_variable("_x", name, (size, 1))
+    model.set_variable("_u", "du", (nu, 1))
+    model.set_variable("_u", "s", (ns, 1))
+    model.set_variable("_tvp", "l")
+    model.set_variable("_tvp", "ref", (max(mpc.n_ref, 1), 1))
+    model.set_variable("_tvp", "xs", (nx + nu, 1))
+    model.set_variable("_tvp", "later")
+    x, up, du, s = model.x["x"], model.x["u_prev"], model.u["du"], model.u["s"]
+    u = up + du
+    x1 = ca.DM(m.Ad) @ x + ca.DM(m.Bd) @ u + ca.DM(m.Ed) * model.tvp["l"]
+    model.set_rhs("x", x1)
+    model.set_rhs("u_prev", u)
+    model.set_rhs("s_prev", s)
+    model.setup()
+    sym = {k: model.x[k] for k in ("x", "u_prev", "s_prev")}
+    sym.update({k: model.u[k] for k in ("du", "s")})
+    sym.update({k: model.tvp[k] for k in ("l", "ref", "xs", "later")})
+    sym["u"] = sym["u_prev"] + sym["du"]
+    sym["x1"] = ca.DM(m.Ad) @ sym["x"] + ca.DM(m.Bd) @ sym["u"] + ca.DM(m.Ed) * sym["l"]
+    return model, sym
+
+
+def _dompc_costs(mpc, sym):
+    """``(lterm, mterm, Ms)``: LinearMPC's stage and terminal costs in do-mpc's symbols."""
+    import casadi as ca
+
+    m = mpc.model
+    x, up, du, s, x1, u = (sym[k] for k in ("x", "u_prev", "du", "s", "x1", "u"))
+
+    def y(name, xx, uu):
+        c, d, f = m.output(name)
+        return ca.DM(c).T @ xx + ca.DM(d).T @ uu + f * sym["l"]
+
+    lterm = du.T @ ca.DM(mpc.R) @ du
+    for i, (name, w) in enumerate(mpc.track.items()):
+        lterm += w * (y(name, x1, u) - sym["ref"][i]) ** 2
+    for name, w in mpc.rate_weights.items():
+        lterm += w * ((y(name, x1, u) - y(name, x, up)) / m.dt_s) ** 2
+    if mpc.n_s:  # the shared slack is paid once: 1/N of it at each of the N stages
+        lterm += (mpc.rho[0] * ca.sum1(s) + mpc.rho[1] * ca.sumsqr(s)) / mpc.N
+    Ms = np.zeros((mpc.nx + mpc.nu, mpc.np))
+    mterm = ca.DM(0.0)
+    if mpc.terminal:
+        L, Ms, proj = _terminal(mpc)
+        mterm = ca.sumsqr(ca.DM(L @ proj) @ (ca.vertcat(x, up) - sym["xs"]))
+    return lterm, mterm, Ms, y
+
+
+def dompc_controller(mpc, tol: float):
+    """A do-mpc MPC solving the same QP as ``mpc`` (see the module docstring)."""
+    import casadi as ca
+    import do_mpc
+
+    model, sym = _dompc_model(mpc)
+    lterm, mterm, Ms, y = _dompc_costs(mpc, sym)
+    c = do_mpc.controller.MPC(model)
+    c.settings.n_horizon = mpc.N
+    c.settings.t_step = mpc.model.dt_s
+    c.settings.store_full_solution = False
+    c.settings.nlpsol_opts = {
+        "ipopt.print_level": 0,
+        "ipopt.sb": "yes",
+        "print_time": 0,
+        "ipopt.tol": tol,
+    }
+    c.set_objective(lterm=lterm, mterm=mterm)
+    c.set_rterm(du=0.0)  # the du weight is in lterm (LinearMPC's R)
+    c.bounds["lower", "_u", "du"] = -mpc.du_max
+    c.bounds["upper", "_u", "du"] = mpc.du_max
+    c.bounds["lower", "_x", "u_prev"] = mpc.u_lo
+    c.bounds["upper", "_x", "u_prev"] = mpc.u_hi
+    c.bounds["lower", "_u", "s"] = 0.0
+    if not mpc.n_s:
+        c.bounds["upper", "_u", "s"] = 0.0
+    s, sp, later, x1, u = (sym[k] for k in ("s", "s_prev", "later", "x1", "u"))
+    for i, (name, lo, hi, *rate) in enumerate(mpc.soft):
+        v = y(name, x1, u)  # the output at k+1, or its rate over the step (soft_rate)
+        if rate and rate[0]:
+            v = (v - y(name, sym["x"], sym["u_prev"])) / mpc.model.dt_s
+        if np.isfinite(lo):
+            c.set_nl_cons(f"soft_lo_{i}", lo - s[i] - v, ub=0.0)
+        if np.isfinite(hi):
+            c.set_nl_cons(f"soft_hi_{i}", v - s[i] - hi, ub=0.0)
+        c.set_nl_cons(f"shared_up_{i}", later * (s[i] - sp[i]), ub=0.0)
+        c.set_nl_cons(f"shared_dn_{i}", later * (sp[i] - s[i]), ub=0.0)
+    tvp = c.get_tvp_template()
+    c.set_tvp_fun(lambda t_now: tvp)
+    c.setup()
+    objective = ca.Function("J", [c._opt_x, c._opt_p], [c._nlp_obj])
+    return DoMPC(mpc, c, tvp, Ms, objective)
+
+
+class _TimedSolver:
+    """do-mpc's nlpsol with its calls timed (``perf_counter_ns``); everything else forwarded."""
+
+    def __init__(self, solver):
+        self.solver, self.ns = solver, []
+
+    def __call__(self, *args, **kwargs):
+        t0 = time.perf_counter_ns()
+        out = self.solver(*args, **kwargs)
+        self.ns.append(time.perf_counter_ns() - t0)
+        return out
+
+    def __getattr__(self, name):
+        return getattr(self.solver, name)
+
+
+class DoMPC:
+    """do-mpc's ``make_step`` as a ``p -> u`` call; its plan as ``LinearMPC``'s decision."""
+
+    def __init__(self, mpc, c, tvp, Ms, objective):
+        self.mpc, self.c, self.tvp, self.Ms, self.objective = mpc, c, tvp, Ms, objective
+        self.timed = c.S = _TimedSolver(c.S)
+        self.iterations: list[int] = []
+        self.reset()
+
+    def reset(self) -> None:
+        self.c.x0 = np.zeros(self.c.model.n_x)
+        self.c.set_initial_guess()
+        self.timed.ns.clear()
+        self.iterations.clear()
+
+    def __call__(self, p: np.ndarray) -> float:
+        mpc, tvp = self.mpc, self.tvp
+        nx, nu = mpc.nx, mpc.nu
+        xs = self.Ms @ p
+        for k in range(mpc.N + 1):
+            tvp["_tvp", k, "l"] = p[nx + nu]
+            tvp["_tvp", k, "ref"] = p[nx + nu + 1 :]
+            tvp["_tvp", k, "xs"] = xs
+            tvp["_tvp", k, "later"] = 1.0 if k > 0 else 0.0
+        x0 = np.concatenate([p[: nx + nu], np.zeros(max(mpc.n_s, 1))])
+        du = float(np.ravel(self.c.make_step(x0))[0])
+        self.iterations.append(int(self.c.solver_stats.get("iter_count", -1)))
+        return float(np.clip(p[nx] + du, mpc.u_lo[0], mpc.u_hi[0]))
+
+    def plan(self) -> np.ndarray:
+        """The last solution as ``z = [du_0 .. du_{N-1}, s]``."""
+        c, mpc = self.c, self.mpc
+        du = [float(np.ravel(c.opt_x_num["_u", k, 0])[0]) for k in range(mpc.N)]
+        s = np.ravel(c.opt_x_num["_u", 0, 0])[mpc.nu : mpc.nu + mpc.n_s]
+        return np.concatenate([du, s])
+
+    def full_objective(self) -> float:
+        """do-mpc's objective at its last solution (= QP cost + a constant of p)."""
+        return float(self.objective(self.c.opt_x_num, self.c.opt_p_num))
+
+
+# -- measurements ------------------------------------------------------------------------------
+def _stats_ms(ns_or_s, scale: float) -> dict:
+    v = np.asarray(ns_or_s, float) * scale
+    v = v[np.isfinite(v)]
+    if v.size == 0:
+        return {"median_ms": None, "p90_ms": None, "max_ms": None}
+    return {
+        "median_ms": float(np.median(v)),
+        "p90_ms": float(np.percentile(v, 90)),
+        "max_ms": float(np.max(v)),
+    }
+
+
+def run_ours(solver: str, jerk_limit: float | None, warmup: int) -> tuple[list[dict], dict]:
+    """Our closed loop per code-generation mode for one conic solver."""
+    pb, mpc, w = load_problem(solver, jerk_limit)
+    rows, loops = [], {}
+    for mode in MODES:
+        ctrl = Ours(mpc, mode)
+        if mode != "casadi" and not ctrl.compiled:
+            rows.append({"solver": solver, "mode": mode, "skipped": ctrl.note})
+            ctrl.restore()
+            continue
+        out = closed_loop(pb, mpc, ctrl, warmup)
+        rows.append(
+            {
+                "solver": solver,
+                "mode": mode,
+                "steps": int(len(out["ns"])),
+                "step": _stats_ms(out["ns"], 1e-6),
+                "qp": _stats_ms(mpc.solve_times_s, 1e3),
+                "fallbacks": int(mpc.fallbacks),
+            }
+        )
+        loops[mode] = out
+        ctrl.restore()
+    return rows, {"problem": pb, "mpc": mpc, "jerk_limit": w, "loops": loops}
+
+
+def run_dompc(pb, mpc, tol: float, warmup: int) -> tuple[dict, dict]:
+    """do-mpc's closed loop, then at each of its states the QP cost of its plan against the
+    optimum of ours at the same parameters (untimed)."""
+    t0 = time.perf_counter()
+    ctrl = dompc_controller(mpc, tol)
+    setup_s = time.perf_counter() - t0
+    out = closed_loop(pb, mpc, ctrl, warmup)
+    row = {
+        "solver": f"do-mpc/ipopt tol {tol:g}",
+        "mode": "do-mpc",
+        "steps": int(len(out["ns"])),
+        "step": _stats_ms(out["ns"], 1e-6),
+        "qp": _stats_ms(ctrl.timed.ns, 1e-6),
+        "ipopt_iterations_median": float(np.median(ctrl.iterations)),
+        "setup_s": setup_s,
+    }
+    ctrl.reset()
+    gap, full_opt, dz = [], [], []
+    for p in out["p"]:
+        ctrl(p)
+        z_d, z_o = ctrl.plan(), qp_optimum(mpc, p)
+        j_d, j_o = qp_cost(mpc, z_d, p), qp_cost(mpc, z_o, p)
+        gap.append(j_d - j_o)
+        full_opt.append(j_o + ctrl.full_objective() - j_d)  # our optimum + the constant of p
+        dz.append(abs(z_d[0] - z_o[0]))
+    scale = max(float(np.max(full_opt)), 1e-12)
+    acc = {
+        "cost_scale": scale,
+        "max_cost_gap_abs": float(np.max(np.abs(gap))),
+        "max_cost_gap_rel": float(np.max(np.abs(gap))) / scale,
+        "cost_gap_range": [float(np.min(gap)), float(np.max(gap))],
+        "max_first_move_diff_nm": float(np.max(dz)),
+    }
+    return row, {"loop": out, "accuracy": acc}
+
+
+def energy_section(horizons: list[int]) -> dict:
+    """The energy MPC's solve-time distribution per horizon from bench_mpc_energy.run."""
+    sys.path.insert(0, str(Path(__file__).resolve().parent))
+    try:
+        import bench_mpc_energy  # type: ignore[import-not-found]
+    except ImportError as exc:
+        return {
+            "skipped": f"benchmarks/bench_mpc_energy.py not importable ({exc}); not merged yet?"
+        }
+    run = getattr(bench_mpc_energy, "run", None)
+    if not callable(run):
+        return {"skipped": "benchmarks/bench_mpc_energy.py has no run(horizons)"}
+    return {"per_horizon": run(horizons)}
+
+
+def _verdicts(ours: dict, dompc: dict | None, acc: dict | None, u_range: float) -> dict:
+    """Goal checks on the given row of ours (median, max, ratio, accuracy)."""
+    med, mx = ours["step"]["median_ms"], ours["step"]["max_ms"]
+    v = {
+        "median_ms": {"value": med, "goal": GOAL_MEDIAN_MS, "met": med <= GOAL_MEDIAN_MS},
+        "max_ms": {"value": mx, "goal": GOAL_MAX_MS, "met": mx <= GOAL_MAX_MS},
+    }
+    if dompc is not None and acc is not None:
+        ratio = dompc["step"]["median_ms"] / med
+        v["ratio_vs_dompc"] = {"value": ratio, "goal": GOAL_RATIO, "met": ratio >= GOAL_RATIO}
+        worst = max(acc["max_u_diff_rel"], acc["max_cost_gap_rel"])
+        v["same_accuracy"] = {"value": worst, "goal": GOAL_ACCURACY, "met": worst <= GOAL_ACCURACY}
+    return v
+
+
+def measure(args) -> dict:
+    """Everything the benchmark prints, as one dict."""
+    load0 = os.getloadavg()
+    solvers = [s.strip() for s in args.solvers.split(",") if s.strip()]
+    rows, first = [], None
+    for solver in solvers:
+        r, ctx = run_ours(solver, args.jerk_limit, args.warmup)
+        rows += r
+        first = first or ctx
+    assert first is not None
+    mpc, pb = first["mpc"], first["problem"]
+    u_range = float(mpc.u_hi[0] - mpc.u_lo[0])
+    dompc_row = acc = None
+    if not args.no_dompc:
+        dompc_row, d = run_dompc(pb, mpc, args.tol, args.warmup)
+        acc = d["accuracy"]
+        u_ours = first["loops"]["casadi"]["u"]
+        acc["max_u_diff_nm"] = float(np.max(np.abs(u_ours - d["loop"]["u"])))
+        acc["max_u_diff_rel"] = acc["max_u_diff_nm"] / u_range
+        rows.append(dompc_row)
+    timed = [r for r in rows if "step" in r and r["mode"] != "do-mpc"]
+    best = min(timed, key=lambda r: r["step"]["median_ms"])
+    default = next(r for r in timed if r["solver"] == solvers[0] and r["mode"] == MODES[0])
+    energy = None if args.no_energy else energy_section(args.horizon_list)
+    return {
+        "command": "python benchmarks/bench_mpc.py " + " ".join(sys.argv[1:]),
+        "date_utc": time.strftime("%Y-%m-%d %H:%M", time.gmtime()),
+        "machine": f"{platform.processor() or platform.machine()}, {os.cpu_count()} CPUs",
+        "load_before": [round(x, 2) for x in load0],
+        "load_after": [round(x, 2) for x in os.getloadavg()],
+        "problem": {
+            "vehicle": VEHICLE.stem,
+            "horizon": mpc.N,
+            "dt_s": mpc.model.dt_s,
+            "decision_vars": mpc.nz,
+            "constraint_rows": int(mpc.Ac.shape[0]),
+            "jerk_limit": first["jerk_limit"],
+            "torque_range_nm": u_range,
+            "steps": int(len(scenario(pb))),
+        },
+        "rows": rows,
+        "accuracy": acc,
+        "dompc_tol": None if args.no_dompc else args.tol,
+        "verdicts": {
+            "default": {"row": f"{default['solver']} {default['mode']}"}
+            | _verdicts(default, dompc_row, acc, u_range),
+            "best": {"row": f"{best['solver']} {best['mode']}"}
+            | _verdicts(best, dompc_row, acc, u_range),
+        },
+        "energy": energy,
+    }
+
+
+def _fmt(v) -> str:
+    return "-" if v is None else f"{v:8.3f}"
+
+
+def print_report(out: dict) -> None:
+    pr = out["problem"]
+    print(
+        f"anti-jerk MPC, {pr['vehicle']}, N={pr['horizon']}, dt={pr['dt_s'] * 1e3:g} ms, "
+        f"{pr['decision_vars']} variables x {pr['constraint_rows']} rows, "
+        f"jerk limit {pr['jerk_limit']:.3g} m/s³, {pr['steps']} closed-loop steps"
+    )
+    print(
+        f"{out['date_utc']} UTC, {out['machine']}, load {out['load_before']} -> {out['load_after']}"
+    )
+    print(
+        f"{'controller':24s} {'mode':8s} | step ms: median      p90      max "
+        "| solver ms: median      max"
+    )
+    for r in out["rows"]:
+        if "skipped" in r:
+            print(f"{r['solver']:24s} {r['mode']:8s} | skipped: {r['skipped']}")
+            continue
+        s, q = r["step"], r["qp"]
+        print(
+            f"{r['solver']:24s} {r['mode']:8s} |    {_fmt(s['median_ms'])} {_fmt(s['p90_ms'])} "
+            f"{_fmt(s['max_ms'])} |    {_fmt(q['median_ms'])} {_fmt(q['max_ms'])}"
+        )
+    acc = out["accuracy"]
+    if acc:
+        print(
+            f"accuracy (do-mpc ipopt tol {out['dompc_tol']:g}): closed-loop max "
+            f"|u_ours - u_dompc| = "
+            f"{acc['max_u_diff_nm']:.2e} N·m ({acc['max_u_diff_rel']:.1e} of the torque range); "
+            f"QP cost of do-mpc's plan minus our optimum at the same state: "
+            f"{acc['cost_gap_range'][0]:.1e} .. {acc['cost_gap_range'][1]:.1e} "
+            f"(max |gap| {acc['max_cost_gap_rel']:.1e} of the largest objective "
+            f"{acc['cost_scale']:.3g}); "
+            f"first move max diff {acc['max_first_move_diff_nm']:.1e} N·m"
+        )
+    for name, v in out["verdicts"].items():
+        parts = [
+            f"{k} {g['value']:.4g} (goal {g['goal']:g}: {'met' if g['met'] else 'MISSED'})"
+            for k, g in v.items()
+            if k != "row"
+        ]
+        print(f"goals, {name} = {v['row']}: " + "; ".join(parts))
+    en = out["energy"]
+    if en is None:
+        return
+    if "skipped" in en:
+        print(f"energy MPC: skipped: {en['skipped']}")
+        return
+    e = en["per_horizon"]
+    print(
+        f"energy MPC ({e.get('vehicle')} {e.get('cycle')}, {e.get('preview')} preview), "
+        "solve time per step:"
+    )
+    print("horizon s | solves | median ms | p90 ms | max ms")
+    for h in e.get("horizons", {}).values():
+        print(
+            f"{h['horizon_s']:9.0f} | {h['solves']:6d} | {h['median_ms']:9.2f} | "
+            f"{h['p90_ms']:6.2f} | {h['max_ms']:6.2f}"
+        )
+
+
+def main(argv: list[str] | None = None) -> int:
+    # do-mpc calls numpy on CasADi values (CasADi 3.8's one-time FutureWarning; results unchanged)
+    warnings.filterwarnings("ignore", message="casadi: a numpy function", category=FutureWarning)
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument(
+        "--solvers", default="daqp,qpoases", help="conic plugins of ours, first = default"
+    )
+    ap.add_argument("--tol", type=float, default=1e-8, help="do-mpc's ipopt tolerance")
+    ap.add_argument("--warmup", type=int, default=10, help="untimed calls before each run")
+    ap.add_argument(
+        "--jerk-limit", type=float, default=None, help="m/s³; default: the one run_antijerk tunes"
+    )
+    ap.add_argument("--no-dompc", action="store_true")
+    ap.add_argument("--horizons", default="10,30,60", help="energy MPC horizons [s]")
+    ap.add_argument("--no-energy", action="store_true")
+    ap.add_argument("--json", action="store_true", help="print one JSON object")
+    args = ap.parse_args(argv)
+    args.horizon_list = [int(h) for h in args.horizons.split(",") if h.strip()]
+    out = measure(args)
+    if args.json:
+        print(json.dumps(out, indent=2))
+    else:
+        print_report(out)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
