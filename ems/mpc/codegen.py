@@ -4,18 +4,17 @@ shared library, loaded back.
 :func:`compile_function` writes the C code of a Function with CasADi's ``CodeGenerator``,
 compiles it with the C compiler (``$CC`` or ``gcc``, ``-O3 -shared -fPIC``) into a cache
 folder, keyed by a hash of the generated source, the compile command and the CasADi version, and
-loads it twice: as a ``casadi.external`` Function (same call as the original) and as a
-:class:`FastFunction`, which calls the compiled entry point through ``ctypes`` with buffers
-allocated once (a CasADi Function called from Python costs about 20 µs per call by itself,
-the ctypes call about 2 µs; docs/mpc_performance.md).
+loads it as a ``casadi.external`` Function with the same inputs and outputs as the original.
+Call it through ``Function.buffer()`` (pre-allocated numpy memory) where the call overhead
+matters: a plain call from Python costs about 20 µs by itself (docs/mpc_performance.md).
 
 What can be generated (CasADi 3.8.2 wheel, measured in docs/mpc_performance.md): the conic
 plugins ``qrqp`` (self-contained), ``daqp``, ``osqp`` and ``highs`` (their headers and
 libraries ship in the CasADi wheel: the compile adds ``-I``/``-L``/``-l`` for them);
 ``qpoases`` and ``proxqp`` cannot (CasADi writes an ``#error`` into the source), nor can
 ``ipopt``. When the Function cannot be generated, or no compiler is found, or the compile fails,
-the original Function is returned (and a :class:`FastFunction` that calls it), with one note
-on stderr per reason and the reason in :attr:`CompileResult.note`.
+the original Function is returned, with one note on stderr per reason and the reason in
+:attr:`CompileResult.note`.
 
 Where the libraries go: ``$DRIVELINES_CODEGEN_DIR`` when set, else the package's
 ``ems/mpc/__pycache__/codegen`` when writable, else ``$XDG_CACHE_HOME/drivelines/codegen``
@@ -26,7 +25,6 @@ rules of :mod:`drivelines.components._jit`).
 from __future__ import annotations
 
 import atexit
-import ctypes
 import hashlib
 import os
 import shlex
@@ -35,13 +33,10 @@ import subprocess
 import sys
 import tempfile
 import time
-import weakref
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
 
 import casadi as ca
-import numpy as np
 
 from drivelines.components._jit import _user_cache_root, _writable
 from drivelines.errors import ParameterError
@@ -49,11 +44,9 @@ from drivelines.errors import ParameterError
 __all__ = [
     "NOT_GENERATABLE",
     "CompileResult",
-    "FastFunction",
     "cache_folder",
     "compile_function",
     "compiled",
-    "fast_function",
 ]
 
 #: CasADi classes whose code generation writes ``#error`` (measured with CasADi 3.8.2);
@@ -83,8 +76,6 @@ class CompileResult:
     ----------
     function : casadi.Function
         The compiled Function (``casadi.external``) or, on fallback, the original.
-    fast : FastFunction
-        The ctypes caller of the library, or on fallback a caller of the original Function.
     compiled : bool
         Whether ``function`` runs the generated code.
     note : str or None
@@ -98,7 +89,6 @@ class CompileResult:
     """
 
     function: ca.Function
-    fast: FastFunction
     compiled: bool
     note: str | None
     library: Path | None
@@ -157,7 +147,7 @@ def _compile_command(compiler: str, source: Path, target: Path, text: str) -> li
 
 def _fallback(fn: ca.Function, note: str, t0: float) -> CompileResult:
     _note(f"{note}; running the uncompiled CasADi Function {fn.name()!r}")
-    return CompileResult(fn, FastFunction(fn), False, note, None, False, time.perf_counter() - t0)
+    return CompileResult(fn, False, note, None, False, time.perf_counter() - t0)
 
 
 def compile_function(
@@ -172,7 +162,7 @@ def compile_function(
     Parameters
     ----------
     fn : casadi.Function
-        The Function (dense inputs, e.g. the MPC's parameters -> first move).
+        The Function (e.g. the MPC's parameters -> optimal plan).
     name : str, optional
         C identifier of the generated function (default ``fn.name()``).
     compiler : str, optional
@@ -183,7 +173,7 @@ def compile_function(
     Returns
     -------
     CompileResult
-        The compiled Function and its fast caller, or the original with the reason.
+        The compiled Function, or the original with the reason.
 
     Raises
     ------
@@ -208,7 +198,8 @@ def compile_function(
     out = Path(folder) if folder is not None else cache_folder()
     out.mkdir(parents=True, exist_ok=True)
     probe = _compile_command(compiler, Path("SRC"), Path("LIB"), text)
-    key = hashlib.sha256("\0".join([text, *probe, ca.CasadiMeta.version()]).encode()).hexdigest()[:16]
+    digest = hashlib.sha256("\0".join([text, *probe, ca.CasadiMeta.version()]).encode())
+    key = digest.hexdigest()[:16]
     library = out / f"{name}_{key}.so"
     cached = library.exists()
     if not cached:
@@ -217,10 +208,9 @@ def compile_function(
             return _fallback(fn, note, t0)
     try:
         ext = ca.external(name, str(library))
-        fast = FastFunction(fn, library, name)
-    except (RuntimeError, OSError, AttributeError) as exc:
+    except RuntimeError as exc:
         return _fallback(fn, f"loading {library} failed: {str(exc).splitlines()[0]}", t0)
-    return CompileResult(ext, fast, True, None, library, cached, time.perf_counter() - t0)
+    return CompileResult(ext, True, None, library, cached, time.perf_counter() - t0)
 
 
 def _renamed(fn: ca.Function, name: str) -> ca.Function:
@@ -265,92 +255,3 @@ def compiled(fn: ca.Function, name: str | None = None) -> ca.Function:
         Same inputs and outputs as ``fn``.
     """
     return compile_function(fn, name).function
-
-
-def fast_function(fn: ca.Function, name: str | None = None) -> FastFunction:
-    """A :class:`FastFunction` of the compiled ``fn`` (or of ``fn`` itself on fallback)."""
-    return compile_function(fn, name).fast
-
-
-class FastFunction:
-    """Call a CasADi Function with numpy arrays: the compiled library through ctypes
-    (buffers allocated once), or the Function itself when ``library`` is None.
-
-    ``f(*args)`` takes one array-like per input (dense, its ``numel`` values, column-major)
-    and returns a tuple of dense float arrays (copies), one per output, shaped
-    ``(size1,)`` for a column and ``(size1, size2)`` otherwise. Not thread-safe (one work
-    memory per object).
-    """
-
-    def __init__(
-        self, fn: ca.Function, library: Path | None = None, name: str | None = None
-    ) -> None:
-        self.function = fn
-        self.compiled = library is not None
-        self._shapes = [
-            (fn.size1_out(i),) if fn.size2_out(i) == 1 else (fn.size1_out(i), fn.size2_out(i))
-            for i in range(fn.n_out())
-        ]
-        if library is None:
-            return
-        for i in range(fn.n_in()):
-            if not fn.sparsity_in(i).is_dense():
-                raise ParameterError(f"FastFunction: input {fn.name_in(i)!r} is not dense")
-        self._prepare(ctypes.CDLL(str(library)), name or fn.name())
-
-    def _prepare(self, lib: ctypes.CDLL, name: str) -> None:
-        fn = self.function
-        sizes = [ctypes.c_longlong() for _ in range(4)]
-        getattr(lib, f"{name}_work")(*[ctypes.byref(s) for s in sizes])
-        n_arg, n_res, n_iw, n_w = (max(int(s.value), 1) for s in sizes)
-        self._inputs = [np.zeros(fn.nnz_in(i)) for i in range(fn.n_in())]
-        self._outputs = [np.zeros(fn.nnz_out(i)) for i in range(fn.n_out())]
-        self._dense_out = [fn.sparsity_out(i).is_dense() for i in range(fn.n_out())]
-        self._rows = [fn.sparsity_out(i).get_triplet() for i in range(fn.n_out())]
-        ptr = ctypes.POINTER(ctypes.c_double)
-        self._arg = (ptr * n_arg)(*[a.ctypes.data_as(ptr) for a in self._inputs])
-        self._res = (ptr * n_res)(*[r.ctypes.data_as(ptr) for r in self._outputs])
-        self._iw = np.zeros(n_iw, dtype=np.int64)
-        self._w = np.zeros(n_w)
-        self._entry = getattr(lib, name)
-        self._entry.restype = ctypes.c_int
-        self._call_args = (
-            self._arg,
-            self._res,
-            self._iw.ctypes.data_as(ctypes.POINTER(ctypes.c_longlong)),
-            self._w.ctypes.data_as(ptr),
-        )
-        getattr(lib, f"{name}_incref")()
-        checkout = getattr(lib, f"{name}_checkout")
-        self._mem = ctypes.c_int(checkout())
-        self._lib = lib
-        weakref.finalize(self, _release, lib, name, self._mem.value)
-
-    def __call__(self, *args: Any) -> tuple[np.ndarray, ...]:
-        if not self.compiled:
-            out = self.function(*args)
-            out = out if isinstance(out, tuple) else (out,)
-            return tuple(np.asarray(ca.DM(o).full()).reshape(s) for o, s in zip(out, self._shapes))
-        if len(args) != len(self._inputs):
-            raise ParameterError(
-                f"FastFunction {self.function.name()!r}: {len(args)} inputs given, "
-                f"{len(self._inputs)} expected"
-            )
-        for buf, a in zip(self._inputs, args):
-            buf[:] = np.ravel(a, order="F")
-        if self._entry(*self._call_args, self._mem) != 0:
-            raise RuntimeError(f"compiled {self.function.name()!r} returned an error")
-        return tuple(self._out(i) for i in range(len(self._outputs)))
-
-    def _out(self, i: int) -> np.ndarray:
-        if self._dense_out[i]:
-            return self._outputs[i].reshape(self._shapes[i], order="F").copy()
-        full = np.zeros(self._shapes[i] if len(self._shapes[i]) == 2 else (self._shapes[i][0], 1))
-        rows, cols = self._rows[i]
-        full[rows, cols] = self._outputs[i]
-        return full.reshape(self._shapes[i])
-
-
-def _release(lib: ctypes.CDLL, name: str, mem: int) -> None:
-    getattr(lib, f"{name}_release")(mem)
-    getattr(lib, f"{name}_decref")()

@@ -46,11 +46,9 @@ def test_generated_qp_solve_equals_the_original_and_the_cache_is_reused(tmp_path
         p, u = rng.standard_normal(6) * 3.0, 0.4
         x_ref, c_ref = (np.asarray(v.full()).ravel() for v in fn(p, u))
         x_ext, c_ext = (np.asarray(v.full()).ravel() for v in first.function(p, u))
-        x_fast, c_fast = first.fast(p, u)
         np.testing.assert_allclose(x_ext, x_ref, rtol=0, atol=1e-9)
-        np.testing.assert_allclose(x_fast, x_ref, rtol=0, atol=1e-9)
-        np.testing.assert_allclose(c_fast, c_ref, rtol=0, atol=1e-9)
-        assert x_fast.shape == (6,) and c_fast.shape == (1,)
+        np.testing.assert_allclose(c_ext, c_ref, rtol=0, atol=1e-9)
+        assert np.max(np.abs(x_ref)) > 0.1  # a QP with an active set, not a trivial zero
     again = codegen.compile_function(fn, "qp_daqp_test", folder=tmp_path)
     assert again.cached and again.library == first.library
     assert again.library.stat().st_mtime_ns == stamp  # not rebuilt
@@ -58,18 +56,25 @@ def test_generated_qp_solve_equals_the_original_and_the_cache_is_reused(tmp_path
 
 
 @needs_gcc
-def test_fast_function_shapes_and_matrix_outputs(tmp_path):
+def test_compiled_function_through_a_buffer_and_matrix_outputs(tmp_path):
     fn = _plain_function()
     res = codegen.compile_function(fn, folder=tmp_path)
-    assert res.compiled
+    assert res.compiled and res.function.name() == "plain"
     x, y = np.array([0.1, -0.2, 0.3]), np.array([[1.0, 2.0], [3.0, 4.0]])
-    a, b = res.fast(x, y)
     a_ref, b_ref = (np.asarray(v.full()) for v in fn(x, y))
-    np.testing.assert_allclose(a, a_ref.ravel(), atol=1e-12)
+    a, b = (np.asarray(v.full()) for v in res.function(x, y))
+    np.testing.assert_allclose(a, a_ref, atol=1e-12)
     np.testing.assert_allclose(b, b_ref, atol=1e-12)
-    assert b.shape == (2, 2)
-    with pytest.raises(ParameterError, match="2 expected"):
-        res.fast(x)
+    # the low-overhead call LinearMPC uses: Function.buffer() on pre-allocated memory
+    xb, yb, ab, bb = x.copy(), y.flatten(order="F"), np.zeros(3), np.zeros(4)
+    buf, run = res.function.buffer()
+    for i, arr in enumerate((xb, yb)):
+        buf.set_arg(i, memoryview(arr))
+    for i, arr in enumerate((ab, bb)):
+        buf.set_res(i, memoryview(arr))
+    run()
+    np.testing.assert_allclose(ab, a_ref.ravel(), atol=1e-12)
+    np.testing.assert_allclose(bb.reshape(2, 2, order="F"), b_ref, atol=1e-12)
 
 
 def test_missing_compiler_falls_back_to_the_function_with_one_note(tmp_path, capsys):
@@ -80,9 +85,6 @@ def test_missing_compiler_falls_back_to_the_function_with_one_note(tmp_path, cap
     codegen.compile_function(fn, folder=tmp_path, compiler="/nonexistent/bin/cc-missing")
     err = capsys.readouterr().err
     assert err.count("no C compiler '/nonexistent/bin/cc-missing'") == 1  # one note
-    x, y = np.zeros(3), np.eye(2)
-    a, _ = res.fast(x, y)  # the fallback caller has the same interface
-    np.testing.assert_allclose(a, np.zeros(3))
     assert list(tmp_path.glob("*.so")) == []
 
 
@@ -90,8 +92,10 @@ def test_failing_compiler_falls_back_with_its_message(tmp_path, capsys):
     false = shutil.which("false")
     if false is None:
         pytest.skip("no `false` command")
-    res = codegen.compile_function(_plain_function(), "broken_cc", folder=tmp_path, compiler=false)
-    assert not res.compiled and "compiling the generated code failed" in (res.note or "")
+    fn = _plain_function()
+    res = codegen.compile_function(fn, "broken_cc", folder=tmp_path, compiler=false)
+    assert not res.compiled and res.function is fn
+    assert "compiling the generated code failed" in (res.note or "")
     assert "compiling the generated code failed" in capsys.readouterr().err
     assert list(tmp_path.glob("*.so")) == []
 
@@ -107,3 +111,12 @@ def test_plugin_without_code_generation_falls_back_before_generating(tmp_path, c
 def test_bad_name_is_refused():
     with pytest.raises(ParameterError, match="not a C identifier"):
         codegen.compile_function(_plain_function(), "not-an identifier")
+
+
+def test_cache_folder_order(tmp_path, monkeypatch):
+    given = tmp_path / "given"
+    monkeypatch.setenv("DRIVELINES_CODEGEN_DIR", str(given))
+    assert codegen.cache_folder() == given and given.is_dir()
+    monkeypatch.delenv("DRIVELINES_CODEGEN_DIR")
+    default = codegen.cache_folder()  # the package's __pycache__ or the user cache
+    assert default.name == "codegen" and default.parent.name in ("__pycache__", "drivelines")
