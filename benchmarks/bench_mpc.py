@@ -355,9 +355,21 @@ def _stats_ms(ns_or_s, scale: float) -> dict:
     }
 
 
-def run_ours(solver: str, jerk_limit: float | None, warmup: int) -> tuple[list[dict], dict]:
-    """Our closed loop per code-generation mode for one conic solver."""
-    pb, mpc, w = load_problem(solver, jerk_limit)
+def _timings(ns_runs: list[np.ndarray], qp_runs: list[list[float]]) -> dict:
+    """Step and QP-call statistics over repeated closed loops: all calls pooled, and per step
+    the fastest of the repeats (``step_min``: what is left when a call was not preempted)."""
+    ns = np.array(ns_runs, dtype=float)
+    return {
+        "step": _stats_ms(ns.ravel(), 1e-6),
+        "step_min": _stats_ms(ns.min(axis=0), 1e-6),
+        "qp": _stats_ms(np.concatenate([np.asarray(q, float) for q in qp_runs]), 1e3),
+        "qp_min": _stats_ms(np.array(qp_runs, dtype=float).min(axis=0), 1e3),
+    }
+
+
+def run_ours(solver: str, jerk_limit: float | None, warmup: int, repeat: int):
+    """Our closed loop, ``repeat`` times per code-generation mode, for one conic solver."""
+    pb, mpc, lim = load_problem(solver, jerk_limit)
     rows, loops = [], {}
     for mode in MODES:
         ctrl = Ours(mpc, mode)
@@ -365,20 +377,21 @@ def run_ours(solver: str, jerk_limit: float | None, warmup: int) -> tuple[list[d
             rows.append({"solver": solver, "mode": mode, "skipped": ctrl.note})
             ctrl.restore()
             continue
-        out = closed_loop(pb, mpc, ctrl, warmup)
-        rows.append(
-            {
-                "solver": solver,
-                "mode": mode,
-                "steps": int(len(out["ns"])),
-                "step": _stats_ms(out["ns"], 1e-6),
-                "qp": _stats_ms(mpc.solve_times_s, 1e3),
-                "fallbacks": int(mpc.fallbacks),
-            }
-        )
+        ns_runs, qp_runs, us, fallbacks = [], [], [], mpc.fallbacks
+        for _ in range(repeat):
+            out = closed_loop(pb, mpc, ctrl, warmup)
+            ns_runs.append(out["ns"]), qp_runs.append(list(mpc.solve_times_s)), us.append(out["u"])
+        row = {"solver": solver, "mode": mode, "steps": int(len(us[0])), "repeats": repeat}
+        row |= _timings(ns_runs, qp_runs)
+        row["fallbacks"] = int(mpc.fallbacks - fallbacks)
+        row["repeat_max_u_diff_nm"] = float(max(np.max(np.abs(u - us[0])) for u in us))
+        if mode == "codegen":
+            row["compile_s"] = ctrl.compile_s
+            row["u_diff_vs_casadi_nm"] = float(np.max(np.abs(us[0] - loops["casadi"]["u"])))
+        rows.append(row)
         loops[mode] = out
         ctrl.restore()
-    return rows, {"problem": pb, "mpc": mpc, "jerk_limit": w, "loops": loops}
+    return rows, {"problem": pb, "mpc": mpc, "jerk_limit": lim, "loops": loops}
 
 
 def run_dompc(pb, mpc, tol: float, warmup: int) -> tuple[dict, dict]:
@@ -388,15 +401,10 @@ def run_dompc(pb, mpc, tol: float, warmup: int) -> tuple[dict, dict]:
     ctrl = dompc_controller(mpc, tol)
     setup_s = time.perf_counter() - t0
     out = closed_loop(pb, mpc, ctrl, warmup)
-    row = {
-        "solver": f"do-mpc/ipopt tol {tol:g}",
-        "mode": "do-mpc",
-        "steps": int(len(out["ns"])),
-        "step": _stats_ms(out["ns"], 1e-6),
-        "qp": _stats_ms(ctrl.timed.ns, 1e-6),
-        "ipopt_iterations_median": float(np.median(ctrl.iterations)),
-        "setup_s": setup_s,
-    }
+    row = {"solver": f"do-mpc/ipopt tol {tol:g}", "mode": "do-mpc", "steps": len(out["ns"])}
+    row |= _timings([out["ns"]], [np.array(ctrl.timed.ns) * 1e-9])
+    row |= {"repeats": 1, "ipopt_iterations_median": float(np.median(ctrl.iterations))}
+    row["setup_s"] = setup_s
     ctrl.reset()
     gap, full_opt, dz = [], [], []
     for p in out["p"]:
@@ -434,10 +442,11 @@ def energy_section(horizons: list[int]) -> dict:
 
 def _verdicts(ours: dict, dompc: dict | None, acc: dict | None, u_range: float) -> dict:
     """Goal checks on the given row of ours (median, max, ratio, accuracy)."""
-    med, mx = ours["step"]["median_ms"], ours["step"]["max_ms"]
+    med, mx, mn = ours["step"]["median_ms"], ours["step"]["max_ms"], ours["step_min"]["max_ms"]
     v = {
         "median_ms": {"value": med, "goal": GOAL_MEDIAN_MS, "met": med <= GOAL_MEDIAN_MS},
         "max_ms": {"value": mx, "goal": GOAL_MAX_MS, "met": mx <= GOAL_MAX_MS},
+        "max_ms_fastest_of_repeats": {"value": mn, "goal": GOAL_MAX_MS, "met": mn <= GOAL_MAX_MS},
     }
     if dompc is not None and acc is not None:
         ratio = dompc["step"]["median_ms"] / med
@@ -452,10 +461,12 @@ def measure(args) -> dict:
     load0 = os.getloadavg()
     solvers = [s.strip() for s in args.solvers.split(",") if s.strip()]
     rows, first = [], None
+    jerk_limit = args.jerk_limit
     for solver in solvers:
-        r, ctx = run_ours(solver, args.jerk_limit, args.warmup)
+        r, ctx = run_ours(solver, jerk_limit, args.warmup, args.repeat)
         rows += r
         first = first or ctx
+        jerk_limit = first["jerk_limit"]  # the same MPC for every solver
     assert first is not None
     mpc, pb = first["mpc"], first["problem"]
     u_range = float(mpc.u_hi[0] - mpc.u_lo[0])
@@ -515,17 +526,18 @@ def print_report(out: dict) -> None:
         f"{out['date_utc']} UTC, {out['machine']}, load {out['load_before']} -> {out['load_after']}"
     )
     print(
-        f"{'controller':24s} {'mode':8s} | step ms: median      p90      max "
-        "| solver ms: median      max"
+        f"{'controller':24s} {'mode':8s} | step ms: median    p90      max  min-of-R max "
+        "| QP call ms: median   max"
     )
     for r in out["rows"]:
         if "skipped" in r:
             print(f"{r['solver']:24s} {r['mode']:8s} | skipped: {r['skipped']}")
             continue
-        s, q = r["step"], r["qp"]
+        s, m, q = r["step"], r["step_min"], r["qp"]
         print(
-            f"{r['solver']:24s} {r['mode']:8s} |    {_fmt(s['median_ms'])} {_fmt(s['p90_ms'])} "
-            f"{_fmt(s['max_ms'])} |    {_fmt(q['median_ms'])} {_fmt(q['max_ms'])}"
+            f"{r['solver']:24s} {r['mode']:8s} | {_fmt(s['median_ms'])} {_fmt(s['p90_ms'])} "
+            f"{_fmt(s['max_ms'])} {_fmt(m['max_ms'])} (R={r['repeats']}) "
+            f"| {_fmt(q['median_ms'])} {_fmt(q['max_ms'])}"
         )
     acc = out["accuracy"]
     if acc:
@@ -567,13 +579,18 @@ def print_report(out: dict) -> None:
 
 def main(argv: list[str] | None = None) -> int:
     # do-mpc calls numpy on CasADi values (CasADi 3.8's one-time FutureWarning; results unchanged)
-    warnings.filterwarnings("ignore", message="casadi: a numpy function", category=FutureWarning)
+    warnings.filterwarnings(
+        "ignore", message=r"\s*casadi: a numpy function", category=FutureWarning
+    )
+    # do-mpc's notes on its optional extras (ONNX, opcua, approximateMPC), unused here
+    warnings.filterwarnings("ignore", message="The .* feature", category=UserWarning)
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument(
         "--solvers", default="daqp,qpoases", help="conic plugins of ours, first = default"
     )
     ap.add_argument("--tol", type=float, default=1e-8, help="do-mpc's ipopt tolerance")
     ap.add_argument("--warmup", type=int, default=10, help="untimed calls before each run")
+    ap.add_argument("--repeat", type=int, default=5, help="closed loops of ours per variant")
     ap.add_argument(
         "--jerk-limit", type=float, default=None, help="m/s³; default: the one run_antijerk tunes"
     )
