@@ -241,7 +241,17 @@ def _dompc_costs(mpc, sym):
     return lterm, mterm, Ms, y
 
 
-def dompc_controller(mpc, tol: float):
+#: ipopt tuned for this QP: constant Hessian and constraint Jacobians (evaluated once) and the
+#: adaptive barrier update (17 -> 8 iterations per step; docs/mpc_performance.md)
+IPOPT_QP = {
+    "ipopt.hessian_constant": "yes",
+    "ipopt.jac_c_constant": "yes",
+    "ipopt.jac_d_constant": "yes",
+    "ipopt.mu_strategy": "adaptive",
+}
+
+
+def dompc_controller(mpc, tol: float, extra: dict | None = None):
     """A do-mpc MPC solving the same QP as ``mpc`` (see the module docstring)."""
     import casadi as ca
     import do_mpc
@@ -257,7 +267,7 @@ def dompc_controller(mpc, tol: float):
         "ipopt.sb": "yes",
         "print_time": 0,
         "ipopt.tol": tol,
-    }
+    } | (IPOPT_QP if extra is None else extra)
     c.set_objective(lterm=lterm, mterm=mterm)
     c.set_rterm(du=0.0)  # the du weight is in lterm (LinearMPC's R)
     c.bounds["lower", "_u", "du"] = -mpc.du_max
@@ -451,7 +461,9 @@ def _verdicts(ours: dict, dompc: dict | None, acc: dict | None, u_range: float) 
     if dompc is not None and acc is not None:
         ratio = dompc["step"]["median_ms"] / med
         v["ratio_vs_dompc"] = {"value": ratio, "goal": GOAL_RATIO, "met": ratio >= GOAL_RATIO}
-        worst = max(acc["max_u_diff_rel"], acc["max_cost_gap_rel"])
+        solver = dompc["qp"]["median_ms"] / ours["qp"]["median_ms"]  # ipopt call / QP call
+        v["ratio_solver_only"] = {"value": solver, "goal": GOAL_RATIO, "met": solver >= GOAL_RATIO}
+        worst = acc["worst_rel"]
         v["same_accuracy"] = {"value": worst, "goal": GOAL_ACCURACY, "met": worst <= GOAL_ACCURACY}
     return v
 
@@ -470,14 +482,24 @@ def measure(args) -> dict:
     assert first is not None
     mpc, pb = first["mpc"], first["problem"]
     u_range = float(mpc.u_hi[0] - mpc.u_lo[0])
-    dompc_row = acc = None
-    if not args.no_dompc:
-        dompc_row, d = run_dompc(pb, mpc, args.tol, args.warmup)
+    dompc = []
+    for tol in [] if args.no_dompc else args.tol_list:
+        row, d = run_dompc(pb, mpc, tol, args.warmup)
         acc = d["accuracy"]
         u_ours = first["loops"]["casadi"]["u"]
         acc["max_u_diff_nm"] = float(np.max(np.abs(u_ours - d["loop"]["u"])))
         acc["max_u_diff_rel"] = acc["max_u_diff_nm"] / u_range
-        rows.append(dompc_row)
+        acc["worst_rel"] = max(acc["max_u_diff_rel"], acc["max_cost_gap_rel"])
+        rows.append(row)
+        dompc.append({"tol": tol, "row": row, "accuracy": acc})
+    # the reference: the fastest do-mpc run at the same accuracy (else the most accurate one)
+    same = [d for d in dompc if d["accuracy"]["worst_rel"] <= GOAL_ACCURACY]
+    ref = (
+        min(same, key=lambda d: d["row"]["step"]["median_ms"])
+        if same
+        else min(dompc, key=lambda d: d["accuracy"]["worst_rel"], default=None)
+    )
+    dompc_row, acc = (ref["row"], ref["accuracy"]) if ref else (None, None)
     timed = [r for r in rows if "step" in r and r["mode"] != "do-mpc"]
     best = min(timed, key=lambda r: r["step"]["median_ms"])
     default = next(r for r in timed if r["solver"] == solvers[0] and r["mode"] == MODES[0])
@@ -499,8 +521,8 @@ def measure(args) -> dict:
             "steps": int(len(scenario(pb))),
         },
         "rows": rows,
-        "accuracy": acc,
-        "dompc_tol": None if args.no_dompc else args.tol,
+        "dompc": [{"tol": d["tol"], "accuracy": d["accuracy"]} for d in dompc],
+        "dompc_reference_tol": ref["tol"] if ref else None,
         "verdicts": {
             "default": {"row": f"{default['solver']} {default['mode']}"}
             | _verdicts(default, dompc_row, acc, u_range),
@@ -539,10 +561,10 @@ def print_report(out: dict) -> None:
             f"{_fmt(s['max_ms'])} {_fmt(m['max_ms'])} (R={r['repeats']}) "
             f"| {_fmt(q['median_ms'])} {_fmt(q['max_ms'])}"
         )
-    acc = out["accuracy"]
-    if acc:
+    for d in out["dompc"]:
+        acc = d["accuracy"]
         print(
-            f"accuracy (do-mpc ipopt tol {out['dompc_tol']:g}): closed-loop max "
+            f"accuracy (do-mpc ipopt tol {d['tol']:g}): closed-loop max "
             f"|u_ours - u_dompc| = "
             f"{acc['max_u_diff_nm']:.2e} N·m ({acc['max_u_diff_rel']:.1e} of the torque range); "
             f"QP cost of do-mpc's plan minus our optimum at the same state: "
@@ -558,6 +580,11 @@ def print_report(out: dict) -> None:
             if k != "row"
         ]
         print(f"goals, {name} = {v['row']}: " + "; ".join(parts))
+    if out["dompc_reference_tol"] is not None:
+        print(
+            f"(ratio against do-mpc at ipopt tol {out['dompc_reference_tol']:g}: the fastest "
+            f"do-mpc run within {GOAL_ACCURACY:g} of ours)"
+        )
     en = out["energy"]
     if en is None:
         return
@@ -588,7 +615,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument(
         "--solvers", default="daqp,qpoases", help="conic plugins of ours, first = default"
     )
-    ap.add_argument("--tol", type=float, default=1e-8, help="do-mpc's ipopt tolerance")
+    ap.add_argument("--tol", default="1e-8,1e-6", help="do-mpc's ipopt tolerances (one run each)")
     ap.add_argument("--warmup", type=int, default=10, help="untimed calls before each run")
     ap.add_argument("--repeat", type=int, default=5, help="closed loops of ours per variant")
     ap.add_argument(
@@ -600,6 +627,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--json", action="store_true", help="print one JSON object")
     args = ap.parse_args(argv)
     args.horizon_list = [int(h) for h in args.horizons.split(",") if h.strip()]
+    args.tol_list = [float(t) for t in args.tol.split(",") if t.strip()]
     out = measure(args)
     if args.json:
         print(json.dumps(out, indent=2))
