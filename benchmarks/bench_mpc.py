@@ -241,6 +241,29 @@ def _dompc_costs(mpc, sym):
     return lterm, mterm, Ms, y
 
 
+def _soft_expressions(mpc, sym, y, name: str, rate: bool):
+    """What a soft bound of ``LinearMPC`` applies to, at stage k in do-mpc's symbols: the
+    output at k+1; its rate over the step; or (``rate_substeps`` > 1) its rates between the
+    ``rate_substeps + 1`` points of the step, exact ZOH from ``x_k`` with ``u_k`` held."""
+    import casadi as ca
+
+    x, up, u, x1 = sym["x"], sym["u_prev"], sym["u"], sym["x1"]
+    m, n = mpc.model, int(getattr(mpc, "rate_substeps", 1))
+    if not rate:
+        return y(name, x1, u)
+    if n == 1:
+        return (y(name, x1, u) - y(name, x, up)) / m.dt_s
+    from drivelines.model.numeric_form import zoh_step
+
+    h, nu = m.dt_s / n, mpc.nu
+    pts = []
+    for j in range(n + 1):
+        As, BHs = zoh_step(m.A, np.column_stack([m.B, m.H]), j * h)
+        xj = ca.DM(As) @ x + ca.DM(BHs[:, :nu]) @ u + ca.DM(BHs[:, nu]) * sym["l"]
+        pts.append(y(name, xj, u))
+    return ca.vertcat(*[(b - a) / h for a, b in zip(pts, pts[1:], strict=False)])
+
+
 #: ipopt tuned for this QP: constant Hessian and constraint Jacobians (evaluated once) and the
 #: adaptive barrier update (17 -> 8 iterations per step; docs/mpc_performance.md)
 IPOPT_QP = {
@@ -279,9 +302,7 @@ def dompc_controller(mpc, tol: float, extra: dict | None = None):
         c.bounds["upper", "_u", "s"] = 0.0
     s, sp, later, x1, u = (sym[k] for k in ("s", "s_prev", "later", "x1", "u"))
     for i, (name, lo, hi, *rate) in enumerate(mpc.soft):
-        v = y(name, x1, u)  # the output at k+1, or its rate over the step (soft_rate)
-        if rate and rate[0]:
-            v = (v - y(name, sym["x"], sym["u_prev"])) / mpc.model.dt_s
+        v = _soft_expressions(mpc, sym, y, name, bool(rate and rate[0]))
         if np.isfinite(lo):
             c.set_nl_cons(f"soft_lo_{i}", lo - s[i] - v, ub=0.0)
         if np.isfinite(hi):
