@@ -2,47 +2,51 @@
 without code generation, and the energy MPC's solve-time distribution per horizon.
 
 Problem: the anti-jerk MPC of ``ems antijerk`` (:func:`ems.mpc.antijerk.antijerk_problem` on
-``examples/vehicles/spark_ev_flexible.toml``: Spark EV with a flexible drive shaft, control
-period 10 ms, horizon 20, the condensed dense QP of :class:`ems.mpc.linear.LinearMPC`:
-decision ``[du_0..du_19, s]``, acceleration tracking, jerk (acceleration rate) weight, torque
-weight, Riccati terminal cost, hard torque and torque-rate bounds, a soft twist bound with one
-slack shared over the horizon, cost ``rho_1 s + rho_2 s^2``).
+``examples/vehicles/spark_ev_flexible.toml``, Spark EV with a flexible drive shaft; the jerk
+limit :func:`ems.mpc.antijerk.run_antijerk` tunes, or ``--jerk-limit``): control period 10 ms,
+horizon 20, the condensed dense QP of :class:`ems.mpc.linear.LinearMPC` (decision
+``[du_0..du_19, s_twist, s_jerk]``; acceleration and torque tracking, jerk weight, du weight,
+Riccati terminal cost; hard torque and torque-rate bounds; soft twist bound and soft jerk bound
+(also between the samples, ``rate_substeps``), one slack each shared over the horizon, cost
+``rho_1 s + rho_2 s^2``).
 
 Closed loop: the tip-in/tip-out of :class:`ems.mpc.antijerk.AntijerkScenario` on the exact
 discretisation of the same driveline (``DiscreteModel.step``), the road force of the vehicle's
 road load at the current speed held over each step, the full state fed back (no Kalman filter,
 no noise: both controllers see identical states). Each controller runs its own closed loop.
 
-do-mpc (:func:`dompc_controller`) is given the SAME QP, written in do-mpc's terms: discrete
-model in velocity form (states ``[x; u_prev; s_prev]``, inputs ``[du; s]``), every stage cost of
+do-mpc (:func:`dompc_controller`) is given the SAME QP in do-mpc's terms: a discrete model in
+velocity form (states ``[x; u_prev; s_prev]``, inputs ``[du; s]``); every stage cost of
 ``LinearMPC`` (outputs at ``k = 1..N`` written through ``x_{k+1} = Ad x_k + Bd u_k + Ed l``) in
-``lterm``, the Riccati terminal cost in ``mterm`` (its target as a time-varying parameter), the
-torque bounds as bounds on ``u_prev``, the rate bounds as input bounds, the soft twist bound as
-hard nonlinear constraints on the slack input, and the slack shared over the horizon by
-``s_k = s_{k-1}`` for ``k >= 1`` (a time-varying 0/1 factor). do-mpc's own soft constraints
-(linear penalty only) are therefore not used; nothing of the problem is changed. do-mpc
-solves it with ipopt (MUMPS), tolerance ``--tol`` (default 1e-8, ipopt's default), warm-started
-from its previous solution (do-mpc's default), printing off.
+``lterm``; the Riccati terminal cost in ``mterm`` (its target a time-varying parameter); torque
+bounds on ``u_prev``, rate bounds on ``du``; the soft bounds as hard nonlinear constraints on
+the slack inputs, the slacks shared over the horizon by ``s_k = s_{k-1}`` for ``k >= 1`` (a
+0/1 time-varying factor). do-mpc's own soft constraints (a linear penalty only) are not used,
+so nothing of the problem changes. Solver: ipopt (MUMPS) with the options of :data:`IPOPT_QP`
+(constant derivatives, adaptive barrier: the fastest settings found), one run per tolerance of
+``--tol``; do-mpc warm-starts from its previous solution (its default); printing off.
 
 Timing: ``time.perf_counter_ns`` around one controller call (``LinearMPC.step``; do-mpc's
-``make_step``); the QP call alone from ``LinearMPC.solve_times_s``, ipopt's ``t_wall_total``
-for do-mpc. ``--warmup`` calls at the initial state are made and not timed before each run.
-Ours runs as built (CasADi Function), with the QP Function code-generated and loaded by
-``casadi.external``, and code-generated and called through ctypes
-(:func:`ems.mpc.codegen.fast_function`); per conic solver of ``--solvers``.
+``make_step``) and around the solver call alone (``LinearMPC.solve_times_s``, the ipopt call
+inside do-mpc); ``--warmup`` untimed calls at the initial state before each run. Ours runs
+``--repeat`` times per variant: the statistics pool every call, and ``min-of-R max`` is the
+largest over the steps of each step's fastest repeat (a call that was not preempted). Variants:
+the QP Function as built (``casadi``) and code-generated, compiled and loaded with
+``casadi.external`` (``codegen``, :mod:`ems.mpc.codegen`), per conic solver of ``--solvers``.
 
-Accuracy: max over the closed loop of ``|u_ours - u_dompc|`` relative to the torque range
-(``2 u_max``), and at every state of do-mpc's closed loop the QP cost of do-mpc's plan minus the
-optimum of ours at the same parameters, relative to the full objective (goal for "the same
-accuracy": both below 1e-4).
+Accuracy: max over the closed loop of ``|u_ours - u_dompc|`` relative to the torque range, and
+at every state of do-mpc's closed loop the QP cost of do-mpc's plan minus the optimum of ours
+at the same parameters, relative to the largest objective along the loop. "The same accuracy":
+both below 1e-4; the ratio is taken against the fastest do-mpc run that meets it.
 
 Goals (issue 12): ours median <= 0.1 ms and max <= 0.5 ms per step at N = 20, >= 10x faster
 than do-mpc. Printed with the machine load (``os.getloadavg``) before and after.
 
 Energy MPC: ``run(horizons)`` of ``benchmarks/bench_mpc_energy.py`` when it is present.
 
-Run: ``python benchmarks/bench_mpc.py [--solvers daqp,qpoases] [--tol 1e-8] [--warmup 10]
-[--jerk-limit W] [--no-dompc] [--horizons 10,30,60] [--no-energy] [--json]``.
+Run: ``python benchmarks/bench_mpc.py [--solvers daqp,qpoases,osqp] [--tol 1e-8,1e-6]
+[--warmup 10] [--repeat 5] [--jerk-limit J] [--no-dompc] [--horizons 10,30,60] [--no-energy]
+[--json]``.
 """
 
 from __future__ import annotations
