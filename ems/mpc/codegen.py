@@ -8,11 +8,12 @@ loads it as a ``casadi.external`` Function with the same inputs and outputs as t
 Call it through ``Function.buffer()`` (pre-allocated numpy memory) where the call overhead
 matters: a plain call from Python costs about 20 µs by itself (docs/mpc_performance.md).
 
-What can be generated (CasADi 3.8.2 wheel, measured in docs/mpc_performance.md): the conic
-plugins ``qrqp`` (self-contained), ``daqp``, ``osqp`` and ``highs`` (their headers and
-libraries ship in the CasADi wheel: the compile adds ``-I``/``-L``/``-l`` for them);
-``qpoases`` and ``proxqp`` cannot (CasADi writes an ``#error`` into the source), nor can
-``ipopt``. When the Function cannot be generated, or no compiler is found, or the compile fails,
+What can be generated (CasADi 3.8.2 wheel, measured by ``benchmarks/bench_mpc_codegen.py``,
+docs/mpc_performance.md): the conic plugins ``qrqp`` (self-contained), ``daqp``, ``osqp`` and
+``highs`` (their headers and libraries ship in the CasADi wheel: the compile adds
+``-I``/``-L``/``-l`` for them); ``qpoases``, ``proxqp``, ``piqp`` and ``ipqp`` cannot (CasADi
+writes an ``#error`` into the source), nor can ``ipopt``; ``hpipm`` needs the structure of an
+optimal-control QP, not the condensed dense one. When the Function cannot be generated, or no compiler is found, or the compile fails,
 the original Function is returned, with one note on stderr per reason and the reason in
 :attr:`CompileResult.note`.
 
@@ -53,7 +54,14 @@ __all__ = [
 #: checked before generating, so that CasADi's warning is not printed. Any other class
 #: that cannot be generated is caught by the ``#error`` scan of the source.
 NOT_GENERATABLE = frozenset(
-    {"QpoasesInterface", "ProxqpInterface", "IpoptInterface", "BonminInterface"}
+    {
+        "QpoasesInterface",
+        "ProxqpInterface",
+        "PiqpInterface",
+        "Ipqp",
+        "IpoptInterface",
+        "BonminInterface",
+    }
 )
 #: Libraries of the CasADi wheel that generated code of a plugin links: include marker ->
 #: (extra include folders under casadi/include, libraries).
