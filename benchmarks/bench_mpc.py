@@ -44,7 +44,7 @@ than do-mpc. Printed with the machine load (``os.getloadavg``) before and after.
 
 Energy MPC: ``run(horizons)`` of ``benchmarks/bench_mpc_energy.py`` when it is present.
 
-Run: ``python benchmarks/bench_mpc.py [--solvers daqp,qpoases,osqp] [--tol 1e-8,1e-6]
+Run: ``python benchmarks/bench_mpc.py [--solvers daqp,qpoases] [--tol 1e-8,1e-6]
 [--warmup 10] [--repeat 5] [--jerk-limit J] [--no-dompc] [--horizons 10,30,60] [--no-energy]
 [--json]``.
 """
@@ -52,6 +52,7 @@ Run: ``python benchmarks/bench_mpc.py [--solvers daqp,qpoases,osqp] [--tol 1e-8,
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import os
 import platform
@@ -629,6 +630,23 @@ def print_report(out: dict) -> None:
         )
 
 
+@contextlib.contextmanager
+def _stdout_to_stderr(active: bool):
+    """Send file descriptor 1 (also what C libraries print) to stderr inside the block."""
+    if not active:
+        yield
+        return
+    sys.stdout.flush()
+    saved = os.dup(1)
+    os.dup2(2, 1)
+    try:
+        yield
+    finally:
+        sys.stdout.flush()
+        os.dup2(saved, 1)
+        os.close(saved)
+
+
 def main(argv: list[str] | None = None) -> int:
     # do-mpc calls numpy on CasADi values (CasADi 3.8's one-time FutureWarning; results unchanged)
     warnings.filterwarnings(
@@ -653,7 +671,8 @@ def main(argv: list[str] | None = None) -> int:
     args = ap.parse_args(argv)
     args.horizon_list = [int(h) for h in args.horizons.split(",") if h.strip()]
     args.tol_list = [float(t) for t in args.tol.split(",") if t.strip()]
-    out = measure(args)
+    with _stdout_to_stderr(args.json):  # qpOASES prints its banner on stdout from C++
+        out = measure(args)
     if args.json:
         print(json.dumps(out, indent=2))
     else:
