@@ -148,30 +148,27 @@ def _bind(mpc, fn) -> None:
 
 class Ours:
     """``LinearMPC.step`` as a ``p -> u`` call, with the QP Function as built (``casadi``) or
-    code-generated, compiled and loaded by ``casadi.external`` (``codegen``)."""
+    code-generated, compiled and loaded by ``casadi.external`` (``codegen``); :meth:`reset`
+    (called by :func:`closed_loop` before timing) makes ``mpc`` solve with this one."""
 
-    def __init__(self, mpc, mode: str):
-        self.mpc, self.mode, self.note, self.compiled = mpc, mode, None, False
-        self.original = mpc.qp_function
+    def __init__(self, mpc, mode: str, original):
+        self.mpc, self.mode, self.note, self.compiled = mpc, mode, None, mode == "casadi"
+        self.function, self.compile_s = original, 0.0
         if mode == "codegen":
-            res = codegen.compile_function(self.original, f"bench_mpc_{mpc.solver}")
-            self.note, self.compiled = res.note, res.compiled
-            self.compile_s = res.seconds
-            if res.compiled:
-                _bind(mpc, res.function)
+            res = codegen.compile_function(original, f"bench_mpc_{mpc.solver}")
+            self.note, self.compiled, self.compile_s = res.note, res.compiled, res.seconds
+            self.function = res.function
         self.nx, self.nu = mpc.nx, mpc.nu
 
     def reset(self) -> None:
+        if self.mpc.qp_function is not self.function:
+            _bind(self.mpc, self.function)
         self.mpc.reset()
         self.mpc.solve_times_s.clear()
 
     def __call__(self, p: np.ndarray) -> float:
         nx, nu = self.nx, self.nu
         return float(self.mpc.step(p[:nx], p[nx : nx + nu], p[nx + nu], p[nx + nu + 1 :])[0])
-
-    def restore(self) -> None:
-        if self.mpc.qp_function is not self.original:
-            _bind(self.mpc, self.original)
 
 
 def qp_cost(mpc, z: np.ndarray, p: np.ndarray) -> float:
@@ -404,29 +401,34 @@ def _timings(ns_runs: list[np.ndarray], qp_runs: list[list[float]]) -> dict:
 
 
 def run_ours(solver: str, jerk_limit: float | None, warmup: int, repeat: int):
-    """Our closed loop, ``repeat`` times per code-generation mode, for one conic solver."""
+    """Our closed loop ``repeat`` times per code-generation mode for one conic solver, the
+    modes interleaved (a change of the machine's load hits both alike)."""
     pb, mpc, lim = load_problem(solver, jerk_limit)
-    rows, loops = [], {}
-    for mode in MODES:
-        ctrl = Ours(mpc, mode)
-        if mode != "casadi" and not ctrl.compiled:
-            rows.append({"solver": solver, "mode": mode, "skipped": ctrl.note})
-            ctrl.restore()
-            continue
-        ns_runs, qp_runs, us, fallbacks = [], [], [], mpc.fallbacks
-        for _ in range(repeat):
+    original = mpc.qp_function
+    ctrls = {mode: Ours(mpc, mode, original) for mode in MODES}
+    rows = [
+        {"solver": solver, "mode": m, "skipped": c.note} for m, c in ctrls.items() if not c.compiled
+    ]
+    ctrls = {m: c for m, c in ctrls.items() if c.compiled}
+    runs: dict = {m: {"ns": [], "qp": [], "u": [], "fallbacks": 0} for m in ctrls}
+    for _ in range(repeat):
+        for mode, ctrl in ctrls.items():
+            before = mpc.fallbacks
             out = closed_loop(pb, mpc, ctrl, warmup)
-            ns_runs.append(out["ns"]), qp_runs.append(list(mpc.solve_times_s)), us.append(out["u"])
-        row = {"solver": solver, "mode": mode, "steps": int(len(us[0])), "repeats": repeat}
-        row |= _timings(ns_runs, qp_runs)
-        row["fallbacks"] = int(mpc.fallbacks - fallbacks)
+            r = runs[mode]
+            r["ns"].append(out["ns"]), r["qp"].append(list(mpc.solve_times_s))
+            r["u"].append(out["u"]), r.update(fallbacks=r["fallbacks"] + mpc.fallbacks - before)
+    for mode, r in runs.items():
+        us = r["u"]
+        row = {"solver": solver, "mode": mode, "steps": len(us[0]), "repeats": repeat}
+        row |= _timings(r["ns"], r["qp"]) | {"fallbacks": r["fallbacks"]}
         row["repeat_max_u_diff_nm"] = float(max(np.max(np.abs(u - us[0])) for u in us))
-        if mode == "codegen":
-            row["compile_s"] = ctrl.compile_s
-            row["u_diff_vs_casadi_nm"] = float(np.max(np.abs(us[0] - loops["casadi"]["u"])))
+        row["compile_s"] = ctrls[mode].compile_s
+        row["u_diff_vs_casadi_nm"] = float(np.max(np.abs(us[0] - runs["casadi"]["u"][0])))
         rows.append(row)
-        loops[mode] = out
-        ctrl.restore()
+    _bind(mpc, original)
+    loops = {m: {"u": r["u"][0]} for m, r in runs.items()}
+    rows.sort(key=lambda r: MODES.index(r["mode"]))
     return rows, {"problem": pb, "mpc": mpc, "jerk_limit": lim, "loops": loops}
 
 

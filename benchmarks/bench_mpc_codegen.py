@@ -6,11 +6,12 @@ For each plugin: the same condensed QP as :class:`ems.mpc.linear.LinearMPC` buil
 :func:`ems.mpc.codegen.compile_function` (generate, gcc ``-O3``, load with
 ``casadi.external``). Timed (``time.perf_counter_ns``, through ``Function.buffer()`` on
 pre-allocated memory, as ``LinearMPC`` calls it): the QP at the parameters of the closed loop of
-:mod:`bench_mpc` (casadi-as-built's own closed loop, ``--warmup`` untimed calls first), cold
-start, for the uncompiled and the compiled Function; the largest difference of their solutions.
+:mod:`bench_mpc` (daqp as built), cold start, ``--warmup`` untimed calls first, the uncompiled
+and the compiled Function in turn for ``--repeat`` rounds (times pooled); the largest
+difference of the solutions to daqp's and between compiled and uncompiled.
 
 Run: ``python benchmarks/bench_mpc_codegen.py [--plugins qrqp,daqp,...] [--jerk-limit J]
-[--json]``.
+[--repeat R] [--json]``.
 """
 
 from __future__ import annotations
@@ -46,7 +47,10 @@ def qp_function(mpc, plugin: str):
 
     big = 1e20
     qp = {"h": ca.DM(mpc.H).sparsity(), "a": ca.DM(mpc.Ac).sparsity()}
-    conic = ca.conic("qp_" + plugin, plugin, qp, OPTS.get(plugin, {}) | {"error_on_fail": False})
+    opts = OPTS.get(plugin, {}) | {"error_on_fail": False}
+    if plugin == "hpipm":  # the dense QP as a one-stage OCP (as LinearMPC does)
+        opts |= {"N": 1, "nx": [0, 0], "nu": [mpc.nz, 0], "ng": [mpc.Ac.shape[0], 0]}
+    conic = ca.conic("qp_" + plugin, plugin, qp, opts)
     p, z0 = ca.MX.sym("p", mpc.np), ca.MX.sym("z0", mpc.nz)
     la, ua = np.nan_to_num(mpc.la, neginf=-big), np.nan_to_num(mpc.ua, posinf=big)
     sol = conic(
@@ -62,55 +66,76 @@ def qp_function(mpc, plugin: str):
     return ca.Function("qp_" + plugin, [p, z0], [sol["x"], sol["cost"]], ["p", "z0"], ["z", "cost"])
 
 
-def timed_calls(fn, params: np.ndarray, warmup: int) -> tuple[np.ndarray, np.ndarray]:
-    """Solutions and call times [ns] of ``fn`` at each row of ``params`` (buffer calls)."""
-    n_p, nz = fn.size1_in(0), fn.size1_in(1)
-    p, z0, z, cost = np.zeros(n_p), np.zeros(nz), np.zeros(nz), np.zeros(1)
-    buf, run = fn.buffer()
-    for i, arr in enumerate((p, z0)):
-        buf.set_arg(i, memoryview(arr))
-    for i, arr in enumerate((z, cost)):
-        buf.set_res(i, memoryview(arr))
-    p[:] = params[0]
-    for _ in range(warmup):
-        run()
-    zs, ns = [], []
-    for row in params:
-        p[:] = row
-        t0 = time.perf_counter_ns()
-        run()
-        ns.append(time.perf_counter_ns() - t0)
-        zs.append(z.copy())
-    return np.array(zs), np.array(ns, dtype=float)
+class Timed:
+    """``fn`` called through ``Function.buffer()`` on pre-allocated memory (as ``LinearMPC``)."""
+
+    def __init__(self, fn):
+        n_p, nz = fn.size1_in(0), fn.size1_in(1)
+        self.p, z0, self.z, cost = np.zeros(n_p), np.zeros(nz), np.zeros(nz), np.zeros(1)
+        self.buf, self.run = fn.buffer()
+        for i, arr in enumerate((self.p, z0)):
+            self.buf.set_arg(i, memoryview(arr))
+        for i, arr in enumerate((self.z, cost)):
+            self.buf.set_res(i, memoryview(arr))
+
+    def calls(self, params: np.ndarray, warmup: int) -> tuple[np.ndarray, np.ndarray]:
+        """Solutions and call times [ns] at each row of ``params`` (cold start)."""
+        self.p[:] = params[0]
+        for _ in range(warmup):
+            self.run()
+        zs, ns = [], []
+        for row in params:
+            self.p[:] = row
+            t0 = time.perf_counter_ns()
+            self.run()
+            ns.append(time.perf_counter_ns() - t0)
+            zs.append(self.z.copy())
+        return np.array(zs), np.array(ns, dtype=float)
 
 
-def measure(plugins: list[str], jerk_limit: float | None, warmup: int) -> dict:
+def interleaved(fns: list, params: np.ndarray, warmup: int, repeat: int):
+    """Each of ``fns`` over ``params``, ``repeat`` rounds in turn: solutions and pooled times."""
+    timed = [Timed(f) for f in fns]
+    zs, ns = [None] * len(fns), [[] for _ in fns]
+    for _ in range(repeat):
+        for i, t in enumerate(timed):
+            zs[i], n = t.calls(params, warmup)
+            ns[i].append(n)
+    return zs, [np.concatenate(n) for n in ns]
+
+
+def measure(plugins: list[str], jerk_limit: float | None, warmup: int, repeat: int) -> dict:
     """One row per plugin: construction, code generation, compile time, QP call times."""
     pb, mpc, lim = bench_mpc.load_problem("daqp", jerk_limit)
-    params = bench_mpc.closed_loop(pb, mpc, bench_mpc.Ours(mpc, "casadi"), warmup)["p"]
-    ref, _ = timed_calls(mpc.qp_function, params, warmup)
+    params = bench_mpc.closed_loop(pb, mpc, bench_mpc.Ours(mpc, "casadi", mpc.qp_function), warmup)[
+        "p"
+    ]
+    (ref,), _ = interleaved([mpc.qp_function], params, warmup, 1)
     rows = []
     for plugin in plugins:
         row: dict = {"plugin": plugin}
         try:
             fn = qp_function(mpc, plugin)
-            z, ns = timed_calls(fn, params, warmup)
+            Timed(fn).calls(params[:1], 1)
         except RuntimeError as exc:
             rows.append(row | {"error": str(exc).strip().splitlines()[-1][:120]})
             continue
-        row |= {"casadi_median_ms": float(np.median(ns) / 1e6), "casadi_max_ms": ns.max() / 1e6}
-        row["max_z_diff_vs_daqp"] = float(np.max(np.abs(z - ref)))
         res = codegen.compile_function(fn, f"bench_cg_{plugin}")
         row |= {"codegen": res.compiled, "note": res.note, "compile_s": res.seconds}
-        row["cached"] = res.cached
+        fns = [fn, res.function] if res.compiled else [fn]
+        zs, ns = interleaved(fns, params, warmup, repeat)
+        row |= {
+            "casadi_median_ms": float(np.median(ns[0]) / 1e6),
+            "casadi_max_ms": ns[0].max() / 1e6,
+        }
+        row["max_z_diff_vs_daqp"] = float(np.max(np.abs(zs[0] - ref)))
         if res.compiled:
-            zc, nc = timed_calls(res.function, params, warmup)
             row |= {
-                "codegen_median_ms": float(np.median(nc) / 1e6),
-                "codegen_max_ms": nc.max() / 1e6,
+                "codegen_median_ms": float(np.median(ns[1]) / 1e6),
+                "codegen_max_ms": ns[1].max() / 1e6,
             }
             row["speedup"] = row["casadi_median_ms"] / row["codegen_median_ms"]
-            row["max_z_diff_codegen"] = float(np.max(np.abs(zc - z)))
+            row["max_z_diff_codegen"] = float(np.max(np.abs(zs[1] - zs[0])))
         rows.append(row)
     return {
         "command": "python benchmarks/bench_mpc_codegen.py " + " ".join(sys.argv[1:]),
@@ -152,10 +177,11 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--plugins", default=PLUGINS)
     ap.add_argument("--jerk-limit", type=float, default=None, help="m/s³; default: tuned")
     ap.add_argument("--warmup", type=int, default=10)
+    ap.add_argument("--repeat", type=int, default=3, help="interleaved rounds per plugin")
     ap.add_argument("--json", action="store_true")
     args = ap.parse_args(argv)
     plugins = [p.strip() for p in args.plugins.split(",") if p.strip()]
-    out = measure(plugins, args.jerk_limit, args.warmup)
+    out = measure(plugins, args.jerk_limit, args.warmup, args.repeat)
     print(json.dumps(out, indent=2, default=float) if args.json else "", end="")
     if not args.json:
         print_report(out)
