@@ -104,6 +104,14 @@ def scenario(pb) -> np.ndarray:
     return np.where((t >= sc.t_tip_in_s) & (t < sc.t_tip_out_s), sc.torque_nm, 0.0)
 
 
+def first_parameter(pb, mpc) -> np.ndarray:
+    """The QP parameter at the initial state of the scenario (zero torque, request 0)."""
+    nm = pb.vehicle.numeric
+    x0 = _initial_state(pb)
+    road_n = float(pb.vehicle.road_load.force(nm.parameters["r_wh"] * x0[nm.states.index("w_wh")]))
+    return mpc.parameter(x0, [0.0], road_n, _refs(pb, scenario(pb)[0], road_n))
+
+
 def closed_loop(pb, mpc, control, warmup: int) -> dict:
     """Run ``control(p) -> u`` over the scenario; the inputs, parameters and call times.
 
@@ -113,10 +121,7 @@ def closed_loop(pb, mpc, control, warmup: int) -> dict:
     nm = pb.vehicle.numeric
     r, iw = nm.parameters["r_wh"], nm.states.index("w_wh")
     road = pb.vehicle.road_load
-    x0 = _initial_state(pb)
-    req = scenario(pb)
-    l0 = float(road.force(r * x0[iw]))
-    p0 = mpc.parameter(x0, [0.0], l0, _refs(pb, req[0], l0))
+    x0, req, p0 = _initial_state(pb), scenario(pb), first_parameter(pb, mpc)
     for _ in range(warmup):
         control(p0)
     if hasattr(control, "reset"):
@@ -151,11 +156,11 @@ class Ours:
     code-generated, compiled and loaded by ``casadi.external`` (``codegen``); :meth:`reset`
     (called by :func:`closed_loop` before timing) makes ``mpc`` solve with this one."""
 
-    def __init__(self, mpc, mode: str, original):
+    def __init__(self, mpc, mode: str, original, check=None):
         self.mpc, self.mode, self.note, self.compiled = mpc, mode, None, mode == "casadi"
         self.function, self.compile_s = original, 0.0
         if mode == "codegen":
-            res = codegen.compile_function(original, f"bench_mpc_{mpc.solver}")
+            res = codegen.compile_function(original, f"bench_mpc_{mpc.solver}", check=check)
             self.note, self.compiled, self.compile_s = res.note, res.compiled, res.seconds
             self.function = res.function
         self.nx, self.nu = mpc.nx, mpc.nu
@@ -405,7 +410,8 @@ def run_ours(solver: str, jerk_limit: float | None, warmup: int, repeat: int):
     modes interleaved (a change of the machine's load hits both alike)."""
     pb, mpc, lim = load_problem(solver, jerk_limit)
     original = mpc.qp_function
-    ctrls = {mode: Ours(mpc, mode, original) for mode in MODES}
+    check = [first_parameter(pb, mpc), np.zeros(mpc.nz)]
+    ctrls = {mode: Ours(mpc, mode, original, check) for mode in MODES}
     rows = [
         {"solver": solver, "mode": m, "skipped": c.note} for m, c in ctrls.items() if not c.compiled
     ]

@@ -120,7 +120,7 @@ def measure(plugins: list[str], jerk_limit: float | None, warmup: int, repeat: i
         except RuntimeError as exc:
             rows.append(row | {"error": str(exc).strip().splitlines()[-1][:120]})
             continue
-        res = codegen.compile_function(fn, f"bench_cg_{plugin}")
+        res = codegen.compile_function(fn, f"bench_cg_{plugin}")  # no check: measured here
         row |= {"codegen": res.compiled, "note": res.note, "compile_s": res.seconds}
         fns = [fn, res.function] if res.compiled else [fn]
         zs, ns = interleaved(fns, params, warmup, repeat)

@@ -34,10 +34,13 @@ import subprocess
 import sys
 import tempfile
 import time
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import casadi as ca
+import numpy as np
 
 from drivelines.components._jit import _user_cache_root, _writable
 from drivelines.errors import ParameterError
@@ -164,6 +167,8 @@ def compile_function(
     *,
     compiler: str | None = None,
     folder: str | os.PathLike[str] | None = None,
+    check: Sequence[Any] | None = None,
+    check_tol: float = 1e-9,
 ) -> CompileResult:
     """Generate C code for ``fn``, compile it (cached) and load it; fall back to ``fn``.
 
@@ -177,6 +182,12 @@ def compile_function(
         Compiler command (default ``$CC`` or ``gcc``).
     folder : path, optional
         Cache folder (default :func:`cache_folder`).
+    check : sequence, optional
+        Inputs at which the compiled Function must give the outputs of ``fn`` (within
+        ``check_tol`` relative to ``1 + |output|``), else the fallback is taken: a plugin whose
+        generated code solves differently (``hpipm`` on a dense QP, measured) is not used.
+    check_tol : float
+        Tolerance of ``check``.
 
     Returns
     -------
@@ -218,7 +229,28 @@ def compile_function(
         ext = ca.external(name, str(library))
     except RuntimeError as exc:
         return _fallback(fn, f"loading {library} failed: {str(exc).splitlines()[0]}", t0)
+    if check is not None:
+        err = _mismatch(fn, ext, check)
+        if err > check_tol:
+            what = "fails when called" if err == float("inf") else f"differs by {err:.1e}"
+            return _fallback(fn, f"the compiled {name!r} {what} at the check inputs", t0)
     return CompileResult(ext, True, None, library, cached, time.perf_counter() - t0)
+
+
+def _mismatch(fn: ca.Function, ext: ca.Function, args: Sequence[Any]) -> float:
+    """Largest relative difference of the outputs of ``fn`` and ``ext`` at ``args``, over three
+    calls in a row (generated code that keeps a broken state between calls fails the later
+    ones); ``inf`` when a call of ``ext`` fails."""
+    ref = [np.asarray(ca.DM(a).full()) for a in fn.call(list(args))]
+    worst = 0.0
+    for _ in range(3):
+        try:
+            got = [np.asarray(ca.DM(b).full()) for b in ext.call(list(args))]
+        except RuntimeError:
+            return float("inf")
+        for a, b in zip(ref, got, strict=True):
+            worst = max(worst, float(np.max(np.abs(a - b) / (1.0 + np.abs(a)), initial=0.0)))
+    return worst
 
 
 def _renamed(fn: ca.Function, name: str) -> ca.Function:

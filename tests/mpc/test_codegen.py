@@ -108,6 +108,22 @@ def test_plugin_without_code_generation_falls_back_before_generating(tmp_path, c
     assert "WARNING" not in capfd.readouterr().out  # CasADi's own warning never printed
 
 
+@needs_gcc
+def test_generated_code_that_solves_differently_is_not_used(tmp_path, capsys):
+    # hpipm's generated code (dense QP as a one-stage OCP) fails from its second call on
+    n = 6
+    opts = {"error_on_fail": False, "N": 1, "nx": [0, 0], "nu": [n, 0], "ng": [n, 0]}
+    fn = _qp_function("hpipm", opts)
+    args = [np.linspace(-5.0, 5.0, n), 0.4]
+    res = codegen.compile_function(fn, "qp_hpipm_test", folder=tmp_path, check=args)
+    assert not res.compiled and res.function is fn
+    assert "qp_hpipm_test" in (res.note or "") and "at the check inputs" in capsys.readouterr().err
+    ok = codegen.compile_function(
+        _qp_function("daqp", {}), "qp_daqp_ok", folder=tmp_path, check=args
+    )
+    assert ok.compiled and ok.note is None
+
+
 def test_bad_name_is_refused():
     with pytest.raises(ParameterError, match="not a C identifier"):
         codegen.compile_function(_plain_function(), "not-an identifier")
