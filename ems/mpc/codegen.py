@@ -279,7 +279,9 @@ def _build(compiler: str, text: str, library: Path) -> str | None:
     return None
 
 
-def compiled(fn: ca.Function, name: str | None = None) -> ca.Function:
+def compiled(
+    fn: ca.Function, name: str | None = None, check: Sequence[Any] | None = None
+) -> ca.Function:
     """The compiled version of ``fn`` (``casadi.external``), or ``fn`` with a note on stderr.
 
     Parameters
@@ -288,10 +290,13 @@ def compiled(fn: ca.Function, name: str | None = None) -> ca.Function:
         Function to generate and compile.
     name : str, optional
         C identifier (default ``fn.name()``).
+    check : sequence, optional
+        Inputs at which the compiled Function must reproduce ``fn`` (see
+        :func:`compile_function`).
 
     Returns
     -------
     casadi.Function
         Same inputs and outputs as ``fn``.
     """
-    return compile_function(fn, name).function
+    return compile_function(fn, name, check=check).function
