@@ -12,10 +12,11 @@ What can be generated (CasADi 3.8.2 wheel, measured by ``benchmarks/bench_mpc_co
 docs/mpc_performance.md): the conic plugins ``qrqp`` (self-contained), ``daqp``, ``osqp`` and
 ``highs`` (their headers and libraries ship in the CasADi wheel: the compile adds
 ``-I``/``-L``/``-l`` for them); ``qpoases``, ``proxqp``, ``piqp`` and ``ipqp`` cannot (CasADi
-writes an ``#error`` into the source), nor can ``ipopt``; ``hpipm`` needs the structure of an
-optimal-control QP, not the condensed dense one. When the Function cannot be generated, or no compiler is found, or the compile fails,
-the original Function is returned, with one note on stderr per reason and the reason in
-:attr:`CompileResult.note`.
+writes an ``#error`` into the source), nor can ``ipopt``; ``hpipm`` (a dense QP passed as a
+one-stage OCP) generates and compiles, but its generated code fails from the second call on.
+When the Function cannot be generated, no compiler is found, the compile fails, or the compiled
+Function does not reproduce the original at the ``check`` inputs, the original Function is
+returned, with one note on stderr per reason and the reason in :attr:`CompileResult.note`.
 
 Where the libraries go: ``$DRIVELINES_CODEGEN_DIR`` when set, else the package's
 ``ems/mpc/__pycache__/codegen`` when writable, else ``$XDG_CACHE_HOME/drivelines/codegen``
