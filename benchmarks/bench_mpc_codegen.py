@@ -7,8 +7,10 @@ For each plugin: the same condensed QP as :class:`ems.mpc.linear.LinearMPC` buil
 ``casadi.external``). Timed (``time.perf_counter_ns``, through ``Function.buffer()`` on
 pre-allocated memory, as ``LinearMPC`` calls it): the QP at the parameters of the closed loop of
 :mod:`bench_mpc` (daqp as built), cold start, ``--warmup`` untimed calls first, the uncompiled
-and the compiled Function in turn for ``--repeat`` rounds (times pooled); the largest
-difference of the solutions to daqp's and between compiled and uncompiled.
+and the compiled Function in turn for ``--repeat`` rounds: the median and max over all calls,
+the median over the calls of each call's fastest round ("fastest", the time without
+preemption; the speed-up is the ratio of these); the largest difference of the solutions to
+daqp's and between compiled and uncompiled.
 
 Run: ``python benchmarks/bench_mpc_codegen.py [--plugins qrqp,daqp,...] [--jerk-limit J]
 [--repeat R] [--json]``.
@@ -94,14 +96,24 @@ class Timed:
 
 
 def interleaved(fns: list, params: np.ndarray, warmup: int, repeat: int):
-    """Each of ``fns`` over ``params``, ``repeat`` rounds in turn: solutions and pooled times."""
+    """Each of ``fns`` over ``params``, ``repeat`` rounds in turn: solutions and the call times
+    ``(rounds, calls)`` [ns]."""
     timed = [Timed(f) for f in fns]
     zs, ns = [None] * len(fns), [[] for _ in fns]
     for _ in range(repeat):
         for i, t in enumerate(timed):
             zs[i], n = t.calls(params, warmup)
             ns[i].append(n)
-    return zs, [np.concatenate(n) for n in ns]
+    return zs, [np.array(n) for n in ns]
+
+
+def _stats(prefix: str, ns: np.ndarray) -> dict:
+    """Pooled median and max, and the median over the calls of each call's fastest round [ms]."""
+    return {
+        f"{prefix}_median_ms": float(np.median(ns) / 1e6),
+        f"{prefix}_fastest_median_ms": float(np.median(ns.min(axis=0)) / 1e6),
+        f"{prefix}_max_ms": float(ns.max() / 1e6),
+    }
 
 
 def measure(plugins: list[str], jerk_limit: float | None, warmup: int, repeat: int) -> dict:
@@ -124,17 +136,11 @@ def measure(plugins: list[str], jerk_limit: float | None, warmup: int, repeat: i
         row |= {"codegen": res.compiled, "note": res.note, "compile_s": res.seconds}
         fns = [fn, res.function] if res.compiled else [fn]
         zs, ns = interleaved(fns, params, warmup, repeat)
-        row |= {
-            "casadi_median_ms": float(np.median(ns[0]) / 1e6),
-            "casadi_max_ms": ns[0].max() / 1e6,
-        }
+        row |= _stats("casadi", ns[0])
         row["max_z_diff_vs_daqp"] = float(np.max(np.abs(zs[0] - ref)))
         if res.compiled:
-            row |= {
-                "codegen_median_ms": float(np.median(ns[1]) / 1e6),
-                "codegen_max_ms": ns[1].max() / 1e6,
-            }
-            row["speedup"] = row["casadi_median_ms"] / row["codegen_median_ms"]
+            row |= _stats("codegen", ns[1])
+            row["speedup"] = row["casadi_fastest_median_ms"] / row["codegen_fastest_median_ms"]
             row["max_z_diff_codegen"] = float(np.max(np.abs(zs[1] - zs[0])))
         rows.append(row)
     return {
@@ -151,17 +157,21 @@ def print_report(out: dict) -> None:
     q = out["qp"]
     print(f"anti-jerk QP, {q['variables']} variables x {q['rows']} rows, {q['calls']} calls "
           f"(cold start), {out['date_utc']} UTC, load {out['load']}")  # fmt: skip
-    print("plugin   | casadi ms: median   max | codegen | compile s | codegen ms: median   max "
-          "| speedup | max |dz| vs daqp, codegen vs not")  # fmt: skip
+    print("plugin   | casadi ms: median fastest    max | codegen | compile s | codegen ms: "
+          "median fastest    max | speedup | max |dz| vs daqp, codegen vs not")  # fmt: skip
     for r in out["rows"]:
         if "error" in r:
             print(f"{r['plugin']:8s} | construction/solve failed: {r['error']}")
             continue
-        line = f"{r['plugin']:8s} | {r['casadi_median_ms']:15.3f} {r['casadi_max_ms']:7.3f} | "
+        line = (
+            f"{r['plugin']:8s} | {r['casadi_median_ms']:16.3f} "
+            f"{r['casadi_fastest_median_ms']:7.3f} {r['casadi_max_ms']:7.3f} | "
+        )
         if r["codegen"]:
             line += (
-                f"{'yes':7s} | {r['compile_s']:9.2f} | {r['codegen_median_ms']:16.3f} "
-                f"{r['codegen_max_ms']:7.3f} | {r['speedup']:6.2f}x | "
+                f"{'yes':7s} | {r['compile_s']:9.2f} | {r['codegen_median_ms']:18.3f} "
+                f"{r['codegen_fastest_median_ms']:7.3f} {r['codegen_max_ms']:7.3f} | "
+                f"{r['speedup']:6.2f}x | "
                 f"{r['max_z_diff_vs_daqp']:.1e}, {r['max_z_diff_codegen']:.1e}"
             )
         else:
@@ -177,7 +187,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--plugins", default=PLUGINS)
     ap.add_argument("--jerk-limit", type=float, default=None, help="m/s³; default: tuned")
     ap.add_argument("--warmup", type=int, default=10)
-    ap.add_argument("--repeat", type=int, default=3, help="interleaved rounds per plugin")
+    ap.add_argument("--repeat", type=int, default=5, help="interleaved rounds per plugin")
     ap.add_argument("--json", action="store_true")
     args = ap.parse_args(argv)
     plugins = [p.strip() for p in args.plugins.split(",") if p.strip()]
