@@ -397,17 +397,17 @@ def print_report(out: dict) -> None:
         f"{out['date_utc']} UTC, {out['machine']}, load {out['load_before']} -> {out['load_after']}"
     )
     print(
-        f"{'controller':24s} {'mode':8s} | step ms: median    p90      max  min-of-R max "
-        "| QP call ms: median   max"
+        f"{'controller':22s} {'mode':7s} | step ms: median    p90      max | fastest of R: "
+        "median     max | QP call ms: median     max"
     )
     for r in out["rows"]:
         if "skipped" in r:
-            print(f"{r['solver']:24s} {r['mode']:8s} | skipped: {r['skipped']}")
+            print(f"{r['solver']:22s} {r['mode']:7s} | skipped: {r['skipped']}")
             continue
         s, m, q = r["step"], r["step_min"], r["qp"]
         print(
-            f"{r['solver']:24s} {r['mode']:8s} | {_fmt(s['median_ms'])} {_fmt(s['p90_ms'])} "
-            f"{_fmt(s['max_ms'])} {_fmt(m['max_ms'])} (R={r['repeats']}) "
+            f"{r['solver']:22s} {r['mode']:7s} | {_fmt(s['median_ms'])} {_fmt(s['p90_ms'])} "
+            f"{_fmt(s['max_ms'])} | R={r['repeats']} {_fmt(m['median_ms'])} {_fmt(m['max_ms'])} "
             f"| {_fmt(q['median_ms'])} {_fmt(q['max_ms'])}"
         )
     for d in out["dompc"]:
