@@ -67,7 +67,7 @@ from ems.mpc import antijerk as aj
 from ems.mpc import codegen
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from bench_mpc_dompc import dompc_controller  # noqa: E402
+from bench_mpc_dompc import compile_nlp, dompc_controller  # noqa: E402
 
 VEHICLE = Path(__file__).resolve().parents[1] / "examples" / "vehicles" / "spark_ev_flexible.toml"
 GOAL_MEDIAN_MS, GOAL_MAX_MS, GOAL_RATIO, GOAL_ACCURACY = 0.1, 0.5, 10.0, 1e-4
@@ -247,17 +247,19 @@ def run_ours(solver: str, jerk_limit: float | None, warmup: int, repeat: int):
     return rows, {"problem": pb, "mpc": mpc, "jerk_limit": lim, "loops": loops}
 
 
-def run_dompc(pb, mpc, tol: float, warmup: int) -> tuple[dict, dict]:
-    """do-mpc's closed loop, then at each of its states the QP cost of its plan against the
-    optimum of ours at the same parameters (untimed)."""
+def run_dompc(pb, mpc, tol: float, warmup: int, generate: bool = False) -> tuple[dict, dict]:
+    """do-mpc's closed loop (its NLP code-generated when ``generate``), then at each of its
+    states the QP cost of its plan against the optimum of ours at the same parameters."""
     t0 = time.perf_counter()
     ctrl = dompc_controller(mpc, tol)
     setup_s = time.perf_counter() - t0
+    compile_s = compile_nlp(ctrl) if generate else 0.0
     out = closed_loop(pb, mpc, ctrl, warmup)
-    row = {"solver": f"do-mpc/ipopt tol {tol:g}", "mode": "do-mpc", "steps": len(out["ns"])}
+    mode = "codegen" if generate else "do-mpc"
+    row = {"solver": f"do-mpc/ipopt tol {tol:g}", "mode": mode, "steps": len(out["ns"])}
     row |= _timings([out["ns"]], [np.array(ctrl.timed.ns) * 1e-9])
     row |= {"repeats": 1, "ipopt_iterations_median": float(np.median(ctrl.iterations))}
-    row["setup_s"] = setup_s
+    row |= {"setup_s": setup_s, "compile_s": compile_s}
     ctrl.reset()
     gap, full_opt, dz = [], [], []
     for p in out["p"]:
@@ -332,15 +334,16 @@ def measure(args) -> dict:
     mpc, pb = first["mpc"], first["problem"]
     u_range = float(mpc.u_hi[0] - mpc.u_lo[0])
     dompc = []
-    for tol in [] if args.no_dompc else args.tol_list:
-        row, d = run_dompc(pb, mpc, tol, args.warmup)
+    runs = [(t, False) for t in args.tol_list] + [(args.tol_list[0], True)] * args.dompc_codegen
+    for tol, generate in [] if args.no_dompc else runs:
+        row, d = run_dompc(pb, mpc, tol, args.warmup, generate)
         acc = d["accuracy"]
         u_ours = first["loops"]["casadi"]["u"]
         acc["max_u_diff_nm"] = float(np.max(np.abs(u_ours - d["loop"]["u"])))
         acc["max_u_diff_rel"] = acc["max_u_diff_nm"] / u_range
         acc["worst_rel"] = max(acc["max_u_diff_rel"], acc["max_cost_gap_rel"])
         rows.append(row)
-        dompc.append({"tol": tol, "row": row, "accuracy": acc})
+        dompc.append({"tol": tol, "codegen": generate, "row": row, "accuracy": acc})
     # the reference: the fastest do-mpc run at the same accuracy (else the most accurate one)
     same = [d for d in dompc if d["accuracy"]["worst_rel"] <= GOAL_ACCURACY]
     ref = (
@@ -370,8 +373,14 @@ def measure(args) -> dict:
             "steps": int(len(scenario(pb))),
         },
         "rows": rows,
-        "dompc": [{"tol": d["tol"], "accuracy": d["accuracy"]} for d in dompc],
-        "dompc_reference_tol": ref["tol"] if ref else None,
+        "dompc": [
+            {"tol": d["tol"], "codegen": d["codegen"], "accuracy": d["accuracy"]} for d in dompc
+        ],
+        "dompc_reference": (
+            f"ipopt tol {ref['tol']:g}" + (", NLP code-generated" if ref["codegen"] else "")
+            if ref
+            else None
+        ),
         "verdicts": {
             "default": {"row": f"{default['solver']} {default['mode']}"}
             | _verdicts(default, dompc_row, acc, u_range),
@@ -413,7 +422,8 @@ def print_report(out: dict) -> None:
     for d in out["dompc"]:
         acc = d["accuracy"]
         print(
-            f"accuracy (do-mpc ipopt tol {d['tol']:g}): closed-loop max "
+            f"accuracy (do-mpc ipopt tol {d['tol']:g}{', codegen' if d['codegen'] else ''}): "
+            "closed-loop max "
             f"|u_ours - u_dompc| = "
             f"{acc['max_u_diff_nm']:.2e} N·m ({acc['max_u_diff_rel']:.1e} of the torque range); "
             f"QP cost of do-mpc's plan minus our optimum at the same state: "
@@ -428,10 +438,10 @@ def print_report(out: dict) -> None:
             if k != "row":
                 verdict = "met" if g["met"] else "MISSED"
                 print(f"  {k:32s} {g['value']:10.4g}  (goal {g['goal']:g}: {verdict})")
-    if out["dompc_reference_tol"] is not None:
+    if out["dompc_reference"] is not None:
         print(
-            f"(ratio against do-mpc at ipopt tol {out['dompc_reference_tol']:g}: the fastest "
-            f"do-mpc run within {GOAL_ACCURACY:g} of ours)"
+            f"(ratios against do-mpc with {out['dompc_reference']}: the fastest do-mpc run "
+            f"within {GOAL_ACCURACY:g} of ours)"
         )
     en = out["energy"]
     if en is None:
@@ -487,6 +497,12 @@ def main(argv: list[str] | None = None) -> int:
         "--jerk-limit", type=float, default=None, help="m/s³; default: the one run_antijerk tunes"
     )
     ap.add_argument("--no-dompc", action="store_true")
+    ap.add_argument(
+        "--dompc-codegen",
+        action=argparse.BooleanOptionalAction,
+        default=True,
+        help="also do-mpc with its NLP code-generated (first --tol)",
+    )
     ap.add_argument("--horizons", default="10,30,60", help="energy MPC horizons [s]")
     ap.add_argument("--no-energy", action="store_true")
     ap.add_argument("--json", action="store_true", help="print one JSON object")

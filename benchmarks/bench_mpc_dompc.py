@@ -8,7 +8,11 @@ anti-jerk MPC in :mod:`ems.mpc` moves both sides of the comparison.
 
 from __future__ import annotations
 
+import os
+import subprocess
+import tempfile
 import time
+from pathlib import Path
 
 import numpy as np
 
@@ -163,6 +167,32 @@ class _TimedSolver:
 
     def __getattr__(self, name):
         return getattr(self.solver, name)
+
+
+def compile_nlp(ctrl: DoMPC) -> float:
+    """Code generation for do-mpc: its NLP (objective, constraints and their derivatives) as C,
+    gcc ``-O3``, ipopt on the library; the time it took [s].
+
+    The steps of do-mpc's ``MPC.compile_nlp``, done here because that method fails in do-mpc
+    5.1.2 (``NameError: nlpsol``); in a temporary folder (CasADi wants a bare file name).
+    """
+    import casadi as ca
+
+    t0 = time.perf_counter()
+    solver = ctrl.timed.solver
+    with tempfile.TemporaryDirectory(prefix="dompc-nlp-") as tmp:
+        cwd = os.getcwd()
+        os.chdir(tmp)
+        try:
+            solver.generate_dependencies("dompc_nlp.c")
+            cmd = ["gcc", "-O3", "-fPIC", "-shared", "dompc_nlp.c", "-o", "dompc_nlp.so"]
+            subprocess.run(cmd, check=True, capture_output=True)
+            compiled = ca.nlpsol("dompc_compiled", "ipopt", str(Path(tmp) / "dompc_nlp.so"),
+                                 ctrl.c.settings.nlpsol_opts)  # fmt: skip
+        finally:
+            os.chdir(cwd)
+    ctrl.timed.solver = compiled
+    return time.perf_counter() - t0
 
 
 class DoMPC:
