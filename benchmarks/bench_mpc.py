@@ -145,7 +145,10 @@ def closed_loop(pb, mpc, control, warmup: int) -> dict:
 # -- our controller --------------------------------------------------------------------------
 def _bind(mpc, fn) -> None:
     """Make ``mpc`` solve with ``fn`` (same inputs/outputs as its ``qp_function``)."""
-    mpc.qp_function = fn
+    if hasattr(mpc, "use_qp_function"):
+        mpc.use_qp_function(fn)
+        return
+    mpc.qp_function = fn  # before LinearMPC.use_qp_function: rebind its buffer here
     if hasattr(mpc, "_buffer"):  # LinearMPC calls its Function through Function.buffer()
         mpc._buffer, mpc._eval = fn.buffer()
         mpc._buffer.set_arg(0, memoryview(mpc._p_buf))
