@@ -125,10 +125,11 @@ def closed_loop(pb, mpc, control, warmup: int) -> dict:
     r, iw = nm.parameters["r_wh"], nm.states.index("w_wh")
     road = pb.vehicle.road_load
     x0, req, p0 = _initial_state(pb), scenario(pb), first_parameter(pb, mpc)
+    reset = getattr(control, "reset", lambda: None)
+    reset()  # (for ours: binds this variant's Function before its warm-up)
     for _ in range(warmup):
         control(p0)
-    if hasattr(control, "reset"):
-        control.reset()
+    reset()
     x, u = x0, 0.0
     us, ps, ns = [], [], []
     for k in range(len(req)):
