@@ -45,8 +45,8 @@ than do-mpc. Printed with the machine load (``os.getloadavg``) before and after.
 Energy MPC: ``run(horizons)`` of ``benchmarks/bench_mpc_energy.py`` when it is present.
 
 Run: ``python benchmarks/bench_mpc.py [--solvers daqp,qpoases] [--tol 1e-8,1e-6]
-[--warmup 10] [--repeat 5] [--jerk-limit J] [--no-dompc] [--horizons 10,30,60] [--no-energy]
-[--json]``.
+[--warmup 10] [--repeat 5] [--jerk-limit J] [--no-dompc] [--[no-]dompc-codegen]
+[--horizons 10,30,60] [--no-energy] [--json]``.
 """
 
 from __future__ import annotations
@@ -490,7 +490,10 @@ def main(argv: list[str] | None = None) -> int:
     )
     # do-mpc's notes on its optional extras (ONNX, opcua, approximateMPC), unused here
     warnings.filterwarnings("ignore", message="The .* feature", category=UserWarning)
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap = argparse.ArgumentParser(
+        description="The anti-jerk MPC against do-mpc on the same QP, with and without code "
+        "generation, and the energy MPC's solve times per horizon (docs/mpc_performance.md)."
+    )
     ap.add_argument(
         "--solvers", default="daqp,qpoases", help="conic plugins of ours, first = default"
     )

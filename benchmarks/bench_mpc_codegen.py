@@ -183,7 +183,10 @@ def main(argv: list[str] | None = None) -> int:
     warnings.filterwarnings(
         "ignore", message=r"\s*casadi: a numpy function", category=FutureWarning
     )
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap = argparse.ArgumentParser(
+        description="Which CasADi conic plugins can be code-generated, and the anti-jerk QP "
+        "call with and without (docs/mpc_performance.md)."
+    )
     ap.add_argument("--plugins", default=PLUGINS)
     ap.add_argument("--jerk-limit", type=float, default=None, help="m/s³; default: tuned")
     ap.add_argument("--warmup", type=int, default=10)
