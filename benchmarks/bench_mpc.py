@@ -15,22 +15,23 @@ discretisation of the same driveline (``DiscreteModel.step``), the road force of
 road load at the current speed held over each step, the full state fed back (no Kalman filter,
 no noise: both controllers see identical states). Each controller runs its own closed loop.
 
-do-mpc (:func:`dompc_controller`) is given the SAME QP in do-mpc's terms: a discrete model in
-velocity form (states ``[x; u_prev; s_prev]``, inputs ``[du; s]``); every stage cost of
+do-mpc (``benchmarks/bench_mpc_dompc.py``) is given the SAME QP in do-mpc's terms: a discrete
+model in velocity form (states ``[x; u_prev; s_prev]``, inputs ``[du; s]``); every stage cost of
 ``LinearMPC`` (outputs at ``k = 1..N`` written through ``x_{k+1} = Ad x_k + Bd u_k + Ed l``) in
 ``lterm``; the Riccati terminal cost in ``mterm`` (its target a time-varying parameter); torque
 bounds on ``u_prev``, rate bounds on ``du``; the soft bounds as hard nonlinear constraints on
 the slack inputs, the slacks shared over the horizon by ``s_k = s_{k-1}`` for ``k >= 1`` (a
 0/1 time-varying factor). do-mpc's own soft constraints (a linear penalty only) are not used,
-so nothing of the problem changes. Solver: ipopt (MUMPS) with the options of :data:`IPOPT_QP`
+so nothing of the problem changes. Solver: ipopt (MUMPS) with the options of ``IPOPT_QP``
 (constant derivatives, adaptive barrier: the fastest settings found), one run per tolerance of
-``--tol``; do-mpc warm-starts from its previous solution (its default); printing off.
+``--tol``, and one with do-mpc's NLP code-generated (``--dompc-codegen``, first tolerance);
+do-mpc warm-starts from its previous solution (its default); printing off.
 
 Timing: ``time.perf_counter_ns`` around one controller call (``LinearMPC.step``; do-mpc's
 ``make_step``) and around the solver call alone (``LinearMPC.solve_times_s``, the ipopt call
 inside do-mpc); ``--warmup`` untimed calls at the initial state before each run. Ours runs
-``--repeat`` times per variant: the statistics pool every call, and ``min-of-R max`` is the
-largest over the steps of each step's fastest repeat (a call that was not preempted). Variants:
+``--repeat`` times per variant, the variants interleaved: the statistics pool every call, and
+"fastest of R" takes each step's fastest repeat (a call that was not preempted). Variants:
 the QP Function as built (``casadi``) and code-generated, compiled and loaded with
 ``casadi.external`` (``codegen``, :mod:`ems.mpc.codegen`), per conic solver of ``--solvers``.
 
@@ -39,8 +40,9 @@ at every state of do-mpc's closed loop the QP cost of do-mpc's plan minus the op
 at the same parameters, relative to the largest objective along the loop. "The same accuracy":
 both below 1e-4; the ratio is taken against the fastest do-mpc run that meets it.
 
-Goals (issue 12): ours median <= 0.1 ms and max <= 0.5 ms per step at N = 20, >= 10x faster
-than do-mpc. Printed with the machine load (``os.getloadavg``) before and after.
+Goals (issue 12): ours median <= 0.1 ms and max <= 0.5 ms per step at N = 20 (checked on the
+QP call and on the whole step), >= 10x faster than do-mpc. Printed with the machine load
+(``os.getloadavg``) before and after.
 
 Energy MPC: ``run(horizons)`` of ``benchmarks/bench_mpc_energy.py`` when it is present.
 
