@@ -156,6 +156,9 @@ def _commands() -> dict[str, list[str]]:
             c[f"mpc.bevx.{cyc}.{pv}.vs_dp"] = (
                 f"ems run bevx {cyc} --strategy mpc --horizon 30 --preview {pv} --vs-dp"
             )
+    # ... and through the charge-sustaining procedures (the 5-cycle with its DP reference).
+    c["mpc.cs"] = f"{cs} --strategy mpc"
+    c["mpc.five_cycle"] = f"{five} --strategy mpc"
     # Tuning (docs/tuning.md: seed 0, pop 200, 15 generations, with the DP ratios).
     for s in ("recms", "ecms"):
         c[f"tune.{s}"] = f"ems tune bevx --strategy {s} --dp --no-progress"

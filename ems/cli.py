@@ -617,9 +617,9 @@ def _add_cs(sub) -> None:
     cs.add_argument("vehicle", help="vehicle with an APU: bevx or a .toml vehicle file")
     cs.add_argument(
         "--strategy",
-        choices=("dp", "ecms", "recms", "rule"),
+        choices=("dp", "ecms", "recms", "rule", "mpc"),
         default="recms",
-        help="energy management strategy (default recms)",
+        help="energy management strategy (default recms; mpc: --set horizon_s=S)",
     )
     cs.add_argument(
         "--procedure",

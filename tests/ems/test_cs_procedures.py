@@ -210,8 +210,8 @@ def test_bevx_label_runs_the_final_configuration(bevx):
 
 # ---- errors -------------------------------------------------------------------------------------
 def test_bad_inputs(bevx, tmp_path):
-    with pytest.raises(ParameterError, match="unknown strategy 'mpc'"):
-        csp.five_cycle(bevx, "mpc", SHARED)
+    with pytest.raises(ParameterError, match="unknown strategy 'a2c'"):
+        csp.five_cycle(bevx, "a2c", SHARED)
     with pytest.raises(ParameterError, match="mdt must be a finite number of seconds >= 0"):
         csp.charge_sustaining_test(bevx, "udds", "recms", mdt_s=-1)
     with pytest.raises(ParameterError, match="not to dp"):
@@ -376,7 +376,7 @@ def test_cs_settings_own_the_defaults_and_check_them_once():
         assert sig["mdt_s"].default == s.mdt_s and sig["strategy"].default == s.strategy
     assert inspect.signature(csp.bevx_label).parameters["mdt_s"].default == csp.LABEL_MDT_S
     for kwargs, match in [
-        (dict(strategy="mpc"), "unknown strategy 'mpc'"),
+        (dict(strategy="a2c"), "unknown strategy 'a2c'"),
         (dict(mdt_s=-1), "mdt must be a finite number of seconds >= 0"),
         (dict(soc_points=1), "soc_points must be an integer >= 2"),
         (dict(soc_initial=1.5), r"soc_initial must lie in \(0, 1\)"),

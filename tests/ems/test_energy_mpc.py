@@ -226,6 +226,17 @@ def test_cli_json_keys(capsys, tmp_path):
     assert code == 0 and "noisy preview" in capsys.readouterr().out
 
 
+def test_cs_procedures_take_the_mpc_and_check_its_settings_first(bevx, capsys):
+    code = cli.main(["cs", "bevx", "--strategy", "mpc", "--set", "horizon_s=0"])
+    err = capsys.readouterr().err
+    assert code == 2 and "'horizon_s' = 0 is outside its domain" in err
+    from ems.procedures import charge_sustaining as csp
+
+    piece = _piece("udds", 0, 60)
+    out = csp.charge_sustaining_test(bevx, piece, "mpc", params={"horizon_s": 10})
+    assert out["strategy"] == "mpc" and out["mpc_solves"] > 0 and out["window_violations"] == 0
+
+
 # ---- the goals (full cycles) -------------------------------------------------------------------
 @pytest.mark.slow
 @pytest.mark.parametrize("cycle", ["udds", "hwfet"])
