@@ -91,15 +91,11 @@ def load_problem(solver: str, jerk_limit: float | None):
 
 
 def _initial_state(pb) -> np.ndarray:
-    fn = getattr(pb, "initial_state", None)
-    return np.asarray(fn() if callable(fn) else aj._initial_state(pb), float)
+    return np.asarray(pb.initial_state(), float)
 
 
 def _refs(pb, request_nm: float, road_n: float) -> list[float]:
-    fn = getattr(pb, "references", None)
-    if callable(fn):
-        return [float(v) for v in fn(request_nm, road_n)]
-    return [aj._quasi_static_accel(pb, request_nm, road_n), request_nm]
+    return [float(v) for v in pb.references(request_nm, road_n)]
 
 
 def scenario(pb) -> np.ndarray:
@@ -148,16 +144,7 @@ def closed_loop(pb, mpc, control, warmup: int) -> dict:
 # -- our controller --------------------------------------------------------------------------
 def _bind(mpc, fn) -> None:
     """Make ``mpc`` solve with ``fn`` (same inputs/outputs as its ``qp_function``)."""
-    if hasattr(mpc, "use_qp_function"):
-        mpc.use_qp_function(fn)
-        return
-    mpc.qp_function = fn  # before LinearMPC.use_qp_function: rebind its buffer here
-    if hasattr(mpc, "_buffer"):  # LinearMPC calls its Function through Function.buffer()
-        mpc._buffer, mpc._eval = fn.buffer()
-        mpc._buffer.set_arg(0, memoryview(mpc._p_buf))
-        mpc._buffer.set_arg(1, memoryview(mpc._z0_buf))
-        mpc._buffer.set_res(0, memoryview(mpc._z_out))
-        mpc._buffer.set_res(1, memoryview(mpc._cost_out))
+    mpc.use_qp_function(fn)
 
 
 class Ours:

@@ -50,7 +50,11 @@ def _cmd_antijerk(args) -> int:
     plan.add("--json", json_file, (".json",))
     plan.add("--plot", args.plot, PICTURE_SUFFIXES)
     scenario = AntijerkScenario(
-        horizon=args.horizon, dt_s=args.dt, solver=args.solver, rise_metric=args.budget
+        horizon=args.horizon,
+        dt_s=args.dt,
+        solver=args.solver,
+        rise_metric=args.budget,
+        codegen=args.codegen,
     )  # every value checked here, before the vehicle is built or anything solved
     from ems.mpc.checks import check_horizon
 
@@ -144,6 +148,11 @@ def add_antijerk(sub) -> None:
         choices=tuple(SOLVERS),
         default=DEFAULT_SOLVER,
         help=f"conic solver (default {DEFAULT_SOLVER})",
+    )
+    a.add_argument(
+        "--codegen",
+        action="store_true",
+        help="solve through generated, compiled C code (daqp; falls back with a note)",
     )
     a.add_argument(
         "--budget",

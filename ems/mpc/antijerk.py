@@ -67,6 +67,8 @@ class AntijerkScenario:
     du_weight: float = 1e-7
     rate_substeps: int = 2
     solver: str = DEFAULT_SOLVER
+    #: run the QP through generated, compiled C code (:meth:`LinearMPC.compile_qp`)
+    codegen: bool = False
     seed: int = 0
 
     def __post_init__(self):
@@ -118,9 +120,21 @@ class Problem:
         sc, m = self.scenario, self.model
         track = {"a_veh": 1.0, m.inputs[0]: 1e-6}
         opts = self._options(jerk_limit)
-        return LinearMPC(
+        mpc = LinearMPC(
             m, sc.horizon, track, rate_substeps=sc.rate_substeps, solver=sc.solver, **opts
         )
+        if sc.codegen:
+            mpc.compile_qp()
+        return mpc
+
+    def initial_state(self) -> np.ndarray:
+        """The state the scenario starts from: coasting at its speed, the twist settled."""
+        return _initial_state(self)
+
+    def references(self, request_nm: float, road_n: float) -> list[float]:
+        """The MPC's tracked references for a torque request [N·m] against a road force [N]:
+        the quasi-static vehicle acceleration [m/s²] and the request itself."""
+        return [_quasi_static_accel(self, request_nm, road_n), float(request_nm)]
 
     def nmpc(self, jerk_limit: float):
         """The same MPC with the vehicle's coast-down road law in the prediction (ipopt;
@@ -411,6 +425,14 @@ def run_antijerk(vehicle, scenario: AntijerkScenario | None = None, progress=Non
             "jerk_limit_mps3": chosen[0], "tried": tried, "rise_budget_s": budget}  # fmt: skip
 
 
+def _codegen_report(mpc) -> dict:
+    """Whether the chosen MPC ran generated code, and why not."""
+    res = getattr(mpc, "codegen", None)
+    if res is None:
+        return {"requested": False, "compiled": False, "note": None}
+    return {"requested": True, "compiled": bool(res.compiled), "note": res.note}
+
+
 def summary(out: dict) -> dict:
     """The JSON figures of :func:`run_antijerk` (SI units, goal verdicts)."""
     pb, ms, sc = out["problem"], out["metrics"], out["problem"].scenario
@@ -436,6 +458,7 @@ def summary(out: dict) -> dict:
         "dt_s": sc.dt_s,
         "horizon": sc.horizon,
         "solver": sc.solver,
+        "codegen": _codegen_report(out["runs"]["mpc"]["mpc"]),
         "scenario": {
             "speed_kph": sc.speed_kph,
             "torque_nm": sc.torque_nm,

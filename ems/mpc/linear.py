@@ -201,6 +201,7 @@ class LinearMPC:
             self._build()
             self._eval()  # the first call allocates the solver's memory: not timed
         self.fallbacks = 0
+        self.codegen = None  # the CompileResult of :meth:`compile_qp`, when called
         self.solve_times_s: list[float] = []
         self.record = False  # keep every (p, z0) solved, for :meth:`retime`
         self.recorded: list[tuple[np.ndarray, np.ndarray]] = []
@@ -412,6 +413,28 @@ class LinearMPC:
             )
         self.qp_function = fn
         self._bind(fn)
+
+    def compile_qp(self):
+        """Generate, compile (cached) and use C code of :attr:`qp_function`
+        (:func:`ems.mpc.codegen.compile_function`, checked at a sample parameter); when the
+        solver's code cannot be generated or compiled, keep the Function, with one note.
+
+        Returns
+        -------
+        ems.mpc.codegen.CompileResult
+            Also kept as :attr:`codegen`.
+        """
+        from ems.mpc.codegen import compile_function
+
+        p = np.zeros(self.np)
+        p[self.nx : self.nx + self.nu] = 0.5 * (
+            np.clip(self.u_lo, -1e3, 0) + np.clip(self.u_hi, 0, 1e3)
+        )
+        res = compile_function(self.qp_function, "mpc_qp", check=[p, np.zeros(self.nz)])
+        if res.compiled:
+            self.use_qp_function(res.function)
+        self.codegen = res
+        return res
 
     # -- per step --------------------------------------------------------------------------
     def qp_matrices(self) -> dict[str, np.ndarray]:

@@ -232,7 +232,7 @@ ALWAYS = {
     ("ems", "tune"): "--strategy --param --pop --gens --cycles --check-cycles --cycle-dir --seed "
     "--soc-tol --kept --mdt --checkpoint --dp --plot --save --scheduler --progress --json",
     ("ems", "cs"): "--strategy --procedure --cycle-dir --param --set --plot --progress --json",
-    ("ems", "antijerk"): "--horizon --dt --solver --budget --param --json --plot",
+    ("ems", "antijerk"): "--horizon --dt --solver --codegen --budget --param --json --plot",
     ("drivelines", "show"): "--mode --param --output --reduce --json --latex",
     ("drivelines", "modes"): "--mode --limit --json",
     ("drivelines", "draw"): "--output --mode",

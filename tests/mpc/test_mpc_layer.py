@@ -256,3 +256,20 @@ def test_a_solver_returning_nan_falls_back_and_the_torque_stays_finite(model):
         assert np.all(np.isfinite(u)) and abs(u[0] - u1[0]) <= 200.0 + 1e-9
         u1 = u
     assert mpc.fallbacks == 3
+
+
+def test_compiled_qp_gives_the_same_closed_loop_steps(model, tmp_path, monkeypatch):
+    monkeypatch.setenv("DRIVELINES_CODEGEN_DIR", str(tmp_path))
+    plain, gen = _mpc(model), _mpc(model)
+    res = gen.compile_qp()
+    assert res.compiled and gen.codegen is res and gen.qp_function is res.function
+    x, u = np.array([28.0, 28.0, 0.0]), 0.0
+    for k in range(30):  # a tip-in: the soft jerk bound is active in the first steps
+        ref = [1.5 if k >= 3 else 0.0, 200.0 if k >= 3 else 0.0]
+        u_plain = plain.step(x, [u], 150.0, ref)
+        u_gen = gen.step(x, [u], 150.0, ref)
+        assert u_gen == pytest.approx(u_plain, abs=1e-7)
+        u = float(u_plain[0])
+        x = model.Ad @ x + model.Bd[:, 0] * u + model.Ed * 150.0
+    qp = _mpc(model, solver="qpoases").compile_qp()  # not generatable: kept, with the reason
+    assert not qp.compiled and "cannot be code-generated" in qp.note
