@@ -4,6 +4,7 @@
   set (an override, e.g. another copy of the shared data), else the package's bundled cycles
   ``drivelines/data/cycles`` (SC03 is bundled, so the SC03 tests run on a fresh clone).
 * :func:`run_cli`: a command-line ``main`` run in-process, with its exit code and output.
+* :func:`run_example`: a script of ``examples/`` run as a subprocess; its stdout (exit 0 asserted).
 * :func:`loopback_dask_client`: a dask ``Client`` on an in-process ``LocalCluster`` over TCP on
   127.0.0.1 (two threads), or a skip where dask or sockets are unavailable.
 """
@@ -12,6 +13,8 @@ from __future__ import annotations
 
 import contextlib
 import os
+import subprocess
+import sys
 from pathlib import Path
 
 import pytest
@@ -53,3 +56,16 @@ def run_cli(capsys, *argv, main):
         code = exc.code
     out, err = capsys.readouterr()
     return code, out, err
+
+
+def run_example(script: str, *args: str, cwd: Path | None = None, timeout: float = 300) -> str:
+    """Run ``examples/<script>`` with this interpreter; assert exit 0 and return its stdout."""
+    proc = subprocess.run(
+        [sys.executable, str(REPO / "examples" / script), *args],
+        capture_output=True,
+        text=True,
+        timeout=timeout,
+        cwd=cwd,
+    )
+    assert proc.returncode == 0, proc.stderr
+    return proc.stdout

@@ -5,11 +5,8 @@ settling-time budget, the shuffle overshoot gone, the figure written."""
 from __future__ import annotations
 
 import re
-import subprocess
-import sys
-from pathlib import Path
 
-ROOT = Path(__file__).resolve().parents[2]
+from _shared import run_example
 
 
 def _row(out: str, kind: str) -> list[float]:
@@ -20,13 +17,9 @@ def _row(out: str, kind: str) -> list[float]:
 
 def test_mpc_antijerk_example(tmp_path):
     png = tmp_path / "aj.png"
-    proc = subprocess.run(
-        [sys.executable, str(ROOT / "examples" / "mpc_antijerk.py"), "--quick",
-         "--budget", "settling_time_s", "--plot", str(png)],
-        capture_output=True, text=True, timeout=300,
-    )  # fmt: skip
-    assert proc.returncode == 0, proc.stderr
-    out = proc.stdout
+    out = run_example(
+        "mpc_antijerk.py", "--quick", "--budget", "settling_time_s", "--plot", str(png)
+    )
     ol, rl, mpc = (_row(out, k) for k in ("open_loop", "rate_limited", "mpc"))
     assert mpc[0] <= 0.5 * ol[0]  # peak jerk halved
     assert mpc[2] <= 1.2 * ol[2]  # settling within the budget
