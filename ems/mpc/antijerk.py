@@ -165,6 +165,7 @@ def antijerk_problem(vehicle, scenario: AntijerkScenario | None = None) -> Probl
         raise ParameterError(f"vehicle '{vehicle.name}': has no flexible drive shaft")
     if len(nm.inputs) != 1:
         raise ParameterError(f"vehicle '{vehicle.name}': anti-jerk needs exactly one mover")
+    _check_sampling(vehicle, shafts[0], sc)
     model = discretize(nm, sc.dt_s)
     u_min, u_max = _torque_envelope(vehicle, sc)
     if not u_min <= sc.torque_nm <= u_max:
@@ -179,6 +180,43 @@ def antijerk_problem(vehicle, scenario: AntijerkScenario | None = None) -> Probl
         vehicle, sc, model, shafts[0], u_min, u_max, twist_bound,
         round(sc.dt_s / sc.fine_dt_s), (Af, BHf[:, :1], BHf[:, 1]),
     )  # fmt: skip
+
+
+#: Samples per period of the shuffle mode the control period must give (Nyquist is 2; the
+#: default 10 ms gives 14 on spark_ev_flexible), and the truth plant's step (the jerk metric).
+CONTROL_SAMPLES_PER_PERIOD = 4
+TRUTH_SAMPLES_PER_PERIOD = 10
+
+
+def _check_sampling(vehicle, shaft: str, sc: AntijerkScenario) -> None:
+    """Refuse, before anything is solved, a shaft whose shuffle mode the control period or the
+    simulation step cannot resolve, or that has no shuffle mode at all (overdamped)."""
+    nm = vehicle.numeric
+    mode = vehicle.model.modal(nm.parameters).shuffle
+    if mode is None:
+        raise ParameterError(
+            f"vehicle '{vehicle.name}': the shaft '{shaft}' has no oscillatory (shuffle) mode at "
+            f"these parameters (k_{shaft} = {nm.parameters[f'k_{shaft}']:g} N·m/rad, "
+            f"c_{shaft} = {nm.parameters[f'c_{shaft}']:g} N·m·s/rad: overdamped), so there is "
+            "no shuffle for an anti-jerk controller to damp"
+        )
+    f_hz = mode.damped_frequency_hz
+    period = 1.0 / f_hz
+    if sc.fine_dt_s > period / TRUTH_SAMPLES_PER_PERIOD:
+        raise ParameterError(
+            f"vehicle '{vehicle.name}': the shuffle mode at {f_hz:.4g} Hz is faster than the "
+            f"{sc.fine_dt_s * 1e3:g} ms simulation step resolves (at least "
+            f"{TRUTH_SAMPLES_PER_PERIOD} samples per period); a shaft this stiff "
+            f"(k_{shaft} = {nm.parameters[f'k_{shaft}']:g} N·m/rad) is effectively rigid for a "
+            "tip-in"
+        )
+    if sc.dt_s > period / CONTROL_SAMPLES_PER_PERIOD:
+        steps = int(period / CONTROL_SAMPLES_PER_PERIOD / sc.fine_dt_s + 1e-9)
+        raise ParameterError(
+            f"dt_s: the control period {sc.dt_s * 1e3:g} ms gives {period / sc.dt_s:.1f} samples "
+            f"per period of the shuffle mode at {f_hz:.4g} Hz; at least "
+            f"{CONTROL_SAMPLES_PER_PERIOD} are needed: --dt {steps * sc.fine_dt_s:g} or less"
+        )
 
 
 def _torque_envelope(vehicle, sc: AntijerkScenario) -> tuple[float, float]:

@@ -93,6 +93,10 @@ def test_vehicle_without_a_flexible_shaft_is_one_line_naming_those_with_one(caps
         (["--dt", "0.0105"], "whole multiple"),
         (["--param", "motor_max_torque_nm=150"], "torque_nm: 200 N·m is beyond the motor's"),
         (["--solver", "qpoasis"], "invalid choice"),
+        # the control period and the simulation step must resolve the shuffle mode
+        (["--param", "k_ds=1e5"], "3.5 samples per period of the shuffle mode at 28.5 Hz"),
+        (["--param", "k_ds=1e9"], "effectively rigid"),
+        (["--param", "c_ds=1e5"], "no oscillatory (shuffle) mode"),
     ],
 )
 def test_bad_horizon_or_dt_is_refused_before_any_work(capsys, monkeypatch, argv, match):
