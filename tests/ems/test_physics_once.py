@@ -122,6 +122,8 @@ def _scalar_current(bat, soc, p):
 
 
 @pytest.mark.parametrize("make", [_tight_battery, spark_ev_battery])
+# the samples hold p = ±inf and NaN on purpose: their 0/0 and inf/inf are masked to infeasible
+@pytest.mark.filterwarnings("ignore:invalid value encountered in .*divide:RuntimeWarning")
 def test_battery_current_is_the_kernel_and_covers_the_limits(make):
     bat = make()
     soc, p = _samples()
