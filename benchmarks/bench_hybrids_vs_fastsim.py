@@ -1,0 +1,294 @@
+"""FASTSim 3.x on its own Prius and Sonata Hybrid resources over this project's cycles (issue 13).
+
+For each vehicle resource (``2016_TOYOTA_Prius_Two.yaml``,
+``2021_Hyundai_Sonata_Hybrid_Blue_thrml.yaml`` as shipped, i.e. a cold engine, and the same with
+its engine started warm) and each cycle (UDDS, HWFET, US06, read from this project's bundled CSVs in
+``drivelines/data/cycles/`` and handed to FASTSim as a ``fastsim.Cycle``), this runs
+``SimDrive(vehicle, cycle).run()`` in this process and prints
+
+* the raw (unadjusted) mpg: distance / (fuel energy / 33.7 kWh per US gallon, the EPA gasoline
+  gallon equivalent);
+* the SOC balance: FASTSim's own HEV charge balancing is used, as the resource ships it
+  (``pt_type.HEV.sim_params``: ``balance_soc``, ``res_per_fuel_lim``, ``soc_balance_iter_err``):
+  FASTSim reruns the cycle from a new initial SOC; the number of its reruns
+  (``soc_bal_iters``), the residual final - initial SOC and the residual battery energy as a
+  fraction of the fuel energy are printed;
+* the label-adjusted mpg for UDDS (city) and HWFET (highway) with FASTSim's own ``AdjCoef``
+  (``get_label_fe``: adjusted = 1 / (intercept + slope / raw)); none for US06;
+* engine starts (rising edges of ``fc.history.fc_on``);
+* the run time per cycle (median of repeats of ``run()``, FASTSim's SOC-balancing reruns
+  included; construction not timed);
+* FASTSim's own label procedure (``fastsim.get_label_fe``) for reference, and the EPA
+  figures where known.
+
+The "ours" columns are not built yet: the power-split and P2 hybrids are the subject of
+issue 13 and do not exist in this toolkit today; the script says so and prints no number for
+them.
+
+Run: ``python benchmarks/bench_hybrids_vs_fastsim.py [--repeat N] [--json]``. Needs the
+``bench`` extra (``pip install fastsim``); without it the script says so and exits with code 0.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import statistics
+import sys
+import time
+import warnings
+
+CYCLES = ("udds", "hwfet", "us06")
+# (key, resource, warm start): the Sonata resource has an engine thermal model whose state
+# starts at 295.15 K (a cold start); "sonata_warm" starts it at its own thermostat set point
+# (fc.thrml.FuelConverterThermal.tstat_te_sto_kelvin), read from the resource.
+VEHICLES = (
+    ("prius", "2016_TOYOTA_Prius_Two.yaml", False),
+    ("sonata", "2021_Hyundai_Sonata_Hybrid_Blue_thrml.yaml", False),
+    ("sonata_warm", "2021_Hyundai_Sonata_Hybrid_Blue_thrml.yaml", True),
+)
+J_PER_GAL = 33.7 * 3.6e6  # EPA gasoline gallon equivalent, 33.7 kWh
+M_PER_MI = 1609.344
+OURS = "ours: not built yet, issue 13"
+
+# EPA figures [mpg]. Prius: the approximate raw dynamometer ranges stated in issue 13.
+# Sonata Hybrid Blue: the EPA label (adjusted) 50 city / 54 highway / 52 combined, as quoted by
+# press reports of the fueleconomy.gov rating (e.g. cnet.com, "2020 Hyundai Sonata Hybrid tops
+# Accord, Camry with 54 mpg highway"; the 2021 model carries the same rating); its raw
+# dynamometer figures are not in FASTSim's resources and are unknown here.
+EPA = {
+    "prius": {
+        "udds": "raw city test about 78-84 (approximate, issue 13)",
+        "hwfet": "raw highway test about 71-78 (approximate, issue 13)",
+        "us06": "unknown",
+    },
+    "sonata": {
+        "udds": "label (adjusted) city 50; raw unknown",
+        "hwfet": "label (adjusted) highway 54; raw unknown",
+        "us06": "unknown",
+    },
+}
+EPA["sonata_warm"] = EPA["sonata"]
+
+
+def _vehicle(fsim, resource: str, warm: bool):
+    """The resource's vehicle; with ``warm``, its engine starts at the thermostat set point."""
+    veh = fsim.Vehicle.from_resource(resource)
+    if not warm:
+        return veh, None
+    record = veh.to_dict()
+    thrml = record["pt_type"]["HEV"]["fc"]["thrml"]["FuelConverterThermal"]
+    thrml["state"]["temperature_kelvin"] = float(thrml["tstat_te_sto_kelvin"])
+    return fsim.Vehicle.from_dict(record), float(thrml["tstat_te_sto_kelvin"])
+
+
+def fastsim_cycle(fsim, name: str):
+    """This project's bundled cycle ``name`` as a ``fastsim.Cycle`` (1 Hz, grade from the file)."""
+    import numpy as np
+
+    from drivelines.cycles import load_cycle
+
+    cyc = load_cycle(name)
+    grade = np.broadcast_to(np.asarray(cyc.grade, dtype=float), cyc.time_s.shape)
+    return fsim.Cycle.from_dict(
+        {
+            "time_seconds": [float(t) for t in cyc.time_s],
+            "speed_meters_per_second": [float(v) for v in cyc.speed_mps],
+            "grade": [float(g) for g in grade],
+        }
+    )
+
+
+def _summary(sd) -> dict:
+    """Fuel, distance, SOC and engine starts of a finished FASTSim ``SimDrive``."""
+    out = sd.to_dict()
+    hev = out["veh"]["pt_type"]["HEV"]
+    fuel_j = float(hev["fc"]["state"]["energy_fuel_joules"])
+    dist_m = float(out["veh"]["state"]["dist_meters"])
+    soc = hev["res"]["history"]["soc"]
+    on = hev["fc"]["history"]["fc_on"]
+    starts = sum(1 for a, b in zip(on[:-1], on[1:], strict=True) if b and not a) + int(bool(on[0]))
+    cap_j = float(hev["res"]["energy_capacity_joules"])
+    d_soc = float(soc[-1]) - float(soc[0])
+    return {
+        "mpg_raw": (dist_m / M_PER_MI) / (fuel_j / J_PER_GAL),
+        "fuel_MJ": fuel_j / 1e6,
+        "distance_mi": dist_m / M_PER_MI,
+        "soc_initial": float(soc[0]),
+        "soc_final": float(soc[-1]),
+        "delta_soc": d_soc,
+        "res_energy_over_fuel": d_soc * cap_j / fuel_j,
+        "soc_bal_iters": int(hev["soc_bal_iters"]),
+        "engine_starts": starts,
+        "sim_params": hev["sim_params"],
+    }
+
+
+def _run(fsim, veh, cyc) -> tuple:
+    """Run once with FASTSim's default ``SimParams`` (a missed trace is an error); if the
+    vehicle cannot follow the trace, rerun with ``trace_miss_opts = "Allow"`` (the cycle is not
+    altered, the vehicle falls behind). Returns the finished ``SimDrive`` and the params used."""
+    try:
+        sd = fsim.SimDrive(veh, cyc)
+        sd.run()
+        return sd, None
+    except RuntimeError as exc:
+        if "failed to meet speed trace" not in str(exc):
+            raise
+    params = fsim.SimParams.default().to_dict()
+    params["trace_miss_opts"] = "Allow"
+    sim_params = fsim.SimParams.from_dict(params)
+    sd = fsim.SimDrive(veh, cyc, sim_params)
+    sd.run()
+    return sd, sim_params
+
+
+def _trace(sd) -> dict:
+    """How far the achieved speed fell below the cycle's."""
+    out = sd.to_dict()
+    ach = out["veh"]["history"]["speed_ach_meters_per_second"]
+    req = out["cyc"]["speed_meters_per_second"]
+    short = [r - a for a, r in zip(ach, req, strict=True)]
+    return {
+        "max_shortfall_mps": max(0.0, max(short)),
+        "seconds_missed_over_0p1mps": sum(1 for d in short if d > 0.1),
+        "cycle_distance_mi": float(out["cyc"]["dist_meters"][-1]) / M_PER_MI,
+    }
+
+
+def _engine_temp_k(veh) -> float | None:
+    thrml = veh.to_dict()["pt_type"]["HEV"]["fc"]["thrml"]
+    if not isinstance(thrml, dict):
+        return None  # no engine thermal model
+    return float(thrml["FuelConverterThermal"]["state"]["temperature_kelvin"])
+
+
+def _median_run_s(fsim, veh, cyc, sim_params, repeat: int) -> float:
+    times = []
+    for _ in range(repeat):
+        sd = fsim.SimDrive(veh, cyc, sim_params)
+        t0 = time.perf_counter()
+        sd.run()
+        times.append(time.perf_counter() - t0)
+    return statistics.median(times)
+
+
+def run_all(fsim, repeat: int) -> dict:
+    """Run every vehicle on every cycle; the result dictionary that ``--json`` prints."""
+    cycles = {name: fastsim_cycle(fsim, name) for name in CYCLES}
+    vehicles = []
+    for key, resource, warm in VEHICLES:
+        veh, engine_start_k = _vehicle(fsim, resource, warm)
+        label = json.loads(fsim.get_label_fe(veh).to_json())
+        adj = label["adj_params"]
+        rows = []
+        for name, cyc in cycles.items():
+            sd, sim_params = _run(fsim, veh, cyc)
+            row = {"cycle": name, **_summary(sd), **_trace(sd)}
+            row["trace_miss_opts"] = "Allow" if sim_params else "Error (default)"
+            kind = {"udds": "city", "hwfet": "hwy"}.get(name)
+            row["mpg_adjusted"] = (
+                1.0 / (adj[f"{kind}_intercept"] + adj[f"{kind}_slope"] / row["mpg_raw"])
+                if kind
+                else None
+            )
+            row["run_s_median"] = _median_run_s(fsim, veh, cyc, sim_params, repeat)
+            row["epa"] = EPA[key][name]
+            row["ours"] = OURS
+            rows.append(row)
+        vehicles.append(
+            {
+                "vehicle": key,
+                "resource": resource,
+                "engine_temperature_at_start_K": engine_start_k or _engine_temp_k(veh),
+                "fastsim_label": {
+                    k: label[k]
+                    for k in (
+                        "lab_udds_mpgge",
+                        "lab_hwy_mpgge",
+                        "adj_udds_mpgge",
+                        "adj_hwy_mpgge",
+                        "adj_comb_mpgge",
+                    )
+                },
+                "adj_params": adj,
+                "rows": rows,
+            }
+        )
+    return {
+        "fastsim_version": getattr(fsim, "__version__", "3.x"),
+        "repeat": repeat,
+        "gallon_J": J_PER_GAL,
+        "soc_balance": "FASTSim's own HEV SOC balancing (pt_type.HEV.sim_params.balance_soc)",
+        "ours": OURS,
+        "vehicles": vehicles,
+    }
+
+
+def _print(result: dict) -> None:
+    print(
+        f"FASTSim {result['fastsim_version']} in-process, this project's cycle CSVs; "
+        f"SOC: {result['soc_balance']}; run time = median of {result['repeat']} runs"
+    )
+    for v in result["vehicles"]:
+        temp = v["engine_temperature_at_start_K"]
+        temp_text = f"engine at {temp:.2f} K at t=0" if temp else "no engine thermal model"
+        print(
+            f"\n{v['vehicle']}: {v['resource']}, {temp_text}  "
+            f"(sim_params {v['rows'][0]['sim_params']})"
+        )
+        print(
+            f"{'cycle':6s} {'mpg raw':>8s} {'mpg adj':>8s} {'dSOC':>10s} {'dE/fuel':>9s} "
+            f"{'iters':>5s} {'starts':>6s} {'run ms':>7s}  EPA"
+        )
+        for r in v["rows"]:
+            adj = f"{r['mpg_adjusted']:8.1f}" if r["mpg_adjusted"] else f"{'-':>8s}"
+            print(
+                f"{r['cycle']:6s} {r['mpg_raw']:8.1f} {adj} {r['delta_soc']:+10.2e} "
+                f"{r['res_energy_over_fuel']:+9.1e} {r['soc_bal_iters']:5d} "
+                f"{r['engine_starts']:6d} {r['run_s_median'] * 1e3:7.1f}  {r['epa']}"
+            )
+            if r["trace_miss_opts"] == "Allow":
+                print(
+                    f"       trace missed (FASTSim trace_miss_opts=Allow): "
+                    f"{r['seconds_missed_over_0p1mps']} s more than 0.1 m/s below, max "
+                    f"{r['max_shortfall_mps']:.2f} m/s; {r['distance_mi']:.3f} of "
+                    f"{r['cycle_distance_mi']:.3f} mi driven"
+                )
+        lab = v["fastsim_label"]
+        print(
+            f"FASTSim get_label_fe (its own cycles): raw UDDS {lab['lab_udds_mpgge']:.1f}, "
+            f"HWY {lab['lab_hwy_mpgge']:.1f}; adjusted city {lab['adj_udds_mpgge']:.1f}, "
+            f"hwy {lab['adj_hwy_mpgge']:.1f}, combined {lab['adj_comb_mpgge']:.1f} mpg"
+        )
+    print(f"\n{result['ours']}: no power-split or P2 model exists in this toolkit yet.")
+
+
+def main(argv=None) -> int:
+    """Command-line entry point; returns the exit code."""
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--repeat", type=int, default=7, help="timed repeats per item (median)")
+    ap.add_argument("--json", action="store_true", help="print one JSON object")
+    args = ap.parse_args(argv)
+    if args.repeat < 1:
+        ap.error("--repeat must be >= 1")
+    try:
+        import fastsim as fsim
+    except ImportError:
+        print(
+            "bench_hybrids_vs_fastsim: fastsim is not installed (pip install 'fastsim>=3', "
+            f"the 'bench' extra); nothing to compare against. {OURS}."
+        )
+        return 0
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        result = run_all(fsim, args.repeat)
+    if args.json:
+        print(json.dumps(result, indent=2))
+    else:
+        _print(result)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
