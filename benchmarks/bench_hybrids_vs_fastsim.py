@@ -50,6 +50,7 @@ VEHICLES = (
 J_PER_GAL = 33.7 * 3.6e6  # EPA gasoline gallon equivalent, 33.7 kWh
 M_PER_MI = 1609.344
 OURS = "ours: not built yet, issue 13"
+MAX_SOC_RERUNS = 30  # FASTSim's soc_balance_iter_err when --soc-tol is given
 
 # EPA figures [mpg]. Prius: the approximate raw dynamometer ranges stated in issue 13.
 # Sonata Hybrid Blue: the EPA label (adjusted) 50 city / 54 highway / 52 combined, as quoted by
@@ -173,18 +174,49 @@ def _median_run_s(fsim, veh, cyc, sim_params, repeat: int) -> float:
     return statistics.median(times)
 
 
-def run_all(fsim, repeat: int) -> dict:
-    """Run every vehicle on every cycle; the result dictionary that ``--json`` prints."""
+def _tightened(fsim, veh, soc_tol: float):
+    """``veh`` with FASTSim's SOC-balance tolerance ``res_per_fuel_lim = soc_tol``."""
+    record = veh.to_dict()
+    params = record["pt_type"]["HEV"]["sim_params"]
+    params["res_per_fuel_lim"] = soc_tol
+    params["soc_balance_iter_err"] = MAX_SOC_RERUNS
+    return fsim.Vehicle.from_dict(record)
+
+
+def _balanced_run(fsim, veh, tight, cyc) -> tuple:
+    """Run with the tightened tolerance if asked; if FASTSim's balancing does not converge in
+    ``MAX_SOC_RERUNS``, fall back to the resource's own tolerance and say so."""
+    if tight is not None:
+        try:
+            return (*_run(fsim, tight, cyc), tight, None)
+        except RuntimeError as exc:
+            if "SOC balancing surpassed" not in str(exc):
+                raise
+            note = (
+                f"the tightened tolerance did not converge in {MAX_SOC_RERUNS} reruns; "
+                "the resource's own tolerance is used"
+            )
+            return (*_run(fsim, veh, cyc), veh, note)
+    return (*_run(fsim, veh, cyc), veh, None)
+
+
+def run_all(fsim, repeat: int, soc_tol: float | None = None) -> dict:
+    """Run every vehicle on every cycle; the result dictionary that ``--json`` prints.
+
+    ``soc_tol`` replaces the resources' SOC-balance tolerance ``res_per_fuel_lim`` (battery
+    energy change / fuel energy, FASTSim's own criterion); ``None`` keeps theirs.
+    """
     cycles = {name: fastsim_cycle(fsim, name) for name in CYCLES}
     vehicles = []
     for key, resource, warm in VEHICLES:
         veh, engine_start_k = _vehicle(fsim, resource, warm)
+        tight = _tightened(fsim, veh, soc_tol) if soc_tol is not None else None
         label = json.loads(fsim.get_label_fe(veh).to_json())
         adj = label["adj_params"]
         rows = []
         for name, cyc in cycles.items():
-            sd, sim_params = _run(fsim, veh, cyc)
-            row = {"cycle": name, **_summary(sd), **_trace(sd)}
+            sd, sim_params, used, note = _balanced_run(fsim, veh, tight, cyc)
+            row = {"cycle": name, **_summary(sd), **_trace(sd), "soc_note": note}
             row["trace_miss_opts"] = "Allow" if sim_params else "Error (default)"
             kind = {"udds": "city", "hwfet": "hwy"}.get(name)
             row["mpg_adjusted"] = (
@@ -192,7 +224,7 @@ def run_all(fsim, repeat: int) -> dict:
                 if kind
                 else None
             )
-            row["run_s_median"] = _median_run_s(fsim, veh, cyc, sim_params, repeat)
+            row["run_s_median"] = _median_run_s(fsim, used, cyc, sim_params, repeat)
             row["epa"] = EPA[key][name]
             row["ours"] = OURS
             rows.append(row)
@@ -200,6 +232,7 @@ def run_all(fsim, repeat: int) -> dict:
             {
                 "vehicle": key,
                 "resource": resource,
+                "resource_sim_params": veh.to_dict()["pt_type"]["HEV"]["sim_params"],
                 "engine_temperature_at_start_K": engine_start_k or _engine_temp_k(veh),
                 "fastsim_label": {
                     k: label[k]
@@ -218,8 +251,14 @@ def run_all(fsim, repeat: int) -> dict:
     return {
         "fastsim_version": getattr(fsim, "__version__", "3.x"),
         "repeat": repeat,
+        "soc_tol": soc_tol,
         "gallon_J": J_PER_GAL,
-        "soc_balance": "FASTSim's own HEV SOC balancing (pt_type.HEV.sim_params.balance_soc)",
+        "soc_balance": "FASTSim's own HEV SOC balancing (pt_type.HEV.sim_params.balance_soc), "
+        + (
+            f"tolerance res_per_fuel_lim = {soc_tol:g}"
+            if soc_tol is not None
+            else "the resources' tolerance"
+        ),
         "ours": OURS,
         "vehicles": vehicles,
     }
@@ -235,19 +274,22 @@ def _print(result: dict) -> None:
         temp_text = f"engine at {temp:.2f} K at t=0" if temp else "no engine thermal model"
         print(
             f"\n{v['vehicle']}: {v['resource']}, {temp_text}  "
-            f"(sim_params {v['rows'][0]['sim_params']})"
+            f"(the resource's sim_params {v['resource_sim_params']})"
         )
         print(
             f"{'cycle':6s} {'mpg raw':>8s} {'mpg adj':>8s} {'dSOC':>10s} {'dE/fuel':>9s} "
-            f"{'iters':>5s} {'starts':>6s} {'run ms':>7s}  EPA"
+            f"{'tol':>7s} {'iters':>5s} {'starts':>6s} {'run ms':>7s}  EPA"
         )
         for r in v["rows"]:
             adj = f"{r['mpg_adjusted']:8.1f}" if r["mpg_adjusted"] else f"{'-':>8s}"
             print(
                 f"{r['cycle']:6s} {r['mpg_raw']:8.1f} {adj} {r['delta_soc']:+10.2e} "
-                f"{r['res_energy_over_fuel']:+9.1e} {r['soc_bal_iters']:5d} "
+                f"{r['res_energy_over_fuel']:+9.1e} {r['sim_params']['res_per_fuel_lim']:7.1e} "
+                f"{r['soc_bal_iters']:5d} "
                 f"{r['engine_starts']:6d} {r['run_s_median'] * 1e3:7.1f}  {r['epa']}"
             )
+            if r["soc_note"]:
+                print(f"       SOC: {r['soc_note']}")
             if r["trace_miss_opts"] == "Allow":
                 print(
                     f"       trace missed (FASTSim trace_miss_opts=Allow): "
@@ -268,10 +310,19 @@ def main(argv=None) -> int:
     """Command-line entry point; returns the exit code."""
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeat", type=int, default=7, help="timed repeats per item (median)")
+    ap.add_argument(
+        "--soc-tol",
+        type=float,
+        default=None,
+        help="FASTSim's SOC-balance tolerance res_per_fuel_lim (battery energy change / fuel "
+        "energy); default: the resources' own (0.005)",
+    )
     ap.add_argument("--json", action="store_true", help="print one JSON object")
     args = ap.parse_args(argv)
     if args.repeat < 1:
         ap.error("--repeat must be >= 1")
+    if args.soc_tol is not None and not 0.0 < args.soc_tol < 1.0:
+        ap.error("--soc-tol must be in (0, 1)")
     try:
         import fastsim as fsim
     except ImportError:
@@ -282,7 +333,7 @@ def main(argv=None) -> int:
         return 0
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        result = run_all(fsim, args.repeat)
+        result = run_all(fsim, args.repeat, args.soc_tol)
     if args.json:
         print(json.dumps(result, indent=2))
     else:

@@ -86,3 +86,22 @@ def test_bench_hybrids_vs_fastsim_runs_all_cycles():
         assert v["rows"][1]["mpg_raw"] == pytest.approx(
             v["fastsim_label"]["lab_hwy_mpgge"], rel=1e-3
         )
+
+
+def test_bad_soc_tolerance_is_refused_before_any_run():
+    proc = _run("bench_hybrids_vs_fastsim.py", "--soc-tol", "0")
+    assert proc.returncode == 2
+    assert "--soc-tol must be in (0, 1)" in proc.stderr
+
+
+@needs_fastsim
+def test_tightened_soc_tolerance_is_met_or_said_not_met():
+    proc = _run("bench_hybrids_vs_fastsim.py", "--json", "--repeat", "1", "--soc-tol", "1e-4")
+    assert proc.returncode == 0, proc.stderr
+    for v in json.loads(proc.stdout)["vehicles"]:
+        for r in v["rows"]:
+            if r["soc_note"] is None:
+                assert r["sim_params"]["res_per_fuel_lim"] == 1e-4
+                assert abs(r["res_energy_over_fuel"]) <= 1e-4, (v["vehicle"], r)
+            else:
+                assert "did not converge" in r["soc_note"]
