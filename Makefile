@@ -35,6 +35,8 @@ bench: $(STAMP)
 	$(BIN)/python benchmarks/bench_ems.py
 	$(BIN)/python benchmarks/bench_tuning.py
 	-$(BIN)/python benchmarks/bench_bev_vs_fastsim.py
+	-$(BIN)/python benchmarks/bench_mpc.py
+	-$(BIN)/python benchmarks/bench_hybrids_vs_fastsim.py
 
 # Every figure of the docs: re-run the commands into benchmarks/figures_reference.json (minutes),
 # then render the result tables of docs/ems.md from it (tests/ems/test_docs_tables.py checks them).
