@@ -459,7 +459,9 @@ class Plant:
         interval the decision at step ``k`` holds (:attr:`decision_span`)."""
         span_dt, span_demand = self.decision_span
         fuel, p_apu = self.apu.predict(index, command, span_dt[k])
-        soc_next, p_batt, feasible, spilled = self._battery(soc, p_apu, span_demand[k], span_dt[k])
+        soc_next, p_batt, feasible, spilled = self.battery_step(
+            soc, p_apu, span_demand[k], span_dt[k]
+        )
         start = (np.asarray(index) == 0) & (np.asarray(command) > 0)
         return StepResult(soc_next, fuel, p_apu, p_batt, start, feasible, spilled)
 
@@ -475,10 +477,28 @@ class Plant:
         soc_next, battery_power_w, feasible, spilled_j
         """
         demand = self.demand_w[k] if shortfall_w is None else self.demand_w[k] - shortfall_w
-        return self._battery(soc, p_apu, demand, self.dt_s[k])
+        return self.battery_step(soc, p_apu, demand, self.dt_s[k])
 
-    def _battery(self, soc, p_apu, demand_w, dt_s):
-        """The battery step inside the plant's SOC levels; spilled regeneration in J."""
+    def battery_step(self, soc, p_apu, demand_w, dt_s):
+        """The battery step at a given demand inside the plant's SOC levels (floor, CS level,
+        ceiling): what :meth:`step` and :meth:`predict` use, for a controller that steps a
+        *predicted* demand (the energy MPC's preview).
+
+        Parameters
+        ----------
+        soc : float or array
+            SOC [-].
+        p_apu : float or array
+            APU electrical power [W] (broadcast against ``soc``).
+        demand_w : float
+            Electrical demand of the step [W] (traction plus auxiliaries).
+        dt_s : float
+            Step length [s].
+
+        Returns
+        -------
+        soc_next, p_batt [W], feasible, spilled regeneration [J]
+        """
         soc_next, p_batt, feasible, spilled = self.vehicle.battery.advance(
             soc, p_apu, demand_w, dt_s, self.soc_min, self.soc_max, self.soc_ceiling
         )

@@ -188,14 +188,8 @@ class HorizonDP:
                 float(pl.soc_ceiling),
             )
         else:
-            nxt, _, ok, _ = bat.advance(
-                soc[:, None],
-                np.asarray(powers, float)[None, :],
-                demand_w,
-                dt_s,
-                pl.soc_min,
-                pl.soc_max,
-                pl.soc_ceiling,
+            nxt, _, ok, _ = pl.battery_step(
+                soc[:, None], np.asarray(powers, float)[None, :], demand_w, dt_s
             )
         return np.where(ok, nxt, np.nan)
 
