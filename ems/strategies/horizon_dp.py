@@ -236,6 +236,7 @@ class HorizonDP:
         dt: NDArray[np.float64],
         demand: NDArray[np.float64],
         terminal: Terminal,
+        hold: tuple[NDArray[np.float64], NDArray[np.float64]] | None = None,
     ) -> HorizonPlan:
         """Solve the horizon of the ``dt.size`` steps from step ``k``.
 
@@ -253,6 +254,10 @@ class HorizonDP:
             Previewed step lengths [s] and demand [W] of steps ``k .. k + n - 1`` (the first
             stage uses the plant's own step ``k``).
         terminal : Terminal
+        hold : (ndarray, ndarray), optional
+            Lengths [s] and demands [W] of the steps after step ``k`` that the loop holds
+            before its next decision (the first stage then ends after them; at a control
+            period equal to the step there are none).
 
         Returns
         -------
@@ -265,6 +270,12 @@ class HorizonDP:
         out0 = pl.step(k, np.full(cand.shape, float(soc)), np.full(cand.shape, index), nxt0)
         feasible0 = np.asarray(out0.feasible, bool) & np.asarray(allowed, bool)
         s1 = np.asarray(out0.soc_next, float)
+        fuel0 = np.asarray(out0.fuel_g, float)
+        for dt_h, dem_h in zip(*(hold or ((), ())), strict=True):  # the engine held at nxt0
+            fuel_h, p_h, _ = pl.apu.stage(nxt0, nxt0, float(dt_h))
+            s1, _, ok_h, _ = pl.battery_step(s1, p_h, float(dem_h), float(dt_h))
+            fuel0 = fuel0 + fuel_h
+            feasible0 &= np.asarray(ok_h, bool)
         if not feasible0.any():
             return HorizonPlan(np.full(cand.shape, np.inf), -1)
         lo, hi = self._funnel(s1[feasible0], dt, demand)
@@ -281,7 +292,6 @@ class HorizonDP:
             best = np.argmin(cost, axis=1)  # (M, E)
             J = np.minimum(np.take_along_axis(cost, best[:, None, :], axis=1)[:, 0], INFEASIBLE_G)
             policy[j], socs[j] = best, sn
-        fuel0 = np.asarray(out0.fuel_g, float)
         total = fuel0 + self._interp(J, lo[1], hi[1], np.where(feasible0, s1, np.nan), nxt0)
         total = np.where(feasible0 & np.isfinite(total), total, np.inf)
         col = int(np.argmin(total))

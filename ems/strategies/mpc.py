@@ -36,7 +36,7 @@ from ems.strategies.preview import make_preview
 from ems.strategies.rule_based import Thermostat
 from ems.strategies.settings import MPCSettings
 
-__all__ = ["EnergyMPC", "FINAL_SOC_TOL", "horizon_steps"]
+__all__ = ["EnergyMPC", "FINAL_SOC_TOL", "decision_stages", "horizon_steps"]
 
 #: Final-SOC tolerance of the soft end condition: the DP's own (``final_soc_window``).
 FINAL_SOC_TOL = 1.0e-4
@@ -48,6 +48,44 @@ def horizon_steps(dt_s: np.ndarray, horizon_s: float) -> np.ndarray:
     start = np.concatenate(([0.0], np.cumsum(dt_s)[:-1]))
     end = np.searchsorted(start, start + float(horizon_s) - 1e-9, side="left")
     return np.maximum(end - np.arange(dt_s.size), 1)
+
+
+def decision_stages(decide, dt, demand):
+    """The horizon's steps grouped into the plan's stages: one stage per decision.
+
+    Between decisions the loop holds the engine (:meth:`PlantOptions.decisions`), so the plan
+    decides only where the loop will: stage 0 is the plant's own step ``k`` followed by the
+    steps it holds (returned as ``hold``, stepped one by one at the held engine node); each
+    later stage is the interval from one decision to the next, with its length and its
+    energy-mean demand (as :attr:`Plant.decision_span`). At a control period equal to the step
+    (the default 1 s) every step is a stage and nothing is held.
+
+    Parameters
+    ----------
+    decide : ndarray of bool (n,)
+        Whether the loop decides at each step of the horizon (``decide[0]`` is this decision).
+    dt, demand : ndarray (n,)
+        Step lengths [s] and previewed demand [W].
+
+    Returns
+    -------
+    dt_stages, demand_stages : ndarray (S,)
+        Stage lengths [s] and mean demands [W] (stage 0: step ``k`` itself).
+    hold : tuple of ndarray
+        Lengths and demands of the steps held after step ``k`` within stage 0.
+    starts : ndarray of int (S,)
+        First step of each stage, relative to ``k``.
+    """
+    decide = np.asarray(decide, bool).copy()
+    decide[0] = True
+    starts = np.flatnonzero(decide)
+    counts = np.diff(np.append(starts, dt.size))
+    dt_st = np.add.reduceat(dt, starts)
+    mean = np.add.reduceat(dt * demand, starts) / dt_st
+    dem_st = np.where(counts == 1, demand[starts], mean)  # single steps stay bit-for-bit
+    dt_st[0], dem_st[0] = dt[0], demand[0]
+    hold = (dt[1 : counts[0]], demand[1 : counts[0]])
+    return dt_st, dem_st, hold, starts
 
 
 class EnergyMPC:
@@ -97,7 +135,8 @@ class EnergyMPC:
             self.regen = lambda v: st.regen_credit * float(table(v, MIN_BRAKING_DECEL_MPS2))
         self.rule = Thermostat()
         self.rule.reset(problem, batch)
-        self.plans: list[tuple[int, HorizonPlan] | None] = [None] * batch
+        self.plans: list[tuple[int, HorizonPlan, np.ndarray] | None] = [None] * batch
+        self._starts = np.zeros(1, np.intp)
         self.times_ms: list[float] = []
         self.fallbacks = 0
         self.fallback_steps: list[int] = []
@@ -110,9 +149,10 @@ class EnergyMPC:
         if not end and self.regen is not None:  # the kinetic energy that braking will return
             credit = self.regen(self.preview.end_speed(k, n))
             terminal = replace(terminal, target=terminal.target - credit)
+        dt, demand, hold, self._starts = decision_stages(self.decide[k : k + n], dt, demand)
         if self.solver_hook is not None:
             return self.solver_hook(k, soc, index, cand, ok, dt, demand, terminal)
-        return self.dp.solve(k, soc, index, cand, ok, dt, demand, terminal)
+        return self.dp.solve(k, soc, index, cand, ok, dt, demand, terminal, hold=hold)
 
     def _fallback(self, b, k, soc, index, cand, predicted, ok, starting) -> int:
         """The shifted previous plan's next node among the allowed candidates, else the
@@ -121,8 +161,8 @@ class EnergyMPC:
         self.fallback_steps.append(int(k))
         saved = self.plans[b]
         if saved is not None:
-            k0, plan = saved
-            j = k - k0
+            k0, plan, starts = saved
+            j = int(np.searchsorted(starts, k - k0, side="right")) - 1  # the stage of step k
             if 0 <= j < plan.nodes.size:
                 target = int(plan.nodes[j])
                 reach = self.problem.apu.follow(np.full(cand.shape, index), cand)
@@ -150,7 +190,7 @@ class EnergyMPC:
                 plan, good = None, False
             self.times_ms.append(1e3 * (time.perf_counter() - t0))
             if good and plan is not None:
-                self.plans[b] = (k, plan)
+                self.plans[b] = (k, plan, self._starts)
                 cols[b] = plan.column
             else:
                 cols[b] = self._fallback(b, k, s, e, cand, predicted, allowed, starting[b])

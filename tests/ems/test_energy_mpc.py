@@ -16,7 +16,7 @@ from ems.dp.reference import compare_with_dp
 from ems.dp.strategy import run_dp
 from ems.strategies.horizon_dp import INFEASIBLE_G, HorizonDP, HorizonPlan, Terminal
 from ems.strategies.loop import simulate
-from ems.strategies.mpc import EnergyMPC, horizon_steps
+from ems.strategies.mpc import EnergyMPC, decision_stages, horizon_steps
 from ems.strategies.preview import NOISE_REFERENCE_S, NoisyPreview, PerfectPreview
 from ems.strategies.problem import EnergyProblem
 from ems.strategies.registry import make_strategy, run_strategy
@@ -246,3 +246,29 @@ def test_goal_30s_perfect_preview_within_3_percent_of_dp(bevx, cycle):
     assert abs(s["soc_deviation_pct"]) <= 0.01
     assert s["mpc_fallbacks"] == 0 and s["window_violations"] == 0
     assert compare_with_dp(problem, s)["fuel_ratio"] <= 1.03
+
+
+def test_decision_stages_group_the_held_steps():
+    dt = np.full(7, 0.5)
+    demand = np.array([1.0, 3.0, 5.0, 7.0, 2.0, 4.0, 6.0]) * 1e3
+    decide = np.array([1, 0, 1, 0, 1, 0, 1], bool)
+    dt_st, dem_st, hold, starts = decision_stages(decide, dt, demand)
+    assert starts.tolist() == [0, 2, 4, 6] and dt_st.tolist() == [0.5, 1.0, 1.0, 0.5]
+    assert dem_st.tolist() == [1e3, 6e3, 3e3, 6e3]  # stage 0 is step k; then energy means
+    assert hold[0].tolist() == [0.5] and hold[1].tolist() == [3e3]
+    every = decision_stages(np.ones(7, bool), dt, demand)  # control period = step: no grouping
+    assert np.array_equal(every[1], demand) and every[2][0].size == 0
+
+
+def test_the_plan_decides_where_the_loop_decides(bevx):
+    """At 0.5 s steps (1 s control period) the plan's stages are the loop's decisions: one
+    solve per decision, the engine held in between, the run charge sustaining."""
+    piece = _piece("udds", 0, 120)
+    pr = EnergyProblem(bevx, piece.resample(0.5))
+    mpc = make_strategy("mpc", {"horizon_s": 20})
+    s = simulate(pr, mpc).summary | mpc.report()
+    assert s["mpc_solves"] == int(np.sum(pr.options.decisions(pr.dt_s)))
+    assert s["mpc_fallbacks"] == 0 and s["window_violations"] == 0
+    k0, plan, starts = mpc.plans[0]
+    assert starts.tolist() == list(range(0, 2 * starts.size, 2))  # a stage per 1 s decision
+    assert plan.nodes.size == starts.size < int(mpc.steps[k0])  # not a stage per 0.5 s step
