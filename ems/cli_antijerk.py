@@ -25,6 +25,7 @@ _EXAMPLES = Path(__file__).resolve().parents[1] / "examples" / "vehicles"
 def flexible_vehicles() -> list[str]:
     """Bundled vehicles and example vehicle files whose driveline has a flexible shaft."""
     from drivelines.vehicle.vehicle import available_vehicles, get_vehicle
+    from ems.mpc.model import flexible_shafts
 
     names = list(available_vehicles())
     if _EXAMPLES.is_dir():
@@ -36,7 +37,7 @@ def flexible_vehicles() -> list[str]:
             states = get_vehicle(name).model.states
         except DrivelineError:
             continue
-        if any(s.startswith("dtheta_") for s in states):
+        if flexible_shafts(states):
             out.append(name)
     return out
 
@@ -44,6 +45,7 @@ def flexible_vehicles() -> list[str]:
 def _cmd_antijerk(args) -> int:
     from drivelines.vehicle.vehicle import get_vehicle
     from ems.mpc.antijerk import AntijerkScenario, antijerk_problem, run_antijerk, summary
+    from ems.mpc.model import flexible_shafts
 
     plan = OutputPlan(command_inputs(args.vehicle, ()))
     json_file = args.json if args.json not in (None, "-") else None
@@ -60,7 +62,7 @@ def _cmd_antijerk(args) -> int:
 
     check_horizon(args.horizon, 200)
     vehicle = get_vehicle(args.vehicle, parse_pairs(args.param))
-    if not any(s.startswith("dtheta_") for s in vehicle.model.states):
+    if not flexible_shafts(vehicle.model.states):
         have = ", ".join(flexible_vehicles()) or "none"
         raise ParameterError(
             f"vehicle '{vehicle.name}' has no flexible drive shaft (states "

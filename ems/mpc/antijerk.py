@@ -102,6 +102,8 @@ class Problem:
     twist_bound: float
     substeps: int
     fine: tuple = field(repr=False, default=())
+    #: damped frequency of the shuffle mode [Hz] (its modal analysis, done once)
+    shuffle_hz: float = 0.0
 
     def _options(self, jerk_limit: float) -> dict:
         sc = self.scenario
@@ -165,7 +167,7 @@ def antijerk_problem(vehicle, scenario: AntijerkScenario | None = None) -> Probl
         raise ParameterError(f"vehicle '{vehicle.name}': has no flexible drive shaft")
     if len(nm.inputs) != 1:
         raise ParameterError(f"vehicle '{vehicle.name}': anti-jerk needs exactly one mover")
-    _check_sampling(vehicle, shafts[0], sc)
+    shuffle_hz = _check_sampling(vehicle, shafts[0], sc)
     model = discretize(nm, sc.dt_s)
     u_min, u_max = _torque_envelope(vehicle, sc)
     if not u_min <= sc.torque_nm <= u_max:
@@ -178,7 +180,7 @@ def antijerk_problem(vehicle, scenario: AntijerkScenario | None = None) -> Probl
     Af, BHf = zoh_step(nm.A, np.hstack([nm.B, nm.H]), sc.fine_dt_s)
     return Problem(
         vehicle, sc, model, shafts[0], u_min, u_max, twist_bound,
-        round(sc.dt_s / sc.fine_dt_s), (Af, BHf[:, :1], BHf[:, 1]),
+        round(sc.dt_s / sc.fine_dt_s), (Af, BHf[:, :1], BHf[:, 1]), shuffle_hz,
     )  # fmt: skip
 
 
@@ -188,9 +190,10 @@ CONTROL_SAMPLES_PER_PERIOD = 4
 TRUTH_SAMPLES_PER_PERIOD = 10
 
 
-def _check_sampling(vehicle, shaft: str, sc: AntijerkScenario) -> None:
+def _check_sampling(vehicle, shaft: str, sc: AntijerkScenario) -> float:
     """Refuse, before anything is solved, a shaft whose shuffle mode the control period or the
-    simulation step cannot resolve, or that has no shuffle mode at all (overdamped)."""
+    simulation step cannot resolve, or that has no shuffle mode at all (overdamped); returns
+    the shuffle mode's damped frequency [Hz]."""
     nm = vehicle.numeric
     mode = vehicle.model.modal(nm.parameters).shuffle
     if mode is None:
@@ -217,6 +220,7 @@ def _check_sampling(vehicle, shaft: str, sc: AntijerkScenario) -> None:
             f"per period of the shuffle mode at {f_hz:.4g} Hz; at least "
             f"{CONTROL_SAMPLES_PER_PERIOD} are needed: --dt {steps * sc.fine_dt_s:g} or less"
         )
+    return f_hz
 
 
 def _torque_envelope(vehicle, sc: AntijerkScenario) -> tuple[float, float]:
@@ -366,7 +370,7 @@ def metrics(pb: Problem, run: dict, reference: dict) -> dict:
     """Peak jerk, rise time, twist overshoot and violations of one run (module docstring)."""
     sc = pb.scenario
     t, a, tw = run["t"], run["accel"], run["twist"]
-    f_d = pb.vehicle.model.modal(pb.vehicle.numeric.parameters).shuffle.damped_frequency_hz
+    f_d = pb.shuffle_hz
     before = t < sc.t_tip_in_s
     hold = (t >= sc.t_tip_in_s) & (t < sc.t_tip_out_s)
     window = hold & (t >= sc.t_tip_out_s - 2.0 / f_d)
