@@ -129,9 +129,9 @@ class EnergyMPC:
         )
         self.regen = None
         if st.regen_credit > 0:
-            from ems.strategies.recms import MIN_BRAKING_DECEL_MPS2, _predictor
+            from ems.strategies.recms import MIN_BRAKING_DECEL_MPS2, regen_predictor
 
-            table = _predictor(problem.vehicle, float(problem.soc_target))
+            table = regen_predictor(problem.vehicle, float(problem.soc_target))
             self.regen = lambda v: st.regen_credit * float(table(v, MIN_BRAKING_DECEL_MPS2))
         self.rule = Thermostat()
         self.rule.reset(problem, batch)

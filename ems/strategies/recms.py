@@ -135,7 +135,9 @@ class RegenPredictor:
 
 
 @lru_cache(maxsize=16)
-def _predictor(vehicle, soc_ref: float) -> RegenPredictor:
+def regen_predictor(vehicle, soc_ref: float) -> RegenPredictor:
+    """The vehicle's regeneration table at ``soc_ref`` (built once per vehicle and SOC: the
+    R-ECMS and the energy MPC's terminal credit share it)."""
     return RegenPredictor(vehicle, soc_ref)
 
 
@@ -206,7 +208,7 @@ class RECMS:
         self.r_dis_b = np.broadcast_to(self.r_dis, (batch,))[:, None]
         d_ex = np.broadcast_to(self.d_ex, (batch,))
         d_min = np.broadcast_to(self.d_min, (batch,))
-        predictor = _predictor(problem.vehicle, float(problem.soc_target))
+        predictor = regen_predictor(problem.vehicle, float(problem.soc_target))
         a_off = drive_off_acceleration(problem.speed_mps[:-1], problem.accel_mps2)
         # expected regeneration from the speed at the end of each step, per batch member
         decel = np.maximum(a_off[:, None] * d_ex[None, :], d_min[None, :])
@@ -243,5 +245,6 @@ __all__ = [
     "MIN_BRAKING_DECEL_MPS2",
     "RegenPredictor",
     "drive_off_acceleration",
+    "regen_predictor",
     "RECMS",
 ]

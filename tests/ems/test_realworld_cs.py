@@ -14,7 +14,7 @@ import pytest
 from drivelines.cycles import load_cycle
 from drivelines.cycles.bundled import realworld_cycles
 from ems.strategies.problem import EnergyProblem
-from ems.strategies.recms import MIN_BRAKING_DECEL_MPS2, RegenPredictor, _predictor
+from ems.strategies.recms import MIN_BRAKING_DECEL_MPS2, RegenPredictor, regen_predictor
 from ems.strategies.registry import run_strategy
 
 #: A short, a long highway and a stop-and-go trace (fast subset)
@@ -77,7 +77,7 @@ def test_regeneration_predicted_at_least_at_the_braking_floor(bevx):
     assert predictor(31.7, 0.05) == pytest.approx(floor)
     assert predictor(31.7, 2.0) > floor  # above the floor the deceleration still counts
     # without the floor, a slow "stop" predicts a third of it (the cause of the drift)
-    bare = _predictor(bevx, 0.065)  # the one R-ECMS uses: no floor of its own (RECMS.d_min)
+    bare = regen_predictor(bevx, 0.065)  # the one R-ECMS uses: no floor of its own (RECMS.d_min)
     assert bare.d_min == 0.0
     assert bare(31.7, 0.2) < 0.5 * floor
     assert bare(31.7, 1.5) == pytest.approx(predictor(31.7, 1.5))
